@@ -1,0 +1,69 @@
+<!-- The servicing scene: the ERA arm on the servicing satellite, the client satellite and its MLI blanket.
+     World frame: arm base (D-H frame 0) at the origin, z up, the client satellite along -X.
+     Numbers and their sources: assets/README.md. -->
+<mujoco model="era_servicing_scene">
+  <include file="era_arm.xml"/>
+
+  <compiler angle="radian" autolimits="true"/>
+  <!-- Low gravity as in the seed's Gazebo world (seed section 2.4); 2 ms step. -->
+  <option timestep="0.002" gravity="0 0 -2.5"/>
+
+  <statistic center="-1.8 0 1.2" extent="6"/>
+
+  <visual>
+    <headlight diffuse="0.35 0.35 0.35" ambient="0.25 0.25 0.25" specular="0 0 0"/>
+    <quality shadowsize="0"/>
+    <global offwidth="1280" offheight="960" azimuth="150" elevation="-20"/>
+    <map znear="0.01" zfar="50"/>
+  </visual>
+
+  <default>
+    <default class="spacecraft">
+      <!-- Satellite geoms collide with the arm (contype 1 of the arm's collision class), not with each other. -->
+      <geom contype="0" conaffinity="1" group="1" density="0"/>
+    </default>
+  </default>
+
+  <asset>
+    <texture name="space" type="skybox" builtin="gradient" rgb1="0.02 0.02 0.05" rgb2="0 0 0" width="256" height="256"/>
+    <material name="bus" rgba="0.72 0.72 0.74 1" specular="0.3"/>
+    <material name="bus_dark" rgba="0.35 0.36 0.4 1"/>
+    <material name="solar" rgba="0.08 0.12 0.35 1" specular="0.6"/>
+    <material name="mli" rgba="0.86 0.68 0.22 1" specular="0.7" shininess="0.6"/>
+    <material name="hull" rgba="0.55 0.5 0.45 1"/>
+  </asset>
+
+  <worldbody>
+    <light name="sun" pos="2 -3 6" dir="-0.3 0.4 -1" directional="true" diffuse="0.9 0.9 0.85" castshadow="false"/>
+
+    <!-- Servicing satellite: the arm base sits on the centre of its top face (world origin). -->
+    <body name="servicer" childclass="spacecraft">
+      <geom name="servicer_bus" type="box" size="0.7 0.7 0.7" pos="0 0 -0.72" material="bus"/>
+      <geom name="servicer_adapter" type="cylinder" size="0.25 0.01" pos="0 0 -0.01" material="bus_dark"/>
+      <geom name="servicer_panel_left" type="box" size="0.6 1.6 0.01" pos="0.2 2.4 -0.72" material="solar"/>
+      <geom name="servicer_panel_right" type="box" size="0.6 1.6 0.01" pos="0.2 -2.4 -0.72" material="solar"/>
+      <geom name="servicer_boom_left" type="cylinder" size="0.03 0.05" pos="0.2 0.75 -0.72" zaxis="0 1 0" material="bus_dark"/>
+      <geom name="servicer_boom_right" type="cylinder" size="0.03 0.05" pos="0.2 -0.75 -0.72" zaxis="0 1 0" material="bus_dark"/>
+      <geom name="servicer_dish" type="cylinder" size="0.35 0.02" pos="0.72 0 -0.5" zaxis="1 0 0" material="bus_dark"/>
+    </body>
+
+    <!-- Client satellite: its +X hull face at x = -3.506 m, facing the arm. -->
+    <body name="client" childclass="spacecraft" pos="-4.306 0 1.0">
+      <geom name="client_bus" type="box" size="0.8 0.9 0.9" material="hull"/>
+      <geom name="client_panel_left" type="box" size="0.5 1.5 0.01" pos="-0.2 2.45 0" material="solar"/>
+      <geom name="client_panel_right" type="box" size="0.5 1.5 0.01" pos="-0.2 -2.45 0" material="solar"/>
+      <geom name="client_nozzle" type="cylinder" size="0.2 0.15" pos="-0.95 0 0" zaxis="1 0 0" material="bus_dark"/>
+      <!-- MLI blanket: 1.0 m (along world y) x 0.6 m (along world z) x 6 mm on the +X face.
+           Its mid-plane is at x = -3.503 m; its outer surface at x = -3.500 m. -->
+      <body name="blanket" pos="0.803 0 0">
+        <site name="blanket_center" size="0.01" zaxis="1 0 0"/>
+        <geom name="blanket" type="box" size="0.003 0.5 0.3" material="mli"/>
+      </body>
+    </body>
+  </worldbody>
+
+  <!-- The cut model is geometric: the blade passes through the blanket without contact forces. -->
+  <contact>
+    <exclude body1="cutter" body2="blanket"/>
+  </contact>
+</mujoco>

@@ -1,0 +1,131 @@
+"""The arm simulation: MuJoCo physics plus the joint controllers, stepped one 2 ms tick at a time.
+
+``ArmSimulation`` knows nothing about Zenoh or wall-clock time: the server paces it, tests and
+benchmarks step it as fast as they like. Its setpoint comes either from the setpoint shaper
+(joint targets) or from an active ``motion`` object that has a ``step(dt) -> (q, qdot)`` method
+(the resolved-rate line motion, the cut executor).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from sim_server.control import JointPid, PidGains, SetpointShaper
+from sim_server.model import SceneModel
+
+#: Joint velocity limits (rad/s) of the setpoint shaper; not in the seed (the real ERA's tip speed
+#: limit is 0.1 m/s, Table 2.1; these let the 5 m arm move at a few tenths of a m/s at most).
+DEFAULT_VELOCITY_LIMIT_RADPS = np.array([0.2, 0.15, 0.2, 0.25, 0.4, 0.4])
+DEFAULT_ACCEL_LIMIT_RADPS2 = np.array([0.4, 0.3, 0.4, 0.5, 0.8, 0.8])
+
+
+class Motion(Protocol):
+    """Anything that drives the setpoint: one ``step`` per physics tick."""
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class ArmSimulation:
+    """One MuJoCo model and data with PID joint control at the model's timestep."""
+
+    def __init__(
+        self,
+        scene: SceneModel | None = None,
+        gains: PidGains | None = None,
+        velocity_limit_radps: np.ndarray = DEFAULT_VELOCITY_LIMIT_RADPS,
+        accel_limit_radps2: np.ndarray = DEFAULT_ACCEL_LIMIT_RADPS2,
+        model_feedforward: bool = True,
+    ):
+        self.scene = scene if scene is not None else SceneModel()
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.dt_s = float(self.model.opt.timestep)
+        self.pid = JointPid(self.scene.torque_limit_nm, gains or PidGains())
+        self.shaper = SetpointShaper(np.asarray(velocity_limit_radps, float), np.asarray(accel_limit_radps2, float))
+        self.model_feedforward = model_feedforward
+        self._qacc = np.zeros(self.model.nv)
+        self._tau_inertial = np.zeros(self.model.nv)
+        self.motion: Motion | None = None
+        self.q_target = np.zeros(6)
+        self.qdot_target = np.zeros(6)
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------------
+    def reset(self, q=None) -> None:
+        """Arm at ``q`` (default: the ``home`` keyframe) at rest, setpoint there, no motion."""
+        mujoco.mj_resetData(self.model, self.data)
+        q = self.scene.home_qpos if q is None else np.asarray(q, dtype=float)
+        self.scene.set_joint_positions(self.data, q)
+        mujoco.mj_forward(self.model, self.data)
+        self.pid.reset()
+        self.shaper.reset(q)
+        self.motion = None
+        self.q_target, self.qdot_target = self.shaper.position.copy(), np.zeros(6)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.scene.joint_positions(self.data)
+
+    @property
+    def qdot(self) -> np.ndarray:
+        return self.scene.joint_velocities(self.data)
+
+    @property
+    def effort(self) -> np.ndarray:
+        return self.data.ctrl[self.scene.actuator_ids].copy()
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Where the arm is going: the shaper's goal, or the active motion's setpoint."""
+        return self.q_target.copy() if self.motion is not None else self.shaper.goal.copy()
+
+    def world_T_tool(self) -> np.ndarray:
+        """Pose of the ``tool_tip`` site in the world frame (4x4)."""
+        T = np.eye(4)
+        T[:3, :3] = self.data.site_xmat[self.scene.tool_site].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[self.scene.tool_site]
+        return T
+
+    # -- commands ----------------------------------------------------------------------------
+    def set_goal(self, q_goal) -> None:
+        """New joint goal reached through the setpoint shaper; cancels any motion."""
+        if self.motion is not None:
+            self.shaper.reset(self.q_target)
+            self.shaper.velocity = self.qdot_target.copy()
+            self.motion = None
+        self.shaper.goal = np.asarray(q_goal, dtype=float).copy()
+
+    def hold(self) -> None:
+        """Hold at the current setpoint (decelerating within the shaper's limits is not needed: it stops)."""
+        self.motion = None
+        self.shaper.hold(self.q_target)
+
+    def start_motion(self, motion: Motion) -> None:
+        self.motion = motion
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self) -> None:
+        """One physics tick: update the setpoint, compute the PID torques, ``mj_step``."""
+        if self.motion is not None:
+            q_target, qdot_target = self.motion.step(self.dt_s)
+        else:
+            q_target, qdot_target = self.shaper.step(self.dt_s)
+        self.step_with_targets(q_target, qdot_target)
+
+    def step_with_targets(self, q_target, qdot_target) -> None:
+        """One tick tracking the given setpoint (rad, rad/s) directly, bypassing shaper and motion."""
+        q_target, qdot_target = np.asarray(q_target, float), np.asarray(qdot_target, float)
+        feedforward = None
+        if self.model_feedforward:
+            # Computed-torque feed-forward: M(q) qddot_target + bias (gravity, Coriolis).
+            qddot_target = (qdot_target - self.qdot_target) / self.dt_s
+            self._qacc[self.scene.dof_adr] = qddot_target
+            mujoco.mj_mulM(self.model, self.data, self._tau_inertial, self._qacc)
+            feedforward = self._tau_inertial[self.scene.dof_adr] + self.data.qfrc_bias[self.scene.dof_adr]
+        self.q_target, self.qdot_target = q_target, qdot_target
+        tau = self.pid.compute(self.q, self.qdot, q_target, qdot_target, self.dt_s, feedforward)
+        self.data.ctrl[self.scene.actuator_ids] = tau
+        mujoco.mj_step(self.model, self.data)

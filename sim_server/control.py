@@ -1,0 +1,193 @@
+"""Joint control: PID position controllers driving the effort actuators, a joint setpoint shaper,
+and Cartesian resolved-rate motion of the blade tip along a straight line.
+
+Units: rad, rad/s, N m, m, m/s, s. Vectors are ordered joint1..joint6.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_server.kinematics import (
+    N_JOINTS,
+    adaptive_damping,
+    damped_pinv_solve,
+    forward_kinematics_and_jacobian,
+    rotation_error,
+)
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Per-joint PID gains; the defaults are the seed's Table 4.1 (tuned in Gazebo under 9.8 m/s^2)."""
+
+    kp: tuple[float, ...] = (1000.0, 100000.0, 8000.0, 8000.0, 8000.0, 4000.0)
+    ki: tuple[float, ...] = (120.0, 520.0, 220.0, 220.0, 220.0, 40.0)
+    kd: tuple[float, ...] = (220.0, 1020.0, 320.0, 320.0, 320.0, 100.0)
+
+
+@dataclass
+class JointPid:
+    """PID joint position control with integral anti-windup, torque limits and bias feed-forward.
+
+    ``tau = kp e + ki integral(e) + kd (qdot_target - qdot) + feedforward``, clipped to the torque limits.
+    The derivative acts on the velocity error (the target velocity comes from the setpoint shaper
+    or the resolved-rate motion), so a moving target is tracked without lag and a step target
+    causes no derivative kick. ``feedforward`` is the model's torque for the target motion
+    (``M qddot_target`` plus gravity and Coriolis, from MuJoCo): a departure from the seed's
+    pure PID, needed because joint 1's gain (1000 N m/rad) is soft for a 5 m arm.
+    Anti-windup: the integral is clamped so ``ki * integral`` stays within ``integral_share`` of
+    the torque limit, and it does not grow while the output saturates in the error's direction.
+    """
+
+    torque_limit_nm: np.ndarray
+    gains: PidGains = field(default_factory=PidGains)
+    integral_share: float = 0.3
+    integral: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+
+    def __post_init__(self):
+        self.kp = np.asarray(self.gains.kp, dtype=float)
+        self.ki = np.asarray(self.gains.ki, dtype=float)
+        self.kd = np.asarray(self.gains.kd, dtype=float)
+        self.torque_limit_nm = np.asarray(self.torque_limit_nm, dtype=float)
+        self._integral_max = np.where(
+            self.ki > 0, self.integral_share * self.torque_limit_nm / np.maximum(self.ki, 1e-12), 0.0
+        )
+
+    def reset(self) -> None:
+        self.integral[:] = 0.0
+
+    def compute(self, q, qdot, q_target, qdot_target, dt_s: float, feedforward_nm=None) -> np.ndarray:
+        """Joint torques (N m) for one control step of ``dt_s``."""
+        error = q_target - q
+        tau_unsat = self.kp * error + self.ki * self.integral + self.kd * (qdot_target - qdot)
+        if feedforward_nm is not None:
+            tau_unsat = tau_unsat + feedforward_nm
+        saturated_same_way = (np.abs(tau_unsat) >= self.torque_limit_nm) & (np.sign(tau_unsat) == np.sign(error))
+        self.integral = np.where(saturated_same_way, self.integral, self.integral + error * dt_s)
+        self.integral = np.clip(self.integral, -self._integral_max, self._integral_max)
+        return np.clip(tau_unsat, -self.torque_limit_nm, self.torque_limit_nm)
+
+
+@dataclass
+class SetpointShaper:
+    """Moves the controller setpoint towards a goal within per-joint velocity and acceleration limits.
+
+    Each joint follows a trapezoidal velocity profile (the velocity is the largest that still stops
+    at the goal under ``accel_limit``), so a jump in the commanded goal never becomes a jump in
+    the PID's target.
+    """
+
+    velocity_limit_radps: np.ndarray
+    accel_limit_radps2: np.ndarray
+    position: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    goal: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+
+    def reset(self, q) -> None:
+        self.position = np.array(q, dtype=float)
+        self.goal = self.position.copy()
+        self.velocity = np.zeros(N_JOINTS)
+
+    def hold(self, q) -> None:
+        """Stop where the setpoint is now: the goal becomes the current setpoint, velocity zero."""
+        self.reset(q)
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt_s``; return (setpoint position, setpoint velocity)."""
+        err = self.goal - self.position
+        a = self.accel_limit_radps2
+        v_stop = np.sqrt(2.0 * a * np.abs(err))
+        v_des = np.sign(err) * np.minimum(self.velocity_limit_radps, v_stop)
+        # Land exactly on the goal instead of chattering around it.
+        v_des = np.where(np.abs(err) <= np.abs(v_des) * dt_s, err / dt_s, v_des)
+        self.velocity = np.clip(v_des, self.velocity - a * dt_s, self.velocity + a * dt_s)
+        self.position = self.position + self.velocity * dt_s
+        return self.position.copy(), self.velocity.copy()
+
+    @property
+    def settled(self) -> bool:
+        return bool(np.all(np.abs(self.goal - self.position) < 1e-9) and np.all(np.abs(self.velocity) < 1e-9))
+
+
+@dataclass
+class LineMotion:
+    """Resolved-rate motion of the blade tip along a straight line at constant speed (seed eq. 3.21-3.22).
+
+    Each step: ``qdot = J(q)^-1 xdot`` with ``xdot = [v_line + k_p (p_ref - p); k_r rot_err]``, damped
+    near singularities, and ``q += qdot dt``. It integrates the controller *setpoint* (as the
+    seed did), closing the loop on the setpoint's own forward kinematics so it does not drift;
+    the blade's orientation is held at ``base_R_tool``.
+
+    Args:
+        start_m, end_m: line end points in the base frame (m).
+        speed_mps: blade-tip speed along the line.
+        base_R_tool: orientation held along the line.
+        q_start: setpoint at ``start_m`` (rad).
+        ramp_s: the speed rises and falls along a half-cosine over ``ramp_s`` at each end (no
+            acceleration step for the PID to chase); the cruise is at ``speed_mps``.
+    """
+
+    start_m: np.ndarray
+    end_m: np.ndarray
+    speed_mps: float
+    base_R_tool: np.ndarray
+    q_start: np.ndarray
+    position_gain_per_s: float = 20.0
+    rotation_gain_per_s: float = 20.0
+    ramp_s: float = 1.0
+    elapsed_s: float = 0.0
+
+    def __post_init__(self):
+        self.start_m = np.asarray(self.start_m, dtype=float)
+        self.end_m = np.asarray(self.end_m, dtype=float)
+        delta = self.end_m - self.start_m
+        self.length_m = float(np.linalg.norm(delta))
+        if self.length_m <= 0 or self.speed_mps <= 0:
+            raise ValueError("a line motion needs a positive length and speed")
+        self.direction = delta / self.length_m
+        self.ramp_s = min(self.ramp_s, self.length_m / self.speed_mps)
+        self.duration_s = self.length_m / self.speed_mps + self.ramp_s
+        self.q = np.array(self.q_start, dtype=float)
+
+    @property
+    def done(self) -> bool:
+        return self.elapsed_s >= self.duration_s
+
+    @property
+    def progress(self) -> float:
+        return min(1.0, self.elapsed_s / self.duration_s)
+
+    def _ramp_distance(self, t_s: float) -> float:
+        """Distance covered ``t_s`` into the half-cosine speed ramp."""
+        tr = self.ramp_s
+        return 0.5 * self.speed_mps * (t_s - tr / np.pi * np.sin(np.pi * t_s / tr))
+
+    def path_distance(self, t_s: float) -> tuple[float, float]:
+        """(distance along the line (m), speed (m/s)) at time ``t_s`` into the motion."""
+        t = min(max(t_s, 0.0), self.duration_s)
+        tr, v = self.ramp_s, self.speed_mps
+        if t < tr:
+            return self._ramp_distance(t), 0.5 * v * (1 - np.cos(np.pi * t / tr))
+        if t > self.duration_s - tr:
+            rest = self.duration_s - t
+            return self.length_m - self._ramp_distance(rest), 0.5 * v * (1 - np.cos(np.pi * rest / tr))
+        return 0.5 * v * tr + v * (t - tr), v
+
+    def reference(self, t_s: float) -> np.ndarray:
+        """Blade-tip reference point (base frame, m) at time ``t_s`` into the motion."""
+        return self.start_m + self.direction * self.path_distance(t_s)[0]
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
+        self.elapsed_s += dt_s
+        base_T_tool, jac = forward_kinematics_and_jacobian(self.q)
+        distance_m, speed_mps = self.path_distance(self.elapsed_s)
+        p_ref = self.start_m + self.direction * distance_m
+        v = self.direction * speed_mps + self.position_gain_per_s * (p_ref - base_T_tool[:3, 3])
+        w = self.rotation_gain_per_s * rotation_error(self.base_R_tool, base_T_tool[:3, :3])
+        qdot = damped_pinv_solve(jac, np.concatenate([v, w]), adaptive_damping(jac))
+        self.q = self.q + qdot * dt_s
+        return self.q.copy(), qdot

@@ -1,0 +1,238 @@
+"""Kinematics of the 6-joint ERA arm from the seed report's standard D-H table (numpy only).
+
+Conventions:
+    * Standard (Spong) Denavit-Hartenberg: ``i-1_T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``
+      with ``theta_i = q_i + theta_offset_i``; joint i turns about ``z_{i-1}``.
+    * Frame 0 is the arm base (site ``arm_base``), frame n the blade tip (site ``tool_tip``).
+      The blade points along ``-x_n``.
+    * Angles in radians, lengths in metres, transforms are 4x4 homogeneous matrices named
+      ``<to>_T_<from>`` (``base_T_tool`` maps tool-frame coordinates to base-frame ones).
+    * Jacobians are geometric, expressed in the base frame, linear rows first, then angular.
+
+Source: "Modeling and Simulation of Satellite Servicing Manipulators" (ENPM662 report),
+Table 3.1 (D-H table), Table 2.2 (link lengths), Fig. 3.4 (FK validation cases).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N_JOINTS = 6
+JOINT_NAMES: tuple[str, ...] = tuple(f"joint{i}" for i in range(1, N_JOINTS + 1))
+
+
+@dataclass(frozen=True)
+class DHRow:
+    """One row of the standard D-H table (radians, metres)."""
+
+    theta_offset_rad: float
+    d_m: float
+    a_m: float
+    alpha_rad: float
+
+
+#: Seed Table 3.1. Row 6 ("n") includes the end-effector (0.577 m) and cutter (0.260 m).
+DH_TABLE: tuple[DHRow, ...] = (
+    DHRow(0.0, 0.577, 0.0, np.pi / 2),
+    DHRow(-np.pi / 2, 0.0, -0.224, np.pi / 2),
+    DHRow(0.0, 0.0, -1.572, 0.0),
+    DHRow(0.0, 0.0, -1.572, 0.0),
+    DHRow(0.0, 0.0, -0.224, -np.pi / 2),
+    DHRow(0.0, 0.0, -0.837, 0.0),
+)
+
+#: Joint limits (rad), the seed's workspace study (§3.6): every joint in [-pi/2, pi/2].
+JOINT_LOWER_RAD = np.full(N_JOINTS, -np.pi / 2)
+JOINT_UPPER_RAD = np.full(N_JOINTS, np.pi / 2)
+
+#: Designed maximum reach (m): the sum of the link lengths of Table 2.2.
+MAX_REACH_M = 5.006
+
+
+class UnreachableError(ValueError):
+    """The requested pose has no solution within the joint limits."""
+
+
+def dh_transform(theta_rad: float, d_m: float, a_m: float, alpha_rad: float) -> np.ndarray:
+    """Return ``i-1_T_i`` for one standard D-H row (seed eq. 3.1)."""
+    ct, st = np.cos(theta_rad), np.sin(theta_rad)
+    ca, sa = np.cos(alpha_rad), np.sin(alpha_rad)
+    return np.array(
+        [
+            [ct, -ca * st, sa * st, a_m * ct],
+            [st, ca * ct, -sa * ct, a_m * st],
+            [0.0, sa, ca, d_m],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def _as_q(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.shape != (N_JOINTS,):
+        raise ValueError(f"q must have shape ({N_JOINTS},), got {q.shape}")
+    return q
+
+
+def frame_transforms(q) -> list[np.ndarray]:
+    """Return ``[base_T_0, base_T_1, ..., base_T_n]``: all seven D-H frames in the base frame."""
+    q = _as_q(q)
+    frames = [np.eye(4)]
+    for qi, row in zip(q, DH_TABLE, strict=True):
+        step = dh_transform(qi + row.theta_offset_rad, row.d_m, row.a_m, row.alpha_rad)
+        frames.append(frames[-1] @ step)
+    return frames
+
+
+def forward_kinematics(q) -> np.ndarray:
+    """Return ``base_T_tool`` (4x4): the blade-tip frame n in the arm-base frame 0."""
+    return frame_transforms(q)[-1]
+
+
+def forward_kinematics_and_jacobian(q) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(base_T_tool, jacobian)`` from one pass over the D-H chain."""
+    frames = frame_transforms(q)
+    origins = np.array([f[:3, 3] for f in frames[:-1]])
+    z_axes = np.array([f[:3, 2] for f in frames[:-1]])
+    jac = np.empty((6, N_JOINTS))
+    jac[:3] = np.cross(z_axes, frames[-1][:3, 3] - origins).T
+    jac[3:] = z_axes.T
+    return frames[-1], jac
+
+
+def jacobian(q) -> np.ndarray:
+    """Geometric Jacobian (6x6) of the blade tip in the base frame: rows [v; omega]."""
+    return forward_kinematics_and_jacobian(q)[1]
+
+
+def rotation_error(base_R_target: np.ndarray, base_R_current: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad, base frame) that turns ``current`` onto ``target``."""
+    r_err = base_R_target @ base_R_current.T
+    cos_angle = np.clip((np.trace(r_err) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos_angle)
+    axis_raw = np.array([r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]])
+    if angle < 1e-9:
+        return 0.5 * axis_raw
+    if np.pi - angle < 1e-6:
+        # Near 180 degrees: take the axis from the symmetric part.
+        sym = (r_err + np.eye(3)) / 2.0
+        axis = np.sqrt(np.clip(np.diag(sym), 0.0, None))
+        k = int(np.argmax(axis))
+        axis = sym[k] / max(axis[k], 1e-12)
+        return angle * axis / np.linalg.norm(axis)
+    return angle * axis_raw / (2.0 * np.sin(angle))
+
+
+def pose_error(base_T_target: np.ndarray, base_T_current: np.ndarray) -> np.ndarray:
+    """6-vector [position error (m); rotation error (rad)] in the base frame."""
+    dp = base_T_target[:3, 3] - base_T_current[:3, 3]
+    dr = rotation_error(base_T_target[:3, :3], base_T_current[:3, :3])
+    return np.concatenate([dp, dr])
+
+
+def damped_pinv_solve(jac: np.ndarray, rhs: np.ndarray, damping: float) -> np.ndarray:
+    """Solve ``jac @ x = rhs`` by damped least squares: ``J^T (J J^T + lambda^2 I)^-1 rhs``."""
+    jjt = jac @ jac.T
+    return jac.T @ np.linalg.solve(jjt + (damping**2) * np.eye(jjt.shape[0]), rhs)
+
+
+def adaptive_damping(jac: np.ndarray, lambda_max: float = 0.05, sigma_threshold: float = 0.05) -> float:
+    """Damping that is zero away from singularities and grows as the smallest singular value drops."""
+    sigma_min = np.linalg.svd(jac, compute_uv=False)[-1]
+    if sigma_min >= sigma_threshold:
+        return 0.0
+    return lambda_max * np.sqrt(1.0 - (sigma_min / sigma_threshold) ** 2)
+
+
+def within_limits(q, tol_rad: float = 0.0) -> bool:
+    """True when every joint lies inside its limits (widened by ``tol_rad``)."""
+    q = _as_q(q)
+    return bool(np.all(q >= JOINT_LOWER_RAD - tol_rad) and np.all(q <= JOINT_UPPER_RAD + tol_rad))
+
+
+def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad):
+    q = np.clip(q_init, JOINT_LOWER_RAD, JOINT_UPPER_RAD)
+    rows = slice(0, 3) if position_only else slice(0, 6)
+    err = None
+    history = []
+    for it in range(max_iters):
+        base_T_tool, jac = forward_kinematics_and_jacobian(q)
+        err = pose_error(base_T_target, base_T_tool)
+        if np.linalg.norm(err[:3]) < pos_tol_m and (position_only or np.linalg.norm(err[3:]) < rot_tol_rad):
+            return q, err
+        # Give up on a start that has stalled (typically pinned against a joint limit).
+        history.append(float(np.linalg.norm(err[rows])))
+        if it >= 40 and history[-1] > 0.9 * history[-20] and history[-1] > 1e-4:
+            break
+        jac = jac[rows]
+        # Damping only near singularities, and fading as the error shrinks (Levenberg-Marquardt).
+        err_norm = float(np.linalg.norm(err[rows]))
+        lam = max(adaptive_damping(jac, lambda_max=0.1) * min(1.0, err_norm / 0.05), 1e-6)
+        dq = damped_pinv_solve(jac, err[rows], lam)
+        # Active set: joints at a limit that the step pushes outward are frozen, the rest re-solved.
+        pinned = ((q <= JOINT_LOWER_RAD) & (dq < 0)) | ((q >= JOINT_UPPER_RAD) & (dq > 0))
+        if pinned.any() and not pinned.all():
+            free = ~pinned
+            dq = np.zeros(N_JOINTS)
+            dq[free] = damped_pinv_solve(jac[:, free], err[rows], max(lam, 1e-4))
+        step = np.linalg.norm(dq)
+        if step > 0.5:
+            dq *= 0.5 / step
+        q = np.clip(q + dq, JOINT_LOWER_RAD, JOINT_UPPER_RAD)
+    return None, err
+
+
+def inverse_kinematics(
+    base_T_target: np.ndarray,
+    q0=None,
+    position_only: bool = False,
+    *,
+    restarts: int = 24,
+    max_iters: int = 200,
+    pos_tol_m: float = 1e-6,
+    rot_tol_rad: float = 1e-6,
+    seed: int = 0,
+) -> np.ndarray:
+    """Numerical inverse kinematics within the joint limits.
+
+    Damped least squares (adaptive damping near singularities) with the step projected onto the
+    joint limits, started from ``q0`` (default: home) and then from random configurations.
+
+    Args:
+        base_T_target: desired ``base_T_tool`` (4x4); with ``position_only`` only its translation counts.
+        q0: initial guess (rad).
+        position_only: solve for the blade-tip position only (3 equations, 6 unknowns).
+        restarts: random restarts after the first attempt.
+
+    Returns:
+        q (rad), within limits, reaching the target to ``pos_tol_m`` / ``rot_tol_rad``.
+
+    Raises:
+        UnreachableError: when no start converges within the limits.
+    """
+    base_T_target = np.asarray(base_T_target, dtype=float)
+    if base_T_target.shape != (4, 4) or not np.all(np.isfinite(base_T_target)):
+        raise ValueError("base_T_target must be a finite 4x4 homogeneous transform")
+    rng = np.random.default_rng(seed)
+    starts = [np.zeros(N_JOINTS) if q0 is None else _as_q(q0)]
+    starts += [rng.uniform(JOINT_LOWER_RAD, JOINT_UPPER_RAD) for _ in range(restarts)]
+    best_err = np.inf
+    for q_init in starts:
+        q, err = _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad)
+        if q is not None:
+            return q
+        best_err = min(best_err, float(np.linalg.norm(err[:3])))
+    kind = "position" if position_only else "pose"
+    raise UnreachableError(
+        f"{kind} {np.round(base_T_target[:3, 3], 4).tolist()} is unreachable within the joint limits "
+        f"(best position residual {best_err:.4f} m after {len(starts)} starts)"
+    )
+
+
+def sample_workspace(n: int, seed: int = 0) -> np.ndarray:
+    """Blade-tip positions (n, 3) in the base frame for uniform random q within the limits."""
+    rng = np.random.default_rng(seed)
+    qs = rng.uniform(JOINT_LOWER_RAD, JOINT_UPPER_RAD, size=(n, N_JOINTS))
+    return np.array([forward_kinematics(q)[:3, 3] for q in qs])

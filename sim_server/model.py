@@ -1,0 +1,154 @@
+"""The MuJoCo model of the servicing scene and the facts read from it (one source of truth).
+
+The model lives in ``assets/``; this module loads it and reads the names, limits, camera
+placement and blanket geometry that the rest of the code needs, so none of them is repeated.
+All positions are in the world frame (= the arm-base D-H frame 0), metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sim_server.kinematics import JOINT_NAMES
+
+ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
+SCENE_XML = ASSETS_DIR / "scene.xml"
+
+#: Camera names on the wire, and the MJCF camera each one renders.
+CAMERA_MJCF_NAMES = {"tool": "tool_cam", "base": "base_cam"}
+
+#: Bodies of the arm (joints 1..6 and the cutter).
+ARM_BODIES = (*(f"link{i}" for i in range(1, 7)), "cutter")
+#: Bodies of the two spacecraft (the blanket belongs to the client).
+SPACECRAFT_BODIES = ("servicer", "client", "blanket")
+
+
+@dataclass(frozen=True)
+class Blanket:
+    """The MLI blanket panel in the world frame.
+
+    A point p is on the blanket when ``|dot(p - center, normal)| <= thickness`` and its
+    ``(u, v)`` coordinates lie within half of ``size``. ``center`` is the mid-plane's centre;
+    ``normal`` points out of the client satellite, towards the arm.
+    """
+
+    center: np.ndarray
+    normal: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    size: tuple[float, float]
+    thickness: float
+
+    def to_plane(self, p_world) -> np.ndarray:
+        """(u, v, n) coordinates (m) of world points, shape (..., 3)."""
+        d = np.asarray(p_world, dtype=float) - self.center
+        return np.stack([d @ self.u, d @ self.v, d @ self.normal], axis=-1)
+
+    def from_plane(self, uvn) -> np.ndarray:
+        """World points from (u, v, n) coordinates, shape (..., 3)."""
+        uvn = np.asarray(uvn, dtype=float)
+        return self.center + uvn[..., :1] * self.u + uvn[..., 1:2] * self.v + uvn[..., 2:3] * self.normal
+
+    def contains(self, p_world, margin_m: float = 0.0) -> bool:
+        """True when a point lies on the blanket (within its thickness and outline less ``margin_m``)."""
+        u, v, n = self.to_plane(p_world)
+        return bool(
+            abs(n) <= self.thickness and abs(u) <= self.size[0] / 2 - margin_m and abs(v) <= self.size[1] / 2 - margin_m
+        )
+
+    def to_json(self) -> dict:
+        return {
+            "center": self.center.tolist(),
+            "normal": self.normal.tolist(),
+            "u": self.u.tolist(),
+            "v": self.v.tolist(),
+            "size": list(self.size),
+            "thickness": self.thickness,
+        }
+
+
+def load_model(path: Path | str = SCENE_XML) -> mujoco.MjModel:
+    """Compile the scene (default ``assets/scene.xml``)."""
+    return mujoco.MjModel.from_xml_path(str(path))
+
+
+class SceneModel:
+    """A compiled scene plus the indices and facts read from it."""
+
+    def __init__(self, model: mujoco.MjModel | None = None):
+        self.model = model if model is not None else load_model()
+        m = self.model
+        self.joint_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES])
+        if np.any(self.joint_ids < 0):
+            raise ValueError(f"model lacks one of the joints {JOINT_NAMES}")
+        self.qpos_adr = m.jnt_qposadr[self.joint_ids]
+        self.dof_adr = m.jnt_dofadr[self.joint_ids]
+        self.actuator_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in JOINT_NAMES])
+        self.joint_lower_rad = m.jnt_range[self.joint_ids, 0].copy()
+        self.joint_upper_rad = m.jnt_range[self.joint_ids, 1].copy()
+        self.torque_limit_nm = m.actuator_ctrlrange[self.actuator_ids, 1].copy()
+        self.tool_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool_tip")
+        self.base_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "arm_base")
+        self.camera_ids = {
+            wire: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, mjcf) for wire, mjcf in CAMERA_MJCF_NAMES.items()
+        }
+        self.arm_body_ids = frozenset(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in ARM_BODIES)
+        self.spacecraft_body_ids = frozenset(
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in SPACECRAFT_BODIES
+        )
+        self.home_qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")][self.qpos_adr].copy()
+        self.blanket = self._read_blanket()
+
+    def _read_blanket(self) -> Blanket:
+        m = self.model
+        data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, data)
+        gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "blanket")
+        half = m.geom_size[gid]
+        rot = data.geom_xmat[gid].reshape(3, 3)
+        # The blanket box is thinnest along its local x: that axis is the normal.
+        return Blanket(
+            center=data.geom_xpos[gid].copy(),
+            normal=rot[:, 0].copy(),
+            u=rot[:, 1].copy(),
+            v=rot[:, 2].copy(),
+            size=(float(2 * half[1]), float(2 * half[2])),
+            thickness=float(2 * half[0]),
+        )
+
+    def joint_positions(self, data: mujoco.MjData) -> np.ndarray:
+        return data.qpos[self.qpos_adr].copy()
+
+    def joint_velocities(self, data: mujoco.MjData) -> np.ndarray:
+        return data.qvel[self.dof_adr].copy()
+
+    def set_joint_positions(self, data: mujoco.MjData, q) -> None:
+        data.qpos[self.qpos_adr] = q
+
+    def camera_info(self, name: str) -> dict:
+        """``{"name", "fovy"}`` of a wire camera (fovy in degrees, as MJCF)."""
+        return {"name": name, "fovy": float(self.model.cam_fovy[self.camera_ids[name]])}
+
+    def forbidden_contacts(self, data: mujoco.MjData) -> list[tuple[str, str]]:
+        """Active contacts between an arm body and a spacecraft body, as (arm geom, other geom) names.
+
+        The blade-blanket pair is excluded in the model itself, so it never appears here.
+        """
+        m = self.model
+        found = []
+        for c in data.contact[: data.ncon]:
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            if b1 in self.arm_body_ids and b2 in self.spacecraft_body_ids:
+                found.append((c.geom1, c.geom2))
+            elif b2 in self.arm_body_ids and b1 in self.spacecraft_body_ids:
+                found.append((c.geom2, c.geom1))
+        return [(self.geom_label(g1), self.geom_label(g2)) for g1, g2 in found]
+
+    def geom_label(self, geom_id: int) -> str:
+        name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom_id)
+        body = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, self.model.geom_bodyid[geom_id])
+        return name or f"{body}/geom{geom_id}"

@@ -1,0 +1,113 @@
+"""D-H kinematics: the seed's validation cases, agreement with MuJoCo, Jacobian, IK."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim_server.kinematics import (
+    JOINT_LOWER_RAD,
+    JOINT_UPPER_RAD,
+    MAX_REACH_M,
+    UnreachableError,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian,
+    sample_workspace,
+)
+
+# Seed Fig. 3.4 (MATLAB output), q in degrees -> base_T_tool.
+SEED_FK_CASES = [
+    ([0, 0, 0, 0, 0, 0], [[0, 1, 0, 0], [0, 0, -1, 0], [-1, 0, 0, 5.006], [0, 0, 0, 1]]),
+    ([0, 90, 0, 0, 0, 0], [[1, 0, 0, -4.429], [0, 0, -1, 0], [0, 1, 0, 0.577], [0, 0, 0, 1]]),
+    ([90, 0, 0, 90, 0, 0], [[1, 0, 0, -2.633], [0, 1, 0, 0], [0, 0, 1, 2.373], [0, 0, 0, 1]]),
+]
+
+
+def random_q(rng, n):
+    return rng.uniform(JOINT_LOWER_RAD, JOINT_UPPER_RAD, size=(n, 6))
+
+
+@pytest.mark.parametrize(("q_deg", "expected"), SEED_FK_CASES)
+def test_forward_kinematics_reproduces_seed_cases(q_deg, expected):
+    np.testing.assert_allclose(forward_kinematics(np.radians(q_deg)), expected, atol=1e-9)
+
+
+def test_mujoco_tool_tip_matches_dh_forward_kinematics(scene):
+    data = mujoco.MjData(scene.model)
+    rng = np.random.default_rng(0)
+    for q in random_q(rng, 200):
+        scene.set_joint_positions(data, q)
+        mujoco.mj_kinematics(scene.model, data)
+        world_T_base = np.eye(4)
+        world_T_base[:3, :3] = data.site_xmat[scene.base_site].reshape(3, 3)
+        world_T_base[:3, 3] = data.site_xpos[scene.base_site]
+        world_T_tool = np.eye(4)
+        world_T_tool[:3, :3] = data.site_xmat[scene.tool_site].reshape(3, 3)
+        world_T_tool[:3, 3] = data.site_xpos[scene.tool_site]
+        np.testing.assert_allclose(np.linalg.inv(world_T_base) @ world_T_tool, forward_kinematics(q), atol=1e-9)
+
+
+def test_jacobian_matches_mujoco_and_finite_differences(scene):
+    data = mujoco.MjData(scene.model)
+    rng = np.random.default_rng(1)
+    jacp = np.zeros((3, scene.model.nv))
+    jacr = np.zeros((3, scene.model.nv))
+    eps = 1e-6
+    for q in random_q(rng, 100):
+        jac = jacobian(q)
+        scene.set_joint_positions(data, q)
+        mujoco.mj_forward(scene.model, data)
+        mujoco.mj_jacSite(scene.model, data, jacp, jacr, scene.tool_site)
+        np.testing.assert_allclose(jac[:3], jacp[:, scene.dof_adr], atol=1e-9)
+        np.testing.assert_allclose(jac[3:], jacr[:, scene.dof_adr], atol=1e-9)
+        # Linear rows by central differences of the FK position.
+        for i in range(6):
+            dq = np.zeros(6)
+            dq[i] = eps
+            dp = (forward_kinematics(q + dq)[:3, 3] - forward_kinematics(q - dq)[:3, 3]) / (2 * eps)
+            np.testing.assert_allclose(jac[:3, i], dp, atol=1e-6)
+
+
+def test_inverse_kinematics_recovers_random_poses_within_limits():
+    rng = np.random.default_rng(2)
+    for q in random_q(rng, 60):
+        target = forward_kinematics(q)
+        q_ik = inverse_kinematics(target)
+        assert np.all(q_ik >= JOINT_LOWER_RAD) and np.all(q_ik <= JOINT_UPPER_RAD)
+        np.testing.assert_allclose(forward_kinematics(q_ik), target, atol=1e-5)
+
+
+def test_inverse_kinematics_position_only():
+    rng = np.random.default_rng(3)
+    for q in random_q(rng, 20):
+        target = forward_kinematics(q)
+        q_ik = inverse_kinematics(target, position_only=True)
+        np.testing.assert_allclose(forward_kinematics(q_ik)[:3, 3], target[:3, 3], atol=1e-5)
+
+
+def test_inverse_kinematics_seed_home_case():
+    # Seed Fig. 3.5: the home tip position (0, 0, 5.006) gives q = 0.
+    np.testing.assert_allclose(inverse_kinematics(forward_kinematics(np.zeros(6))), np.zeros(6), atol=1e-6)
+
+
+def test_inverse_kinematics_raises_for_unreachable_pose():
+    target = np.eye(4)
+    target[:3, 3] = [6.0, 0.0, 0.0]  # beyond the 5.006 m reach
+    with pytest.raises(UnreachableError, match="unreachable"):
+        inverse_kinematics(target, restarts=4)
+
+
+def test_inverse_kinematics_rejects_non_finite_target():
+    target = np.eye(4)
+    target[0, 3] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        inverse_kinematics(target)
+
+
+def test_workspace_samples_stay_within_the_seed_reach():
+    points = sample_workspace(5000)
+    distance_from_base = np.linalg.norm(points, axis=1)
+    assert distance_from_base.max() <= MAX_REACH_M + 1e-9
+    assert distance_from_base.max() > 4.5  # the sampling does reach out near full extension
