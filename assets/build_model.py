@@ -195,8 +195,8 @@ def arm_xml(inertials: dict[str, Inertial]) -> str:
             f'fromto="{fmt(np.concatenate([start, end]))}"/>'
         )
         if name == "link6":
-            cam_tool = np.array([-0.42, 0.0, 0.2])
-            cam_base = np.array([-0.42, 0.0, -0.2])
+            cam_tool = np.array([-0.66, 0.09, 0.19])
+            cam_base = np.array([-0.42, -0.09, -0.19])
             lines.append(
                 f'{inner}<camera name="tool_cam" pos="{fmt(cam_tool)}" fovy="60" '
                 f'xyaxes="{camera_xyaxes(cam_tool, [a6 - 0.05, 0, 0], [1, 0, 0])}"/>'

@@ -61,10 +61,10 @@
                             <joint name="joint6" armature="1.0"/>
                             <geom class="visual" mesh="link6" material="joint"/>
                             <geom class="collision" type="capsule" size="0.1" fromto="0 0 0 -0.577 -0 0"/>
-                            <camera name="tool_cam" pos="-0.42 0 0.2" fovy="60" xyaxes="0 -1 -0 0.393682 0 -0.919247"/>
-                            <camera name="base_cam" pos="-0.42 0 -0.2" fovy="70" xyaxes="0 1 0 -0.163077 0 -0.986613"/>
-                            <geom class="visual" type="box" size="0.03 0.025 0.025" pos="-0.42 0 0.2" material="camera"/>
-                            <geom class="visual" type="box" size="0.03 0.025 0.025" pos="-0.42 0 -0.2" material="camera"/>
+                            <camera name="tool_cam" pos="-0.66 0.09 0.19" fovy="60" xyaxes="0 -0.903738 0.428086 0.6795 -0.314077 -0.66305"/>
+                            <camera name="base_cam" pos="-0.42 -0.09 -0.19" fovy="70" xyaxes="-0.0371644 0.999309 0 -0.166814 -0.00620381 -0.985969"/>
+                            <geom class="visual" type="box" size="0.03 0.025 0.025" pos="-0.66 0.09 0.19" material="camera"/>
+                            <geom class="visual" type="box" size="0.03 0.025 0.025" pos="-0.42 -0.09 -0.19" material="camera"/>
                             <body name="cutter">
                                 <inertial pos="-0.633908088 1.98873582e-18 -6.50521303e-18" mass="0.0192" fullinertia="3.06903765e-05 5.11538993e-05 4.4510784e-05 8.06163167e-22 -1.18721268e-20 3.84162236e-22"/>
                                 <geom class="visual" mesh="cutter" material="blade"/>

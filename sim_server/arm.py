@@ -99,9 +99,14 @@ class ArmSimulation:
         self.shaper.goal = np.asarray(q_goal, dtype=float).copy()
 
     def hold(self) -> None:
-        """Hold at the current setpoint (decelerating within the shaper's limits is not needed: it stops)."""
+        """Stop dead: the setpoint freezes where it is now (safety stops)."""
         self.motion = None
         self.shaper.hold(self.q_target)
+
+    def brake(self) -> None:
+        """Stop smoothly: brake the setpoint at the acceleration limits and hold where it stops."""
+        self.motion = None
+        self.shaper.decelerate(self.q_target, self.qdot_target)
 
     def start_motion(self, motion: Motion) -> None:
         self.motion = motion

@@ -92,8 +92,14 @@ class SetpointShaper:
         self.velocity = np.zeros(N_JOINTS)
 
     def hold(self, q) -> None:
-        """Stop where the setpoint is now: the goal becomes the current setpoint, velocity zero."""
+        """Stop dead where the setpoint is now: the goal becomes the current setpoint, velocity zero."""
         self.reset(q)
+
+    def decelerate(self, q, qdot) -> None:
+        """Brake from setpoint ``(q, qdot)`` at the acceleration limit: the goal becomes the stopping point."""
+        self.position = np.array(q, dtype=float)
+        self.velocity = np.array(qdot, dtype=float)
+        self.goal = self.position + np.sign(self.velocity) * self.velocity**2 / (2.0 * self.accel_limit_radps2)
 
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt_s``; return (setpoint position, setpoint velocity)."""

@@ -67,7 +67,7 @@ def test_cameras_sit_on_the_end_effector_180_degrees_apart(scene):
     tool, base = scene.camera_ids["tool"], scene.camera_ids["base"]
     assert m.cam_bodyid[tool] == m.cam_bodyid[base] == end_effector
     # Opposite sides of the end-effector axis (its local x), looking in roughly opposite directions.
-    assert m.cam_pos[tool][2] == pytest.approx(-m.cam_pos[base][2])
+    np.testing.assert_allclose(m.cam_pos[tool][1:], -m.cam_pos[base][1:])
     look_tool = -data.cam_xmat[tool].reshape(3, 3)[:, 2]
     look_base = -data.cam_xmat[base].reshape(3, 3)[:, 2]
     assert look_tool @ look_base < -0.5

@@ -1,0 +1,1 @@
+"""Ground segment: the operator console and the teleoperation client."""

@@ -1,0 +1,406 @@
+"""The ground operator's console: a viser web app over ``TeleopClient`` (no private channel).
+
+Layout (one shared GUI: every browser tab shows the same state):
+    * a status banner (telemetry live / lost),
+    * Joints: six sliders ``joint1``..``joint6`` beside the telemetered angles, live or apply mode;
+      the translucent ghost arm follows the sliders at once (predictive display),
+    * Cut: the cut-line gizmo's feasibility, Start autonomous cut / Abort cut / Stop,
+    * Task: state, progress, deviation and completion,
+    * Cameras: ``tool camera`` and ``base camera`` panes with age and frame rate,
+    * Link: editable delays, measured telemetry age, commands in flight,
+    * Events: the latest events.
+
+A refresh thread (``REFRESH_HZ``) drives the scene and the widgets from the client's latest
+state, so viser's batching never sees more than one update per node per frame.
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+import threading
+import time
+
+import numpy as np
+import viser
+
+from console.client import TeleopClient
+from console.cut_gizmo import CutGizmo, Feasibility
+from console.scene import ConsoleScene
+from sim_server.kinematics import JOINT_NAMES
+from sim_server.model import SceneModel
+
+log = logging.getLogger("era.console")
+
+REFRESH_HZ = 20.0  # scene and camera panes
+TEXT_EVERY = 4  # text panels every 4th refresh (5 Hz): readable, and no layout churn
+LIVE_SEND_PERIOD_S = 0.2  # live mode sends at most 5 targets per second
+TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises the banner
+EVENT_ROWS = 12
+CAMERAS = (("tool", "tool camera"), ("base", "base camera"))
+
+
+class ConsoleApp:
+    """The console on a viser server.
+
+    Args:
+        client: the ground client (the console's only link to the sim).
+        host, port: where viser serves (default loopback only).
+        scene_model: the MJCF scene (the same the sim loads).
+    """
+
+    def __init__(
+        self, client: TeleopClient, host: str = "127.0.0.1", port: int = 8080, scene_model: SceneModel | None = None
+    ):
+        self.client = client
+        self.scene_model = scene_model or SceneModel()
+        self.server = viser.ViserServer(host=host, port=port, label="ERA teleop console", verbose=False)
+        self.server.gui.configure_theme(
+            show_share_button=False, control_width="large", dark_mode=True, brand_color=(212, 160, 50)
+        )
+        self.scene = ConsoleScene(self.server, self.scene_model)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._ghost_q = self.scene_model.home_qpos.copy()
+        self._ghost_initialised = False
+        self._live_pending = False
+        self._last_live_send = 0.0
+        self._camera_seq = dict.fromkeys(name for name, _ in CAMERAS)
+        self._cuts_seq = None
+        self._tick = 0
+        self._lost: bool | None = None
+        self._build_gui()
+        self.gizmo = CutGizmo(self.server, self.scene_model, self._on_feasibility, self._telemetered_q)
+        self._thread = threading.Thread(target=self._refresh_loop, name="console-refresh", daemon=True)
+        self._thread.start()
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.port}"
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.gizmo.close()
+        self.server.stop()
+
+    # -- layout ------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        self.banner = gui.add_html(self._banner_html(None), order=0)
+        lower, upper = self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad
+
+        with gui.add_folder("Joints", order=10):
+            self.mode = gui.add_dropdown(
+                "Mode",
+                ("live", "apply"),
+                initial_value="apply",
+                hint="live: send while dragging (rate-limited); apply: send on Apply",
+            )
+            self.sliders = []
+            for i, name in enumerate(JOINT_NAMES):
+                slider = gui.add_slider(
+                    name,
+                    min=float(lower[i]),
+                    max=float(upper[i]),
+                    step=0.001,
+                    initial_value=float(self._ghost_q[i]),
+                    hint=f"{name} target (rad); limits from P/sim/info",
+                )
+                slider.on_update(lambda event, i=i: self._on_slider(i, event))
+                self.sliders.append(slider)
+            self.joint_readout = gui.add_markdown(self._joint_readout(None))
+            self.apply_button = gui.add_button("Apply joint targets", icon=viser.Icon.SEND)
+            self.apply_button.on_click(lambda _e: self._send_joint_targets())
+            self.ghost_to_arm = gui.add_button(
+                "Ghost to telemetry",
+                icon=viser.Icon.ARROW_BACK_UP,
+                hint="put the sliders and the ghost back on the telemetered arm",
+            )
+            self.ghost_to_arm.on_click(lambda _e: self._reset_ghost())
+            self.show_ghost = gui.add_checkbox("Show ghost arm", True)
+            self.show_ghost.on_update(lambda _e: self.scene.set_ghost_visible(self.show_ghost.value))
+            self.show_frames = gui.add_checkbox("Show D-H frames", False)
+            self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
+
+        with gui.add_folder("Autonomous cut", order=20):
+            self.cut_status = gui.add_markdown("Drag the two handles on the blanket to set the cut line.")
+            self.cut_start_uv = gui.add_vector2("Start (u, v) m", (-0.2, 0.0), step=0.01)
+            self.cut_end_uv = gui.add_vector2("End (u, v) m", (0.2, 0.0), step=0.01)
+            self.cut_start_uv.on_update(lambda e: self._on_cut_uv("start", e))
+            self.cut_end_uv.on_update(lambda e: self._on_cut_uv("end", e))
+            self.cut_speed = gui.add_slider("Speed (m/s)", min=0.01, max=0.1, step=0.01, initial_value=0.1)
+            self.cut_speed.on_update(self._on_cut_speed)
+            self.start_cut_button = gui.add_button(
+                "Start autonomous cut", icon=viser.Icon.SCISSORS, disabled=True, color="green"
+            )
+            self.start_cut_button.on_click(lambda _e: self._start_cut())
+            self.abort_button = gui.add_button("Abort cut", icon=viser.Icon.PLAYER_STOP, color="orange")
+            self.abort_button.on_click(lambda _e: self.client.abort_cut())
+            self.stop_button = gui.add_button(
+                "Stop", icon=viser.Icon.HAND_STOP, color="red", hint="hold the arm where it is; cancels any task"
+            )
+            self.stop_button.on_click(lambda _e: self._stop_arm())
+
+        with gui.add_folder("Task", order=30):
+            self.task_progress = gui.add_progress_bar(0.0, color="yellow")
+            self.task_status = gui.add_markdown(self._task_markdown(None))
+
+        with gui.add_folder("Cameras", order=40):
+            placeholder = np.zeros((48, 64, 3), dtype=np.uint8)
+            self.camera_images = {}
+            self.camera_labels = {}
+            for name, label in CAMERAS:
+                self.camera_images[name] = gui.add_image(placeholder, label=label, format="jpeg")
+                self.camera_labels[name] = gui.add_markdown(f"**{label}**: waiting for frames")
+
+        with gui.add_folder("Link", order=50):
+            self.up_delay = gui.add_number("Up delay (s)", 2.5, min=0.0, max=3600.0, step=0.1)
+            self.down_delay = gui.add_number("Down delay (s)", 2.5, min=0.0, max=3600.0, step=0.1)
+            self.link_apply = gui.add_button("Apply link delays", icon=viser.Icon.CLOCK)
+            self.link_apply.on_click(lambda _e: self._apply_link())
+            self.link_status = gui.add_markdown("")
+
+        with gui.add_folder("Events", order=60):
+            self.event_log = gui.add_html("")
+        self._link_loaded = False
+
+    # -- operator actions --------------------------------------------------------------------
+    def _telemetered_q(self) -> np.ndarray | None:
+        state = self.client.state()
+        return None if state is None else np.array(state["position"])
+
+    def _slider_q(self) -> np.ndarray:
+        return np.array([s.value for s in self.sliders], dtype=float)
+
+    def _on_slider(self, i: int, event: viser.GuiEvent) -> None:
+        with self._lock:
+            self._ghost_q = self._slider_q()
+            if event.client is not None and self.mode.value == "live":
+                self._live_pending = True
+        self.scene.set_ghost(self._ghost_q)
+
+    def _set_sliders(self, q) -> None:
+        for slider, value in zip(self.sliders, q, strict=True):
+            slider.value = float(np.clip(value, slider.min, slider.max))
+        with self._lock:
+            self._ghost_q = self._slider_q()
+        self.scene.set_ghost(self._ghost_q)
+
+    def _send_joint_targets(self) -> None:
+        q = self._slider_q()
+        seq = self.client.move_joints(q)
+        log.info("sent tc/joints seq %d: %s", seq, np.round(q, 4).tolist())
+
+    def _reset_ghost(self) -> None:
+        q = self._telemetered_q()
+        if q is not None:
+            self._set_sliders(q)
+
+    def _stop_arm(self) -> None:
+        self.client.stop()
+        # The ghost shows what was commanded: after a stop that is "hold here".
+        self._reset_ghost()
+
+    def _on_cut_uv(self, name: str, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return  # our own echo of a handle drag
+        handle = self.cut_start_uv if name == "start" else self.cut_end_uv
+        self.gizmo.set_uv(name, handle.value)
+
+    def _on_cut_speed(self, _event) -> None:
+        self.gizmo.speed_mps = float(self.cut_speed.value)
+        self.gizmo.request_check()
+
+    def _on_feasibility(self, result: Feasibility) -> None:
+        self.start_cut_button.disabled = not result.feasible
+        length = float(np.linalg.norm(np.subtract(result.end_m, result.start_m)))
+        if result.feasible:
+            self.cut_status.content = (
+                f"<span style='color:#28c850'>**Feasible**</span>: {length:.3f} m line, "
+                f"planned {result.duration_s:.1f} s onboard."
+            )
+        else:
+            self.cut_status.content = f"<span style='color:#e63228'>**Infeasible**</span>: {result.reason}"
+
+    def _start_cut(self) -> None:
+        result = self.gizmo.result
+        if not result.feasible:
+            return
+        seq = self.client.start_cut(result.start_m, result.end_m, self.gizmo.speed_mps)
+        log.info("sent tc/cut start seq %d", seq)
+
+    def _apply_link(self) -> None:
+        self.client.set_link(up_delay_s=float(self.up_delay.value), down_delay_s=float(self.down_delay.value))
+
+    # -- refresh -----------------------------------------------------------------------------
+    def _refresh_loop(self) -> None:
+        period = 1.0 / REFRESH_HZ
+        next_info = 0.0
+        while not self._stop.wait(period):
+            try:
+                now = time.monotonic()
+                if now >= next_info:
+                    next_info = now + (5.0 if self._link_loaded else 1.0)
+                    self._refresh_info()
+                self._refresh()
+            except Exception:  # the refresh thread must survive anything a sample holds
+                log.exception("console refresh failed")
+
+    def _refresh_info(self) -> None:
+        try:
+            info = self.client.info(timeout=0.5)
+        except TimeoutError:
+            return
+        for slider, joint in zip(self.sliders, info["joints"], strict=True):
+            slider.min, slider.max = float(joint["lower"]), float(joint["upper"])
+        if not self._link_loaded:
+            self.up_delay.value = info["link"]["up_delay_s"]
+            self.down_delay.value = info["link"]["down_delay_s"]
+            self._link_loaded = True
+
+    def _refresh(self) -> None:
+        self._tick += 1
+        text = self._tick % TEXT_EVERY == 0
+        state = self.client.state()
+        since = self.client.since_last("joint_states")
+        lost = state is None or since is None or since > TELEMETRY_LOST_S
+        if text or lost != self._lost:
+            self._lost = lost
+            _set_content(self.banner, self._banner_html(None if lost else self.client.telemetry_age(), since))
+        if state is not None:
+            q = np.array(state["position"])
+            self.scene.set_arm(q)
+            if not self._ghost_initialised:
+                self._ghost_initialised = True
+                self._set_sliders(state["target"])
+            if text:
+                _set_content(self.joint_readout, self._joint_readout(state))
+        with self._lock:
+            send = self._live_pending and time.monotonic() - self._last_live_send >= LIVE_SEND_PERIOD_S
+            if send:
+                self._live_pending = False
+                self._last_live_send = time.monotonic()
+        if send:
+            self._send_joint_targets()
+        self._refresh_cameras()
+        for name, handle in (("start", self.cut_start_uv), ("end", self.cut_end_uv)):
+            uv = tuple(round(float(x), 3) for x in self.gizmo.uv(name))
+            if tuple(handle.value) != uv:
+                handle.value = uv
+        blanket = self.client.blanket()
+        if blanket is not None and blanket["seq"] != self._cuts_seq:
+            self._cuts_seq = blanket["seq"]
+            self.scene.set_cuts([np.array(line) for line in blanket["cuts"] if len(line) >= 2])
+        if text:
+            task = self.client.task()
+            _set_content(self.task_status, self._task_markdown(task))
+            if task is not None:
+                self.task_progress.value = round(100.0 * float(task.get("progress", 0.0)), 1)
+            _set_content(self.link_status, self._link_markdown())
+            _set_content(self.event_log, self._events_html())
+
+    def _refresh_cameras(self) -> None:
+        for name, label in CAMERAS:
+            frame = self.client.latest_frame(name)
+            if frame is None:
+                continue
+            if frame.meta.get("seq") != self._camera_seq[name]:
+                self._camera_seq[name] = frame.meta.get("seq")
+                # Pass the JPEG straight through: viser sends its bytes to the browser as they are,
+                # no decode and re-encode (GuiImageHandle.image = ndarray would re-encode).
+                handle = self.camera_images[name]
+                handle._format = "jpeg"
+                handle._data = frame.jpeg
+            if self._tick % TEXT_EVERY:
+                continue
+            fps = self.client.rate_hz(f"camera/{name}")
+            _set_content(
+                self.camera_labels[name],
+                (
+                    f"**{label}** · age {frame.age_s:.2f} s · {fps:.1f} fps · "
+                    f"{frame.meta.get('width')}×{frame.meta.get('height')} · frame {frame.meta.get('seq')}"
+                ),
+            )
+
+    # -- text --------------------------------------------------------------------------------
+    @staticmethod
+    def _banner_html(age_s: float | None, since_s: float | None = None) -> str:
+        if age_s is None:
+            detail = "no telemetry yet" if since_s is None else f"no telemetry for {since_s:.1f} s"
+            return (
+                "<div id='era-banner' data-state='lost' style='background:#b3261e;color:white;padding:8px;"
+                f"border-radius:6px;font-weight:600'>NO TELEMETRY — {detail}: sim server down or unreachable."
+                "</div>"
+            )
+        return (
+            "<div id='era-banner' data-state='live' style='background:#1e6b34;color:white;padding:8px;"
+            f"border-radius:6px'>Telemetry live · age {age_s:.2f} s</div>"
+        )
+
+    @staticmethod
+    def _joint_readout(state: dict | None) -> str:
+        if state is None:
+            return "Telemetered joints: —"
+        rows = ["| joint | telemetry (rad) | target (rad) |", "|---|---|---|"]
+        for name, q, t in zip(state["name"], state["position"], state["target"], strict=True):
+            rows.append(f"| {name} | {q:+.4f} | {t:+.4f} |")
+        return "\n".join(rows)
+
+    @staticmethod
+    def _task_markdown(task: dict | None) -> str:
+        if task is None:
+            return "Cut: no task telemetry yet"
+        lines = [f"**State:** `{task['state']}` · progress {100 * task.get('progress', 0):.0f} %"]
+        if task.get("cut_length_m"):
+            lines.append(
+                f"cut {1000 * task['cut_length_m']:.0f} mm · deviation RMS {1000 * task['deviation_rms_m']:.2f} mm, "
+                f"max {1000 * task['deviation_max_m']:.2f} mm"
+            )
+        if "completion" in task:
+            lines.append(f"completion {100 * task['completion']:.1f} %")
+        if task.get("message"):
+            lines.append(html.escape(task["message"]))
+        return "  \n".join(lines)
+
+    def _link_markdown(self) -> str:
+        now = time.time()
+        age = self.client.telemetry_age()
+        lines = [f"Measured telemetry age: **{age:.2f} s**" if age is not None else "Measured telemetry age: —"]
+        in_flight = self.client.sent_commands(in_flight_only=True)[-6:]
+        if in_flight:
+            lines.append("| command | seq | reaches arm | confirmation |")
+            lines.append("|---|---|---|---|")
+            for cmd in in_flight:
+                reach = "?" if cmd.reaches_arm_s is None else _eta(cmd.reaches_arm_s - now)
+                confirm = "?" if cmd.confirmable_s is None else _eta(cmd.confirmable_s - now)
+                lines.append(f"| {cmd.key.rsplit('/', 1)[-1]} | {cmd.seq} | {reach} | {confirm} |")
+        else:
+            lines.append("No command in flight.")
+        return "\n".join(lines)
+
+    def _events_html(self) -> str:
+        colours = {"info": "#9bd39b", "warning": "#f0c060", "error": "#ff7b72"}
+        rows = []
+        for event in reversed(self.client.events(EVENT_ROWS)):
+            stamp = time.strftime("%H:%M:%S", time.localtime(float(event.get("stamp", 0))))
+            colour = colours.get(event.get("level"), "#ccc")
+            rows.append(
+                f"<div style='font-family:monospace;font-size:11px;color:{colour}'>{stamp} "
+                f"<b>{html.escape(str(event.get('code')))}</b> {html.escape(str(event.get('message')))}</div>"
+            )
+        return "".join(rows) or "<div style='font-size:11px'>No events yet.</div>"
+
+
+def _set_content(handle, content: str) -> None:
+    """Send a markdown/HTML element only when its text changed."""
+    if handle.content != content:
+        handle.content = content
+
+
+def _eta(seconds: float) -> str:
+    return f"in {seconds:.1f} s" if seconds > 0 else f"{-seconds:.1f} s ago"

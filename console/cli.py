@@ -1,0 +1,51 @@
+"""``era-console``: the operator's web console, connecting to a sim server over Zenoh."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+
+from sim_server.cli import install_signal_handlers
+from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
+
+
+def add_web_arguments(parser: argparse.ArgumentParser) -> None:
+    web = parser.add_argument_group("web console")
+    web.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address viser serves on (default 127.0.0.1; viser has no login: see README)",
+    )
+    web.add_argument("--port", type=int, default=8080, help="web port (default 8080)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="era-console", description="Web console for the ERA arm (viser).")
+    add_web_arguments(parser)
+    parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_zenoh_arguments(parser, default_connect=[DEFAULT_ENDPOINT])
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    from console.app import ConsoleApp
+    from console.client import TeleopClient
+
+    stop = threading.Event()
+    install_signal_handlers(stop)
+    with TeleopClient(options_from_args(args), prefix=args.prefix) as client:
+        app = ConsoleApp(client, host=args.host, port=args.port)
+        print(f"era-console ready at {app.url}", flush=True)
+        try:
+            stop.wait()
+        finally:
+            app.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

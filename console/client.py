@@ -1,0 +1,347 @@
+"""``TeleopClient``: the scripted ground client that tests, examples, users' scripts and the console share.
+
+It speaks only the wire contract (docs/protocol.md): it subscribes to ``P/tm/**``, queries
+``P/sim/**`` and puts telecommands on ``P/tc/**``. It keeps the latest sample of every kind of
+telemetry with the wall time it arrived, tracks the commands it sent until the sim answers
+them, and is thread safe: Zenoh callbacks write under a lock, readers get copies.
+
+Example:
+    >>> with TeleopClient() as client:
+    ...     client.wait_for(lambda c: c.state() is not None, timeout=10)
+    ...     seq = client.move_joints([0.1, 0, 0, 0, 0, 0])
+    ...     client.wait_for_event(ref_seq=seq, timeout=10)
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import zenoh
+
+from sim_server.protocol import Keys, dumps
+from sim_server.zenoh_session import DEFAULT_ENDPOINT, ZenohOptions
+
+EVENT_HISTORY = 1000
+
+
+@dataclass(frozen=True)
+class Frame:
+    """The latest JPEG of one camera, its attachment metadata and its arrival time (wall s)."""
+
+    camera: str
+    jpeg: bytes
+    meta: dict
+    received_s: float
+
+    @property
+    def age_s(self) -> float:
+        """Telemetry age of the frame now: ``time.time() - stamp``."""
+        return time.time() - float(self.meta.get("stamp", self.received_s))
+
+
+@dataclass
+class SentCommand:
+    """A telecommand this client sent, with what the link lets it expect (wall s)."""
+
+    key: str
+    seq: int
+    stamp: float
+    payload: dict
+    reaches_arm_s: float | None = None  # stamp + up delay, when the link settings were known
+    confirmable_s: float | None = None  # reaches_arm_s + down delay: earliest confirming telemetry
+    answer: dict | None = None  # the accepted/rejected event, once it came down
+
+    @property
+    def in_flight(self) -> bool:
+        return self.answer is None
+
+
+@dataclass
+class _Rate:
+    """Arrival rate estimate over a sliding window of arrival times."""
+
+    window_s: float = 2.0
+    arrivals: deque = field(default_factory=lambda: deque(maxlen=256))
+
+    def add(self, t: float) -> None:
+        self.arrivals.append(t)
+
+    def hz(self, now: float) -> float:
+        recent = [t for t in self.arrivals if now - t <= self.window_s]
+        if len(recent) < 2:
+            return 0.0
+        return (len(recent) - 1) / max(recent[-1] - recent[0], 1e-9)
+
+
+class TeleopClient:
+    """A Zenoh client of one arm's sim server.
+
+    Args:
+        options: how to open the session (default: peer, connect to ``tcp/127.0.0.1:7447``).
+        prefix: key prefix ``P``.
+        session: an already open session to use instead (it is then not closed by ``close()``).
+    """
+
+    def __init__(self, options: ZenohOptions | None = None, prefix: str = "era", session: zenoh.Session | None = None):
+        self.keys = Keys(prefix)
+        self._own_session = session is None
+        opts = options or ZenohOptions(mode="peer", connect=[DEFAULT_ENDPOINT])
+        self._session = session if session is not None else opts.open()
+        self._cond = threading.Condition()
+        self._latest: dict[str, tuple[dict, float]] = {}
+        self._frames: dict[str, Frame] = {}
+        self._rates: dict[str, _Rate] = {}
+        self._events: deque[dict] = deque(maxlen=EVENT_HISTORY)
+        self._event_count = 0
+        self._sent: dict[tuple[str, int], SentCommand] = {}
+        self._sent_order: deque[tuple[str, int]] = deque(maxlen=500)
+        self._listeners: list[Callable[[str, dict], None]] = []
+        self._seq = random.randrange(1 << 30)
+        self._link_cache: dict | None = None
+        self._subscriber = self._session.declare_subscriber(self.keys.telemetry, self._on_sample)
+        self._closed = False
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._subscriber.undeclare()
+        if self._own_session:
+            self._session.close()
+
+    def __enter__(self) -> TeleopClient:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- telemetry in ------------------------------------------------------------------------
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        now = time.time()
+        kind = key[len(self.keys.prefix) + len("/tm/") :]
+        try:
+            if kind.startswith("camera/"):
+                camera = kind[len("camera/") :]
+                meta = json.loads(sample.attachment.to_bytes()) if sample.attachment is not None else {}
+                frame = Frame(camera, sample.payload.to_bytes(), meta, now)
+                with self._cond:
+                    self._frames[camera] = frame
+                    self._rates.setdefault(kind, _Rate()).add(now)
+                    self._cond.notify_all()
+                self._notify(kind, meta)
+                return
+            body = json.loads(sample.payload.to_bytes())
+        except (ValueError, UnicodeDecodeError):
+            return  # not ours to judge: a malformed sample from elsewhere is ignored
+        with self._cond:
+            self._latest[kind] = (body, now)
+            self._rates.setdefault(kind, _Rate()).add(now)
+            if kind == "events":
+                self._events.append(body)
+                self._event_count += 1
+                ref = body.get("ref") or {}
+                sent = self._sent.get((ref.get("key"), ref.get("seq")))
+                if sent is not None and body.get("code") in ("accepted", "rejected"):
+                    sent.answer = body
+            self._cond.notify_all()
+        self._notify(kind, body)
+
+    def _notify(self, kind: str, body: dict) -> None:
+        for listener in list(self._listeners):
+            listener(kind, body)
+
+    def add_listener(self, callback: Callable[[str, dict], None]) -> None:
+        """Call ``callback(kind, body)`` from Zenoh's thread for every sample (kind: ``joint_states``,
+        ``camera/tool`` (body = attachment), ``task``, ``blanket``, ``events``). Keep it quick."""
+        self._listeners.append(callback)
+
+    def remove_listener(self, callback: Callable[[str, dict], None]) -> None:
+        self._listeners.remove(callback)
+
+    def latest(self, kind: str) -> dict | None:
+        """The latest telemetry body of a kind (``joint_states``, ``task``, ``blanket``, ``events``)."""
+        with self._cond:
+            item = self._latest.get(kind)
+            return None if item is None else item[0]
+
+    def state(self) -> dict | None:
+        """The latest ``P/tm/joint_states`` body."""
+        return self.latest("joint_states")
+
+    def task(self) -> dict | None:
+        return self.latest("task")
+
+    def blanket(self) -> dict | None:
+        return self.latest("blanket")
+
+    def latest_frame(self, camera: str) -> Frame | None:
+        with self._cond:
+            return self._frames.get(camera)
+
+    def telemetry_age(self, kind: str = "joint_states") -> float | None:
+        """``time.time() - stamp`` of the latest sample of ``kind`` (s), or None before any."""
+        if kind.startswith("camera/"):
+            frame = self.latest_frame(kind[len("camera/") :])
+            return None if frame is None else frame.age_s
+        body = self.latest(kind)
+        return None if body is None else time.time() - float(body["stamp"])
+
+    def since_last(self, kind: str = "joint_states") -> float | None:
+        """Wall seconds since the latest sample of ``kind`` arrived (None before any)."""
+        with self._cond:
+            if kind.startswith("camera/"):
+                frame = self._frames.get(kind[len("camera/") :])
+                return None if frame is None else time.time() - frame.received_s
+            item = self._latest.get(kind)
+            return None if item is None else time.time() - item[1]
+
+    def rate_hz(self, kind: str) -> float:
+        """Arrival rate of a kind over the last 2 s (Hz)."""
+        with self._cond:
+            rate = self._rates.get(kind)
+            return 0.0 if rate is None else rate.hz(time.time())
+
+    def events(self, last: int | None = None) -> list[dict]:
+        """The latest events (oldest first), at most ``last`` of them."""
+        with self._cond:
+            items = list(self._events)
+        return items if last is None else items[-last:]
+
+    def wait_for(self, predicate: Callable[[TeleopClient], bool], timeout: float) -> None:
+        """Wait until ``predicate(self)`` is true, re-checked on every sample; raise ``TimeoutError``."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                # The predicate calls back into locked getters: Condition's RLock makes that safe.
+                if predicate(self):
+                    return
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise TimeoutError(f"condition not met within {timeout} s")
+                self._cond.wait(min(remaining, 0.1))
+
+    def wait_for_event(
+        self,
+        code: str | Iterable[str] | None = None,
+        ref_seq: int | None = None,
+        timeout: float = 10.0,
+        after: int | None = None,
+    ) -> dict:
+        """Wait for an event matching ``code`` and/or ``ref.seq`` that arrives after ``after``
+        (an ``event_count`` value; default: look at the whole history). Return it."""
+        codes = {code} if isinstance(code, str) else (set(code) if code is not None else None)
+        start = 0 if after is None else after
+
+        def match(e: dict) -> bool:
+            if codes is not None and e.get("code") not in codes:
+                return False
+            return ref_seq is None or (e.get("ref") or {}).get("seq") == ref_seq
+
+        found: list[dict] = []
+
+        def predicate(c: TeleopClient) -> bool:
+            history = list(c._events)
+            skip = max(0, len(history) - (c._event_count - start))
+            found[:] = [e for e in history[skip:] if match(e)]
+            return bool(found)
+
+        self.wait_for(predicate, timeout)
+        return found[0]
+
+    @property
+    def event_count(self) -> int:
+        with self._cond:
+            return self._event_count
+
+    # -- control plane -----------------------------------------------------------------------
+    def _query(self, key: str, timeout: float) -> dict:
+        for reply in self._session.get(key, timeout=timeout):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+        raise TimeoutError(f"no reply to {key} within {timeout} s (is the sim server running?)")
+
+    def info(self, timeout: float = 5.0) -> dict:
+        """The ``P/sim/info`` reply (joints, D-H table, cameras, blanket, link, rates)."""
+        info = self._query(self.keys.sim_info, timeout)
+        with self._cond:
+            self._link_cache = info.get("link")
+        return info
+
+    def link(self, timeout: float = 5.0) -> dict:
+        """Current link settings ``{"up_delay_s", "down_delay_s", "jitter_s", "loss"}``."""
+        link = self._query(self.keys.sim_link, timeout)
+        with self._cond:
+            self._link_cache = link
+        return link
+
+    def set_link(self, **fields: float) -> None:
+        """Change the link (any of ``up_delay_s``, ``down_delay_s``, ``jitter_s``, ``loss``); immediate."""
+        self._session.put(self.keys.sim_link, dumps(fields))
+        with self._cond:
+            if self._link_cache is not None:
+                self._link_cache = self._link_cache | fields
+
+    def reset(self) -> None:
+        """Arm home, blanket uncut, link queues emptied (immediate)."""
+        self._session.put(self.keys.sim_reset, b"{}")
+
+    # -- telecommands ------------------------------------------------------------------------
+    def _send(self, key: str, body: dict) -> int:
+        with self._cond:
+            self._seq += 1
+            seq = self._seq
+            link = self._link_cache
+        stamp = time.time()
+        payload = {"seq": seq, "stamp": stamp, **body}
+        sent = SentCommand(key, seq, stamp, payload)
+        if link is not None:
+            sent.reaches_arm_s = stamp + float(link["up_delay_s"])
+            sent.confirmable_s = sent.reaches_arm_s + float(link["down_delay_s"])
+        with self._cond:
+            if len(self._sent_order) == self._sent_order.maxlen:
+                self._sent.pop(self._sent_order[0], None)
+            self._sent_order.append((key, seq))
+            self._sent[(key, seq)] = sent
+        self._session.put(key, dumps(payload))
+        return seq
+
+    def send_raw(self, name: str, payload: bytes) -> None:
+        """Put raw bytes on ``P/tc/<name>`` (for tests of the server's validation)."""
+        self._session.put(f"{self.keys.prefix}/tc/{name}", payload)
+
+    def move_joints(self, q_rad: Iterable[float]) -> int:
+        """Send new joint targets (rad); return the command's ``seq``."""
+        return self._send(self.keys.tc_joints, {"position": [float(v) for v in q_rad]})
+
+    def stop(self) -> int:
+        """Hold the current position and cancel any task; return the ``seq``."""
+        return self._send(self.keys.tc_stop, {})
+
+    def start_cut(self, start_m: Iterable[float], end_m: Iterable[float], speed_mps: float = 0.1) -> int:
+        """Start the onboard autonomous cut along start -> end (world frame, m); return the ``seq``."""
+        return self._send(
+            self.keys.tc_cut,
+            {
+                "action": "start",
+                "start": [float(v) for v in start_m],
+                "end": [float(v) for v in end_m],
+                "speed": float(speed_mps),
+            },
+        )
+
+    def abort_cut(self) -> int:
+        return self._send(self.keys.tc_cut, {"action": "abort"})
+
+    def sent_commands(self, in_flight_only: bool = False) -> list[SentCommand]:
+        """Commands sent by this client (oldest first); ``in_flight_only``: not yet answered."""
+        with self._cond:
+            items = [self._sent[k] for k in self._sent_order if k in self._sent]
+        return [c for c in items if c.in_flight] if in_flight_only else items

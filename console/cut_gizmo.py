@@ -1,0 +1,156 @@
+"""The cut-line gizmo: two draggable handles held on the blanket, the line between them, and a
+local feasibility check by the onboard planner's own code (no round trip).
+
+Handles live on the blanket's mid-plane (the cut depth) and are clamped to its outline. The
+planner runs in a worker thread; only the latest request is planned, so dragging stays smooth.
+Coordinates: world frame (m); ``(u, v)`` are the blanket's in-plane coordinates (m) about its centre.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+
+from console.scene import matrix_to_wxyz
+from sim_server.cut import CutInfeasible, plan_cut
+from sim_server.model import Blanket, SceneModel
+
+FEASIBLE_RGB = (40, 200, 80)
+INFEASIBLE_RGB = (230, 50, 40)
+PENDING_RGB = (240, 200, 40)
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """Result of the local planner check for one line."""
+
+    start_m: tuple[float, ...]
+    end_m: tuple[float, ...]
+    feasible: bool | None  # None: not checked yet
+    reason: str = ""
+    duration_s: float = 0.0
+
+
+class CutGizmo:
+    """Two transform handles on the blanket plus the line between them.
+
+    Args:
+        server: the viser server.
+        scene_model: the scene (blanket geometry, planner model).
+        on_change: called with the new ``Feasibility`` whenever a check finishes.
+        q_current: callable returning the arm's latest telemetered joints (rad) for planning.
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        scene_model: SceneModel,
+        on_change: Callable[[Feasibility], None],
+        q_current: Callable[[], np.ndarray | None],
+    ):
+        self.server = server
+        self.scene_model = scene_model
+        self.blanket: Blanket = scene_model.blanket
+        self.on_change = on_change
+        self.q_current = q_current
+        self._lock = threading.Condition()
+        self._request: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._stop = False
+        self.speed_mps = 0.1
+        self.result = Feasibility((), (), None, "not checked yet")
+        half_u, half_v = self.blanket.size[0] / 2, self.blanket.size[1] / 2
+        # Initial line: 0.4 m across the middle of the blanket, along u.
+        self._uv = {"start": np.array([-0.2, 0.0]), "end": np.array([0.2, 0.0])}
+        self._limits_uv = np.array([half_u, half_v])
+        rotation = np.column_stack([self.blanket.u, self.blanket.v, self.blanket.normal])
+        self._wxyz = matrix_to_wxyz(rotation)
+        self.handles: dict[str, viser.TransformControlsHandle] = {}
+        for name in ("start", "end"):
+            handle = server.scene.add_transform_controls(
+                f"/cut_gizmo/{name}",
+                scale=0.25,
+                disable_rotations=True,
+                active_axes=(True, True, False),
+                disable_sliders=True,
+                wxyz=self._wxyz,
+                position=self.point(name),
+            )
+            handle.on_update(lambda _event, n=name: self._on_drag(n))
+            self.handles[name] = handle
+        self._line = server.scene.add_line_segments(
+            "/cut_gizmo/line", points=self._segment(), colors=PENDING_RGB, thickness=0.012
+        )
+        self._worker = threading.Thread(target=self._work, name="cut-planner", daemon=True)
+        self._worker.start()
+        self.request_check()
+
+    # -- geometry ----------------------------------------------------------------------------
+    def point(self, name: str) -> np.ndarray:
+        """World position (m) of a handle: on the blanket mid-plane."""
+        u, v = self._uv[name]
+        return self.blanket.from_plane(np.array([u, v, 0.0]))
+
+    def uv(self, name: str) -> np.ndarray:
+        return self._uv[name].copy()
+
+    def _segment(self) -> np.ndarray:
+        lift = self.blanket.normal * (self.blanket.thickness / 2 + 0.004)
+        return np.array([[self.point("start") + lift, self.point("end") + lift]])
+
+    def set_uv(self, name: str, uv) -> None:
+        """Place a handle at blanket coordinates ``(u, v)`` (m), clamped to the outline."""
+        self._uv[name] = np.clip(np.asarray(uv, dtype=float), -self._limits_uv, self._limits_uv)
+        self.handles[name].position = self.point(name)
+        self._line.points = self._segment()
+        self.request_check()
+
+    def _on_drag(self, name: str) -> None:
+        u, v, _n = self.blanket.to_plane(np.asarray(self.handles[name].position))
+        clamped = np.clip([u, v], -self._limits_uv, self._limits_uv)
+        self._uv[name] = clamped
+        # Hold the handle on the blanket: snap it back onto the plane and into the outline.
+        if not np.allclose(self.handles[name].position, self.point(name), atol=1e-6):
+            self.handles[name].position = self.point(name)
+        self._line.points = self._segment()
+        self.request_check()
+
+    # -- feasibility -------------------------------------------------------------------------
+    def _colour(self, rgb: tuple[int, int, int]) -> None:
+        self._line.colors = np.tile(np.array(rgb, dtype=np.uint8), (1, 2, 1))
+
+    def request_check(self) -> None:
+        self._colour(PENDING_RGB)
+        with self._lock:
+            self._request = (self.point("start"), self.point("end"), self.speed_mps)
+            self._lock.notify()
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                while self._request is None and not self._stop:
+                    self._lock.wait()
+                if self._stop:
+                    return
+                start, end, speed = self._request
+                self._request = None
+            try:
+                plan = plan_cut(start, end, speed, scene=self.scene_model, q_current=self.q_current())
+                result = Feasibility(tuple(start), tuple(end), True, "", plan.duration_s)
+            except CutInfeasible as exc:
+                result = Feasibility(tuple(start), tuple(end), False, f"{exc.check}: {exc}")
+            with self._lock:
+                stale = self._request is not None
+            if stale:
+                continue  # a newer line is waiting: don't flash an outdated colour
+            self.result = result
+            self._colour(FEASIBLE_RGB if result.feasible else INFEASIBLE_RGB)
+            self.on_change(result)
+
+    def close(self) -> None:
+        with self._lock:
+            self._stop = True
+            self._lock.notify()

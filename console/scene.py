@@ -1,0 +1,447 @@
+"""The console's 3D scene: the MJCF scene drawn in viser, with the telemetered arm, its ghost, D-H frames and cuts.
+
+Scene code only, no GUI: the viewer (``console/app.py``) owns the widgets and calls the setters here.
+The meshes come from the very MJCF the sim loads (``sim_server.model.SceneModel``): every visual
+geom (groups 1 and 2; collision group 3 is skipped) is converted to a trimesh and the geoms of each
+body are merged into one node. World-fixed bodies (servicer, client, blanket) are sent once; the arm
+bodies are posed from forward kinematics of a private ``MjData``, so an update sends only 7 poses.
+
+Conventions: all positions are in the world frame (= D-H frame 0, z up), metres; quaternions are
+``wxyz`` (scalar first), as in MuJoCo and viser; a node pose ``(position, wxyz)`` is ``world_T_body``.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import trimesh
+import viser
+
+from sim_server.kinematics import N_JOINTS, frame_transforms
+from sim_server.model import ARM_BODIES, SceneModel
+
+#: Geom groups drawn by the console: 1 = spacecraft, 2 = arm visual meshes (3 = collision, skipped).
+VISUAL_GROUPS: tuple[int, ...] = (1, 2)
+
+#: Scene-tree roots of the node families.
+SPACECRAFT_ROOT = "/spacecraft"
+ARM_ROOT = "/arm"
+GHOST_ROOT = "/ghost"
+DH_ROOT = "/dh"
+CUTS_NODE = "/cuts"
+TOOL_PATH_NODE = "/tool_path"
+
+
+@dataclass(frozen=True)
+class SceneStyle:
+    """How the console draws the overlays (colours are RGB 0-255, lengths in metres)."""
+
+    ghost_rgb: tuple[int, int, int] = (70, 160, 255)
+    ghost_opacity: float = 0.35
+    cut_rgb: tuple[int, int, int] = (25, 20, 15)
+    cut_thickness_m: float = 0.008
+    #: Cut lines are drawn this far outside the blanket's outer surface, so they are not hidden in it.
+    cut_lift_m: float = 0.002
+    tool_path_rgb: tuple[int, int, int] = (230, 60, 40)
+    tool_path_thickness_m: float = 0.006
+    dh_axes_length_m: float = 0.35
+    dh_axes_radius_m: float = 0.015
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """Initial viewpoint of new clients, world frame (m); ``None`` fields are derived from the scene."""
+
+    position: tuple[float, float, float] | None = None
+    look_at: tuple[float, float, float] | None = None
+    fov_deg: float = 50.0
+
+
+# --------------------------------------------------------------------------------------------
+# MJCF -> trimesh
+# --------------------------------------------------------------------------------------------
+
+
+def geom_rgba(model: mujoco.MjModel, geom_id: int) -> np.ndarray:
+    """RGBA (0-1) of a geom as MuJoCo draws it: its material's colour if it has one, else its own."""
+    matid = int(model.geom_matid[geom_id])
+    return (model.mat_rgba[matid] if matid >= 0 else model.geom_rgba[geom_id]).astype(float)
+
+
+def _primitive_mesh(geom_type: int, size: np.ndarray) -> trimesh.Trimesh:
+    """Uncoloured mesh of a primitive geom in its own frame (MuJoCo half-sizes)."""
+    if geom_type == mujoco.mjtGeom.mjGEOM_BOX:
+        return trimesh.creation.box(extents=2.0 * size)
+    if geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return trimesh.creation.cylinder(radius=size[0], height=2.0 * size[1], sections=48)
+    if geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return trimesh.creation.capsule(radius=size[0], height=2.0 * size[1], count=(24, 24))
+    if geom_type == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return trimesh.creation.icosphere(radius=size[0], subdivisions=3)
+    if geom_type == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        mesh = trimesh.creation.icosphere(radius=1.0, subdivisions=3)
+        mesh.apply_scale(size)
+        return mesh
+    if geom_type == mujoco.mjtGeom.mjGEOM_PLANE:
+        # An infinite plane (size 0) is drawn 20 m wide, as MuJoCo's default grid.
+        extent = [2.0 * s if s > 0 else 20.0 for s in size[:2]]
+        return trimesh.creation.box(extents=(*extent, 0.001))
+    valid = "box, cylinder, capsule, sphere, ellipsoid, plane, mesh"
+    raise ValueError(f"geom type {mujoco.mjtGeom(geom_type).name} cannot be drawn; supported: {valid}")
+
+
+def _mesh_asset(model: mujoco.MjModel, mesh_id: int) -> trimesh.Trimesh:
+    """A mesh asset as compiled by MuJoCo (vertices in the geom frame)."""
+    v0, nv = int(model.mesh_vertadr[mesh_id]), int(model.mesh_vertnum[mesh_id])
+    f0, nf = int(model.mesh_faceadr[mesh_id]), int(model.mesh_facenum[mesh_id])
+    return trimesh.Trimesh(
+        vertices=np.array(model.mesh_vert[v0 : v0 + nv], dtype=float),
+        faces=np.array(model.mesh_face[f0 : f0 + nf], dtype=np.int64),
+        process=False,
+    )
+
+
+def geom_to_trimesh(model: mujoco.MjModel, geom_id: int) -> trimesh.Trimesh:
+    """One geom as an uncoloured trimesh in its body's frame (geom_pos/geom_quat applied)."""
+    geom_type = int(model.geom_type[geom_id])
+    if geom_type == mujoco.mjtGeom.mjGEOM_MESH:
+        mesh = _mesh_asset(model, int(model.geom_dataid[geom_id]))
+    else:
+        mesh = _primitive_mesh(geom_type, model.geom_size[geom_id])
+    body_T_geom = np.eye(4)
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, model.geom_quat[geom_id])
+    body_T_geom[:3, :3] = rot.reshape(3, 3)
+    body_T_geom[:3, 3] = model.geom_pos[geom_id]
+    mesh.apply_transform(body_T_geom)
+    return mesh
+
+
+def _split_sharp_edges(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Unshare vertices across sharp edges so box faces and cylinder caps shade flat, curves smooth."""
+    return trimesh.graph.smooth_shade(mesh)
+
+
+def visual_geoms_by_body(model: mujoco.MjModel, groups: Sequence[int] = VISUAL_GROUPS) -> dict[int, list[int]]:
+    """``{body id: [geom ids]}`` of the visible geoms in ``groups`` (transparent geoms skipped)."""
+    found: dict[int, list[int]] = {}
+    for gid in range(model.ngeom):
+        if int(model.geom_group[gid]) in groups and geom_rgba(model, gid)[3] > 0:
+            found.setdefault(int(model.geom_bodyid[gid]), []).append(gid)
+    return found
+
+
+def body_mesh(model: mujoco.MjModel, geom_ids: Sequence[int]) -> trimesh.Trimesh:
+    """The geoms of one body merged into a single mesh in the body frame, coloured per vertex."""
+    parts = []
+    for gid in geom_ids:
+        part = _split_sharp_edges(geom_to_trimesh(model, gid))
+        rgba = np.round(np.clip(geom_rgba(model, gid), 0.0, 1.0) * 255).astype(np.uint8)
+        part.visual = trimesh.visual.ColorVisuals(part, vertex_colors=np.tile(rgba, (len(part.vertices), 1)))
+        parts.append(part)
+    merged = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
+    _ = merged.vertex_normals  # cached normals are exported to the GLB (else the client shades flat)
+    return merged
+
+
+def matrix_to_wxyz(rot: np.ndarray) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=float).reshape(9))
+    return quat
+
+
+# --------------------------------------------------------------------------------------------
+# Forward kinematics of the arm bodies
+# --------------------------------------------------------------------------------------------
+
+
+class ArmPoser:
+    """World poses of the arm bodies for given joint positions, from a private ``MjData``.
+
+    Args:
+        scene_model: the compiled scene; its joint qpos addresses and arm bodies are used.
+    """
+
+    def __init__(self, scene_model: SceneModel):
+        self._scene = scene_model
+        self._model = scene_model.model
+        self._data = mujoco.MjData(self._model)
+        self.body_names: tuple[str, ...] = ARM_BODIES
+        self.body_ids = np.array([mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_BODY, b) for b in ARM_BODIES])
+        mujoco.mj_kinematics(self._model, self._data)
+        site = scene_model.base_site
+        self.world_T_base = np.eye(4)
+        self.world_T_base[:3, :3] = self._data.site_xmat[site].reshape(3, 3)
+        self.world_T_base[:3, 3] = self._data.site_xpos[site]
+
+    def body_poses(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """``(positions (7, 3), wxyz (7, 4))`` of the arm bodies in the world frame, in ``ARM_BODIES`` order."""
+        q = _as_q(q)
+        self._scene.set_joint_positions(self._data, q)
+        mujoco.mj_kinematics(self._model, self._data)
+        return self._data.xpos[self.body_ids].copy(), self._data.xquat[self.body_ids].copy()
+
+    def dh_frames(self, q) -> list[np.ndarray]:
+        """``world_T_i`` (4x4) of the D-H frames 0..n, from ``sim_server.kinematics.frame_transforms``."""
+        return [self.world_T_base @ base_T_i for base_T_i in frame_transforms(_as_q(q))]
+
+
+def _as_q(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.shape != (N_JOINTS,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"q must be {N_JOINTS} finite joint angles (rad), got {q!r}")
+    return q
+
+
+def polylines_to_segments(polylines: Sequence[np.ndarray]) -> np.ndarray:
+    """Line segments ``(N, 2, 3)`` joining consecutive points of each ``(k, 3)`` polyline."""
+    segments = []
+    for line in polylines:
+        pts = np.asarray(line, dtype=float).reshape(-1, 3)
+        if len(pts) >= 2:
+            segments.append(np.stack([pts[:-1], pts[1:]], axis=1))
+    return np.concatenate(segments) if segments else np.zeros((0, 2, 3))
+
+
+# --------------------------------------------------------------------------------------------
+# The scene
+# --------------------------------------------------------------------------------------------
+
+
+class ConsoleScene:
+    """The servicing scene in a viser server: spacecraft, telemetered arm, ghost arm, D-H frames, cuts.
+
+    Meshes are sent once, at construction; the setters only move nodes or replace the small line
+    nodes, inside ``server.atomic()`` and under a lock, so they may be called from any thread. The
+    last joint positions are cached, so a visibility toggle re-renders without a new sample.
+
+    Args:
+        server: the viser server (bind it to ``127.0.0.1`` unless asked otherwise).
+        scene_model: the compiled scene, the same MJCF the sim loads.
+        style: colours and sizes of the overlays.
+        camera: initial viewpoint of new clients; by default it frames the arm and the blanket.
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        scene_model: SceneModel,
+        style: SceneStyle = SceneStyle(),
+        camera: CameraView = CameraView(),
+    ):
+        self.server = server
+        self.scene_model = scene_model
+        self.style = style
+        self._lock = threading.Lock()
+        self._poser = ArmPoser(scene_model)
+        self._arm_q = scene_model.home_qpos.copy()
+        self._ghost_q = scene_model.home_qpos.copy()
+        self._ghost_visible = True
+        self._dh_visible = False
+        self._cuts_handle: viser.LineSegmentsHandle | None = None
+        self._tool_path_handle: viser.LineSegmentsHandle | None = None
+
+        server.scene.set_up_direction("+z")
+        self._set_initial_camera(camera)
+        with server.atomic():
+            self.static_handles = self._add_static_bodies()
+            self.arm_handles, self.ghost_handles = self._add_arm_bodies()
+            self.dh_frame_handles = self._add_dh_frames()
+        self.set_arm(self._arm_q)
+        self.set_ghost(self._ghost_q)
+
+    # ---------------------------------------------------------------- construction
+
+    def _set_initial_camera(self, camera: CameraView) -> None:
+        blanket_center = self.scene_model.blanket.center
+        # Between the arm base (world origin) and the blanket, seen from +x+y and above: both the arm and
+        # the blanket's +X face are in view.
+        look_at = np.array(camera.look_at) if camera.look_at else np.array([0.57 * blanket_center[0], 0.0, 0.6])
+        position = np.array(camera.position) if camera.position else look_at + np.array([4.5, 6.5, 3.9])
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+        self.server.initial_camera.fov = float(np.deg2rad(camera.fov_deg))
+        self.server.initial_camera.position = tuple(position)
+        self.server.initial_camera.look_at = tuple(look_at)
+
+    def _body_name(self, body_id: int) -> str:
+        return mujoco.mj_id2name(self.scene_model.model, mujoco.mjtObj.mjOBJ_BODY, body_id) or f"body{body_id}"
+
+    def _add_static_bodies(self) -> dict[str, viser.GlbHandle]:
+        model = self.scene_model.model
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        arm_ids = set(self._poser.body_ids.tolist())
+        handles = {}
+        for body_id, geom_ids in visual_geoms_by_body(model).items():
+            if body_id in arm_ids:
+                continue
+            name = self._body_name(body_id)
+            if int(model.body_weldid[body_id]) != 0:
+                raise ValueError(f"body {name!r} moves but is not an arm body {ARM_BODIES}; the console cannot pose it")
+            handles[name] = self.server.scene.add_mesh_trimesh(
+                f"{SPACECRAFT_ROOT}/{name}",
+                body_mesh(model, geom_ids),
+                position=data.xpos[body_id].copy(),
+                wxyz=data.xquat[body_id].copy(),
+            )
+        return handles
+
+    def _add_arm_bodies(self) -> tuple[dict[str, viser.GlbHandle], dict[str, viser.MeshHandle]]:
+        model = self.scene_model.model
+        geoms = visual_geoms_by_body(model)
+        arm, ghost = {}, {}
+        for name, body_id in zip(self._poser.body_names, self._poser.body_ids, strict=True):
+            if int(body_id) not in geoms:
+                continue
+            mesh = body_mesh(model, geoms[int(body_id)])
+            arm[name] = self.server.scene.add_mesh_trimesh(f"{ARM_ROOT}/{name}", mesh)
+            ghost[name] = self.server.scene.add_mesh_simple(
+                f"{GHOST_ROOT}/{name}",
+                mesh.vertices,
+                mesh.faces,
+                color=self.style.ghost_rgb,
+                opacity=self.style.ghost_opacity,
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+        return arm, ghost
+
+    def _add_dh_frames(self) -> list[viser.FrameHandle]:
+        return [
+            self.server.scene.add_frame(
+                f"{DH_ROOT}/frame{i}",
+                axes_length=self.style.dh_axes_length_m,
+                axes_radius=self.style.dh_axes_radius_m,
+                visible=self._dh_visible,
+            )
+            for i in range(N_JOINTS + 1)
+        ]
+
+    # ---------------------------------------------------------------- state
+
+    @property
+    def arm_q(self) -> np.ndarray:
+        """Last telemetered joint positions drawn (rad)."""
+        with self._lock:
+            return self._arm_q.copy()
+
+    @property
+    def ghost_q(self) -> np.ndarray:
+        """Last commanded joint positions drawn as the ghost (rad)."""
+        with self._lock:
+            return self._ghost_q.copy()
+
+    @property
+    def ghost_visible(self) -> bool:
+        """Whether the ghost arm is shown."""
+        return self._ghost_visible
+
+    @property
+    def dh_frames_visible(self) -> bool:
+        """Whether the D-H frames are shown."""
+        return self._dh_visible
+
+    # ---------------------------------------------------------------- updates
+
+    def _pose_nodes(self, handles: dict, q: np.ndarray) -> None:
+        positions, quats = self._poser.body_poses(q)
+        for name, position, wxyz in zip(self._poser.body_names, positions, quats, strict=True):
+            if name in handles:
+                handles[name].position = position
+                handles[name].wxyz = wxyz
+
+    def _pose_dh_frames(self) -> None:
+        for handle, world_T_i in zip(self.dh_frame_handles, self._poser.dh_frames(self._arm_q), strict=True):
+            handle.position = world_T_i[:3, 3]
+            handle.wxyz = matrix_to_wxyz(world_T_i[:3, :3])
+
+    def set_arm(self, q) -> None:
+        """Pose the telemetered arm (and its D-H frames, when shown) at joint positions ``q`` (rad)."""
+        q = _as_q(q)
+        with self._lock, self.server.atomic():
+            self._arm_q = q.copy()
+            self._pose_nodes(self.arm_handles, q)
+            if self._dh_visible:
+                self._pose_dh_frames()
+
+    def set_ghost(self, q) -> None:
+        """Pose the translucent ghost arm at the commanded joint positions ``q`` (rad)."""
+        q = _as_q(q)
+        with self._lock, self.server.atomic():
+            self._ghost_q = q.copy()
+            self._pose_nodes(self.ghost_handles, q)
+
+    def set_ghost_visible(self, visible: bool) -> None:
+        """Show or hide the ghost arm (it keeps following ``set_ghost`` while hidden)."""
+        with self._lock, self.server.atomic():
+            self._ghost_visible = bool(visible)
+            for handle in self.ghost_handles.values():
+                handle.visible = bool(visible)
+
+    def set_dh_frames_visible(self, visible: bool) -> None:
+        """Show or hide the D-H frames 0..n of the telemetered arm, as small axes (x red, y green, z blue)."""
+        with self._lock, self.server.atomic():
+            self._dh_visible = bool(visible)
+            if visible:
+                self._pose_dh_frames()
+            for handle in self.dh_frame_handles:
+                handle.visible = bool(visible)
+
+    def _lift_onto_blanket(self, segments: np.ndarray) -> np.ndarray:
+        """Move points onto the blanket's outer surface plus ``cut_lift_m`` (world frame)."""
+        blanket = self.scene_model.blanket
+        uvn = blanket.to_plane(segments)
+        uvn[..., 2] = blanket.thickness / 2 + self.style.cut_lift_m
+        return blanket.from_plane(uvn)
+
+    def _draw_lines(self, handle, name: str, segments: np.ndarray, rgb, thickness_m: float):
+        """Create, update or hide one line-segments node; returns its handle (or None if never drawn)."""
+        if len(segments) == 0:
+            if handle is not None:
+                handle.visible = False
+            return handle
+        if handle is None:
+            return self.server.scene.add_line_segments(name, segments, rgb, thickness=thickness_m)
+        handle.points = segments.astype(np.float32)
+        handle.visible = True
+        return handle
+
+    def set_cuts(self, polylines: Sequence[np.ndarray]) -> None:
+        """Draw the blanket cuts: ``(k, 3)`` world-frame polylines, shown just outside the blanket surface.
+
+        Each point is projected along the blanket normal onto the outer surface plus ``cut_lift_m``;
+        an empty list hides the cuts.
+        """
+        segments = polylines_to_segments(polylines)
+        if len(segments):
+            segments = self._lift_onto_blanket(segments)
+        with self._lock, self.server.atomic():
+            self._cuts_handle = self._draw_lines(
+                self._cuts_handle, CUTS_NODE, segments, self.style.cut_rgb, self.style.cut_thickness_m
+            )
+
+    def set_tool_path(self, points: np.ndarray | None) -> None:
+        """Draw the blade-tip path, a ``(k, 3)`` world-frame polyline, as is; ``None`` or ``k < 2`` hides it."""
+        segments = polylines_to_segments([] if points is None else [points])
+        with self._lock, self.server.atomic():
+            self._tool_path_handle = self._draw_lines(
+                self._tool_path_handle,
+                TOOL_PATH_NODE,
+                segments,
+                self.style.tool_path_rgb,
+                self.style.tool_path_thickness_m,
+            )
+
+    @property
+    def cuts_handle(self) -> viser.LineSegmentsHandle | None:
+        """The cut-lines node, once ``set_cuts`` drew something."""
+        return self._cuts_handle
+
+    @property
+    def tool_path_handle(self) -> viser.LineSegmentsHandle | None:
+        """The tool-path node, once ``set_tool_path`` drew something."""
+        return self._tool_path_handle

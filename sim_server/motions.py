@@ -1,0 +1,190 @@
+"""Setpoint motions used by the cut task (each has ``step(dt_s) -> (q_setpoint, qdot_setpoint)``).
+
+* ``JointPathMotion``: joint-space polyline through waypoints; each segment is a straight line in
+  joint space, time-parameterised by one trapezoidal profile shared by all joints (so the path
+  driven is exactly the path that was collision-checked) within per-joint velocity and
+  acceleration limits. Built on ``SetpointShaper``.
+* ``RetractMotion``: resolved-rate blade-tip motion that brakes the tip's in-plane velocity and
+  rises along a direction (the blanket normal), holding the blade orientation.
+
+Units: rad, rad/s, rad/s^2, m, m/s, s. Positions and directions in the base (= world) frame.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from sim_server.control import LineMotion, SetpointShaper
+from sim_server.kinematics import (
+    adaptive_damping,
+    damped_pinv_solve,
+    forward_kinematics_and_jacobian,
+    rotation_error,
+)
+
+
+def _segment_limits(delta_rad: np.ndarray, velocity_limit_radps, accel_limit_radps2) -> tuple[float, float]:
+    """Speed and acceleration limits (1/s, 1/s^2) of the path parameter s in [0, 1] along ``delta_rad``."""
+    span = np.abs(delta_rad)
+    moving = span > 1e-12
+    if not moving.any():
+        return np.inf, np.inf
+    v_s = float(np.min(np.asarray(velocity_limit_radps)[moving] / span[moving]))
+    a_s = float(np.min(np.asarray(accel_limit_radps2)[moving] / span[moving]))
+    return v_s, a_s
+
+
+def trapezoid_duration_s(distance: float, speed_limit: float, accel_limit: float) -> float:
+    """Rest-to-rest time (s) over ``distance`` under a trapezoidal (or triangular) velocity profile."""
+    if distance <= 0.0 or not np.isfinite(speed_limit):
+        return 0.0
+    if distance >= speed_limit**2 / accel_limit:
+        return distance / speed_limit + speed_limit / accel_limit
+    return 2.0 * np.sqrt(distance / accel_limit)
+
+
+def joint_path_duration_s(waypoints, velocity_limit_radps, accel_limit_radps2) -> float:
+    """Planned duration (s) of a ``JointPathMotion`` through ``waypoints`` (rest at every waypoint)."""
+    total = 0.0
+    for q_a, q_b in itertools.pairwise(waypoints):
+        v_s, a_s = _segment_limits(np.asarray(q_b) - np.asarray(q_a), velocity_limit_radps, accel_limit_radps2)
+        total += trapezoid_duration_s(1.0, v_s, a_s)
+    return total
+
+
+class JointPathMotion:
+    """Joint-space straight segments through ``waypoints`` (rad), stopping at each waypoint.
+
+    Every joint follows the same normalised trapezoidal profile on a segment: the per-joint limits
+    of the ``SetpointShaper`` are scaled by each joint's share of the segment, so the joints stay
+    in step and the setpoint never leaves the joint-space line between the waypoints.
+
+    Args:
+        waypoints: sequence of joint vectors (rad); the first is the start setpoint.
+        velocity_limit_radps, accel_limit_radps2: per-joint limits (rad/s, rad/s^2).
+    """
+
+    def __init__(self, waypoints, velocity_limit_radps, accel_limit_radps2):
+        self.waypoints = [np.asarray(w, dtype=float).copy() for w in waypoints]
+        if len(self.waypoints) < 1:
+            raise ValueError("a joint path needs at least one waypoint")
+        self.velocity_limit_radps = np.asarray(velocity_limit_radps, dtype=float)
+        self.accel_limit_radps2 = np.asarray(accel_limit_radps2, dtype=float)
+        self.shaper = SetpointShaper(self.velocity_limit_radps.copy(), self.accel_limit_radps2.copy())
+        self.shaper.reset(self.waypoints[0])
+        self._target = 0
+        self._stopping = False
+        self._advance()
+
+    def _advance(self) -> None:
+        """Aim the shaper at the next waypoint that differs from the setpoint, if any."""
+        while self._target + 1 < len(self.waypoints):
+            self._target += 1
+            goal = self.waypoints[self._target]
+            delta = goal - self.shaper.position
+            v_s, a_s = _segment_limits(delta, self.velocity_limit_radps, self.accel_limit_radps2)
+            if np.isfinite(v_s):
+                span = np.abs(delta)
+                self.shaper.velocity_limit_radps = v_s * span
+                self.shaper.accel_limit_radps2 = a_s * span
+                self.shaper.goal = goal.copy()
+                return
+        self.shaper.goal = self.shaper.position.copy()
+
+    @property
+    def done(self) -> bool:
+        return self.shaper.settled and (self._stopping or self._target + 1 >= len(self.waypoints))
+
+    @property
+    def position(self) -> np.ndarray:
+        """Current setpoint (rad)."""
+        return self.shaper.position.copy()
+
+    def stop(self) -> None:
+        """Brake to rest on the current segment within the limits (no new waypoints afterwards)."""
+        self._stopping = True
+        v, a = self.shaper.velocity, self.shaper.accel_limit_radps2
+        stop_offset = np.where(a > 0, np.sign(v) * v**2 / (2.0 * np.where(a > 0, a, 1.0)), 0.0)
+        self.shaper.goal = self.shaper.position + stop_offset
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
+        q, qdot = self.shaper.step(dt_s)
+        if self.shaper.settled and not self._stopping:
+            self._advance()
+        return q, qdot
+
+
+class RetractMotion:
+    """Brake the blade tip's sideways velocity and rise along ``direction`` by ``rise_m``.
+
+    The reference is ``p0 + v0_side * g(t) + direction * r(t)``: ``g`` brakes the part of the
+    initial tip velocity ``v0_mps`` that is perpendicular to ``direction`` at ``brake_mps2``
+    (its component along ``direction``, e.g. a plunge, is dropped at once: it is small), and
+    ``r`` is the half-cosine-ramped profile of ``LineMotion`` at ``speed_mps``. Tracking is
+    resolved-rate on the setpoint, exactly as ``LineMotion``; the orientation is held.
+
+    Args:
+        p0_m: tip position (base frame, m) of the setpoint ``q_start`` (rad).
+        v0_mps: tip velocity (base frame, m/s) at the start.
+        direction: unit rise direction (base frame).
+        rise_m: distance to rise (m, > 0).
+        speed_mps: rise speed.
+        base_R_tool: orientation to hold.
+        brake_mps2: sideways deceleration.
+    """
+
+    def __init__(
+        self,
+        p0_m,
+        v0_mps,
+        direction,
+        rise_m: float,
+        speed_mps: float,
+        base_R_tool: np.ndarray,
+        q_start,
+        brake_mps2: float = 0.5,
+        position_gain_per_s: float = 20.0,
+        rotation_gain_per_s: float = 20.0,
+    ):
+        self.p0_m = np.asarray(p0_m, dtype=float)
+        self.direction = np.asarray(direction, dtype=float)
+        v0 = np.asarray(v0_mps, dtype=float)
+        self.v0_side_mps = v0 - (v0 @ self.direction) * self.direction
+        self.brake_s = float(np.linalg.norm(self.v0_side_mps)) / brake_mps2
+        self.base_R_tool = np.asarray(base_R_tool, dtype=float)
+        self.position_gain_per_s = position_gain_per_s
+        self.rotation_gain_per_s = rotation_gain_per_s
+        rise_m = max(float(rise_m), 1e-6)
+        self._rise = LineMotion(self.p0_m, self.p0_m + rise_m * self.direction, speed_mps, self.base_R_tool, q_start)
+        self.duration_s = max(self.brake_s, self._rise.duration_s)
+        self.end_m = self.p0_m + self.v0_side_mps * self.brake_s / 2.0 + rise_m * self.direction
+        self.q = np.array(q_start, dtype=float)
+        self.elapsed_s = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.elapsed_s >= self.duration_s
+
+    def reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(tip position (m), tip velocity (m/s)) of the reference at ``t_s``."""
+        if t_s < self.brake_s:
+            g, g_dot = t_s - t_s**2 / (2.0 * self.brake_s), 1.0 - t_s / self.brake_s
+        else:
+            g, g_dot = self.brake_s / 2.0, 0.0
+        r, r_dot = self._rise.path_distance(t_s)
+        p = self.p0_m + self.v0_side_mps * g + self.direction * r
+        return p, self.v0_side_mps * g_dot + self.direction * r_dot
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
+        self.elapsed_s += dt_s
+        base_T_tool, jac = forward_kinematics_and_jacobian(self.q)
+        p_ref, v_ref = self.reference(self.elapsed_s)
+        v = v_ref + self.position_gain_per_s * (p_ref - base_T_tool[:3, 3])
+        w = self.rotation_gain_per_s * rotation_error(self.base_R_tool, base_T_tool[:3, :3])
+        qdot = damped_pinv_solve(jac, np.concatenate([v, w]), adaptive_damping(jac))
+        self.q = self.q + qdot * dt_s
+        return self.q.copy(), qdot

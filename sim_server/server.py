@@ -1,0 +1,471 @@
+"""The space segment as a program: the arm simulation behind the latency link, on Zenoh.
+
+Threads:
+    * physics (``run``): paces ``ArmSimulation`` to wall-clock time x ``speed``, applies
+      telecommands as the uplink releases them, runs the cut task, checks safety, and queues
+      telemetry samples on the downlink;
+    * two downlink publishers (telemetry, camera frames): publish what the link releases;
+    * the camera rig: renders and encodes frames (``sim_server.cameras``);
+    * Zenoh's own threads run the subscriber and queryable callbacks, which only queue.
+
+Every telecommand is answered by exactly one ``accepted``/``rejected`` event once it reaches the
+arm. ``P/sim/**`` is the simulator's control plane and is not delayed.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import zenoh
+
+from sim_server import protocol
+from sim_server.arm import ArmSimulation
+from sim_server.blanket import BlanketCuts
+from sim_server.cameras import CameraFrame, CameraRig
+from sim_server.cut import CutInfeasible, CutTask, plan_cut
+from sim_server.kinematics import DH_TABLE, JOINT_NAMES
+from sim_server.link import LatencyLink, LinkSettings
+from sim_server.model import SceneModel
+from sim_server.protocol import Keys, Rejected
+from sim_server.zenoh_session import ZenohOptions
+
+log = logging.getLogger("era.sim")
+
+TASK_RATE_HZ = 10.0  # task telemetry while a task runs (contract: >= 5 Hz)
+IDLE_RATE_HZ = 1.0  # task and blanket telemetry otherwise
+MAX_CATCHUP_S = 0.25  # beyond this lag the loop drops the backlog instead of racing
+
+
+@dataclass
+class ServerConfig:
+    """Settings of ``era-sim``; the CLI is built from these fields."""
+
+    link: LinkSettings = field(default_factory=LinkSettings)
+    speed: float = 1.0
+    state_rate_hz: float = 50.0
+    camera_fps: float = 15.0
+    camera_width: int = 640
+    camera_height: int = 480
+    cameras: bool = True
+    prefix: str = "era"
+    zenoh: ZenohOptions = field(default_factory=lambda: ZenohOptions(mode="peer", listen=["tcp/127.0.0.1:7447"]))
+    seed: int | None = None
+
+    def __post_init__(self):
+        if not self.speed > 0:
+            raise ValueError(f"speed must be > 0, got {self.speed}")
+        if not 0 < self.state_rate_hz <= 500:
+            raise ValueError(f"state rate must be within (0, 500] Hz, got {self.state_rate_hz}")
+        if not 0 < self.camera_fps <= 60:
+            raise ValueError(f"camera fps must be within (0, 60], got {self.camera_fps}")
+
+
+@dataclass(frozen=True)
+class _Uplinked:
+    """A telecommand as it travels the uplink (``payload`` None when it was too big to keep)."""
+
+    name: str
+    payload: bytes | None
+    size: int
+    received_s: float
+
+
+class SimServer:
+    """The sim server. ``start()``, then ``run()`` (blocks) or ``serve_in_thread()``; ``stop()``."""
+
+    def __init__(self, config: ServerConfig | None = None, scene: SceneModel | None = None):
+        self.config = config or ServerConfig()
+        self.keys = Keys(self.config.prefix)
+        self.scene = scene or SceneModel()
+        self.sim = ArmSimulation(self.scene)
+        self.link = LatencyLink(self.config.link, seed=self.config.seed)
+        self.cuts = BlanketCuts(self.scene.blanket)
+        self.task: CutTask | None = None
+        self._seq: dict[str, int] = {}
+        self._stop = threading.Event()
+        self._reset_requested = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._session: zenoh.Session | None = None
+        self._declared: list = []
+        self._camera_rig: CameraRig | None = None
+        self.cameras_active = False
+        self.real_time_factor = 0.0
+        self._in_contact = False
+        self._last_task_state = "idle"
+        self._published_cuts_version = -1
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> None:
+        """Open the Zenoh session, declare every key, start publishers and cameras."""
+        self._session = self.config.zenoh.open()
+        s, k = self._session, self.keys
+        self._declared += [
+            s.declare_subscriber(k.telecommands, self._on_telecommand),
+            s.declare_subscriber(k.sim_link, self._on_link_put),
+            s.declare_subscriber(k.sim_reset, lambda _sample: self._reset_requested.set()),
+            s.declare_queryable(k.sim_info, lambda q: q.reply(k.sim_info, protocol.dumps(self.info()))),
+            s.declare_queryable(k.sim_link, lambda q: q.reply(k.sim_link, protocol.dumps(self.link_json()))),
+        ]
+        for queue, name in ((self.link.downlink, "downlink"), (self.link.camera_downlink, "camera-downlink")):
+            t = threading.Thread(target=self._publish_loop, args=(queue,), name=name, daemon=True)
+            t.start()
+            self._threads.append(t)
+        if self.config.cameras:
+            self._start_cameras()
+        log.info(
+            "sim server up: prefix '%s', zenoh %s listen=%s connect=%s, link up %.3f s down %.3f s",
+            k.prefix,
+            self.config.zenoh.mode or "peer",
+            self.config.zenoh.listen,
+            self.config.zenoh.connect,
+            self.config.link.up_delay_s,
+            self.config.link.down_delay_s,
+        )
+
+    def _start_cameras(self) -> None:
+        c = self.config
+        rig = CameraRig(
+            self.scene,
+            self._on_camera_frame,
+            c.camera_fps,
+            c.camera_width,
+            c.camera_height,
+            polylines=self.cuts.polylines,
+        )
+        if rig.start():
+            self._camera_rig = rig
+            self.cameras_active = True
+            log.info("cameras %s at %g fps, %dx%d", ", ".join(rig.names), c.camera_fps, c.camera_width, c.camera_height)
+        else:
+            log.warning("cameras unavailable, running without them: %s", rig.error)
+            self.event("warning", "camera_unavailable", f"camera rendering unavailable: {rig.error}")
+
+    def stop(self) -> None:
+        """Stop every thread and close the session (idempotent)."""
+        self._stop.set()
+        if self._camera_rig is not None:
+            self._camera_rig.stop()
+        for queue in (self.link.downlink, self.link.camera_downlink):
+            queue.wake()
+        for t in self._threads:
+            if t is not threading.current_thread():
+                t.join(timeout=1.0)
+        for handle in self._declared:
+            handle.undeclare()
+        self._declared.clear()
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def serve_in_thread(self) -> threading.Thread:
+        """Run the physics loop in a background thread (for tests and the all-in-one launcher)."""
+        t = threading.Thread(target=self.run, name="physics", daemon=True)
+        t.start()
+        self._threads.append(t)
+        return t
+
+    def __enter__(self) -> SimServer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- the physics loop --------------------------------------------------------------------
+    def run(self) -> None:
+        """Step physics in real time (x ``speed``) until ``stop()``."""
+        dt = self.sim.dt_s
+        speed = self.config.speed
+        state_every = max(1, round(1.0 / (self.config.state_rate_hz * dt)))
+        camera_every = max(1, round(1.0 / (max(self.config.camera_fps, 30.0) * dt)))
+        task_every = round(1.0 / (TASK_RATE_HZ * dt))
+        idle_every = round(1.0 / (IDLE_RATE_HZ * dt))
+        tick = 0
+        wall0 = time.monotonic()
+        sim_elapsed = 0.0
+        rtf_wall0, rtf_sim0 = wall0, 0.0
+        self._publish_task(force=True)
+        self._publish_blanket()
+        while not self._stop.is_set():
+            if self._reset_requested.is_set():
+                self._reset_requested.clear()
+                self._do_reset()
+            for item in self.link.uplink.pop_due():
+                self._apply(item)
+            wall_elapsed = time.monotonic() - wall0
+            target = wall_elapsed * speed
+            if target - sim_elapsed > MAX_CATCHUP_S * speed:
+                log.warning("physics fell %.3f s behind: dropping the backlog", target - sim_elapsed)
+                sim_elapsed = target - dt
+            while sim_elapsed < target and not self._stop.is_set():
+                self._tick()
+                sim_elapsed += dt
+                tick += 1
+                if tick % state_every == 0:
+                    self._publish_joint_states()
+                if tick % camera_every == 0 and self._camera_rig is not None:
+                    self._camera_rig.submit_state(self.sim.data.qpos, time.time(), self.sim.data.time)
+                if tick % task_every == 0:
+                    if self.task is not None and not self.task.finished:
+                        self._publish_task()
+                    if self.cuts.version != self._published_cuts_version:
+                        self._publish_blanket()
+                if tick % idle_every == 0:
+                    self._publish_blanket()
+                    if self.task is None or self.task.finished:
+                        self._publish_task(force=True)
+            now = time.monotonic()
+            if now - rtf_wall0 >= 5.0:
+                self.real_time_factor = (sim_elapsed - rtf_sim0) / (now - rtf_wall0)
+                log.debug("real-time factor %.3f", self.real_time_factor)
+                rtf_wall0, rtf_sim0 = now, sim_elapsed
+            next_due = wall0 + (sim_elapsed + dt) / speed
+            self._stop.wait(max(0.0, next_due - time.monotonic()))
+
+    def _tick(self) -> None:
+        self.sim.step()
+        tip = self.sim.data.site_xpos[self.scene.tool_site]
+        self.cuts.update(tip)
+        if self.task is not None and self.task.state != self._last_task_state:
+            self._on_task_transition()
+        self._check_safety()
+
+    def _check_safety(self) -> None:
+        if self.sim.data.ncon == 0:
+            self._in_contact = False
+            return
+        contacts = self.scene.forbidden_contacts(self.sim.data)
+        if not contacts:
+            self._in_contact = False
+            return
+        if self._in_contact:
+            return
+        self._in_contact = True
+        self.sim.hold()
+        pairs = ", ".join(f"{a} with {b}" for a, b in sorted(set(contacts)))
+        message = f"contact of {pairs}: arm stopped"
+        if self.task is not None and not self.task.finished:
+            self.task.fail(f"safety stop: {message}")
+        self.event("error", "safety_stop", message)
+
+    # -- telecommands ------------------------------------------------------------------------
+    def _on_telecommand(self, sample: zenoh.Sample) -> None:
+        """Zenoh callback: put the telecommand on the uplink (validation happens on arrival onboard)."""
+        key = str(sample.key_expr)
+        try:
+            name = self.keys.tc_name(key)
+        except ValueError:
+            return
+        raw = sample.payload.to_bytes()
+        payload = raw if len(raw) <= protocol.MAX_TELECOMMAND_BYTES else None
+        self.link.send_up(_Uplinked(name, payload, len(raw), time.time()), size=len(payload or b""))
+
+    def _apply(self, item: _Uplinked) -> None:
+        key = f"{self.keys.prefix}/tc/{item.name}"
+        cmd = None
+        try:
+            if item.payload is None:
+                raise Rejected(f"payload of {item.size} bytes exceeds the {protocol.MAX_TELECOMMAND_BYTES}-byte limit")
+            cmd = protocol.parse_telecommand(
+                item.name, item.payload, self.scene.joint_lower_rad, self.scene.joint_upper_rad
+            )
+            message = self._execute(cmd)
+        except Rejected as exc:
+            if exc.seq is None and cmd is not None:
+                exc.seq = cmd.seq
+            self.event("error", "rejected", f"tc/{item.name} rejected: {exc}", ref={"key": key, "seq": exc.seq})
+            return
+        self.event("info", "accepted", message, ref={"key": key, "seq": cmd.seq})
+
+    def _execute(self, cmd: protocol.Telecommand) -> str:
+        """Act on a valid telecommand; return the acceptance message or raise ``Rejected``."""
+        if isinstance(cmd, protocol.JointsCommand):
+            self._cancel_task("cancelled by tc/joints")
+            self.sim.set_goal(cmd.position_rad)
+            return f"tc/joints accepted: moving to {np.round(cmd.position_rad, 4).tolist()} rad"
+        if isinstance(cmd, protocol.StopCommand):
+            self._cancel_task("cancelled by tc/stop")
+            self.sim.brake()
+            return "tc/stop accepted: braking to a hold"
+        if isinstance(cmd, protocol.CutAbortCommand):
+            if self.task is None or self.task.finished:
+                raise Rejected("no cut is running")
+            self.task.abort()
+            return "tc/cut abort accepted: retracting"
+        if isinstance(cmd, protocol.CutStartCommand):
+            if self.task is not None and not self.task.finished:
+                raise Rejected(f"a cut is already running (state {self.task.state}); abort it first")
+            try:
+                plan = plan_cut(cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self.scene, q_current=self.sim.q)
+            except CutInfeasible as exc:
+                raise Rejected(f"cut infeasible ({exc.check}): {exc}") from None
+            self.task = CutTask(plan, sim=self.sim)
+            self.sim.start_motion(self.task)
+            self._last_task_state = ""
+            self._on_task_transition()
+            return f"tc/cut start accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s"
+        raise Rejected(f"unhandled telecommand {type(cmd).__name__}")
+
+    def _cancel_task(self, reason: str) -> None:
+        if self.task is not None and not self.task.finished:
+            self.task.cancel(reason)
+            self._on_task_transition()
+
+    def _on_task_transition(self) -> None:
+        state = self.task.state
+        if state == self._last_task_state:
+            return
+        self._last_task_state = state
+        self._publish_task(force=True)
+        if state == "approach":
+            self.event("info", "cut_started", "autonomous cut started: approach")
+        elif state == "done":
+            result = self.task.result()
+            self.event("info", "cut_done", f"cut done: {self.task.message}", extra={"result": result})
+        elif state == "aborted":
+            self.event("warning", "cut_aborted", self.task.message)
+        elif state == "failed":
+            self.event("error", "cut_failed", self.task.message)
+
+    # -- control plane -----------------------------------------------------------------------
+    def _on_link_put(self, sample: zenoh.Sample) -> None:
+        try:
+            update = protocol.parse_link_update(sample.payload.to_bytes())
+        except Rejected as exc:
+            log.warning("sim/link update rejected: %s", exc)
+            self.event(
+                "error", "rejected", f"sim/link update rejected: {exc}", ref={"key": self.keys.sim_link, "seq": None}
+            )
+            return
+        settings = self.link.update(**update)
+        log.info("link changed: %s", settings.to_json())
+
+    def _do_reset(self) -> None:
+        dropped = sum(q.clear() for q in (self.link.uplink, self.link.downlink, self.link.camera_downlink))
+        self.task = None
+        self._last_task_state = "idle"
+        self.sim.reset()
+        self.cuts.reset()
+        self._in_contact = False
+        log.info("reset: arm home, blanket uncut, %d queued messages dropped", dropped)
+        self.event("info", "reset", f"simulation reset: arm home, blanket uncut, {dropped} queued messages dropped")
+        self._publish_task(force=True)
+        self._publish_blanket()
+
+    def link_json(self) -> dict:
+        return self.link.settings.to_json()
+
+    def info(self) -> dict:
+        """The ``P/sim/info`` reply."""
+        c = self.config
+        return {
+            "version": protocol.PROTOCOL_VERSION,
+            "prefix": self.keys.prefix,
+            "joints": [
+                {"name": n, "lower": float(lo), "upper": float(hi)}
+                for n, lo, hi in zip(JOINT_NAMES, self.scene.joint_lower_rad, self.scene.joint_upper_rad, strict=True)
+            ],
+            "dh": [
+                {"theta_offset": r.theta_offset_rad, "d": r.d_m, "a": r.a_m, "alpha": r.alpha_rad} for r in DH_TABLE
+            ],
+            "cameras": [
+                self.scene.camera_info(name) | {"width": c.camera_width, "height": c.camera_height, "fps": c.camera_fps}
+                for name in self.scene.camera_ids
+            ]
+            if self.cameras_active
+            else [],
+            "blanket": self.scene.blanket.to_json(),
+            "link": self.link_json(),
+            "state_rate": c.state_rate_hz,
+            "speed": c.speed,
+            "real_time_factor": self.real_time_factor,
+            "link_stats": self.link.stats(),
+        }
+
+    # -- telemetry ---------------------------------------------------------------------------
+    def _next_seq(self, key: str) -> int:
+        seq = self._seq.get(key, 0)
+        self._seq[key] = seq + 1
+        return seq
+
+    def _downlink_json(self, key: str, body: dict) -> None:
+        body = {"seq": self._next_seq(key), "stamp": time.time(), **body}
+        payload = protocol.dumps(body)
+        self.link.send_down((key, payload, "application/json", None), size=len(payload))
+
+    def _publish_joint_states(self) -> None:
+        T = self.sim.world_T_tool()
+        wxyz = np.empty(4)
+        mujoco.mju_mat2Quat(wxyz, T[:3, :3].ravel())
+        self._downlink_json(
+            self.keys.joint_states,
+            {
+                "sim_time": self.sim.data.time,
+                "name": list(JOINT_NAMES),
+                "position": self.sim.q.tolist(),
+                "velocity": self.sim.qdot.tolist(),
+                "effort": self.sim.effort.tolist(),
+                "target": self.sim.goal.tolist(),
+                "tool": {"position": T[:3, 3].tolist(), "wxyz": wxyz.tolist()},
+            },
+        )
+
+    def _publish_task(self, force: bool = False) -> None:
+        if self.task is None:
+            body = {
+                "task": "cut",
+                "state": "idle",
+                "progress": 0.0,
+                "cut_length_m": 0.0,
+                "deviation_rms_m": 0.0,
+                "deviation_max_m": 0.0,
+                "message": "",
+            }
+        else:
+            body = self.task.telemetry()
+        self._downlink_json(self.keys.task, body)
+
+    def _publish_blanket(self) -> None:
+        self._published_cuts_version = self.cuts.version
+        self._downlink_json(self.keys.blanket, {"cuts": self.cuts.to_json()})
+
+    def event(self, level: str, code: str, message: str, ref: dict | None = None, extra: dict | None = None) -> None:
+        """Log an event and send it down on ``P/tm/events``."""
+        getattr(log, {"info": "info", "warning": "warning", "error": "error"}[level])("event %s: %s", code, message)
+        self._downlink_json(
+            self.keys.events, {"level": level, "code": code, "message": message, "ref": ref, **(extra or {})}
+        )
+
+    def _on_camera_frame(self, frame: CameraFrame) -> None:
+        attachment = protocol.dumps(
+            {
+                "seq": frame.seq,
+                "stamp": frame.stamp,
+                "sim_time": frame.sim_time,
+                "width": frame.width,
+                "height": frame.height,
+            }
+        )
+        self.link.send_down(
+            (self.keys.camera(frame.camera), frame.jpeg, "image/jpeg", attachment), size=len(frame.jpeg), camera=True
+        )
+
+    def _publish_loop(self, queue) -> None:
+        encodings = {"application/json": zenoh.Encoding.APPLICATION_JSON, "image/jpeg": zenoh.Encoding.IMAGE_JPEG}
+        publishers: dict[str, zenoh.Publisher] = {}
+        session = self._session
+        try:
+            while not self._stop.is_set():
+                for key, payload, encoding, attachment in queue.wait_due(0.2):
+                    pub = publishers.get(key)
+                    if pub is None:
+                        pub = publishers[key] = session.declare_publisher(key, encoding=encodings[encoding])
+                    pub.put(payload, attachment=attachment)
+        finally:
+            for pub in publishers.values():
+                pub.undeclare()

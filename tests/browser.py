@@ -1,0 +1,52 @@
+"""Headless Debian Chromium driven by Playwright (never ``playwright install``: no downloads here)."""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import tempfile
+from collections.abc import Iterator
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+@contextlib.contextmanager
+def chromium_page(url: str, width: int = 1500, height: int = 950) -> Iterator:
+    """A Playwright page in a fresh headless Chromium profile, at ``url``."""
+    from playwright.sync_api import sync_playwright
+
+    profile = tempfile.mkdtemp(prefix="era-chromium-")
+    try:
+        with sync_playwright() as pw:
+            context = pw.chromium.launch_persistent_context(
+                profile,
+                executable_path=CHROMIUM,
+                args=CHROMIUM_ARGS,
+                headless=True,
+                viewport={"width": width, "height": height},
+            )
+            try:
+                page = context.pages[0] if context.pages else context.new_page()
+                page.goto(url, wait_until="domcontentloaded", timeout=60_000)
+                yield page
+            finally:
+                context.close()
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def slider(page, label: str):
+    """The ``[role=slider]`` of the viser slider whose label reads ``label``."""
+    label_el = page.locator("label", has_text=label).first
+    for_id = label_el.get_attribute("for")
+    return page.locator(f"[id='{for_id}'] [role=slider]")

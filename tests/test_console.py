@@ -1,0 +1,164 @@
+"""The console in real headless Chromium against a real ``era-teleop`` on loopback (small delays)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from sim_server.zenoh_session import ZenohOptions
+from tests.browser import CHROMIUM, chromium_page, slider
+from tests.helpers import client_for, free_port
+
+pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium is not installed")
+
+DELAY_S = 0.2
+
+
+@pytest.fixture(scope="module")
+def teleop():
+    """``era-teleop`` as a user runs it, on free ports, 0.2 s + 0.2 s link, small cameras."""
+    web_port, zenoh_port = free_port(), free_port()
+    endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "console.launcher",
+            "--port",
+            str(web_port),
+            "--listen",
+            endpoint,
+            "--up-delay",
+            str(DELAY_S),
+            "--down-delay",
+            str(DELAY_S),
+            "--camera-size",
+            "320x240",
+            "--camera-fps",
+            "10",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=os.environ | {"PYTHONUNBUFFERED": "1"},
+    )
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True).start()
+    deadline = time.monotonic() + 60
+    while not any("era-teleop ready" in line for line in lines):
+        assert proc.poll() is None, "".join(lines)
+        assert time.monotonic() < deadline, "era-teleop did not come up:\n" + "".join(lines)
+        time.sleep(0.2)
+    try:
+        yield f"http://127.0.0.1:{web_port}", endpoint, lines
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+@pytest.fixture(scope="module")
+def page(teleop):
+    url, _endpoint, _lines = teleop
+    with chromium_page(url) as page:
+        page.wait_for_selector("text=Telemetry live", timeout=60_000)
+        yield page
+
+
+def test_page_shows_six_joint_sliders_and_both_camera_panes(page, teleop):
+    for i in range(1, 7):
+        assert slider(page, f"joint{i}").count() == 1
+    for label in ("tool camera", "base camera"):
+        assert page.get_by_text(label, exact=False).count() >= 1
+    # both panes show decoded camera images of the advertised size
+    page.wait_for_function(
+        "() => [...document.querySelectorAll('img')].filter(i => i.src.startsWith('blob:') && i.naturalWidth === 320)"
+        ".length >= 2",
+        timeout=60_000,
+    )
+    page.screenshot(path=os.path.join(os.environ.get("ERA_SCREENSHOT_DIR", "/tmp"), "era_console.png"))
+
+
+def test_moving_a_slider_sends_tc_joints_and_the_arm_follows(page, teleop):
+    _url, endpoint, _lines = teleop
+    seen: list[dict] = []
+    options = ZenohOptions(mode="peer", connect=[endpoint])
+    with options.open() as session, client_for(endpoint) as watcher:
+        sub = session.declare_subscriber("era/tc/joints", lambda s: seen.append(json.loads(s.payload.to_bytes())))
+        watcher.wait_for(lambda c: c.state() is not None, timeout=20)
+        track = page.locator(f"[id='{page.locator('label', has_text='joint1').first.get_attribute('for')}']")
+        box = track.bounding_box()
+        page.mouse.click(box["x"] + 0.7 * box["width"], box["y"] + box["height"] / 2)
+        page.get_by_role("button", name="Apply joint targets").click()
+        deadline = time.monotonic() + 20
+        while not seen and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sub.undeclare()
+        assert seen, "no P/tc/joints command was sent"
+        q_goal = seen[-1]["position"]
+        assert q_goal[0] > 0.3  # about 70 % along the joint1 slider
+        watcher.wait_for(lambda c: abs(c.state()["position"][0] - q_goal[0]) < 2e-3, timeout=30)
+
+
+def set_vector2(page, label: str, values) -> None:
+    inputs = page.locator(".mantine-NumberInput-input")
+    first = page.locator("label", has_text=label).first.get_attribute("for")
+    ids = [inputs.nth(i).get_attribute("id") for i in range(inputs.count())]
+    k = ids.index(first)
+    for offset, value in enumerate(values):
+        field = inputs.nth(k + offset)
+        field.fill(str(value))
+        field.press("Enter")
+
+
+def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop):
+    _url, endpoint, _lines = teleop
+    with client_for(endpoint) as watcher:
+        watcher.wait_for(lambda c: c.state() is not None, timeout=20)
+        set_vector2(page, "Start (u, v) m", (-0.15, 0.05))
+        set_vector2(page, "End (u, v) m", (0.15, 0.05))
+        page.wait_for_selector("text=Feasible", timeout=60_000)
+        button = page.get_by_role("button", name="Start autonomous cut")
+        page.wait_for_function(
+            "() => [...document.querySelectorAll('button')].some(b => b.textContent.includes('Start autonomous cut')"
+            " && !b.disabled)",
+            timeout=30_000,
+        )
+        button.click()
+        watcher.wait_for(lambda c: (c.task() or {}).get("state") in ("approach", "cutting"), timeout=20)
+        watcher.wait_for(lambda c: (c.task() or {}).get("state") in ("done", "failed", "aborted"), timeout=180)
+        task = watcher.task()
+        assert task["state"] == "done", task
+        assert task["completion"] >= 0.99
+        assert task["deviation_max_m"] <= 2e-3
+        page.wait_for_selector("text=done", timeout=10_000)
+
+
+def test_stop_holds_the_arm(page, teleop):
+    _url, endpoint, _lines = teleop
+    with client_for(endpoint) as watcher:
+        watcher.wait_for(lambda c: c.state() is not None, timeout=20)
+        goal = [-1.2, 0.3, 0.3, 0.3, 0.0, 0.0]  # a 6 s move at joint 1's 0.2 rad/s
+        watcher.move_joints(goal)
+        watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.02, timeout=20)
+        count = watcher.event_count
+        t0 = time.monotonic()
+        page.get_by_role("button", name="Stop", exact=True).click()
+        print(f"click took {time.monotonic() - t0:.2f} s")
+        event = watcher.wait_for_event(("accepted", "rejected"), timeout=10, after=count)
+        assert event["ref"]["key"] == "era/tc/stop", event
+        watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-4, timeout=20)
+        held = np.array(watcher.state()["position"])
+        time.sleep(1.5)
+        np.testing.assert_allclose(watcher.state()["position"], held, atol=2e-4)
+        assert np.abs(np.array(watcher.state()["position"]) - goal).max() > 0.05  # it stopped short

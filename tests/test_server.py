@@ -1,0 +1,267 @@
+"""The sim server on real Zenoh (loopback) with the real MuJoCo model, driven by TeleopClient."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from sim_server.link import LinkSettings
+from tests.helpers import client_for, free_port, running_server
+
+UP, DOWN = 0.3, 0.3
+
+
+@pytest.fixture(scope="module")
+def delayed():
+    """A server with 0.3 s up + 0.3 s down, cameras at 320x240 and 15 fps, and a client."""
+    config = {"camera_width": 320, "camera_height": 240, "camera_fps": 15}
+    with running_server(LinkSettings(UP, DOWN), **config) as (server, ep), client_for(ep) as client:
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+        client.info()
+        yield server, client
+
+
+def test_info_describes_joints_cameras_blanket_and_link(delayed):
+    _server, client = delayed
+    info = client.info()
+    assert [j["name"] for j in info["joints"]] == [f"joint{i}" for i in range(1, 7)]
+    assert info["joints"][0]["lower"] == pytest.approx(-np.pi / 2)
+    assert len(info["dh"]) == 6 and info["dh"][5]["a"] == pytest.approx(-0.837)
+    assert {c["name"] for c in info["cameras"]} == {"tool", "base"}
+    assert info["cameras"][0]["width"] == 320
+    assert info["blanket"]["size"] == pytest.approx([1.0, 0.6])
+    assert info["link"] == {"up_delay_s": UP, "down_delay_s": DOWN, "jitter_s": 0.0, "loss": 0.0}
+    assert info["state_rate"] == 50
+
+
+def test_joint_target_effect_never_appears_before_the_round_trip(delayed):
+    _server, client = delayed
+    q_goal = [0.2, 0.1, -0.1, 0.1, 0.0, 0.1]
+    q_before = np.array(client.state()["position"])
+    sent_s = time.time()
+    seq = client.move_joints(q_goal)
+    first_change_s = None
+    ages = []
+    deadline = sent_s + 30
+    while time.time() < deadline:
+        state = client.state()
+        ages.append(time.time() - state["stamp"])
+        if first_change_s is None and np.abs(np.array(state["target"]) - q_goal).max() < 1e-9:
+            first_change_s = time.time()
+        if np.abs(np.array(state["position"]) - q_goal).max() < 1e-3:
+            break
+        time.sleep(0.005)
+    assert first_change_s is not None, "the target never showed up in telemetry"
+    assert first_change_s - sent_s >= UP + DOWN - 0.005
+    assert first_change_s - sent_s < UP + DOWN + 0.3
+    np.testing.assert_allclose(client.state()["position"], q_goal, atol=1e-3)
+    assert not np.allclose(q_before, q_goal)
+    event = client.wait_for_event("accepted", ref_seq=seq, timeout=5)
+    assert event["ref"]["key"] == "era/tc/joints"
+
+
+def test_telemetry_age_matches_the_down_delay(delayed):
+    _server, client = delayed
+    # age at arrival = down delay (+ physics pacing and Zenoh on loopback: a few ms)
+    arrival_ages = []
+    done = []
+
+    def listener(kind, body):
+        if kind == "joint_states":
+            arrival_ages.append(time.time() - body["stamp"])
+            done.append(1)
+
+    client.add_listener(listener)
+    client.wait_for(lambda c: len(done) >= 100, timeout=10)
+    client.remove_listener(listener)
+    median = float(np.median(arrival_ages))
+    assert median == pytest.approx(DOWN, abs=0.005)
+    assert float(np.percentile(arrival_ages, 95)) < DOWN + 0.02
+
+
+def test_both_cameras_deliver_decodable_jpegs_of_the_advertised_size_at_the_rate(delayed):
+    _server, client = delayed
+    client.wait_for(lambda c: c.latest_frame("tool") and c.latest_frame("base"), timeout=20)
+    time.sleep(2.5)
+    for name in ("tool", "base"):
+        frame = client.latest_frame(name)
+        image = cv2.imdecode(np.frombuffer(frame.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        assert image.shape == (240, 320, 3)
+        assert frame.meta["width"] == 320 and frame.meta["height"] == 240
+        assert image.std() > 5  # not a blank image
+        assert client.rate_hz(f"camera/{name}") == pytest.approx(15, rel=0.2)
+        assert frame.age_s == pytest.approx(DOWN, abs=0.15)
+
+
+def test_link_changes_at_run_time(delayed):
+    _server, client = delayed
+    client.set_link(down_delay_s=0.05)
+    client.wait_for(lambda c: c.link()["down_delay_s"] == 0.05, timeout=5)
+    time.sleep(DOWN + 0.2)  # what was already in flight keeps its old delay
+    ages = []
+
+    def listener(kind, body):
+        if kind == "joint_states":
+            ages.append(time.time() - body["stamp"])
+
+    client.add_listener(listener)
+    client.wait_for(lambda c: len(ages) >= 50, timeout=10)
+    client.remove_listener(listener)
+    assert float(np.median(ages[-50:])) == pytest.approx(0.05, abs=0.01)
+    client.set_link(down_delay_s=DOWN)
+    client.wait_for(lambda c: c.link()["down_delay_s"] == DOWN, timeout=5)
+
+
+def test_bad_telecommands_are_each_rejected_and_the_sim_keeps_real_time(delayed):
+    _server, client = delayed
+    bad = [
+        ("joints", b"not json"),
+        ("joints", b'{"seq": 9001, "position": [0, 0, 0]}'),
+        ("joints", b'{"seq": 9002, "position": [NaN, 0, 0, 0, 0, 0]}'),
+        ("joints", b'{"seq": 9003, "position": [3, 0, 0, 0, 0, 0]}'),
+        ("joints", b'{"seq": 9004, "position": "up"}'),
+        ("cut", b'{"seq": 9005, "action": "dance"}'),
+        ("dance", b'{"seq": 9006}'),
+        ("joints", b"x" * 1_000_000),
+        ("cut", b'{"seq": 9007, "action": "start", "start": [0, 0, 9], "end": [0, 1, 9]}'),
+    ]
+    state_before = client.state()
+    count_before = client.event_count
+    for name, payload in bad:
+        client.send_raw(name, payload)
+    client.wait_for(lambda c: c.event_count - count_before >= len(bad), timeout=10)
+    time.sleep(0.3)
+    events = client.events()[-(client.event_count - count_before) :]
+    rejected = [e for e in events if e["code"] == "rejected"]
+    assert len(rejected) == len(bad), [e["message"] for e in events]
+    assert all(e["level"] == "error" and e["message"] for e in rejected)
+    assert {e["ref"]["seq"] for e in rejected} >= {9001, 9002, 9003, 9004, 9005, 9006, 9007}
+    # nothing moved: the target is unchanged, and sim time kept pace with wall time
+    state_after = client.state()
+    assert state_after["target"] == state_before["target"]
+    sim_rate = (state_after["sim_time"] - state_before["sim_time"]) / (state_after["stamp"] - state_before["stamp"])
+    assert sim_rate == pytest.approx(1.0, abs=0.05)
+
+
+def test_stop_holds_the_arm(delayed):
+    _server, client = delayed
+    client.move_joints([-0.4, 0.2, 0.2, 0.2, 0.0, 0.0])
+    client.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.02, timeout=10)
+    seq = client.stop()
+    client.wait_for_event("accepted", ref_seq=seq, timeout=5)
+    # It brakes within the acceleration limits (0.3 rad/s^2 or more: < 0.5 s) and then holds.
+    client.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-4, timeout=10)
+    held = np.array(client.state()["position"])
+    time.sleep(1.0)
+    np.testing.assert_allclose(client.state()["position"], held, atol=1e-4)
+    np.testing.assert_allclose(client.state()["target"], held, atol=1e-3)
+
+
+def test_reset_returns_home():
+    with running_server(LinkSettings(0.0, 0.0), cameras=False) as (_server, ep), client_for(ep) as client:
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+        client.move_joints([0.3, 0, 0, 0, 0, 0])
+        client.wait_for(lambda c: c.state()["position"][0] > 0.05, timeout=10)
+        client.reset()
+        client.wait_for(lambda c: abs(c.state()["position"][0]) < 1e-9 and c.state()["target"][0] == 0, timeout=10)
+
+
+def test_order_is_preserved_and_loss_drops_about_the_asked_fraction():
+    with (
+        running_server(LinkSettings(0.05, 0.05, jitter_s=0.05), cameras=False, state_rate_hz=200) as (_server, ep),
+        client_for(ep) as client,
+    ):
+        seqs = []
+        client.add_listener(lambda kind, body: seqs.append(body["seq"]) if kind == "joint_states" else None)
+        client.wait_for(lambda c: len(seqs) >= 400, timeout=20)
+        assert seqs == sorted(seqs)
+        client.set_link(loss=0.25)
+        time.sleep(0.5)
+        start = len(seqs)
+        client.wait_for(lambda c: len(seqs) - start >= 400, timeout=20)
+        window = seqs[start:]
+        received = len(window)
+        sent = window[-1] - window[0] + 1
+        assert 1 - received / sent == pytest.approx(0.25, abs=0.06)
+        assert window == sorted(window)
+
+
+def test_sigterm_shuts_down_within_a_second():
+    port = free_port()
+    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim_server",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--up-delay",
+            "0",
+            "--down-delay",
+            "0",
+            "--camera-size",
+            "160x120",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+        text=True,
+    )
+    try:
+        with client_for(f"tcp/127.0.0.1:{port}") as client:
+            client.wait_for(lambda c: c.state() is not None, timeout=30)
+            client.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=30)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=5)
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    output = proc.stdout.read()
+    assert proc.returncode == 0, output
+    assert elapsed < 1.0, f"shutdown took {elapsed:.2f} s"
+    assert "shutting down" in output
+
+
+def test_server_without_gl_runs_with_cameras_off():
+    port = free_port()
+    env = os.environ | {"MUJOCO_GL": "disable", "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim_server",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--up-delay",
+            "0",
+            "--down-delay",
+            "0",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+        text=True,
+    )
+    try:
+        with client_for(f"tcp/127.0.0.1:{port}") as client:
+            client.wait_for(lambda c: c.state() is not None, timeout=30)
+            assert client.info()["cameras"] == []
+            seq = client.move_joints([0.1, 0, 0, 0, 0, 0])
+            client.wait_for_event("accepted", ref_seq=seq, timeout=10)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=5)
+    output = proc.stdout.read()
+    assert "cameras unavailable" in output
+    assert json.dumps("camera_unavailable").strip('"') in output
