@@ -67,6 +67,8 @@ class ConsoleApp:
         self._last_live_send = 0.0
         self._camera_seq = dict.fromkeys(name for name, _ in CAMERAS)
         self._cuts_seq = None
+        self._authority: dict = {"holder": None, "since": None}
+        self._authority_event_seq = -1
         self._tick = 0
         self._lost: bool | None = None
         self._build_gui()
@@ -93,6 +95,17 @@ class ConsoleApp:
         gui = self.server.gui
         self.banner = gui.add_html(self._banner_html(None), order=0)
         lower, upper = self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad
+
+        with gui.add_folder("Command authority", order=5):
+            self.authority_status = gui.add_markdown(self._authority_markdown())
+            self.take_button = gui.add_button(
+                "Take command",
+                icon=viser.Icon.STEERING_WHEEL,
+                hint="claim command authority (takes it from another operator)",
+            )
+            self.take_button.on_click(lambda _e: self._set_authority(self.client.claim_authority(force=True)))
+            self.release_button = gui.add_button("Release command", icon=viser.Icon.HAND_OFF)
+            self.release_button.on_click(lambda _e: self._set_authority(self.client.release_authority()))
 
         with gui.add_folder("Joints", order=10):
             self.mode = gui.add_dropdown(
@@ -234,6 +247,23 @@ class ConsoleApp:
         seq = self.client.start_cut(result.start_m, result.end_m, self.gizmo.speed_mps)
         log.info("sent tc/cut start seq %d", seq)
 
+    def _set_authority(self, reply: dict) -> None:
+        self._authority = {"holder": reply.get("holder"), "since": reply.get("since")}
+        if reply.get("granted") is False:
+            log.warning("authority request refused: %s", reply.get("message"))
+        _set_content(self.authority_status, self._authority_markdown(reply.get("message")))
+
+    def _authority_markdown(self, note: str | None = None) -> str:
+        holder = self._authority["holder"] if hasattr(self, "_authority") else None
+        me = self.client.operator
+        if holder is None:
+            text = f"Nobody holds command authority: anyone may command. You are `{me}`."
+        elif holder == me:
+            text = f"**You hold command authority** (`{me}`)."
+        else:
+            text = f"Command authority: **`{html.escape(holder)}`**. Your commands will be rejected until you take it."
+        return text + (f"  \n{html.escape(note)}" if note else "")
+
     def _apply_link(self) -> None:
         self.client.set_link(up_delay_s=float(self.up_delay.value), down_delay_s=float(self.down_delay.value))
 
@@ -256,6 +286,8 @@ class ConsoleApp:
             info = self.client.info(timeout=0.5)
         except TimeoutError:
             return
+        if info.get("authority") is not None and info["authority"] != self._authority:
+            self._set_authority(info["authority"])
         for slider, joint in zip(self.sliders, info["joints"], strict=True):
             slider.min, slider.max = float(joint["lower"]), float(joint["upper"])
         if not self._link_loaded:
@@ -303,6 +335,10 @@ class ConsoleApp:
                 self.task_progress.value = round(100.0 * float(task.get("progress", 0.0)), 1)
             _set_content(self.link_status, self._link_markdown())
             _set_content(self.event_log, self._events_html())
+            for event in self.client.events(EVENT_ROWS):
+                if event.get("code") == "authority" and event["seq"] > self._authority_event_seq:
+                    self._authority_event_seq = event["seq"]
+                    self._set_authority(event["authority"])
 
     def _refresh_cameras(self) -> None:
         for name, label in CAMERAS:

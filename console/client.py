@@ -14,8 +14,11 @@ Example:
 
 from __future__ import annotations
 
+import getpass
 import json
+import os
 import random
+import socket
 import threading
 import time
 from collections import deque
@@ -79,6 +82,11 @@ class _Rate:
         return (len(recent) - 1) / max(recent[-1] - recent[0], 1e-9)
 
 
+def default_operator_id() -> str:
+    """``user@host:pid``: unique per program on a network, readable in the console."""
+    return f"{getpass.getuser()}@{socket.gethostname()}:{os.getpid()}"[:64]
+
+
 class TeleopClient:
     """A Zenoh client of one arm's sim server.
 
@@ -86,10 +94,19 @@ class TeleopClient:
         options: how to open the session (default: peer, connect to ``tcp/127.0.0.1:7447``).
         prefix: key prefix ``P``.
         session: an already open session to use instead (it is then not closed by ``close()``).
+        operator: the operator id sent with every telecommand (command authority); default
+            ``user@host:pid``.
     """
 
-    def __init__(self, options: ZenohOptions | None = None, prefix: str = "era", session: zenoh.Session | None = None):
+    def __init__(
+        self,
+        options: ZenohOptions | None = None,
+        prefix: str = "era",
+        session: zenoh.Session | None = None,
+        operator: str | None = None,
+    ):
         self.keys = Keys(prefix)
+        self.operator = operator or default_operator_id()
         self._own_session = session is None
         opts = options or ZenohOptions(mode="peer", connect=[DEFAULT_ENDPOINT])
         self._session = session if session is not None else opts.open()
@@ -262,8 +279,9 @@ class TeleopClient:
             return self._event_count
 
     # -- control plane -----------------------------------------------------------------------
-    def _query(self, key: str, timeout: float) -> dict:
-        for reply in self._session.get(key, timeout=timeout):
+    def _query(self, key: str, timeout: float, body: dict | None = None) -> dict:
+        payload = None if body is None else dumps(body)
+        for reply in self._session.get(key, timeout=timeout, payload=payload):
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())
         raise TimeoutError(f"no reply to {key} within {timeout} s (is the sim server running?)")
@@ -293,6 +311,22 @@ class TeleopClient:
         """Arm home, blanket uncut, link queues emptied (immediate)."""
         self._session.put(self.keys.sim_reset, b"{}")
 
+    def authority(self, timeout: float = 5.0) -> dict:
+        """Who holds command authority: ``{"holder": id or None, "since": stamp or None}``."""
+        return self._query(self.keys.sim_authority, timeout)
+
+    def claim_authority(self, force: bool = False, timeout: float = 5.0) -> dict:
+        """Claim command authority for ``self.operator`` (``force``: take it from its holder).
+
+        Returns the reply ``{"holder", "since", "granted", "message"}``.
+        """
+        return self._query(
+            self.keys.sim_authority, timeout, {"action": "claim", "operator": self.operator, "force": force}
+        )
+
+    def release_authority(self, timeout: float = 5.0) -> dict:
+        return self._query(self.keys.sim_authority, timeout, {"action": "release", "operator": self.operator})
+
     # -- telecommands ------------------------------------------------------------------------
     def _send(self, key: str, body: dict) -> int:
         with self._cond:
@@ -300,7 +334,7 @@ class TeleopClient:
             seq = self._seq
             link = self._link_cache
         stamp = time.time()
-        payload = {"seq": seq, "stamp": stamp, **body}
+        payload = {"seq": seq, "stamp": stamp, "operator": self.operator, **body}
         sent = SentCommand(key, seq, stamp, payload)
         if link is not None:
             sent.reaches_arm_s = stamp + float(link["up_delay_s"])

@@ -20,6 +20,8 @@ PROTOCOL_VERSION = "1.0"
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.
 MAX_TELECOMMAND_BYTES = 16 * 1024
 CUT_ACTIONS = ("start", "abort")
+AUTHORITY_ACTIONS = ("claim", "release")
+MAX_OPERATOR_ID_CHARS = 64
 LINK_FIELDS = ("up_delay_s", "down_delay_s", "jitter_s", "loss")
 
 
@@ -88,6 +90,10 @@ class Keys:
     def sim_reset(self) -> str:
         return f"{self.prefix}/sim/reset"
 
+    @property
+    def sim_authority(self) -> str:
+        return f"{self.prefix}/sim/authority"
+
     def tc_name(self, key: str) -> str:
         """``joints`` for ``P/tc/joints``; raises ``ValueError`` for keys outside ``P/tc/``."""
         head = f"{self.prefix}/tc/"
@@ -109,6 +115,7 @@ class JointsCommand:
     seq: int | None
     stamp: float | None
     position_rad: np.ndarray
+    operator: str | None = None
 
 
 @dataclass(frozen=True)
@@ -118,18 +125,21 @@ class CutStartCommand:
     start_m: np.ndarray
     end_m: np.ndarray
     speed_mps: float
+    operator: str | None = None
 
 
 @dataclass(frozen=True)
 class CutAbortCommand:
     seq: int | None
     stamp: float | None
+    operator: str | None = None
 
 
 @dataclass(frozen=True)
 class StopCommand:
     seq: int | None
     stamp: float | None
+    operator: str | None = None
 
 
 Telecommand = JointsCommand | CutStartCommand | CutAbortCommand | StopCommand
@@ -159,11 +169,20 @@ def _optional_number(obj: dict, field: str) -> float | None:
     return float(value)
 
 
-def _header(obj: dict) -> tuple[int | None, float | None]:
+def _header(obj: dict) -> tuple[int | None, float | None, str | None]:
     seq = obj.get("seq")
     if seq is not None and (not isinstance(seq, int) or isinstance(seq, bool)):
         raise Rejected("'seq' must be an integer")
-    return seq, _optional_number(obj, "stamp")
+    return seq, _optional_number(obj, "stamp"), operator_id(obj.get("operator"))
+
+
+def operator_id(value) -> str | None:
+    """Validate an optional operator id: a non-empty string of at most 64 printable characters."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value or len(value) > MAX_OPERATOR_ID_CHARS or not value.isprintable():
+        raise Rejected(f"'operator' must be a printable string of 1..{MAX_OPERATOR_ID_CHARS} characters")
+    return value
 
 
 def decode_json_object(payload: bytes, what: str = "payload") -> dict[str, Any]:
@@ -192,7 +211,7 @@ def parse_telecommand(
     obj = decode_json_object(payload)
     seq = obj.get("seq") if isinstance(obj.get("seq"), int) and not isinstance(obj.get("seq"), bool) else None
     try:
-        seq, stamp = _header(obj)
+        seq, stamp, operator = _header(obj)
         if name == "joints":
             q = _finite_vector(obj, "position", N_JOINTS)
             outside = [
@@ -202,7 +221,7 @@ def parse_telecommand(
             ]
             if outside:
                 raise Rejected("joint target outside the limits (rad): " + "; ".join(outside))
-            return JointsCommand(seq, stamp, q)
+            return JointsCommand(seq, stamp, q, operator)
         if name == "cut":
             action = obj.get("action")
             if action not in CUT_ACTIONS:
@@ -223,6 +242,21 @@ def parse_telecommand(
     except Rejected as exc:
         exc.seq = seq
         raise
+
+
+def parse_authority_request(payload: bytes) -> tuple[str, str, bool]:
+    """Validate a ``P/sim/authority`` request: ``{"action": "claim"|"release", "operator", "force"?}``."""
+    obj = decode_json_object(payload, "authority request")
+    action = obj.get("action")
+    if action not in AUTHORITY_ACTIONS:
+        raise Rejected(f"unknown authority action {action!r}; valid: {', '.join(AUTHORITY_ACTIONS)}")
+    operator = operator_id(obj.get("operator"))
+    if operator is None:
+        raise Rejected("an authority request needs 'operator'")
+    force = obj.get("force", False)
+    if not isinstance(force, bool):
+        raise Rejected("'force' must be true or false")
+    return action, operator, force
 
 
 def parse_link_update(payload: bytes) -> dict[str, float]:

@@ -25,6 +25,7 @@ import zenoh
 
 from sim_server import protocol
 from sim_server.arm import ArmSimulation
+from sim_server.authority import CommandAuthority
 from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame, CameraRig
 from sim_server.cut import CutInfeasible, CutTask, plan_cut
@@ -86,7 +87,9 @@ class SimServer:
         self.link = LatencyLink(self.config.link, seed=self.config.seed)
         self.cuts = BlanketCuts(self.scene.blanket)
         self.task: CutTask | None = None
+        self.authority = CommandAuthority()
         self._seq: dict[str, int] = {}
+        self._tm_lock = threading.Lock()
         self._stop = threading.Event()
         self._reset_requested = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -110,6 +113,7 @@ class SimServer:
             s.declare_subscriber(k.sim_reset, lambda _sample: self._reset_requested.set()),
             s.declare_queryable(k.sim_info, lambda q: q.reply(k.sim_info, protocol.dumps(self.info()))),
             s.declare_queryable(k.sim_link, lambda q: q.reply(k.sim_link, protocol.dumps(self.link_json()))),
+            s.declare_queryable(k.sim_authority, self._on_authority_query),
         ]
         for queue, name in ((self.link.downlink, "downlink"), (self.link.camera_downlink, "camera-downlink")):
             t = threading.Thread(target=self._publish_loop, args=(queue,), name=name, daemon=True)
@@ -274,6 +278,7 @@ class SimServer:
             cmd = protocol.parse_telecommand(
                 item.name, item.payload, self.scene.joint_lower_rad, self.scene.joint_upper_rad
             )
+            self.authority.check(cmd.operator)
             message = self._execute(cmd)
         except Rejected as exc:
             if exc.seq is None and cmd is not None:
@@ -345,6 +350,27 @@ class SimServer:
         settings = self.link.update(**update)
         log.info("link changed: %s", settings.to_json())
 
+    def _on_authority_query(self, query: zenoh.Query) -> None:
+        """``P/sim/authority``: without a payload, who holds it; with one, claim or release."""
+        key = self.keys.sim_authority
+        if query.payload is None:
+            query.reply(key, protocol.dumps(self.authority.to_json()))
+            return
+        try:
+            action, operator, force = protocol.parse_authority_request(query.payload.to_bytes())
+        except Rejected as exc:
+            query.reply(key, protocol.dumps(self.authority.to_json() | {"granted": False, "message": str(exc)}))
+            return
+        if action == "claim":
+            granted, message = self.authority.claim(operator, force)
+        else:
+            granted, message = self.authority.release(operator)
+        if granted:
+            self.event("info", "authority", message, extra={"authority": self.authority.to_json()})
+        else:
+            log.info("authority request refused: %s", message)
+        query.reply(key, protocol.dumps(self.authority.to_json() | {"granted": granted, "message": message}))
+
     def _do_reset(self) -> None:
         dropped = sum(q.clear() for q in (self.link.uplink, self.link.downlink, self.link.camera_downlink))
         self.task = None
@@ -381,6 +407,7 @@ class SimServer:
             else [],
             "blanket": self.scene.blanket.to_json(),
             "link": self.link_json(),
+            "authority": self.authority.to_json(),
             "state_rate": c.state_rate_hz,
             "speed": c.speed,
             "real_time_factor": self.real_time_factor,
@@ -394,9 +421,11 @@ class SimServer:
         return seq
 
     def _downlink_json(self, key: str, body: dict) -> None:
-        body = {"seq": self._next_seq(key), "stamp": time.time(), **body}
-        payload = protocol.dumps(body)
-        self.link.send_down((key, payload, "application/json", None), size=len(payload))
+        # Events come from Zenoh callback threads too: numbering and queueing happen together.
+        with self._tm_lock:
+            body = {"seq": self._next_seq(key), "stamp": time.time(), **body}
+            payload = protocol.dumps(body)
+            self.link.send_down((key, payload, "application/json", None), size=len(payload))
 
     def _publish_joint_states(self) -> None:
         T = self.sim.world_T_tool()

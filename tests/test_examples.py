@@ -1,0 +1,40 @@
+"""The examples run as users run them, against a real sim server on loopback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from sim_server.link import LinkSettings
+from tests.helpers import running_server
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def run_example(name: str, *args: str, timeout: float = 240) -> str:
+    result = subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True,
+                            timeout=timeout)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return result.stdout
+
+
+def test_joint_move_sequence_waits_out_the_link():
+    with running_server(LinkSettings(0.3, 0.3), cameras=False) as (server, ep):
+        out = run_example("01_joint_moves.py", "--connect", ep)
+        assert out.count("accepted after") == 3
+        assert "round trip 0.6 s" in out and out.strip().endswith("done")
+        np.testing.assert_allclose(server.sim.q, np.zeros(6), atol=2e-3)  # the last move is home
+
+
+def test_frame_grabber_saves_decodable_jpegs(tmp_path):
+    config = {"camera_width": 320, "camera_height": 240, "camera_fps": 10}
+    with running_server(LinkSettings(0.1, 0.1), **config) as (_server, ep):
+        out = run_example("02_grab_frames.py", "--connect", ep, "--out", str(tmp_path), "--count", "2")
+    files = sorted(tmp_path.glob("*.jpg"))
+    assert {f.name.split("_")[0] for f in files} == {"tool", "base"} and len(files) == 4, out
+    for f in files:
+        assert cv2.imread(str(f)).shape == (240, 320, 3)
