@@ -96,7 +96,7 @@ class ConsoleApp:
         self.banner = gui.add_html(self._banner_html(None), order=0)
         lower, upper = self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad
 
-        with gui.add_folder("Command authority", order=5):
+        with gui.add_folder("Command authority", order=70):
             self.authority_status = gui.add_markdown(self._authority_markdown())
             self.take_button = gui.add_button(
                 "Take command",
@@ -107,7 +107,7 @@ class ConsoleApp:
             self.release_button = gui.add_button("Release command", icon=viser.Icon.HAND_OFF)
             self.release_button.on_click(lambda _e: self._set_authority(self.client.release_authority()))
 
-        with gui.add_folder("Joints", order=10):
+        with gui.add_folder("Joints", order=40):
             self.mode = gui.add_dropdown(
                 "Mode",
                 ("live", "apply"),
@@ -140,7 +140,7 @@ class ConsoleApp:
             self.show_frames = gui.add_checkbox("Show D-H frames", False)
             self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
 
-        with gui.add_folder("Autonomous cut", order=20):
+        with gui.add_folder("Autonomous cut", order=30):
             self.cut_status = gui.add_markdown("Drag the two handles on the blanket to set the cut line.")
             self.cut_start_uv = gui.add_vector2("Start (u, v) m", (-0.2, 0.0), step=0.01)
             self.cut_end_uv = gui.add_vector2("End (u, v) m", (0.2, 0.0), step=0.01)
@@ -159,11 +159,11 @@ class ConsoleApp:
             )
             self.stop_button.on_click(lambda _e: self._stop_arm())
 
-        with gui.add_folder("Task", order=30):
+        with gui.add_folder("Task", order=20):
             self.task_progress = gui.add_progress_bar(0.0, color="yellow")
             self.task_status = gui.add_markdown(self._task_markdown(None))
 
-        with gui.add_folder("Cameras", order=40):
+        with gui.add_folder("Cameras", order=10):
             placeholder = np.zeros((48, 64, 3), dtype=np.uint8)
             self.camera_images = {}
             self.camera_labels = {}
@@ -406,7 +406,7 @@ class ConsoleApp:
     def _link_markdown(self) -> str:
         now = time.time()
         age = self.client.telemetry_age()
-        lines = [f"Measured telemetry age: **{age:.2f} s**" if age is not None else "Measured telemetry age: —"]
+        lines = [f"Measured telemetry age: **{age:.2f} s**" if age is not None else "Measured telemetry age: —", ""]
         in_flight = self.client.sent_commands(in_flight_only=True)[-6:]
         if in_flight:
             lines.append("| command | seq | reaches arm | confirmation |")

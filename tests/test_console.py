@@ -162,3 +162,42 @@ def test_stop_holds_the_arm(page, teleop):
         time.sleep(1.5)
         np.testing.assert_allclose(watcher.state()["position"], held, atol=2e-4)
         assert np.abs(np.array(watcher.state()["position"]) - goal).max() > 0.05  # it stopped short
+
+
+def start_sim(endpoint: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "sim_server", "--listen", endpoint, "--up-delay", "0.1", "--down-delay", "0.1",
+         "--no-cameras"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+
+
+def test_console_survives_a_sim_restart_and_shows_a_banner_meanwhile():
+    """Two tabs of one ``era-console``; the sim goes away and comes back on the same endpoint."""
+    endpoint, web_port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    sim = start_sim(endpoint)
+    console = subprocess.Popen(
+        [sys.executable, "-m", "console", "--connect", endpoint, "--port", str(web_port)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    try:
+        with chromium_page(f"http://127.0.0.1:{web_port}") as page:
+            second_tab = page.context.new_page()
+            second_tab.goto(f"http://127.0.0.1:{web_port}", wait_until="domcontentloaded")
+            for tab in (page, second_tab):
+                tab.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
+            sim.send_signal(signal.SIGTERM)
+            sim.wait(timeout=10)
+            for tab in (page, second_tab):
+                tab.wait_for_selector("#era-banner[data-state=lost]", timeout=30_000)
+                assert "NO TELEMETRY" in tab.locator("#era-banner").inner_text()
+            sim = start_sim(endpoint)
+            for tab in (page, second_tab):
+                tab.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
+    finally:
+        for proc in (console, sim):
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
