@@ -193,7 +193,7 @@ class SimServer:
         wall0 = time.monotonic()
         sim_elapsed = 0.0
         rtf_wall0, rtf_sim0 = wall0, 0.0
-        self._publish_task(force=True)
+        self._publish_task()
         self._publish_blanket()
         while not self._stop.is_set():
             if self._reset_requested.is_set():
@@ -222,7 +222,7 @@ class SimServer:
                 if tick % idle_every == 0:
                     self._publish_blanket()
                     if self.task is None or self.task.finished:
-                        self._publish_task(force=True)
+                        self._publish_task()
             now = time.monotonic()
             if now - rtf_wall0 >= 5.0:
                 self.real_time_factor = (sim_elapsed - rtf_sim0) / (now - rtf_wall0)
@@ -326,7 +326,7 @@ class SimServer:
         if state == self._last_task_state:
             return
         self._last_task_state = state
-        self._publish_task(force=True)
+        self._publish_task()
         if state == "approach":
             self.event("info", "cut_started", "autonomous cut started: approach")
         elif state == "done":
@@ -380,7 +380,7 @@ class SimServer:
         self._in_contact = False
         log.info("reset: arm home, blanket uncut, %d queued messages dropped", dropped)
         self.event("info", "reset", f"simulation reset: arm home, blanket uncut, {dropped} queued messages dropped")
-        self._publish_task(force=True)
+        self._publish_task()
         self._publish_blanket()
 
     def link_json(self) -> dict:
@@ -444,7 +444,7 @@ class SimServer:
             },
         )
 
-    def _publish_task(self, force: bool = False) -> None:
+    def _publish_task(self) -> None:
         if self.task is None:
             body = {
                 "task": "cut",

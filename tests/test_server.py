@@ -265,3 +265,21 @@ def test_server_without_gl_runs_with_cameras_off():
     output = proc.stdout.read()
     assert "cameras unavailable" in output
     assert json.dumps("camera_unavailable").strip('"') in output
+
+
+def test_contact_with_a_satellite_is_a_safety_stop_and_the_arm_can_back_off():
+    # The straight arm swung down by joint 2 towards -X meets the client satellite's bus at ~72 deg.
+    with running_server(LinkSettings(0.0, 0.0), cameras=False, speed=4.0) as (server, ep), client_for(ep) as client:
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+        seq = client.move_joints([0.0, 1.5, 0.0, 0.0, 0.0, 0.0])
+        assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
+        stop = client.wait_for_event("safety_stop", timeout=30)
+        assert "client_bus" in stop["message"] and stop["level"] == "error"
+        client.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-3, timeout=10)
+        q_stopped = client.state()["position"][1]
+        assert 1.1 < q_stopped < 1.4  # stopped at the contact, well short of the 1.5 rad target
+        assert client.state()["target"][1] < 1.45
+        seq = client.move_joints([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
+        assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
+        client.wait_for(lambda c: abs(c.state()["position"][1] - 0.5) < 2e-3, timeout=30)
+        assert server.scene.forbidden_contacts(server.sim.data) == []
