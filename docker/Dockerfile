@@ -1,0 +1,48 @@
+# Images of the two era-teleop programs, built from the repository root:
+#
+#   docker build -f docker/Dockerfile --target sim     -t era-teleop-sim .
+#   docker build -f docker/Dockerfile --target console -t era-teleop-console .
+#
+# (docker/compose.yaml builds both.) One base stage holds Python and the installed package, so the
+# two targets share its layers; only the sim adds the EGL libraries its cameras render with.
+
+FROM python:3.11-slim-bookworm AS base
+
+ENV PYTHONUNBUFFERED=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+# The programs run as an unprivileged user; uid 10001 is what mounted secrets must be readable by.
+RUN useradd --create-home --uid 10001 --user-group era
+
+WORKDIR /opt/era
+COPY . /opt/era
+# Editable on purpose: the MJCF model is read from assets/ next to the packages (sim_server.model
+# resolves ASSETS_DIR relative to its own file) and assets/ is not part of a built wheel, so a plain
+# `pip install .` would install code that cannot find its model.
+RUN pip install -e /opt/era
+
+
+FROM base AS sim
+# Off-screen rendering with EGL through Mesa (llvmpipe when there is no GPU): the GLVND EGL loader,
+# Mesa's EGL vendor library and its DRI drivers, and libOpenGL, which PyOpenGL loads first on EGL.
+# libglib2.0-0 is cheap insurance for OpenCV's JPEG encoder wheels.
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libglib2.0-0 \
+    && rm -rf /var/lib/apt/lists/*
+ENV MUJOCO_GL=egl \
+    PYOPENGL_PLATFORM=egl
+USER era
+# Zenoh traffic only (no port of its own to publish: it connects out to the router).
+ENTRYPOINT ["era-sim"]
+CMD ["--help"]
+
+
+FROM base AS console
+# The console draws the scene with viser (in the browser) and renders nothing itself: no GL here.
+ENV MUJOCO_GL=disable
+USER era
+EXPOSE 8080
+ENTRYPOINT ["era-console"]
+CMD ["--help"]
