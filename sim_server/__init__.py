@@ -1,7 +1,10 @@
 """Space segment: the simulated ERA arm, its latency link, cameras and onboard autonomy."""
 
+import ctypes.util
 import os
 
 # Headless rendering by default. MuJoCo picks its GL backend when it is first imported, so this
-# must run before any ``import mujoco`` (set MUJOCO_GL yourself to choose another, or "disable").
-os.environ.setdefault("MUJOCO_GL", "egl")
+# must run before any ``import mujoco``. Set MUJOCO_GL yourself to choose another. Without an EGL
+# library rendering is disabled, and the sim server runs with its cameras off.
+if "MUJOCO_GL" not in os.environ:
+    os.environ["MUJOCO_GL"] = "egl" if ctypes.util.find_library("EGL") else "disable"

@@ -15,6 +15,7 @@ arm. ``P/sim/**`` is the simulator's control plane and is not delayed.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -146,8 +147,9 @@ class SimServer:
             self.cameras_active = True
             log.info("cameras %s at %g fps, %dx%d", ", ".join(rig.names), c.camera_fps, c.camera_width, c.camera_height)
         else:
-            log.warning("cameras unavailable, running without them: %s", rig.error)
-            self.event("warning", "camera_unavailable", f"camera rendering unavailable: {rig.error}")
+            hint = f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs libegl1 libegl-mesa0 libgl1-mesa-dri"
+            log.warning("cameras unavailable, running without them: %s (%s)", rig.error, hint)
+            self.event("warning", "camera_unavailable", f"camera rendering unavailable: {rig.error} ({hint})")
 
     def stop(self) -> None:
         """Stop every thread and close the session (idempotent)."""
