@@ -41,6 +41,7 @@ log = logging.getLogger("era.sim")
 TASK_RATE_HZ = 10.0  # task telemetry while a task runs (contract: >= 5 Hz)
 IDLE_RATE_HZ = 1.0  # task and blanket telemetry otherwise
 MAX_CATCHUP_S = 0.25  # beyond this lag the loop drops the backlog instead of racing
+CAMERA_SNAPSHOT_PERIOD_S = 0.01
 
 
 @dataclass
@@ -188,12 +189,14 @@ class SimServer:
         dt = self.sim.dt_s
         speed = self.config.speed
         state_every = max(1, round(1.0 / (self.config.state_rate_hz * dt)))
-        camera_every = max(1, round(1.0 / (max(self.config.camera_fps, 30.0) * dt)))
+        # Offer the cameras a fresh state every 10 ms (a 6-float copy), so a frame shows at most 10 ms old state.
+        camera_every = max(1, round(CAMERA_SNAPSHOT_PERIOD_S / dt))
         task_every = round(1.0 / (TASK_RATE_HZ * dt))
         idle_every = round(1.0 / (IDLE_RATE_HZ * dt))
         tick = 0
         wall0 = time.monotonic()
         sim_elapsed = 0.0
+        stepped_s = 0.0  # sim time actually simulated (a dropped backlog is not)
         rtf_wall0, rtf_sim0 = wall0, 0.0
         self._publish_task()
         self._publish_blanket()
@@ -211,6 +214,7 @@ class SimServer:
             while sim_elapsed < target and not self._stop.is_set():
                 self._tick()
                 sim_elapsed += dt
+                stepped_s += dt
                 tick += 1
                 if tick % state_every == 0:
                     self._publish_joint_states()
@@ -227,9 +231,11 @@ class SimServer:
                         self._publish_task()
             now = time.monotonic()
             if now - rtf_wall0 >= 5.0:
-                self.real_time_factor = (sim_elapsed - rtf_sim0) / (now - rtf_wall0)
-                log.debug("real-time factor %.3f", self.real_time_factor)
-                rtf_wall0, rtf_sim0 = now, sim_elapsed
+                self.real_time_factor = (stepped_s - rtf_sim0) / (now - rtf_wall0)
+                report = log.warning if self.real_time_factor < 0.98 * speed else log.debug
+                report("real-time factor %.3f over the last %.0f s (asked %.3g)", self.real_time_factor,
+                       now - rtf_wall0, speed)
+                rtf_wall0, rtf_sim0 = now, stepped_s
             next_due = wall0 + (sim_elapsed + dt) / speed
             self._stop.wait(max(0.0, next_due - time.monotonic()))
 
@@ -495,7 +501,13 @@ class SimServer:
                 for key, payload, encoding, attachment in queue.wait_due(0.2):
                     pub = publishers.get(key)
                     if pub is None:
-                        pub = publishers[key] = session.declare_publisher(key, encoding=encodings[encoding])
+                        # Camera frames may be dropped under congestion (the next one follows); joint
+                        # states, events, task and blanket telemetry block this thread instead (never physics).
+                        congestion = (zenoh.CongestionControl.DROP if encoding == "image/jpeg"
+                                      else zenoh.CongestionControl.BLOCK)
+                        pub = publishers[key] = session.declare_publisher(
+                            key, encoding=encodings[encoding], congestion_control=congestion
+                        )
                     pub.put(payload, attachment=attachment)
         finally:
             for pub in publishers.values():
