@@ -103,6 +103,7 @@ class SimServer:
         self._in_contact = False
         self._last_task_state = "idle"
         self._published_cuts_version = -1
+        self._overflow_reported: dict[str, int] = {}
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -236,8 +237,19 @@ class SimServer:
                 report("real-time factor %.3f over the last %.0f s (asked %.3g)", self.real_time_factor,
                        now - rtf_wall0, speed)
                 rtf_wall0, rtf_sim0 = now, stepped_s
+                self._report_overflow()
             next_due = wall0 + (sim_elapsed + dt) / speed
             self._stop.wait(max(0.0, next_due - time.monotonic()))
+
+    def _report_overflow(self) -> None:
+        """Say (log and event) when a full link queue dropped new messages since the last report."""
+        for name, queue in (("telemetry downlink", self.link.downlink), ("camera downlink", self.link.camera_downlink),
+                            ("uplink", self.link.uplink)):
+            dropped = queue.dropped_overflow - self._overflow_reported.get(name, 0)
+            if dropped > 0:
+                self._overflow_reported[name] = queue.dropped_overflow
+                self.event("warning", "link_overflow",
+                           f"{name} full ({len(queue)} queued): dropped the {dropped} newest messages")
 
     def _tick(self) -> None:
         self.sim.step()

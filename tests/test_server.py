@@ -283,3 +283,14 @@ def test_contact_with_a_satellite_is_a_safety_stop_and_the_arm_can_back_off():
         assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
         client.wait_for(lambda c: abs(c.state()["position"][1] - 0.5) < 2e-3, timeout=30)
         assert server.scene.forbidden_contacts(server.sim.data) == []
+
+
+def test_a_full_camera_queue_drops_the_newest_frames_and_says_so():
+    config = {"camera_width": 320, "camera_height": 240, "camera_fps": 15}
+    with running_server(LinkSettings(0.0, 0.5), **config) as (server, ep), client_for(ep) as client:
+        server.link.camera_downlink.max_bytes = 30_000  # a few frames: 0.5 s of two streams do not fit
+        event = client.wait_for_event("link_overflow", timeout=30)
+        assert event["level"] == "warning" and "camera downlink full" in event["message"]
+        assert server.link.camera_downlink.queued_bytes <= 30_000
+        client.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=10)  # frames still arrive
+        assert client.state() is not None  # and joint states are untouched
