@@ -81,8 +81,8 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     rows, rejected = [], []
     header = (
-        f"{'#':>3} {'len m':>6} {'route':>24} {'compl %':>8} {'dev rms':>8} {'dev max':>8} {'depth max':>9} "
-        f"{'cut/plan':>8} {'plan s':>7} {'state':>8} {'contacts':>8}"
+        f"{'#':>3} {'len m':>6} {'route':>24} {'dep m':>5} {'pre m':>5} {'compl %':>8} {'dev rms':>8} {'dev max':>8} "
+        f"{'depth max':>9} {'cut/plan':>8} {'plan s':>7} {'state':>8} {'contacts':>8}"
     )
     print(header)
     for k in range(args.n):
@@ -114,7 +114,8 @@ def main(argv=None) -> int:
         }
         rows.append(row)
         print(
-            f"{k:>3} {plan.length_m:6.3f} {plan.approach_route:>24} {100 * row['completion']:8.2f} "
+            f"{k:>3} {plan.length_m:6.3f} {plan.approach_route:>24} {plan.depart_m:5.2f} {plan.pre_standoff_m:5.2f} "
+            f"{100 * row['completion']:8.2f} "
             f"{row['dev_rms_mm']:8.3f} {row['dev_max_mm']:8.3f} {row['depth_max_mm']:9.3f} {row['ratio']:8.4f} "
             f"{row['plan_s']:7.3f} {res['state']:>8} {row['forbidden_ticks']:>8}"
         )

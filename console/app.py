@@ -33,6 +33,7 @@ from sim_server.model import SceneModel
 log = logging.getLogger("era.console")
 
 REFRESH_HZ = 20.0  # scene and camera panes
+POSE_RESOLUTION_RAD = 1e-5  # 0.05 mm at the 5 m tip: smaller changes are not drawn
 TEXT_EVERY = 4  # text panels every 4th refresh (5 Hz): readable, and no layout churn
 LIVE_SEND_PERIOD_S = 0.2  # live mode sends at most 5 targets per second
 TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises the banner
@@ -70,6 +71,7 @@ class ConsoleApp:
         self._authority: dict = {"holder": None, "since": None}
         self._authority_event_seq = -1
         self._tick = 0
+        self._drawn_q: np.ndarray | None = None
         self._lost: bool | None = None
         self._build_gui()
         self.gizmo = CutGizmo(self.server, self.scene_model, self._on_feasibility, self._telemetered_q)
@@ -304,9 +306,16 @@ class ConsoleApp:
         if text or lost != self._lost:
             self._lost = lost
             _set_content(self.banner, self._banner_html(None if lost else self.client.telemetry_age(), since))
+        # Camera panes first, in their own websocket batch: the viewer applies batches that touch only
+        # the GUI at once, but scene updates wait for its next 3D frame (slow on software WebGL).
+        self._refresh_cameras()
+        self.server.flush()
         if state is not None:
             q = np.array(state["position"])
-            self.scene.set_arm(q)
+            if self._drawn_q is None or np.abs(q - self._drawn_q).max() > POSE_RESOLUTION_RAD:
+                # Only a visible change costs a scene update (a still arm sends none).
+                self._drawn_q = q
+                self.scene.set_arm(q)
             if not self._ghost_initialised:
                 self._ghost_initialised = True
                 self._set_sliders(state["target"])
@@ -319,7 +328,6 @@ class ConsoleApp:
                 self._last_live_send = time.monotonic()
         if send:
             self._send_joint_targets()
-        self._refresh_cameras()
         for name, handle in (("start", self.cut_start_uv), ("end", self.cut_end_uv)):
             uv = tuple(round(float(x), 3) for x in self.gizmo.uv(name))
             if tuple(handle.value) != uv:
@@ -358,7 +366,7 @@ class ConsoleApp:
             _set_content(
                 self.camera_labels[name],
                 (
-                    f"**{label}** · age {frame.age_s:.2f} s · {fps:.1f} fps · "
+                    f"**{label}** · age {frame.age_s:.2f} s · {fps:.1f} fps received · "
                     f"{frame.meta.get('width')}×{frame.meta.get('height')} · frame {frame.meta.get('seq')}"
                 ),
             )

@@ -57,15 +57,24 @@ def main() -> None:
         print(f"{answer['code']} after {time.time() - t0:.2f} s: {answer['message']}")
         if answer["code"] != "accepted":
             raise SystemExit(1)
-        last_state = None
+        terminal = ("done", "aborted", "failed")
+        deadline = time.time() + plan.duration_s + sum(link.values()) + 60
+        last_state, started = None, False
         while True:
             task = client.task()
-            if task["state"] != last_state:
+            # A finished state counts only once it is this cut's: after a running sample, or stamped
+            # after the acceptance (a previous cut's "done" may still be the latest sample).
+            if task is not None and task["state"] not in terminal:
+                started = True
+            ours = task is not None and (started or float(task["stamp"]) >= float(answer["stamp"]))
+            if ours and task["state"] != last_state:
                 last_state = task["state"]
                 elapsed_s = time.time() - t0
                 print(f"  {elapsed_s:6.1f} s  {task['state']:9s} {100 * task['progress']:5.1f} %  {task['message']}")
-            if task["state"] in ("done", "aborted", "failed"):
+            if ours and task["state"] in terminal:
                 break
+            if time.time() > deadline:
+                raise SystemExit(f"no end of the cut within {deadline - t0:.0f} s (last state {last_state})")
             time.sleep(0.2)
         print(
             f"completion {100 * task.get('completion', 0):.1f} %, "

@@ -12,12 +12,29 @@ inside its limits and a well-conditioned Jacobian. The rolls are ranked by their
 margin; the best one whose plunge, line, retract, abort-retract and approach are clear of the
 spacecraft (MuJoCo clearance check) is the plan.
 
+The approach keeps every joint-space (free) move away from the client's hull. Near the blanket
+the blade moves only as Cartesian lines along the normal:
+
+* ``depart``: when the arm starts with the blade pointing into the blanket close above it (e.g. at
+  the stand-off where the previous cut ended), it first rises along ``+normal`` (blade orientation
+  held) to the pre-stand-off height, as far as the joint limits allow;
+* ``approach``: joint-space straight segments (the first clear of a few route shapes) to the
+  *pre-stand-off* pose: the blade at ``PRE_STANDOFF_M`` above the start along the normal, or as high
+  as the joint limits allow (pulling the blade back along the normal folds joint 4 towards its
+  limit; typically 0.13-0.2 m is reachable), so the swing ends well clear of the hull;
+* ``descend``: the blade comes in along ``-normal`` to the stand-off ``STANDOFF_M`` above the start.
+
+Only when no route to the pre-stand-off is clear does the planner fall back to a joint-space route
+straight to the stand-off.
+
 Execution (``CutTask``), one ``step`` per physics tick:
 
 =============  ==========  ================================================================
 state          phase       motion
 =============  ==========  ================================================================
-``approach``   approach    joint-space straight segments to the stand-off above the start
+``approach``   depart      (optional) blade tip along ``+normal`` away from the blanket
+``approach``   approach    joint-space straight segments to the pre-stand-off pose
+``approach``   descend     (optional) blade tip along ``-normal`` to the stand-off
 ``approach``   plunge      blade tip along ``-normal`` to the cut depth (blanket mid-plane)
 ``cutting``    cutting     blade tip along the line at the requested speed
 ``retract``    retract     along ``+normal`` to the stand-off above the end
@@ -25,9 +42,9 @@ state          phase       motion
 =============  ==========  ================================================================
 
 ``abort()`` during the plunge, cut or retract brakes and rises along the normal to the stand-off
-height (state ``retract``, phase ``abort_retract``), during the approach brakes to rest on the
-checked joint path (phase ``abort_stop``); then state ``aborted``, holding. ``fail(reason)`` holds
-the current setpoint at once (state ``failed``).
+height (state ``retract``, phase ``abort_retract``); during the approach (depart, joint path or
+descend) it brakes to rest on the checked path (phase ``abort_stop``); then state ``aborted``,
+holding. ``fail(reason)`` holds the current setpoint at once (state ``failed``).
 """
 
 from __future__ import annotations
@@ -49,7 +66,7 @@ from sim_server.kinematics import (
     inverse_kinematics,
 )
 from sim_server.model import Blanket, SceneModel
-from sim_server.motions import JointPathMotion, RetractMotion, joint_path_duration_s
+from sim_server.motions import BrakeMotion, JointPathMotion, RetractMotion, joint_path_duration_s
 
 #: Real ERA maximum tip speed (m/s), seed Table 2.1.
 MAX_SPEED_MPS = 0.1
@@ -60,6 +77,19 @@ STANDOFF_M = 0.10
 #: Blade-tip speeds (m/s) of the plunge to cut depth and of the retract.
 PLUNGE_SPEED_MPS = 0.02
 RETRACT_SPEED_MPS = 0.05
+#: Highest pre-stand-off (m above the mid-plane, along the normal) the joint-space approach aims at;
+#: lower when the joint limits stop the blade earlier on its way out along the normal.
+PRE_STANDOFF_M = 0.35
+#: A descent (or departure) shorter than this (m) is not worth its own Cartesian move.
+MIN_NORMAL_MOVE_M = 0.02
+#: Blade-tip speed (m/s) of the departure and the descent along the normal (well clear of the hull).
+NORMAL_MOVE_SPEED_MPS = 0.05
+#: Marching step (m) along the normal for the departure and the descent.
+NORMAL_STEP_M = 0.01
+#: The departure applies when the blade points into the blanket within this angle of ``-normal``
+#: and the tip is above the blanket (inflated by ``DEPART_ZONE_M`` sideways), below the pre-stand-off.
+DEPART_MAX_TILT_RAD = np.radians(20.0)
+DEPART_ZONE_M = 0.3
 #: Cut depth: the blade tip's n-coordinate (m) relative to the blanket mid-plane.
 CUT_DEPTH_N_M = 0.0
 #: Joints must stay this far (rad) inside their limits everywhere on the plan.
@@ -81,7 +111,7 @@ ABORT_CHECK_STEP_M = 0.04
 CUT_LATERAL_TOL_M = 0.005
 
 STATES = ("idle", "approach", "cutting", "retract", "done", "aborted", "failed")
-PHASES = ("approach", "plunge", "cutting", "retract")
+PHASES = ("depart", "approach", "descend", "plunge", "cutting", "retract")
 
 
 class CutInfeasible(ValueError):  # noqa: N818 (the name is the project's API)
@@ -102,9 +132,12 @@ class CutPlan:
     """A checked cut, everything in the world frame (m, rad, s).
 
     ``start_m``/``end_m`` are the cut line at the cut depth (the requested points projected onto
-    the blanket mid-plane); the stand-offs are ``standoff_m`` above them along the normal.
-    ``approach_waypoints`` starts at the configuration planned from and ends at
-    ``q_standoff_start``. ``durations_s`` holds the planned time of each phase.
+    the blanket mid-plane); the stand-offs are ``standoff_m`` above them along the normal, the
+    pre-stand-off ``pre_standoff_m`` (``>= standoff_m``; equal when there is no descent) above the
+    start. ``q_from`` is the configuration planned from; the departure rises ``depart_m`` (0: none)
+    along the normal from there. ``approach_waypoints`` starts where the joint-space approach starts
+    (``q_from``, or the top of the departure) and ends at ``q_pre_standoff``. ``durations_s`` holds
+    the planned time of each phase (``PHASES``; 0 for a phase that is skipped).
     """
 
     start_m: np.ndarray
@@ -122,6 +155,10 @@ class CutPlan:
     q_cut_start: np.ndarray
     q_cut_end: np.ndarray
     q_standoff_end: np.ndarray
+    q_from: np.ndarray
+    depart_m: float
+    pre_standoff_m: float
+    q_pre_standoff: np.ndarray
     approach_waypoints: tuple[np.ndarray, ...]
     approach_route: str
     min_limit_margin_rad: float
@@ -148,6 +185,10 @@ class CutPlan:
         return self.end_m + self.standoff_m * self.normal
 
     @property
+    def pre_standoff_start_m(self) -> np.ndarray:
+        return self.start_m + self.pre_standoff_m * self.normal
+
+    @property
     def duration_s(self) -> float:
         """Planned total duration (s)."""
         return float(sum(self.durations_s.values()))
@@ -160,6 +201,8 @@ class CutPlan:
             "length_m": self.length_m,
             "roll_rad": self.roll_rad,
             "approach_route": self.approach_route,
+            "depart_m": self.depart_m,
+            "pre_standoff_m": self.pre_standoff_m,
             "min_limit_margin_rad": self.min_limit_margin_rad,
             "durations_s": dict(self.durations_s),
             "planned_duration_s": self.duration_s,
@@ -315,7 +358,10 @@ class _Verified:
 
 
 def _verify(cand: _RollCandidate, start_m, end_m, normal, standoff_m, plunge_up: list[np.ndarray]) -> _Verified:
-    """Fine march of the line, retract and abort-retract tops after the (reversed) plunge; raises _MarchError."""
+    """Fine march of the line, retract and abort-retract tops after the (reversed) plunge; raises _MarchError.
+
+    ``checked_paths`` holds the sampled paths still to be clearance-checked (the plunge is checked earlier).
+    """
     R, stats = cand.world_R_tool, {}
     _march(R, [start_m], cand.q_cut_start, "cut start", stats)
     top_end = end_m + standoff_m * normal
@@ -334,8 +380,44 @@ def _verify(cand: _RollCandidate, start_m, end_m, normal, standoff_m, plunge_up:
         q_standoff_end=retract[-1],
         margin_rad=min(stats["margin"], min(_limit_margin(q) for q in plunge_up)),
         sigma=min(stats["sigma"], min(_sigma_min(q) for q in plunge_up)),
-        checked_paths={"plunge": plunge_up, "cut line": line, "retract": retract, "abort retract": abort_tops},
+        checked_paths={"cut line": line, "retract": retract, "abort retract": abort_tops},
     )
+
+
+def _rise(world_R_tool, p0_m, q0, normal, rise_m: float) -> list[np.ndarray]:
+    """IK continuation from ``q0`` (blade at ``p0_m``) along ``+normal``, in ``NORMAL_STEP_M`` steps up to
+    ``rise_m``, as far as the margins allow: ``[q0, q1, ...]`` (``qk`` has the blade ``k`` steps up)."""
+    qs, q = [np.asarray(q0, float)], np.asarray(q0, float)
+    for k in range(1, int(np.floor(rise_m / NORMAL_STEP_M + 1e-9)) + 1):
+        q = _ik(world_R_tool, p0_m + k * NORMAL_STEP_M * normal, q)
+        if q is None or _limit_margin(q) < LIMIT_MARGIN_RAD or _sigma_min(q) < MIN_SIGMA:
+            break
+        qs.append(q)
+    return qs
+
+
+def _normal_move_s(length_m: float, speed_mps: float) -> float:
+    """Planned duration (s) of a ``LineMotion`` of ``length_m`` (0 for none)."""
+    if length_m <= 0.0:
+        return 0.0
+    t = length_m / speed_mps
+    return t + min(1.0, t)
+
+
+def _departure(q_from: np.ndarray, blanket: Blanket, top_m: float) -> list[np.ndarray] | None:
+    """The departure path (joint configurations, ``NORMAL_STEP_M`` apart along ``+normal``) from ``q_from``
+    towards ``top_m`` above the mid-plane, when the arm starts with the blade pointing into the blanket
+    close above it; None when no departure applies (or it would be shorter than ``MIN_NORMAL_MOVE_M``)."""
+    T = forward_kinematics_and_jacobian(q_from)[0]
+    normal = np.asarray(blanket.normal, float)
+    if float(-T[:3, 0] @ -normal) < np.cos(DEPART_MAX_TILT_RAD):
+        return None
+    u, v, h = blanket.to_plane(T[:3, 3])
+    over = abs(u) <= blanket.size[0] / 2 + DEPART_ZONE_M and abs(v) <= blanket.size[1] / 2 + DEPART_ZONE_M
+    if not over or not (-blanket.thickness <= h <= top_m - MIN_NORMAL_MOVE_M):
+        return None
+    qs = _rise(T[:3, :3], T[:3, 3], q_from, normal, top_m - h)
+    return qs if (len(qs) - 1) * NORMAL_STEP_M >= MIN_NORMAL_MOVE_M - 1e-9 else None
 
 
 def _approach_routes(q_from: np.ndarray, q_standoff: np.ndarray) -> list[tuple[str, list[np.ndarray]]]:
@@ -491,33 +573,77 @@ def plan_cut(
         )
 
     checker = ClearanceChecker(scene)
+    # The departure does not depend on the roll: plan and check it once.
+    depart = _departure(q_from, blanket, PRE_STANDOFF_M)
+    if depart is not None:
+        checker.required_clearance(CUTTER_CLEARANCE_M)
+        if checker.first_clash_on_path(depart) is not None:
+            depart = None  # swing from where the arm is instead
+    route_starts = ([("depart", depart)] if depart is not None else []) + [("", [q_from])]
     problems = []
-    for cand in feasible:
-        label = f"roll {np.degrees(cand.roll_rad):.0f} deg"
+
+    def prepare(cand):
+        """(plunge path, descent path or None) of a roll; None (problem noted) when its plunge fails."""
+        label, R = f"roll {np.degrees(cand.roll_rad):.0f} deg", cand.world_R_tool
         try:
             # Plunge first (short), so the approach is checked before the long fine march.
             plunge_up = _march(
-                cand.world_R_tool,
-                _points(start_m, start_m + standoff_m * normal, VERIFY_STEP_M),
-                cand.q_cut_start,
-                "plunge",
-                {},
+                R, _points(start_m, start_m + standoff_m * normal, VERIFY_STEP_M), cand.q_cut_start, "plunge", {}
             )
         except _MarchError as exc:
             problems.append(("unreachable", f"{label}: {exc}"))
+            return None
+        checker.required_clearance(CUTTER_CLEARANCE_M)  # at the cut the blade works 3 mm off the hull
+        hit = checker.first_clash_on_path(plunge_up)
+        if hit is not None:
+            problems.append(("collision", f"{label}: plunge at sample {hit[0]}: {hit[1][0]}"))
+            return None
+        # Out along the normal from the stand-off to the pre-stand-off, as far as the limits allow.
+        descent = _rise(R, start_m + standoff_m * normal, plunge_up[-1], normal, PRE_STANDOFF_M - standoff_m)
+        usable = (len(descent) - 1) * NORMAL_STEP_M >= MIN_NORMAL_MOVE_M - 1e-9
+        return plunge_up, (descent if usable and checker.first_clash_on_path(descent) is None else None)
+
+    def attempts():
+        """(roll, plunge path, approach target path) to try, in order. Rolls whose stand-off leaves room
+        for a descent along the normal come first; the others (a joint already near its limit at the
+        stand-off), and the rolls whose pre-stand-off no route reaches, then go straight to the stand-off."""
+        deferred = []
+        for cand in feasible:
+            prep = prepare(cand)
+            if prep is None:
+                continue
+            plunge_up, descent = prep
+            if descent is not None:
+                yield cand, plunge_up, descent
+            deferred.append((cand, plunge_up))
+        for cand, plunge_up in deferred:
+            yield cand, plunge_up, plunge_up[-1:]
+
+    unusable: set[int] = set()  # rolls whose line, retract or abort-retract failed the checks
+    for cand, plunge_up, target in attempts():
+        if id(cand) in unusable:
             continue
+        label = f"roll {np.degrees(cand.roll_rad):.0f} deg"
         checker.required_clearance(LINK_CLEARANCE_M)  # free move: the blade keeps off the hull too
-        route = _first_clear_route(checker, _approach_routes(q_from, plunge_up[-1]))
-        if isinstance(route, str):
-            problems.append(("collision", f"{label}: {route}"))
+        chosen, route_problem = None, None
+        for start_name, start_path in route_starts:
+            route = _first_clear_route(checker, _approach_routes(start_path[-1], target[-1]))
+            if isinstance(route, str):
+                route_problem = route_problem or route
+                continue
+            chosen = (start_path if start_name == "depart" else None, route, target)
+            break
+        if chosen is None:
+            problems.append(("collision", f"{label}: {route_problem}"))
             continue
         try:
             verified = _verify(cand, start_m, end_m, normal, standoff_m, plunge_up)
         except _MarchError as exc:
             problems.append(("unreachable", f"{label}: {exc}"))
+            unusable.add(id(cand))
             continue
         clash = None
-        checker.required_clearance(CUTTER_CLEARANCE_M)  # at the cut the blade works 3 mm off the hull
+        checker.required_clearance(CUTTER_CLEARANCE_M)
         for where, qs in verified.checked_paths.items():
             hit = checker.first_clash_on_path(qs)
             if hit is not None:
@@ -525,12 +651,18 @@ def plan_cut(
                 break
         if clash is not None:
             problems.append(("collision", f"{label}: {clash}"))
+            unusable.add(id(cand))
             continue
-        route_name, waypoints = route
+        depart_path, (route_name, waypoints), descent = chosen
+        depart_m = (len(depart_path) - 1) * NORMAL_STEP_M if depart_path is not None else 0.0
+        descend_m = (len(descent) - 1) * NORMAL_STEP_M
+        extra = (depart_path or []) + descent
         line_s = length_m / speed_mps
         plunge_s, retract_s = standoff_m / plunge_speed_mps, standoff_m / retract_speed_mps
         durations = {
+            "depart": _normal_move_s(depart_m, NORMAL_MOVE_SPEED_MPS),
             "approach": joint_path_duration_s(waypoints, velocity_limit_radps, accel_limit_radps2),
+            "descend": _normal_move_s(descend_m, NORMAL_MOVE_SPEED_MPS),
             "plunge": plunge_s + min(1.0, plunge_s),
             "cutting": line_s + min(1.0, line_s),
             "retract": retract_s + min(1.0, retract_s),
@@ -551,10 +683,14 @@ def plan_cut(
             q_cut_start=verified.q_cut_start,
             q_cut_end=verified.q_cut_end,
             q_standoff_end=verified.q_standoff_end,
+            q_from=q_from.copy(),
+            depart_m=float(depart_m),
+            pre_standoff_m=float(standoff_m + descend_m),
+            q_pre_standoff=np.asarray(descent[-1], float).copy(),
             approach_waypoints=tuple(np.asarray(w, float).copy() for w in waypoints),
             approach_route=route_name,
-            min_limit_margin_rad=verified.margin_rad,
-            min_sigma=verified.sigma,
+            min_limit_margin_rad=min(verified.margin_rad, *(_limit_margin(q) for q in extra)),
+            min_sigma=min(verified.sigma, *(_sigma_min(q) for q in extra)),
             durations_s=durations,
             planning_time_s=time.perf_counter() - t0,
             blanket=blanket,
@@ -684,14 +820,17 @@ class CutTask:
         self.start_tolerance_rad = start_tolerance_rad
         self.quality = CutQuality(plan.start_m, plan.end_m, plan.blanket)
         self.state = "approach"
-        self.phase = "approach"
-        self.message = "approaching the stand-off above the start"
+        if plan.depart_m > 0:
+            self.phase, self.message = "depart", "departing from the blanket along the normal"
+        else:
+            self.phase, self.message = "approach", "approaching the pre-stand-off above the start"
+        self._started = False
         self.elapsed_s = 0.0
         self.phase_durations_s: dict[str, float] = {}
         self._phase_start_s = 0.0
         self._settle_since_s: float | None = None
         self._motion = None
-        self._q_hold = np.asarray(plan.approach_waypoints[0], float).copy()
+        self._q_hold = np.asarray(plan.q_from, float).copy()
         self._qdot_last = np.zeros(N_JOINTS)
         self._tip_m: np.ndarray | None = None
         self._aborting = False
@@ -703,7 +842,7 @@ class CutTask:
         """One tick: observe the tip (with ``sim``), advance the phase; return (q, qdot) setpoints."""
         if self.sim is not None:
             self.observe(self.sim.data.site_xpos[self._tip_site])
-        if self._motion is None and self.state == "approach":
+        if not self._started and not self.finished:
             self._begin_approach()
         if self.finished or self._motion is None:
             return self._q_hold.copy(), np.zeros(N_JOINTS)
@@ -731,13 +870,16 @@ class CutTask:
             return False
         self._aborting = True
         self._progress_frozen = self.progress
-        if self.phase == "approach" and isinstance(self._motion, JointPathMotion):
+        if not self._started or self._motion is None:
+            self._enter("aborted", "aborted", "aborted before the approach began")
+            self._motion = None
+        elif self.phase == "approach" and isinstance(self._motion, JointPathMotion):
             self._motion.stop()
             self._enter("abort_stop", "approach", "aborting: braking on the approach path")
+        elif self.phase in ("depart", "descend"):
+            self._start_brake()
         elif self.phase == "retract":
             self.message = "aborting: retracting to the stand-off"
-        elif self._motion is None:
-            self._enter("aborted", "aborted", "aborted before the approach began")
         else:
             self._start_abort_retract()
         return True
@@ -837,17 +979,30 @@ class CutTask:
         self._settle_since_s = None
 
     def _begin_approach(self) -> None:
-        waypoints = [np.asarray(w, float) for w in self.plan.approach_waypoints]
+        self._started = True
+        plan = self.plan
+        q_now = np.asarray(plan.q_from, float).copy()
         if self.sim is not None:
-            q_now = np.asarray(self.sim.q_target, float)
-            moved = float(np.max(np.abs(q_now - waypoints[0])))
+            q_now = np.asarray(self.sim.q_target, float).copy()
+            moved = float(np.max(np.abs(q_now - plan.q_from)))
             if moved > self.start_tolerance_rad:
-                self._q_hold = q_now.copy()
+                self._q_hold = q_now
                 self.fail(f"the arm's setpoint moved {moved:.3f} rad since the cut was planned; plan again")
                 return
-            waypoints[0] = q_now.copy()
+        self._q_hold = q_now
+        if plan.depart_m > 0:
+            base_T_tool = forward_kinematics_and_jacobian(q_now)[0]
+            p0 = base_T_tool[:3, 3]
+            self._motion = LineMotion(
+                p0, p0 + plan.depart_m * plan.normal, NORMAL_MOVE_SPEED_MPS, base_T_tool[:3, :3], q_now
+            )
+        else:
+            self._begin_joint_path()
+
+    def _begin_joint_path(self) -> None:
+        waypoints = [np.asarray(w, float) for w in self.plan.approach_waypoints]
+        waypoints[0] = self._q_hold.copy()  # where the setpoint is (within the start tolerance of the plan)
         self._motion = JointPathMotion(waypoints, self.velocity_limit_radps, self.accel_limit_radps2)
-        self._q_hold = waypoints[0].copy()
 
     def _line(self, a_m, b_m, speed_mps) -> LineMotion:
         return LineMotion(a_m, b_m, speed_mps, self.plan.world_R_tool, self._q_hold)
@@ -864,7 +1019,13 @@ class CutTask:
         plan, motion = self.plan, self._motion
         if not motion.done:
             return
-        if self.phase == "approach":
+        if self.phase == "depart":
+            self._enter("approach", "approach", "approaching the pre-stand-off above the start")
+            self._begin_joint_path()
+        elif self.phase == "approach" and plan.pre_standoff_m > plan.standoff_m + 1e-9:
+            self._enter("descend", "approach", "descending along the normal to the stand-off")
+            self._motion = self._line(plan.pre_standoff_start_m, plan.standoff_start_m, NORMAL_MOVE_SPEED_MPS)
+        elif self.phase in ("approach", "descend"):
             self._enter("plunge", "approach", "plunging to the cut depth")
             self._motion = self._line(plan.standoff_start_m, plan.start_m, plan.plunge_speed_mps)
         elif self.phase == "plunge" and self._settled_at(plan.start_m):
@@ -887,6 +1048,13 @@ class CutTask:
                 self._motion = None
         elif self.phase in ("abort_stop", "abort_retract"):
             self._finish_abort()
+
+    def _start_brake(self) -> None:
+        """Abort a Cartesian approach move (depart, descend): brake the tip to rest on its line."""
+        q = self._q_hold
+        base_T_tool, jac = forward_kinematics_and_jacobian(q)
+        self._enter("abort_stop", "approach", "aborting: braking on the approach path")
+        self._motion = BrakeMotion(base_T_tool[:3, 3], jac[:3] @ self._qdot_last, self._motion.base_R_tool, q)
 
     def _start_abort_retract(self) -> None:
         q = self._q_hold

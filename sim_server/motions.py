@@ -6,6 +6,8 @@
   acceleration limits. Built on ``SetpointShaper``.
 * ``RetractMotion``: resolved-rate blade-tip motion that brakes the tip's in-plane velocity and
   rises along a direction (the blanket normal), holding the blade orientation.
+* ``BrakeMotion``: resolved-rate blade-tip motion that brakes the tip to rest along its current
+  (straight-line) velocity, holding the blade orientation (aborting a Cartesian approach move).
 
 Units: rad, rad/s, rad/s^2, m, m/s, s. Positions and directions in the base (= world) frame.
 """
@@ -177,6 +179,63 @@ class RetractMotion:
         r, r_dot = self._rise.path_distance(t_s)
         p = self.p0_m + self.v0_side_mps * g + self.direction * r
         return p, self.v0_side_mps * g_dot + self.direction * r_dot
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
+        self.elapsed_s += dt_s
+        base_T_tool, jac = forward_kinematics_and_jacobian(self.q)
+        p_ref, v_ref = self.reference(self.elapsed_s)
+        v = v_ref + self.position_gain_per_s * (p_ref - base_T_tool[:3, 3])
+        w = self.rotation_gain_per_s * rotation_error(self.base_R_tool, base_T_tool[:3, :3])
+        qdot = damped_pinv_solve(jac, np.concatenate([v, w]), adaptive_damping(jac))
+        self.q = self.q + qdot * dt_s
+        return self.q.copy(), qdot
+
+
+class BrakeMotion:
+    """Brake the blade tip from velocity ``v0_mps`` to rest on its line at ``brake_mps2``, holding the orientation.
+
+    The reference is ``p0 + v0 * g(t)`` with ``g`` the constant-deceleration profile (it stops
+    ``|v0|^2 / (2 brake_mps2)`` further on). Tracking is resolved-rate on the setpoint, as ``LineMotion``.
+
+    Args:
+        p0_m: tip position (base frame, m) of the setpoint ``q_start`` (rad).
+        v0_mps: tip velocity (base frame, m/s) at the start.
+        base_R_tool: orientation to hold.
+        brake_mps2: deceleration (m/s^2).
+    """
+
+    def __init__(
+        self,
+        p0_m,
+        v0_mps,
+        base_R_tool: np.ndarray,
+        q_start,
+        brake_mps2: float = 0.5,
+        position_gain_per_s: float = 20.0,
+        rotation_gain_per_s: float = 20.0,
+    ):
+        self.p0_m = np.asarray(p0_m, dtype=float)
+        self.v0_mps = np.asarray(v0_mps, dtype=float)
+        self.brake_s = float(np.linalg.norm(self.v0_mps)) / brake_mps2
+        self.base_R_tool = np.asarray(base_R_tool, dtype=float)
+        self.position_gain_per_s = position_gain_per_s
+        self.rotation_gain_per_s = rotation_gain_per_s
+        self.duration_s = self.brake_s
+        self.end_m = self.p0_m + self.v0_mps * self.brake_s / 2.0
+        self.q = np.array(q_start, dtype=float)
+        self.elapsed_s = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.elapsed_s >= self.duration_s
+
+    def reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(tip position (m), tip velocity (m/s)) of the reference at ``t_s``."""
+        if t_s >= self.brake_s:
+            return self.end_m.copy(), np.zeros(3)
+        g, g_dot = t_s - t_s**2 / (2.0 * self.brake_s), 1.0 - t_s / self.brake_s
+        return self.p0_m + self.v0_mps * g, self.v0_mps * g_dot
 
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""

@@ -18,6 +18,7 @@ import logging
 import os
 import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import mujoco
@@ -69,6 +70,17 @@ class ServerConfig:
 
 
 @dataclass(frozen=True)
+class _PendingCut:
+    """A valid cut start whose plan is being computed off the physics thread."""
+
+    cmd: protocol.CutStartCommand
+    future: Future
+
+
+_TC_NAMES = {protocol.JointsCommand: "joints", protocol.StopCommand: "stop", protocol.CutAbortCommand: "cut abort"}
+
+
+@dataclass(frozen=True)
 class _Uplinked:
     """A telecommand as it travels the uplink (``payload`` None when it was too big to keep)."""
 
@@ -90,6 +102,8 @@ class SimServer:
         self.cuts = BlanketCuts(self.scene.blanket)
         self.task: CutTask | None = None
         self.authority = CommandAuthority()
+        self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cut-planner")
+        self._pending_cut: _PendingCut | None = None
         self._seq: dict[str, int] = {}
         self._tm_lock = threading.Lock()
         self._stop = threading.Event()
@@ -156,6 +170,7 @@ class SimServer:
     def stop(self) -> None:
         """Stop every thread and close the session (idempotent)."""
         self._stop.set()
+        self._planner.shutdown(wait=False, cancel_futures=True)
         if self._camera_rig is not None:
             self._camera_rig.stop()
         for queue in (self.link.downlink, self.link.camera_downlink):
@@ -207,6 +222,7 @@ class SimServer:
                 self._do_reset()
             for item in self.link.uplink.pop_due():
                 self._apply(item)
+            self._finish_pending_cut()
             wall_elapsed = time.monotonic() - wall0
             target = wall_elapsed * speed
             if target - sim_elapsed > MAX_CATCHUP_S * speed:
@@ -300,6 +316,8 @@ class SimServer:
             )
             self.authority.check(cmd.operator)
             message = self._execute(cmd)
+            if message is None:
+                return  # answered when the work it started finishes
         except Rejected as exc:
             if exc.seq is None and cmd is not None:
                 exc.seq = cmd.seq
@@ -307,8 +325,11 @@ class SimServer:
             return
         self.event("info", "accepted", message, ref={"key": key, "seq": cmd.seq})
 
-    def _execute(self, cmd: protocol.Telecommand) -> str:
-        """Act on a valid telecommand; return the acceptance message or raise ``Rejected``."""
+    def _execute(self, cmd: protocol.Telecommand) -> str | None:
+        """Act on a valid telecommand; return the acceptance message (None: answered later) or raise ``Rejected``."""
+        dropped_plan = not isinstance(cmd, protocol.CutStartCommand) and self._drop_pending_cut(
+            f"superseded by tc/{_TC_NAMES[type(cmd)]} before its planning finished"
+        )
         if isinstance(cmd, protocol.JointsCommand):
             self._cancel_task("cancelled by tc/joints")
             self.sim.set_goal(cmd.position_rad)
@@ -318,6 +339,8 @@ class SimServer:
             self.sim.brake()
             return "tc/stop accepted: braking to a hold"
         if isinstance(cmd, protocol.CutAbortCommand):
+            if dropped_plan:
+                return "tc/cut abort accepted: the cut being planned was cancelled"
             if self.task is None or self.task.finished:
                 raise Rejected("no cut is running")
             self.task.abort()
@@ -325,16 +348,45 @@ class SimServer:
         if isinstance(cmd, protocol.CutStartCommand):
             if self.task is not None and not self.task.finished:
                 raise Rejected(f"a cut is already running (state {self.task.state}); abort it first")
-            try:
-                plan = plan_cut(cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self.scene, q_current=self.sim.q)
-            except CutInfeasible as exc:
-                raise Rejected(f"cut infeasible ({exc.check}): {exc}") from None
-            self.task = CutTask(plan, sim=self.sim)
-            self.sim.start_motion(self.task)
-            self._last_task_state = ""
-            self._on_task_transition()
-            return f"tc/cut start accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s"
+            if self._pending_cut is not None:
+                raise Rejected("another cut is being planned")
+            # Planning takes a few tenths of a second: off the physics thread, answered when done.
+            q_now = self.sim.q
+            future = self._planner.submit(plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self.scene,
+                                          q_current=q_now)
+            self._pending_cut = _PendingCut(cmd, future)
+            return None
         raise Rejected(f"unhandled telecommand {type(cmd).__name__}")
+
+    def _finish_pending_cut(self) -> None:
+        """On the physics thread: start the planned cut, or reject it, once its planning is done."""
+        pending = self._pending_cut
+        if pending is None or not pending.future.done():
+            return
+        self._pending_cut = None
+        cmd = pending.cmd
+        ref = {"key": self.keys.tc_cut, "seq": cmd.seq}
+        try:
+            plan = pending.future.result()
+        except CutInfeasible as exc:
+            self.event("error", "rejected", f"tc/cut rejected: cut infeasible ({exc.check}): {exc}", ref=ref)
+            return
+        self.task = CutTask(plan, sim=self.sim)
+        self.sim.start_motion(self.task)
+        self._last_task_state = ""
+        self._on_task_transition()
+        self.event("info", "accepted", f"tc/cut start accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s",
+                   ref=ref)
+
+    def _drop_pending_cut(self, reason: str) -> bool:
+        """Reject the cut being planned, if any (its answer says ``reason``); True if there was one."""
+        pending, self._pending_cut = self._pending_cut, None
+        if pending is None:
+            return False
+        pending.future.cancel()
+        self.event("error", "rejected", f"tc/cut rejected: {reason}", ref={"key": self.keys.tc_cut,
+                                                                              "seq": pending.cmd.seq})
+        return True
 
     def _cancel_task(self, reason: str) -> None:
         if self.task is not None and not self.task.finished:
@@ -392,6 +444,7 @@ class SimServer:
         query.reply(key, protocol.dumps(self.authority.to_json() | {"granted": granted, "message": message}))
 
     def _do_reset(self) -> None:
+        self._drop_pending_cut("the simulation was reset")
         dropped = sum(q.clear() for q in (self.link.uplink, self.link.downlink, self.link.camera_downlink))
         self.task = None
         self._last_task_state = "idle"

@@ -5,16 +5,30 @@ Everything steps ``ArmSimulation`` directly as fast as it goes (no real time, no
 
 from __future__ import annotations
 
+import time
+
 import mujoco
 import numpy as np
 import pytest
 
 from sim_server.arm import ArmSimulation
 from sim_server.blanket import BlanketCuts
+from sim_server.collision import ClearanceChecker
 from sim_server.cut import CutInfeasible, CutTask, plan_cut
 from sim_server.model import SCENE_XML, SceneModel
 
-N_RANDOM_LINES = 10
+#: Random lines cut one after the other (the first from home, the others from the last stand-off).
+N_CHAINED_LINES = 30
+#: Random lines planned from home; the first ``N_HOME_EXECUTED`` of them are also cut (from home).
+N_HOME_LINES = 30
+N_HOME_EXECUTED = 10
+#: Lines (u, v of start and end, m) that the planner used to reject from home with ``collision``:
+#: every joint-space route straight to the stand-off swung the blade within 9-10 mm of the client's bus.
+FORMERLY_REJECTED_UV = [
+    ((0.161, -0.197), (-0.298, -0.022)),
+    ((-0.097, -0.086), (0.421, -0.171)),
+    ((-0.079, -0.136), (0.454, -0.069)),
+]
 
 
 def random_line(blanket, rng, min_length_m=0.2, max_length_m=0.8, edge_margin_m=0.01):
@@ -50,30 +64,65 @@ def run(sim: ArmSimulation, task: CutTask, cuts: BlanketCuts | None = None, max_
     raise AssertionError(f"task still {task.state}/{task.phase} after {max_s} s")
 
 
-@pytest.fixture(scope="module")
-def random_cut_results(scene):
-    """Cut N random lines one after the other (the first from home, then from the last stand-off)."""
-    rng = np.random.default_rng(20260601)
+def cut_lines(scene, lines, from_home: bool) -> list[dict]:
+    """Plan and cut ``lines`` one after the other on one simulation (``from_home``: reset before each)."""
     sim, cuts = ArmSimulation(scene), BlanketCuts(scene.blanket)
     results = []
-    for _ in range(N_RANDOM_LINES):
-        start, end = random_line(scene.blanket, rng)
+    for start, end in lines:
+        if from_home:
+            sim.reset()
+        cpu0 = time.thread_time()
         plan = plan_cut(start, end, 0.1, scene, q_current=sim.q_target)
+        planning_cpu_s = time.thread_time() - cpu0
         version = cuts.version
         task = CutTask(plan, sim)
-        states = []
-        forbidden = run(sim, task, cuts, on_tick=lambda _t, task=task, states=states: states.append(task.state))
+        states, phases = [], []
+
+        def record(_tick, task=task, states=states, phases=phases):
+            states.append(task.state)
+            phases.append(task.phase)
+
+        forbidden = run(sim, task, cuts, on_tick=record)
         results.append(
             {
                 "plan": plan,
+                "planning_cpu_s": planning_cpu_s,
                 "result": task.result(),
                 "forbidden": forbidden,
                 "states": states,
+                "phases": phases,
                 "polyline": cuts.polylines()[-1],
                 "version_bumped": cuts.version > version,
             }
         )
     return results
+
+
+def _dedup(seq):
+    return [s for k, s in enumerate(seq) if k == 0 or s != seq[k - 1]]
+
+
+@pytest.fixture(scope="module")
+def chained_cut_results(scene):
+    """Cut N random lines one after the other (the first from home, then from the last stand-off)."""
+    rng = np.random.default_rng(20260601)
+    return cut_lines(scene, [random_line(scene.blanket, rng) for _ in range(N_CHAINED_LINES)], from_home=False)
+
+
+@pytest.fixture(scope="module")
+def home_lines(scene):
+    rng = np.random.default_rng(20260602)
+    return [random_line(scene.blanket, rng) for _ in range(N_HOME_LINES)]
+
+
+@pytest.fixture(scope="module")
+def home_cut_results(scene, home_lines):
+    return cut_lines(scene, home_lines[:N_HOME_EXECUTED], from_home=True)
+
+
+@pytest.fixture(scope="module", params=["chained", "from_home"])
+def random_cut_results(request):
+    return request.getfixturevalue({"chained": "chained_cut_results", "from_home": "home_cut_results"}[request.param])
 
 
 def test_random_lines_are_cut_completely_and_accurately(random_cut_results):
@@ -90,13 +139,70 @@ def test_random_lines_are_cut_completely_and_accurately(random_cut_results):
 
 def test_phases_run_in_order(random_cut_results):
     for r in random_cut_results:
-        order = [s for k, s in enumerate(r["states"]) if k == 0 or s != r["states"][k - 1]]
-        assert order == ["approach", "cutting", "retract", "done"]
+        plan = r["plan"]
+        assert _dedup(r["states"]) == ["approach", "cutting", "retract", "done"]
+        expected = ["depart"] if plan.depart_m > 0 else []
+        expected += ["approach"] + (["descend"] if plan.pre_standoff_m > plan.standoff_m else [])
+        assert _dedup(r["phases"]) == [*expected, "plunge", "cutting", "retract", "done"]
+        # Every phase took about its planned time (the settle waits add a little).
+        for phase, planned_s in plan.durations_s.items():
+            assert r["result"]["phase_durations_s"].get(phase, 0.0) == pytest.approx(planned_s, abs=0.3), phase
+
+
+def test_approach_comes_in_along_the_normal_from_the_pre_standoff(random_cut_results):
+    for r in random_cut_results:
+        plan = r["plan"]
+        assert 0.12 <= plan.pre_standoff_m <= 0.35  # farther out than the stand-off, as the joint limits allow
+        np.testing.assert_allclose(plan.approach_waypoints[-1], plan.q_pre_standoff)
+
+
+def test_chained_cuts_depart_along_the_normal_first(chained_cut_results):
+    # After a cut the arm holds at the stand-off, blade into the blanket: the next cut rises first.
+    assert all(r["plan"].depart_m >= 0.02 for r in chained_cut_results[1:])
+    assert chained_cut_results[0]["plan"].depart_m == 0.0  # from home
 
 
 def test_planning_is_fast(random_cut_results):
-    times = [r["plan"].planning_time_s for r in random_cut_results]
+    # CPU time of the planning thread: wall time also counts whatever else the machine runs.
+    times = [r["planning_cpu_s"] for r in random_cut_results]
     assert np.median(times) < 1.0 and max(times) < 2.0, times
+
+
+def test_random_lines_from_home_are_all_accepted(scene, home_lines):
+    times = []
+    for start, end in home_lines:
+        cpu0 = time.thread_time()
+        plan = plan_cut(start, end, 0.1, scene)  # raises CutInfeasible when rejected
+        times.append(time.thread_time() - cpu0)
+        assert plan.pre_standoff_m > plan.standoff_m
+    assert np.median(times) < 1.0 and max(times) < 2.0, times
+
+
+@pytest.mark.parametrize("uv", FORMERLY_REJECTED_UV)
+def test_formerly_rejected_lines_from_home_are_planned(scene, uv):
+    plan = plan_cut(_on(scene, *uv[0]), _on(scene, *uv[1]), 0.1, scene)
+    assert plan.pre_standoff_m >= 0.12
+
+
+def test_formerly_rejected_line_is_cut_keeping_clear_of_the_hull(scene):
+    """The whole cut, executed, with the actual arm's clearance from the spacecraft measured every 5 ticks."""
+    uv = FORMERLY_REJECTED_UV[0]
+    plan = plan_cut(_on(scene, *uv[0]), _on(scene, *uv[1]), 0.1, scene)
+    sim = ArmSimulation(scene)
+    task = CutTask(plan, sim)
+    checker = ClearanceChecker(scene)
+    checker.required_clearance(0.005)  # the approach was planned for 10 mm; allow 5 mm of tracking error
+    close = []
+
+    def watch(tick):
+        if tick % 5 == 0 and task.phase in ("approach", "descend"):
+            found = checker.clashes(sim.q)
+            if found:
+                close.append((tick, task.phase, str(found[0])))
+
+    assert run(sim, task, on_tick=watch) == []
+    assert close == []
+    assert task.state == "done" and task.result()["completion"] >= 0.99
 
 
 def test_blanket_polyline_follows_the_blade(random_cut_results, scene):
@@ -131,8 +237,18 @@ def test_plan_holds_the_contract(scene):
         assert np.all(np.abs(q) <= np.pi / 2 - 0.02)
     assert scene.blanket.to_plane(plan.start_m)[2] == pytest.approx(0.0, abs=1e-12)  # mid-plane depth
     np.testing.assert_allclose(plan.standoff_start_m - plan.start_m, 0.10 * normal)
+    np.testing.assert_allclose(plan.pre_standoff_start_m - plan.start_m, plan.pre_standoff_m * normal)
+    assert 0.10 < plan.pre_standoff_m <= 0.35 and plan.depart_m == 0.0  # from home: no departure
+    np.testing.assert_allclose(plan.q_from, scene.home_qpos)
     np.testing.assert_allclose(plan.approach_waypoints[0], scene.home_qpos)
-    np.testing.assert_allclose(plan.approach_waypoints[-1], plan.q_standoff_start)
+    np.testing.assert_allclose(plan.approach_waypoints[-1], plan.q_pre_standoff)
+    data = mujoco.MjData(scene.model)
+    scene.set_joint_positions(data, plan.q_pre_standoff)
+    mujoco.mj_kinematics(scene.model, data)
+    np.testing.assert_allclose(data.site_xpos[scene.tool_site], plan.pre_standoff_start_m, atol=1e-5)
+    assert np.all(np.abs(plan.q_pre_standoff) <= np.pi / 2 - 0.02)
+    assert set(plan.durations_s) == {"depart", "approach", "descend", "plunge", "cutting", "retract"}
+    assert plan.durations_s["descend"] == pytest.approx((plan.pre_standoff_m - 0.10) / 0.05 + 1.0)
     assert plan.duration_s == pytest.approx(sum(plan.durations_s.values()))
     assert plan.durations_s["cutting"] == pytest.approx(plan.length_m / 0.05 + 1.0)
 
@@ -264,6 +380,37 @@ def test_abort_during_approach_stops_on_the_path(scene):
         s = float(np.clip((sim.q_target - q0) @ (q1 - q0) / max((q1 - q0) @ (q1 - q0), 1e-12), 0, 1))
         gaps.append(np.max(np.abs(sim.q_target - (q0 + s * (q1 - q0)))))
     assert min(gaps) <= 1e-6
+
+
+@pytest.mark.parametrize("phase", ["depart", "descend"])
+def test_abort_during_a_move_along_the_normal_brakes_on_the_line(scene, phase):
+    b = scene.blanket
+    sim = ArmSimulation(scene)
+    previous = plan_cut(b.from_plane([-0.3, 0.1, 0.0]), b.from_plane([0.1, 0.1, 0.0]), 0.1, scene)
+    sim.reset(previous.q_standoff_end)  # at rest where the previous cut ended
+    plan = plan_cut(b.from_plane([0.0, -0.1, 0.0]), b.from_plane([0.3, 0.0, 0.0]), 0.1, scene, q_current=sim.q_target)
+    assert plan.depart_m > 0 and plan.pre_standoff_m > plan.standoff_m
+    task = CutTask(plan, sim)
+    line_point = previous.standoff_end_m if phase == "depart" else plan.start_m
+    aborted_at = []
+
+    def abort_in_phase(tick):
+        if not aborted_at and task.phase == phase and task.elapsed_s - task._phase_start_s > 1.0:
+            assert task.abort()
+            aborted_at.append(task.elapsed_s)
+
+    assert run(sim, task, on_tick=abort_in_phase) == []
+    assert task.state == "aborted" and task.result()["cut_length_m"] == 0.0
+    assert task.elapsed_s - aborted_at[0] < 0.5  # braked at once
+    for _ in range(500):
+        sim.step()
+    tip = sim.world_T_tool()[:3, 3]
+    offset = tip - line_point
+    lateral = offset - (offset @ b.normal) * b.normal
+    assert np.linalg.norm(lateral) < 1e-3  # stopped on the line along the normal
+    assert plan.standoff_m - 1e-3 < b.to_plane(tip)[2] < plan.pre_standoff_m + 1e-3
+    blade_dir = -sim.world_T_tool()[:3, 0]
+    assert blade_dir @ -b.normal > 0.999  # the blade still points into the blanket
 
 
 def test_fail_holds_the_setpoint(scene):
