@@ -63,7 +63,9 @@ class ConsoleApp:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._ghost_q = self.scene_model.home_qpos.copy()
-        self._ghost_initialised = False
+        self._synced_q: np.ndarray | None = None  # slider values last sent or taken from telemetry
+        self._seen_target: np.ndarray | None = None
+        self._last_edit_s = -np.inf
         self._live_pending = False
         self._last_live_send = 0.0
         self._camera_seq = dict.fromkeys(name for name, _ in CAMERAS)
@@ -195,6 +197,8 @@ class ConsoleApp:
     def _on_slider(self, i: int, event: viser.GuiEvent) -> None:
         with self._lock:
             self._ghost_q = self._slider_q()
+            if event.client is not None:
+                self._last_edit_s = time.monotonic()
             if event.client is not None and self.mode.value == "live":
                 self._live_pending = True
         self.scene.set_ghost(self._ghost_q)
@@ -206,8 +210,26 @@ class ConsoleApp:
             self._ghost_q = self._slider_q()
         self.scene.set_ghost(self._ghost_q)
 
+    def _follow_target(self, target: np.ndarray) -> None:
+        """Keep the ghost on the commanded target when the operator is not editing it.
+
+        The target changes from outside during a cut, after a stop, or by another operator. The
+        sliders follow it unless they hold unsent edits, or were touched within one round trip
+        (+1 s): older targets still in flight must not pull a live drag back.
+        """
+        if self._seen_target is not None and np.abs(target - self._seen_target).max() < 1e-6:
+            return
+        self._seen_target = target
+        unsent = self._synced_q is not None and np.abs(self._slider_q() - self._synced_q).max() > 1.5e-3
+        round_trip_s = float(self.up_delay.value) + float(self.down_delay.value)
+        if unsent or time.monotonic() - self._last_edit_s < round_trip_s + 1.0:
+            return
+        self._set_sliders(target)
+        self._synced_q = self._slider_q()
+
     def _send_joint_targets(self) -> None:
         q = self._slider_q()
+        self._synced_q = q
         seq = self.client.move_joints(q)
         log.info("sent tc/joints seq %d: %s", seq, np.round(q, 4).tolist())
 
@@ -215,6 +237,7 @@ class ConsoleApp:
         q = self._telemetered_q()
         if q is not None:
             self._set_sliders(q)
+            self._synced_q = self._slider_q()
 
     def _stop_arm(self) -> None:
         self.client.stop()
@@ -316,9 +339,7 @@ class ConsoleApp:
                 # Only a visible change costs a scene update (a still arm sends none).
                 self._drawn_q = q
                 self.scene.set_arm(q)
-            if not self._ghost_initialised:
-                self._ghost_initialised = True
-                self._set_sliders(state["target"])
+            self._follow_target(np.array(state["target"]))
             if text:
                 _set_content(self.joint_readout, self._joint_readout(state))
         with self._lock:

@@ -22,6 +22,7 @@ from sim_server.model import Blanket, SceneModel
 FEASIBLE_RGB = (40, 200, 80)
 INFEASIBLE_RGB = (230, 50, 40)
 PENDING_RGB = (240, 200, 40)
+EDGE_MARGIN_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,8 @@ class CutGizmo:
         half_u, half_v = self.blanket.size[0] / 2, self.blanket.size[1] / 2
         # Initial line: 0.4 m across the middle of the blanket, along u.
         self._uv = {"start": np.array([-0.2, 0.0]), "end": np.array([0.2, 0.0])}
-        self._limits_uv = np.array([half_u, half_v])
+        # Handles stay 1 mm inside the outline, so rounding never puts an end point off the blanket.
+        self._limits_uv = np.array([half_u, half_v]) - EDGE_MARGIN_M
         rotation = np.column_stack([self.blanket.u, self.blanket.v, self.blanket.normal])
         self._wxyz = matrix_to_wxyz(rotation)
         self.handles: dict[str, viser.TransformControlsHandle] = {}
@@ -141,7 +143,7 @@ class CutGizmo:
                 plan = plan_cut(start, end, speed, scene=self.scene_model, q_current=self.q_current())
                 result = Feasibility(tuple(start), tuple(end), True, "", plan.duration_s)
             except CutInfeasible as exc:
-                result = Feasibility(tuple(start), tuple(end), False, f"{exc.check}: {exc}")
+                result = Feasibility(tuple(start), tuple(end), False, str(exc))
             with self._lock:
                 stale = self._request is not None
             if stale:

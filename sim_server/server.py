@@ -369,7 +369,7 @@ class SimServer:
         try:
             plan = pending.future.result()
         except CutInfeasible as exc:
-            self.event("error", "rejected", f"tc/cut rejected: cut infeasible ({exc.check}): {exc}", ref=ref)
+            self.event("error", "rejected", f"tc/cut rejected: cut infeasible, {exc}", ref=ref)
             return
         self.task = CutTask(plan, sim=self.sim)
         self.sim.start_motion(self.task)

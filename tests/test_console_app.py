@@ -1,0 +1,50 @@
+"""ConsoleApp against a real sim server, without a browser: ghost, cut preview, panels."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from console.app import ConsoleApp
+from sim_server.link import LinkSettings
+from tests.helpers import client_for, free_port, running_server
+
+
+def wait_until(predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
+    with running_server(LinkSettings(0.1, 0.1), cameras=False) as (_server, ep), client_for(ep) as console_client, \
+            client_for(ep) as other_operator:
+        app = ConsoleApp(console_client, port=free_port())
+        try:
+            wait_until(lambda: console_client.state() is not None, 20, "telemetry")
+            assert app.server.get_host() == "127.0.0.1"
+            # Another operator moves the arm: the console's ghost and sliders follow the new target.
+            goal = np.array([0.3, 0.2, -0.2, 0.1, 0.0, 0.0])
+            other_operator.move_joints(goal)
+            wait_until(lambda: np.abs(app.scene.ghost_q - goal).max() < 2e-3, 20, "the ghost on the new target")
+            np.testing.assert_allclose([s.value for s in app.sliders], goal, atol=2e-3)
+            wait_until(lambda: "tc/joints accepted" in app.event_log.content, 10, "the event log")
+
+            # The default line across the middle of the blanket is feasible and may be started.
+            wait_until(lambda: app.gizmo.result.feasible is not None, 60, "the first feasibility check")
+            assert app.gizmo.result.feasible, app.gizmo.result.reason
+            assert not app.start_cut_button.disabled
+            # A line along the blanket's bottom edge is out of reach: red, the reason shown, no start.
+            app.gizmo.set_uv("start", (-0.45, -0.29))
+            app.gizmo.set_uv("end", (0.45, -0.29))
+            wait_until(lambda: app.gizmo.result.feasible is False, 60, "the infeasible verdict")
+            assert "unreachable" in app.gizmo.result.reason
+            assert app.start_cut_button.disabled
+            assert "Infeasible" in app.cut_status.content
+            # Handles are held on the blanket: a point dragged off it is clamped to the outline.
+            app.gizmo.set_uv("end", (3.0, 0.0))
+            np.testing.assert_allclose(app.gizmo.uv("end"), [0.499, 0.0])
+        finally:
+            app.close()
