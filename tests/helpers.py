@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import socket
+import time
 from collections.abc import Iterator
 
 from console.client import TeleopClient
@@ -36,3 +37,15 @@ def running_server(link: LinkSettings | None = None, **config) -> Iterator[tuple
 
 def client_for(endpoint: str, prefix: str = "era") -> TeleopClient:
     return TeleopClient(ZenohOptions(mode="peer", connect=[endpoint]), prefix=prefix)
+
+
+def wait_for_port(port: int, timeout_s: float = 60.0) -> None:
+    """Block until something accepts TCP connections on 127.0.0.1:``port``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout_s} s")
+        time.sleep(0.1)

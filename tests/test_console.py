@@ -15,7 +15,7 @@ import pytest
 
 from sim_server.zenoh_session import ZenohOptions
 from tests.browser import CHROMIUM, chromium_page, slider
-from tests.helpers import client_for, free_port
+from tests.helpers import client_for, free_port, wait_for_port
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium is not installed")
 
@@ -97,6 +97,7 @@ def test_moving_a_slider_sends_tc_joints_and_the_arm_follows(page, teleop):
         sub = session.declare_subscriber("era/tc/joints", lambda s: seen.append(json.loads(s.payload.to_bytes())))
         watcher.wait_for(lambda c: c.state() is not None, timeout=20)
         track = page.locator(f"[id='{page.locator('label', has_text='joint1').first.get_attribute('for')}']")
+        track.scroll_into_view_if_needed()
         box = track.bounding_box()
         page.mouse.click(box["x"] + 0.7 * box["width"], box["y"] + box["height"] / 2)
         page.get_by_role("button", name="Apply joint targets").click()
@@ -148,12 +149,14 @@ def test_stop_holds_the_arm(page, teleop):
     _url, endpoint, _lines = teleop
     with client_for(endpoint) as watcher:
         watcher.wait_for(lambda c: c.state() is not None, timeout=20)
-        goal = [-1.2, 0.3, 0.3, 0.3, 0.0, 0.0]  # a 6 s move at joint 1's 0.2 rad/s
+        goal = [-1.5, 0.3, 0.3, 0.3, 0.0, 0.0]  # a 7.5 s move at joint 1's 0.2 rad/s
         watcher.move_joints(goal)
         watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.02, timeout=20)
         count = watcher.event_count
         t0 = time.monotonic()
-        page.get_by_role("button", name="Stop", exact=True).click()
+        # force: skip Playwright's wait for a layout stable over two animation frames, which takes
+        # seconds on software WebGL; the click itself is a real one.
+        page.get_by_role("button", name="Stop", exact=True).click(force=True)
         print(f"click took {time.monotonic() - t0:.2f} s")
         event = watcher.wait_for_event(("accepted", "rejected"), timeout=10, after=count)
         assert event["ref"]["key"] == "era/tc/stop", event
@@ -166,34 +169,51 @@ def test_stop_holds_the_arm(page, teleop):
 
 def start_sim(endpoint: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "sim_server", "--listen", endpoint, "--up-delay", "0.1", "--down-delay", "0.1",
-         "--no-cameras"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [
+            sys.executable,
+            "-m",
+            "sim_server",
+            "--listen",
+            endpoint,
+            "--up-delay",
+            "0.1",
+            "--down-delay",
+            "0.1",
+            "--no-cameras",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
 
 
-def test_console_survives_a_sim_restart_and_shows_a_banner_meanwhile():
+def test_console_survives_a_sim_restart_and_shows_a_banner_meanwhile(page):
     """Two tabs of one ``era-console``; the sim goes away and comes back on the same endpoint."""
     endpoint, web_port = f"tcp/127.0.0.1:{free_port()}", free_port()
     sim = start_sim(endpoint)
     console = subprocess.Popen(
         [sys.executable, "-m", "console", "--connect", endpoint, "--port", str(web_port)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     try:
-        with chromium_page(f"http://127.0.0.1:{web_port}") as page:
-            second_tab = page.context.new_page()
-            second_tab.goto(f"http://127.0.0.1:{web_port}", wait_until="domcontentloaded")
-            for tab in (page, second_tab):
+        wait_for_port(web_port)
+        tabs = [page.context.new_page() for _ in range(2)]  # the module's browser, one Playwright per process
+        try:
+            for tab in tabs:
+                tab.goto(f"http://127.0.0.1:{web_port}", wait_until="domcontentloaded", timeout=60_000)
+            for tab in tabs:
                 tab.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
             sim.send_signal(signal.SIGTERM)
             sim.wait(timeout=10)
-            for tab in (page, second_tab):
+            for tab in tabs:
                 tab.wait_for_selector("#era-banner[data-state=lost]", timeout=30_000)
                 assert "NO TELEMETRY" in tab.locator("#era-banner").inner_text()
             sim = start_sim(endpoint)
-            for tab in (page, second_tab):
+            for tab in tabs:
                 tab.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
+        finally:
+            for tab in tabs:
+                tab.close()
     finally:
         for proc in (console, sim):
             proc.send_signal(signal.SIGTERM)
