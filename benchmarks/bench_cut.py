@@ -20,21 +20,7 @@ import numpy as np
 from sim_server.arm import ArmSimulation
 from sim_server.blanket import BlanketCuts
 from sim_server.cut import CutInfeasible, CutTask, plan_cut
-from sim_server.model import SceneModel
-
-
-def random_line(blanket, rng, min_length_m=0.2, max_length_m=0.8, edge_margin_m=0.01):
-    """A straight line (start, end: world, m) with both ends on the blanket: length uniform in
-    [min, max], then direction and start uniform among those that fit."""
-    half = np.array(blanket.size) / 2 - edge_margin_m
-    while True:
-        length_m = rng.uniform(min_length_m, max_length_m)
-        for _ in range(200):
-            uv0 = rng.uniform(-half, half)
-            angle = rng.uniform(0, 2 * np.pi)
-            uv1 = uv0 + length_m * np.array([np.cos(angle), np.sin(angle)])
-            if np.all(np.abs(uv1) <= half):
-                return blanket.from_plane(np.append(uv0, 0.0)), blanket.from_plane(np.append(uv1, 0.0))
+from sim_server.model import SceneModel, random_line
 
 
 def bare_step_time_s(model: mujoco.MjModel, n: int = 20000) -> float:

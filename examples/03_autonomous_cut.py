@@ -20,18 +20,6 @@ from sim_server.model import Blanket, SceneModel
 from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 
-def blanket_from_info(info: dict) -> Blanket:
-    b = info["blanket"]
-    return Blanket(
-        np.array(b["center"]),
-        np.array(b["normal"]),
-        np.array(b["u"]),
-        np.array(b["v"]),
-        tuple(b["size"]),
-        float(b["thickness"]),
-    )
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--start-uv", type=float, nargs=2, default=(-0.2, 0.1), help="start on the blanket (m)")
@@ -42,7 +30,7 @@ def main() -> None:
     with TeleopClient(options_from_args(args), prefix=args.prefix) as client:
         info = client.info()
         link = info["link"]
-        blanket = blanket_from_info(info)
+        blanket = Blanket.from_json(info["blanket"])
         start = blanket.from_plane(np.array([*args.start_uv, 0.0]))
         end = blanket.from_plane(np.array([*args.end_uv, 0.0]))
         client.wait_for(lambda c: c.state() is not None, timeout=link["down_delay_s"] + 10)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import signal
 import sys
 import threading
+from collections.abc import Iterator
 
 from sim_server.link import LinkSettings
 from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
@@ -63,26 +65,37 @@ def install_signal_handlers(stop: threading.Event) -> None:
         signal.signal(sig, lambda *_: stop.set())
 
 
+def configure_logging(level: str) -> None:
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+@contextlib.contextmanager
+def serving(config) -> Iterator:
+    """A started sim server with its physics running; stopped (sessions closed) on exit."""
+    from sim_server.server import SimServer
+
+    server = SimServer(config)
+    server.start()
+    server.serve_in_thread()
+    try:
+        yield server
+    finally:
+        logging.getLogger("era.sim").info("shutting down")
+        server.stop()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    configure_logging(args.log_level)
     try:
         config = config_from_args(args)
     except ValueError as exc:
         print(f"era-sim: {exc}", file=sys.stderr)
         return 2
-    from sim_server.server import SimServer
-
     stop = threading.Event()
     install_signal_handlers(stop)
-    server = SimServer(config)
-    server.start()
-    server.serve_in_thread()
-    try:
+    with serving(config):
         stop.wait()
-    finally:
-        logging.getLogger("era.sim").info("shutting down")
-        server.stop()
     return 0
 
 

@@ -60,6 +60,18 @@ class Blanket:
             abs(n) <= self.thickness and abs(u) <= self.size[0] / 2 - margin_m and abs(v) <= self.size[1] / 2 - margin_m
         )
 
+    @classmethod
+    def from_json(cls, obj: dict) -> Blanket:
+        """The blanket of a ``P/sim/info`` reply (its ``blanket`` field)."""
+        return cls(
+            np.array(obj["center"], float),
+            np.array(obj["normal"], float),
+            np.array(obj["u"], float),
+            np.array(obj["v"], float),
+            (float(obj["size"][0]), float(obj["size"][1])),
+            float(obj["thickness"]),
+        )
+
     def to_json(self) -> dict:
         return {
             "center": self.center.tolist(),
@@ -152,3 +164,26 @@ class SceneModel:
         name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom_id)
         body = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, self.model.geom_bodyid[geom_id])
         return name or f"{body}/geom{geom_id}"
+
+
+def random_line(
+    blanket: Blanket,
+    rng: np.random.Generator,
+    min_length_m: float = 0.2,
+    max_length_m: float = 0.8,
+    edge_margin_m: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A random straight cut line (start, end: world, m) on the blanket's mid-plane, for demos and tests.
+
+    The length is uniform in [min, max]; then start and direction are uniform among those that keep
+    both ends ``edge_margin_m`` inside the outline.
+    """
+    half = np.array(blanket.size) / 2 - edge_margin_m
+    while True:
+        length_m = rng.uniform(min_length_m, max_length_m)
+        for _ in range(200):
+            uv0 = rng.uniform(-half, half)
+            angle = rng.uniform(0, 2 * np.pi)
+            uv1 = uv0 + length_m * np.array([np.cos(angle), np.sin(angle)])
+            if np.all(np.abs(uv1) <= half):
+                return blanket.from_plane(np.append(uv0, 0.0)), blanket.from_plane(np.append(uv1, 0.0))

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 
@@ -49,3 +52,18 @@ def wait_for_port(port: int, timeout_s: float = 60.0) -> None:
         if time.monotonic() > deadline:
             raise TimeoutError(f"nothing listens on 127.0.0.1:{port} after {timeout_s} s")
         time.sleep(0.1)
+
+
+def start_sim_process(endpoint: str, *args: str, env: dict | None = None, capture: bool = True) -> subprocess.Popen:
+    """``python -m sim_server`` listening on ``endpoint`` with a zero-delay link, plus ``args``.
+
+    With ``capture``, stdout and stderr are one text pipe (read it after the process ended).
+    """
+    out = subprocess.PIPE if capture else subprocess.DEVNULL
+    return subprocess.Popen(
+        [sys.executable, "-m", "sim_server", "--listen", endpoint, "--up-delay", "0", "--down-delay", "0", *args],
+        stdout=out,
+        stderr=subprocess.STDOUT if capture else subprocess.DEVNULL,
+        text=True,
+        env=os.environ | {"PYTHONUNBUFFERED": "1"} | (env or {}),
+    )

@@ -15,7 +15,7 @@ import pytest
 
 from sim_server.zenoh_session import ZenohOptions
 from tests.browser import CHROMIUM, chromium_page, slider
-from tests.helpers import client_for, free_port, wait_for_port
+from tests.helpers import client_for, free_port, start_sim_process, wait_for_port
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium is not installed")
 
@@ -168,22 +168,7 @@ def test_stop_holds_the_arm(page, teleop):
 
 
 def start_sim(endpoint: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sim_server",
-            "--listen",
-            endpoint,
-            "--up-delay",
-            "0.1",
-            "--down-delay",
-            "0.1",
-            "--no-cameras",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    return start_sim_process(endpoint, "--no-cameras", capture=False)
 
 
 def test_console_survives_a_sim_restart_and_shows_a_banner_meanwhile(page):

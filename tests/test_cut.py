@@ -15,7 +15,7 @@ from sim_server.arm import ArmSimulation
 from sim_server.blanket import BlanketCuts
 from sim_server.collision import ClearanceChecker
 from sim_server.cut import CutInfeasible, CutTask, plan_cut
-from sim_server.model import SCENE_XML, SceneModel
+from sim_server.model import SCENE_XML, SceneModel, random_line
 
 #: Random lines cut one after the other (the first from home, the others from the last stand-off).
 N_CHAINED_LINES = 30
@@ -29,20 +29,6 @@ FORMERLY_REJECTED_UV = [
     ((-0.097, -0.086), (0.421, -0.171)),
     ((-0.079, -0.136), (0.454, -0.069)),
 ]
-
-
-def random_line(blanket, rng, min_length_m=0.2, max_length_m=0.8, edge_margin_m=0.01):
-    """A straight line (start, end: world, m) with both ends on the blanket: length uniform in
-    [min, max], then direction and start uniform among those that fit."""
-    half = np.array(blanket.size) / 2 - edge_margin_m
-    while True:
-        length_m = rng.uniform(min_length_m, max_length_m)
-        for _ in range(200):
-            uv0 = rng.uniform(-half, half)
-            angle = rng.uniform(0, 2 * np.pi)
-            uv1 = uv0 + length_m * np.array([np.cos(angle), np.sin(angle)])
-            if np.all(np.abs(uv1) <= half):
-                return blanket.from_plane(np.append(uv0, 0.0)), blanket.from_plane(np.append(uv1, 0.0))
 
 
 def run(sim: ArmSimulation, task: CutTask, cuts: BlanketCuts | None = None, max_s=120.0, on_tick=None):

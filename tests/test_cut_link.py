@@ -28,18 +28,6 @@ DEBUG_DIR = os.environ.get("ERA_TEST_IMAGE_DIR")  # set to keep the camera test'
 CAMERA = {"camera_width": 320, "camera_height": 240, "camera_fps": 10}
 
 
-def blanket_of(info: dict) -> Blanket:
-    b = info["blanket"]
-    return Blanket(
-        np.array(b["center"]),
-        np.array(b["normal"]),
-        np.array(b["u"]),
-        np.array(b["v"]),
-        tuple(b["size"]),
-        b["thickness"],
-    )
-
-
 def test_example_cut_runs_through_the_default_link():
     """``examples/03_autonomous_cut.py`` as users run it, against the default 2.5 s + 2.5 s link."""
     with running_server(LinkSettings(), cameras=False) as (server, endpoint):
@@ -71,7 +59,7 @@ def link_session():
     with running_server(LinkSettings(UP, DOWN), **CAMERA) as (server, endpoint), client_for(endpoint) as client:
         client.wait_for(lambda c: c.state() is not None, timeout=20)
         info = client.info()
-        yield server, client, blanket_of(info), info
+        yield server, client, Blanket.from_json(info["blanket"]), info
 
 
 def reset(client, timeout=10.0) -> None:
@@ -164,7 +152,7 @@ def test_infeasible_cuts_are_rejected_naming_the_check_and_nothing_moves(link_se
     seq = client.start_cut(b.from_plane(uv_start), b.from_plane(uv_end), 0.1)
     answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10, after=after)
     assert answer["code"] == "rejected" and answer["level"] == "error"
-    assert f"({check})" in answer["message"], answer["message"]
+    assert f"cut infeasible, {check}: " in answer["message"], answer["message"]
     t_answer = answer["stamp"]
     client.wait_for(lambda c: c.state()["stamp"] > t_answer + 0.5, timeout=5)
     state = client.state()

@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
-import subprocess
-import sys
 import time
 
 import cv2
@@ -14,7 +11,7 @@ import numpy as np
 import pytest
 
 from sim_server.link import LinkSettings
-from tests.helpers import client_for, free_port, running_server
+from tests.helpers import client_for, free_port, running_server, start_sim_process
 
 UP, DOWN = 0.3, 0.3
 
@@ -196,26 +193,7 @@ def test_order_is_preserved_and_loss_drops_about_the_asked_fraction():
 
 def test_sigterm_shuts_down_within_a_second():
     port = free_port()
-    env = os.environ | {"PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sim_server",
-            "--listen",
-            f"tcp/127.0.0.1:{port}",
-            "--up-delay",
-            "0",
-            "--down-delay",
-            "0",
-            "--camera-size",
-            "160x120",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        env=env,
-        text=True,
-    )
+    proc = start_sim_process(f"tcp/127.0.0.1:{port}", "--camera-size", "160x120")
     try:
         with client_for(f"tcp/127.0.0.1:{port}") as client:
             client.wait_for(lambda c: c.state() is not None, timeout=30)
@@ -235,24 +213,7 @@ def test_sigterm_shuts_down_within_a_second():
 
 def test_server_without_gl_runs_with_cameras_off():
     port = free_port()
-    env = os.environ | {"MUJOCO_GL": "disable", "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sim_server",
-            "--listen",
-            f"tcp/127.0.0.1:{port}",
-            "--up-delay",
-            "0",
-            "--down-delay",
-            "0",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        env=env,
-        text=True,
-    )
+    proc = start_sim_process(f"tcp/127.0.0.1:{port}", env={"MUJOCO_GL": "disable"})
     try:
         with client_for(f"tcp/127.0.0.1:{port}") as client:
             client.wait_for(lambda c: c.state() is not None, timeout=30)
