@@ -16,6 +16,7 @@ state, so viser's batching never sees more than one update per node per frame.
 
 from __future__ import annotations
 
+import functools
 import html
 import logging
 import threading
@@ -107,9 +108,10 @@ class ConsoleApp:
                 icon=viser.Icon.STEERING_WHEEL,
                 hint="claim command authority (takes it from another operator)",
             )
-            self.take_button.on_click(lambda _e: self._set_authority(self.client.claim_authority(force=True)))
+            take = functools.partial(self.client.claim_authority, force=True)
+            self.take_button.on_click(lambda _e: self._request_authority(take))
             self.release_button = gui.add_button("Release command", icon=viser.Icon.HAND_OFF)
-            self.release_button.on_click(lambda _e: self._set_authority(self.client.release_authority()))
+            self.release_button.on_click(lambda _e: self._request_authority(self.client.release_authority))
 
         with gui.add_folder("Joints", order=40):
             self.mode = gui.add_dropdown(
@@ -272,6 +274,12 @@ class ConsoleApp:
         seq = self.client.start_cut(result.start_m, result.end_m, self.gizmo.speed_mps)
         log.info("sent tc/cut start seq %d", seq)
 
+    def _request_authority(self, request) -> None:
+        try:
+            self._set_authority(request())
+        except TimeoutError as exc:  # sim down: say so, change nothing
+            _set_content(self.authority_status, self._authority_markdown(str(exc)))
+
     def _set_authority(self, reply: dict) -> None:
         self._authority = {"holder": reply.get("holder"), "since": reply.get("since")}
         if reply.get("granted") is False:
@@ -279,7 +287,7 @@ class ConsoleApp:
         _set_content(self.authority_status, self._authority_markdown(reply.get("message")))
 
     def _authority_markdown(self, note: str | None = None) -> str:
-        holder = self._authority["holder"] if hasattr(self, "_authority") else None
+        holder = self._authority["holder"]
         me = self.client.operator
         if holder is None:
             text = f"Nobody holds command authority: anyone may command. You are `{me}`."

@@ -83,8 +83,8 @@ class _Rate:
 
 
 def default_operator_id() -> str:
-    """``user@host:pid``: unique per program on a network, readable in the console."""
-    return f"{getpass.getuser()}@{socket.gethostname()}:{os.getpid()}"[:64]
+    """``user@host:pid/xxxx``: readable in the console, unique per client (xxxx is random)."""
+    return f"{getpass.getuser()}@{socket.gethostname()}:{os.getpid()}/{random.randrange(16**4):04x}"[-64:]
 
 
 class TeleopClient:
@@ -95,7 +95,7 @@ class TeleopClient:
         prefix: key prefix ``P``.
         session: an already open session to use instead (it is then not closed by ``close()``).
         operator: the operator id sent with every telecommand (command authority); default
-            ``user@host:pid``.
+            ``user@host:pid/xxxx``.
     """
 
     def __init__(

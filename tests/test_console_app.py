@@ -19,8 +19,11 @@ def wait_until(predicate, timeout: float, what: str) -> None:
 
 
 def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
-    with running_server(LinkSettings(0.1, 0.1), cameras=False) as (_server, ep), client_for(ep) as console_client, \
-            client_for(ep) as other_operator:
+    with (
+        running_server(LinkSettings(0.1, 0.1), cameras=False) as (_server, ep),
+        client_for(ep) as console_client,
+        client_for(ep) as other_operator,
+    ):
         app = ConsoleApp(console_client, port=free_port())
         try:
             wait_until(lambda: console_client.state() is not None, 20, "telemetry")
@@ -35,14 +38,25 @@ def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
             # The default line across the middle of the blanket is feasible and may be started.
             wait_until(lambda: app.gizmo.result.feasible is not None, 60, "the first feasibility check")
             assert app.gizmo.result.feasible, app.gizmo.result.reason
-            assert not app.start_cut_button.disabled
+            wait_until(lambda: not app.start_cut_button.disabled, 5, "Start enabled")
             # A line along the blanket's bottom edge is out of reach: red, the reason shown, no start.
             app.gizmo.set_uv("start", (-0.45, -0.29))
             app.gizmo.set_uv("end", (0.45, -0.29))
             wait_until(lambda: app.gizmo.result.feasible is False, 60, "the infeasible verdict")
             assert "unreachable" in app.gizmo.result.reason
-            assert app.start_cut_button.disabled
-            assert "Infeasible" in app.cut_status.content
+            wait_until(
+                lambda: app.start_cut_button.disabled and "Infeasible" in app.cut_status.content,
+                5,
+                "Start disabled with the reason shown",
+            )
+            # Command authority from the console's panel: taken, shown, and other operators are refused.
+            app._request_authority(lambda: console_client.claim_authority(force=True))
+            assert "You hold command authority" in app.authority_status.content
+            seq = other_operator.move_joints(goal * 0)
+            answer = other_operator.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10)
+            assert answer["code"] == "rejected"
+            app._request_authority(console_client.release_authority)
+            assert "Nobody holds command authority" in app.authority_status.content
             # Handles are held on the blanket: a point dragged off it is clamped to the outline.
             app.gizmo.set_uv("end", (3.0, 0.0))
             np.testing.assert_allclose(app.gizmo.uv("end"), [0.499, 0.0])
