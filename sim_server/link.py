@@ -193,9 +193,9 @@ class LatencyLink:
         queue = self.camera_downlink if camera else self.downlink
         return queue.push(item, s.down_delay_s, s.jitter_s, s.loss, size, now_s)
 
-    def clear(self) -> None:
-        for queue in (self.uplink, self.downlink, self.camera_downlink):
-            queue.clear()
+    def clear(self) -> int:
+        """Drop everything in flight, both ways; return how many messages were dropped."""
+        return sum(queue.clear() for queue in (self.uplink, self.downlink, self.camera_downlink))
 
     def stats(self) -> dict:
         return {

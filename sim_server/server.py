@@ -87,7 +87,6 @@ class _Uplinked:
     name: str
     payload: bytes | None
     size: int
-    received_s: float
 
 
 class SimServer:
@@ -303,7 +302,7 @@ class SimServer:
             return
         raw = sample.payload.to_bytes()
         payload = raw if len(raw) <= protocol.MAX_TELECOMMAND_BYTES else None
-        self.link.send_up(_Uplinked(name, payload, len(raw), time.time()), size=len(payload or b""))
+        self.link.send_up(_Uplinked(name, payload, len(raw)), size=len(payload or b""))
 
     def _apply(self, item: _Uplinked) -> None:
         key = f"{self.keys.prefix}/tc/{item.name}"
@@ -445,7 +444,7 @@ class SimServer:
 
     def _do_reset(self) -> None:
         self._drop_pending_cut("the simulation was reset")
-        dropped = sum(q.clear() for q in (self.link.uplink, self.link.downlink, self.link.camera_downlink))
+        dropped = self.link.clear()
         self.task = None
         self._last_task_state = "idle"
         self.sim.reset()
