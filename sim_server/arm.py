@@ -82,6 +82,11 @@ class ArmSimulation:
         """Where the arm is going: the shaper's goal, or the active motion's setpoint."""
         return self.q_target.copy() if self.motion is not None else self.shaper.goal.copy()
 
+    @property
+    def holding(self) -> bool:
+        """True when the setpoint stands still (no motion, the shaper at its goal)."""
+        return self.motion is None and self.shaper.settled
+
     def world_T_tool(self) -> np.ndarray:
         """Pose of the ``tool_tip`` site in the world frame (4x4)."""
         T = np.eye(4)

@@ -150,15 +150,22 @@ class SceneModel:
 
         The blade-blanket pair is excluded in the model itself, so it never appears here.
         """
+        return self.forbidden_contact_depth(data)[0]
+
+    def forbidden_contact_depth(self, data: mujoco.MjData) -> tuple[list[tuple[str, str]], float]:
+        """``forbidden_contacts`` and the deepest penetration among them (m, >= 0; 0 without contact)."""
         m = self.model
-        found = []
+        found, depth_m = [], 0.0
         for c in data.contact[: data.ncon]:
             b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
             if b1 in self.arm_body_ids and b2 in self.spacecraft_body_ids:
                 found.append((c.geom1, c.geom2))
             elif b2 in self.arm_body_ids and b1 in self.spacecraft_body_ids:
                 found.append((c.geom2, c.geom1))
-        return [(self.geom_label(g1), self.geom_label(g2)) for g1, g2 in found]
+            else:
+                continue
+            depth_m = max(depth_m, -float(c.dist))
+        return [(self.geom_label(g1), self.geom_label(g2)) for g1, g2 in found], depth_m
 
     def geom_label(self, geom_id: int) -> str:
         name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom_id)

@@ -43,6 +43,7 @@ TASK_RATE_HZ = 10.0  # task telemetry while a task runs (contract: >= 5 Hz)
 IDLE_RATE_HZ = 1.0  # task and blanket telemetry otherwise
 MAX_CATCHUP_S = 0.25  # beyond this lag the loop drops the backlog instead of racing
 CAMERA_SNAPSHOT_PERIOD_S = 0.01
+SAFETY_DEEPER_M = 0.001  # still in contact after a stop: pushing this much deeper stops the arm again
 
 
 @dataclass
@@ -113,7 +114,7 @@ class SimServer:
         self._camera_rig: CameraRig | None = None
         self.cameras_active = False
         self.real_time_factor = 0.0
-        self._in_contact = False
+        self._contact_depth_m: float | None = None  # penetration when the last safety stop latched
         self._last_task_state = "idle"
         self._published_cuts_version = -1
         self._overflow_reported: dict[str, int] = {}
@@ -275,19 +276,23 @@ class SimServer:
         self._check_safety()
 
     def _check_safety(self) -> None:
-        if self.sim.data.ncon == 0:
-            self._in_contact = False
-            return
-        contacts = self.scene.forbidden_contacts(self.sim.data)
+        """Stop the arm on contact with a satellite, and again if, still touching, it pushes deeper.
+
+        Backing off a contact is allowed (that is how the operator gets clear after a stop).
+        """
+        contacts, depth_m = self.scene.forbidden_contact_depth(self.sim.data) if self.sim.data.ncon else ([], 0.0)
         if not contacts:
-            self._in_contact = False
+            if not self.sim.holding:
+                self._contact_depth_m = None  # clear of it under a new command: the next contact stops again
+            return  # (a held arm bouncing off and back after a stop is the same impact)
+        latched = self._contact_depth_m
+        if latched is not None and (self.sim.holding or depth_m <= latched + SAFETY_DEEPER_M):
+            self._contact_depth_m = min(latched, depth_m)  # backing off lowers the bar
             return
-        if self._in_contact:
-            return
-        self._in_contact = True
+        self._contact_depth_m = depth_m
         self.sim.hold()
         pairs = ", ".join(f"{a} with {b}" for a, b in sorted(set(contacts)))
-        message = f"contact of {pairs}: arm stopped"
+        message = f"contact of {pairs} ({1000 * depth_m:.1f} mm deep): arm stopped"
         if self.task is not None and not self.task.finished:
             self.task.fail(f"safety stop: {message}")
         self.event("error", "safety_stop", message)
@@ -449,7 +454,7 @@ class SimServer:
         self._last_task_state = "idle"
         self.sim.reset()
         self.cuts.reset()
-        self._in_contact = False
+        self._contact_depth_m = None
         log.info("reset: arm home, blanket uncut, %d queued messages dropped", dropped)
         self.event("info", "reset", f"simulation reset: arm home, blanket uncut, {dropped} queued messages dropped")
         self._publish_task()

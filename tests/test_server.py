@@ -240,6 +240,15 @@ def test_contact_with_a_satellite_is_a_safety_stop_and_the_arm_can_back_off():
         q_stopped = client.state()["position"][1]
         assert 1.1 < q_stopped < 1.4  # stopped at the contact, well short of the 1.5 rad target
         assert client.state()["target"][1] < 1.45
+        stops = [e for e in client.events() if e["code"] == "safety_stop"]
+        assert len(stops) == 1  # one impact, one stop
+        # Still touching, the operator pushes on: stopped again. Backing off is allowed.
+        count = client.event_count
+        seq = client.move_joints([0.0, 1.5, 0.0, 0.0, 0.0, 0.0])
+        assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
+        client.wait_for_event("safety_stop", timeout=10, after=count)
+        client.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-3, timeout=10)
+        assert client.state()["position"][1] < q_stopped + 0.01
         seq = client.move_joints([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
         assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
         client.wait_for(lambda c: abs(c.state()["position"][1] - 0.5) < 2e-3, timeout=30)
