@@ -189,11 +189,38 @@ class LineMotion:
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
         self.elapsed_s += dt_s
-        base_T_tool, jac = forward_kinematics_and_jacobian(self.q)
         distance_m, speed_mps = self.path_distance(self.elapsed_s)
-        p_ref = self.start_m + self.direction * distance_m
-        v = self.direction * speed_mps + self.position_gain_per_s * (p_ref - base_T_tool[:3, 3])
-        w = self.rotation_gain_per_s * rotation_error(self.base_R_tool, base_T_tool[:3, :3])
-        qdot = damped_pinv_solve(jac, np.concatenate([v, w]), adaptive_damping(jac))
-        self.q = self.q + qdot * dt_s
+        self.q, qdot = resolved_rate_step(
+            self.q,
+            self.start_m + self.direction * distance_m,
+            self.direction * speed_mps,
+            self.base_R_tool,
+            dt_s,
+            self.position_gain_per_s,
+            self.rotation_gain_per_s,
+        )
         return self.q.copy(), qdot
+
+
+def resolved_rate_step(
+    q,
+    p_ref_m,
+    v_ref_mps,
+    base_R_tool,
+    dt_s: float,
+    position_gain_per_s: float = 20.0,
+    rotation_gain_per_s: float = 20.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One closed-loop resolved-rate step of the setpoint ``q`` (seed eq. 3.21-3.22).
+
+    ``qdot = J(q)^-1 [v_ref + k_p (p_ref - p(q)); k_r rot_err(base_R_tool, R(q))]``, damped near
+    singularities, then ``q + qdot dt``. Base frame, m, m/s, rad.
+
+    Returns:
+        (new q, qdot).
+    """
+    base_T_tool, jac = forward_kinematics_and_jacobian(q)
+    v = v_ref_mps + position_gain_per_s * (p_ref_m - base_T_tool[:3, 3])
+    w = rotation_gain_per_s * rotation_error(base_R_tool, base_T_tool[:3, :3])
+    qdot = damped_pinv_solve(jac, np.concatenate([v, w]), adaptive_damping(jac))
+    return q + qdot * dt_s, qdot

@@ -18,13 +18,7 @@ import itertools
 
 import numpy as np
 
-from sim_server.control import LineMotion, SetpointShaper
-from sim_server.kinematics import (
-    adaptive_damping,
-    damped_pinv_solve,
-    forward_kinematics_and_jacobian,
-    rotation_error,
-)
+from sim_server.control import LineMotion, SetpointShaper, resolved_rate_step
 
 
 def _segment_limits(delta_rad: np.ndarray, velocity_limit_radps, accel_limit_radps2) -> tuple[float, float]:
@@ -183,12 +177,10 @@ class RetractMotion:
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
         self.elapsed_s += dt_s
-        base_T_tool, jac = forward_kinematics_and_jacobian(self.q)
         p_ref, v_ref = self.reference(self.elapsed_s)
-        v = v_ref + self.position_gain_per_s * (p_ref - base_T_tool[:3, 3])
-        w = self.rotation_gain_per_s * rotation_error(self.base_R_tool, base_T_tool[:3, :3])
-        qdot = damped_pinv_solve(jac, np.concatenate([v, w]), adaptive_damping(jac))
-        self.q = self.q + qdot * dt_s
+        self.q, qdot = resolved_rate_step(
+            self.q, p_ref, v_ref, self.base_R_tool, dt_s, self.position_gain_per_s, self.rotation_gain_per_s
+        )
         return self.q.copy(), qdot
 
 
@@ -240,10 +232,8 @@ class BrakeMotion:
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
         self.elapsed_s += dt_s
-        base_T_tool, jac = forward_kinematics_and_jacobian(self.q)
         p_ref, v_ref = self.reference(self.elapsed_s)
-        v = v_ref + self.position_gain_per_s * (p_ref - base_T_tool[:3, 3])
-        w = self.rotation_gain_per_s * rotation_error(self.base_R_tool, base_T_tool[:3, :3])
-        qdot = damped_pinv_solve(jac, np.concatenate([v, w]), adaptive_damping(jac))
-        self.q = self.q + qdot * dt_s
+        self.q, qdot = resolved_rate_step(
+            self.q, p_ref, v_ref, self.base_R_tool, dt_s, self.position_gain_per_s, self.rotation_gain_per_s
+        )
         return self.q.copy(), qdot
