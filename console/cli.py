@@ -31,19 +31,28 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     configure_logging(args.log_level)
-    from console.app import ConsoleApp
     from console.client import TeleopClient
 
     stop = threading.Event()
     install_signal_handlers(stop)
     with TeleopClient(options_from_args(args), prefix=args.prefix) as client:
-        app = ConsoleApp(client, host=args.host, port=args.port)
-        print(f"era-console ready at {app.url}", flush=True)
-        try:
-            stop.wait()
-        finally:
-            app.close()
+        serve_console(client, args, stop, "era-console ready at {url}")
     return 0
+
+
+def serve_console(client, args: argparse.Namespace, stop: threading.Event, ready: str, scene_model=None) -> None:
+    """Run the web console for ``client`` on ``args.host``/``args.port`` until ``stop`` is set.
+
+    ``ready`` is printed once it serves, with ``{url}`` filled in.
+    """
+    from console.app import ConsoleApp
+
+    app = ConsoleApp(client, host=args.host, port=args.port, scene_model=scene_model)
+    print(ready.format(url=app.url), flush=True)
+    try:
+        stop.wait()
+    finally:
+        app.close()
 
 
 if __name__ == "__main__":

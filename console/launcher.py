@@ -10,7 +10,7 @@ import argparse
 import sys
 import threading
 
-from console.cli import add_web_arguments
+from console.cli import add_web_arguments, serve_console
 from sim_server.cli import build_parser as build_sim_parser
 from sim_server.cli import config_from_args, configure_logging, install_signal_handlers, serving
 from sim_server.zenoh_session import ZenohOptions
@@ -32,19 +32,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"era-teleop: {exc}", file=sys.stderr)
         return 2
-    from console.app import ConsoleApp
     from console.client import TeleopClient
 
     stop = threading.Event()
     install_signal_handlers(stop)
     ground = ZenohOptions(mode="peer", connect=config.zenoh.listen or config.zenoh.connect)
     with serving(config) as sim, TeleopClient(ground, prefix=config.prefix) as client:
-        app = ConsoleApp(client, host=args.host, port=args.port, scene_model=sim.scene)
-        print(f"era-teleop ready: open {app.url}  (Ctrl-C to stop)", flush=True)
-        try:
-            stop.wait()
-        finally:
-            app.close()
+        serve_console(client, args, stop, "era-teleop ready: open {url}  (Ctrl-C to stop)", scene_model=sim.scene)
     return 0
 
 

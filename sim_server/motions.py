@@ -113,6 +113,13 @@ class JointPathMotion:
         return q, qdot
 
 
+def braking_profile(t_s: float, brake_s: float) -> tuple[float, float]:
+    """Constant deceleration to rest over ``brake_s``: (g, dg/dt), with ``p = p0 + v0 g`` (g in s)."""
+    if t_s >= brake_s:
+        return brake_s / 2.0, 0.0
+    return t_s - t_s**2 / (2.0 * brake_s), 1.0 - t_s / brake_s
+
+
 class RetractMotion:
     """Brake the blade tip's sideways velocity and rise along ``direction`` by ``rise_m``.
 
@@ -166,10 +173,7 @@ class RetractMotion:
 
     def reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(tip position (m), tip velocity (m/s)) of the reference at ``t_s``."""
-        if t_s < self.brake_s:
-            g, g_dot = t_s - t_s**2 / (2.0 * self.brake_s), 1.0 - t_s / self.brake_s
-        else:
-            g, g_dot = self.brake_s / 2.0, 0.0
+        g, g_dot = braking_profile(t_s, self.brake_s)
         r, r_dot = self._rise.path_distance(t_s)
         p = self.p0_m + self.v0_side_mps * g + self.direction * r
         return p, self.v0_side_mps * g_dot + self.direction * r_dot
@@ -226,7 +230,7 @@ class BrakeMotion:
         """(tip position (m), tip velocity (m/s)) of the reference at ``t_s``."""
         if t_s >= self.brake_s:
             return self.end_m.copy(), np.zeros(3)
-        g, g_dot = t_s - t_s**2 / (2.0 * self.brake_s), 1.0 - t_s / self.brake_s
+        g, g_dot = braking_profile(t_s, self.brake_s)
         return self.p0_m + self.v0_mps * g, self.v0_mps * g_dot
 
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -43,6 +43,7 @@ TASK_RATE_HZ = 10.0  # task telemetry while a task runs (contract: >= 5 Hz)
 IDLE_RATE_HZ = 1.0  # task and blanket telemetry otherwise
 MAX_CATCHUP_S = 0.25  # beyond this lag the loop drops the backlog instead of racing
 CAMERA_SNAPSHOT_PERIOD_S = 0.01
+EVENT_LOG_LEVELS = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
 SAFETY_DEEPER_M = 0.001  # still in contact after a stop: pushing this much deeper stops the arm again
 
 
@@ -250,8 +251,12 @@ class SimServer:
             if now - rtf_wall0 >= 5.0:
                 self.real_time_factor = (stepped_s - rtf_sim0) / (now - rtf_wall0)
                 report = log.warning if self.real_time_factor < 0.98 * speed else log.debug
-                report("real-time factor %.3f over the last %.0f s (asked %.3g)", self.real_time_factor,
-                       now - rtf_wall0, speed)
+                report(
+                    "real-time factor %.3f over the last %.0f s (asked %.3g)",
+                    self.real_time_factor,
+                    now - rtf_wall0,
+                    speed,
+                )
                 rtf_wall0, rtf_sim0 = now, stepped_s
                 self._report_overflow()
             next_due = wall0 + (sim_elapsed + dt) / speed
@@ -259,13 +264,19 @@ class SimServer:
 
     def _report_overflow(self) -> None:
         """Say (log and event) when a full link queue dropped new messages since the last report."""
-        for name, queue in (("telemetry downlink", self.link.downlink), ("camera downlink", self.link.camera_downlink),
-                            ("uplink", self.link.uplink)):
+        for name, queue in (
+            ("telemetry downlink", self.link.downlink),
+            ("camera downlink", self.link.camera_downlink),
+            ("uplink", self.link.uplink),
+        ):
             dropped = queue.dropped_overflow - self._overflow_reported.get(name, 0)
             if dropped > 0:
                 self._overflow_reported[name] = queue.dropped_overflow
-                self.event("warning", "link_overflow",
-                           f"{name} full ({len(queue)} queued): dropped the {dropped} newest messages")
+                self.event(
+                    "warning",
+                    "link_overflow",
+                    f"{name} full ({len(queue)} queued): dropped the {dropped} newest messages",
+                )
 
     def _tick(self) -> None:
         self.sim.step()
@@ -356,8 +367,9 @@ class SimServer:
                 raise Rejected("another cut is being planned")
             # Planning takes a few tenths of a second: off the physics thread, answered when done.
             q_now = self.sim.q
-            future = self._planner.submit(plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self.scene,
-                                          q_current=q_now)
+            future = self._planner.submit(
+                plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self.scene, q_current=q_now
+            )
             self._pending_cut = _PendingCut(cmd, future)
             return None
         raise Rejected(f"unhandled telecommand {type(cmd).__name__}")
@@ -379,8 +391,9 @@ class SimServer:
         self.sim.start_motion(self.task)
         self._last_task_state = ""
         self._on_task_transition()
-        self.event("info", "accepted", f"tc/cut start accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s",
-                   ref=ref)
+        self.event(
+            "info", "accepted", f"tc/cut start accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s", ref=ref
+        )
 
     def _drop_pending_cut(self, reason: str) -> bool:
         """Reject the cut being planned, if any (its answer says ``reason``); True if there was one."""
@@ -388,8 +401,9 @@ class SimServer:
         if pending is None:
             return False
         pending.future.cancel()
-        self.event("error", "rejected", f"tc/cut rejected: {reason}", ref={"key": self.keys.tc_cut,
-                                                                              "seq": pending.cmd.seq})
+        self.event(
+            "error", "rejected", f"tc/cut rejected: {reason}", ref={"key": self.keys.tc_cut, "seq": pending.cmd.seq}
+        )
         return True
 
     def _cancel_task(self, reason: str) -> None:
@@ -542,7 +556,7 @@ class SimServer:
 
     def event(self, level: str, code: str, message: str, ref: dict | None = None, extra: dict | None = None) -> None:
         """Log an event and send it down on ``P/tm/events``."""
-        getattr(log, {"info": "info", "warning": "warning", "error": "error"}[level])("event %s: %s", code, message)
+        log.log(EVENT_LOG_LEVELS[level], "event %s: %s", code, message)
         self._downlink_json(
             self.keys.events, {"level": level, "code": code, "message": message, "ref": ref, **(extra or {})}
         )
@@ -572,8 +586,9 @@ class SimServer:
                     if pub is None:
                         # Camera frames may be dropped under congestion (the next one follows); joint
                         # states, events, task and blanket telemetry block this thread instead (never physics).
-                        congestion = (zenoh.CongestionControl.DROP if encoding == "image/jpeg"
-                                      else zenoh.CongestionControl.BLOCK)
+                        congestion = (
+                            zenoh.CongestionControl.DROP if encoding == "image/jpeg" else zenoh.CongestionControl.BLOCK
+                        )
                         pub = publishers[key] = session.declare_publisher(
                             key, encoding=encodings[encoding], congestion_control=congestion
                         )
