@@ -27,6 +27,7 @@ import viser
 
 from console.client import TeleopClient
 from console.cut_gizmo import CutGizmo, Feasibility
+from console.image_passthrough import show_jpeg
 from console.scene import ConsoleScene
 from sim_server.kinematics import JOINT_NAMES
 from sim_server.model import SceneModel
@@ -384,11 +385,7 @@ class ConsoleApp:
                 continue
             if frame.meta.get("seq") != self._camera_seq[name]:
                 self._camera_seq[name] = frame.meta.get("seq")
-                # Pass the JPEG straight through: viser sends its bytes to the browser as they are,
-                # no decode and re-encode (GuiImageHandle.image = ndarray would re-encode).
-                handle = self.camera_images[name]
-                handle._format = "jpeg"
-                handle._data = frame.jpeg
+                show_jpeg(self.camera_images[name], frame.jpeg)
             if self._tick % TEXT_EVERY:
                 continue
             fps = self.client.rate_hz(f"camera/{name}")

@@ -1,7 +1,10 @@
 """``era-teleop``: the sim server and the console together on one machine (the README's main job).
 
-Both run in this process on an embedded Zenoh peer on loopback: the sim listens on
-``tcp/127.0.0.1:7447`` and the console connects to it, exactly as two machines would.
+Both run in this process on one embedded Zenoh session: by default a peer listening on
+``tcp/127.0.0.1:7447``, or whatever ``--zenoh-config`` and the Zenoh flags make it. The console's
+client uses the sim's session, so it sees the sim however that session is configured, and other
+programs (scripts, more consoles) connect to it as to ``era-sim``. The console still goes through
+the latency link like any ground program: the link is onboard, not in Zenoh.
 """
 
 from __future__ import annotations
@@ -13,7 +16,6 @@ import threading
 from console.cli import add_web_arguments, serve_console
 from sim_server.cli import build_parser as build_sim_parser
 from sim_server.cli import config_from_args, configure_logging, install_signal_handlers, serving
-from sim_server.zenoh_session import ZenohOptions
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,10 +38,9 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = threading.Event()
     install_signal_handlers(stop)
-    ground = ZenohOptions(mode="peer", connect=config.zenoh.listen or config.zenoh.connect)
-    with serving(config) as sim, TeleopClient(ground, prefix=config.prefix) as client:
+    with serving(config, on_fatal=stop.set) as sim, TeleopClient(session=sim.session, prefix=config.prefix) as client:
         serve_console(client, args, stop, "era-teleop ready: open {url}  (Ctrl-C to stop)", scene_model=sim.scene)
-    return 0
+    return 1 if sim.fatal_error else 0
 
 
 if __name__ == "__main__":

@@ -1,20 +1,16 @@
 #!/usr/bin/env bash
-# Install everything the test suite needs on a fresh Debian machine, then run the whole suite.
-# Extra arguments go to pytest (e.g. `scripts/test.sh -k kinematics`).
+# The whole test suite on a fresh Debian machine. Installs Debian's chromium and the EGL libraries
+# (apt, as root), the package with its `test` extra into .venv-test (pip, no system site-packages:
+# a dependency missing from pyproject.toml fails here), then runs `ruff check .` and pytest.
+# Extra arguments go to pytest (e.g. `scripts/test.sh tests/test_kinematics.py`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/lib.sh
 
-need_apt=()
-command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
-for pkg in libegl1 libegl-mesa0 libgl1-mesa-dri; do
-  dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
-done
-if [ ${#need_apt[@]} -gt 0 ]; then
-  echo "installing Debian packages: ${need_apt[*]}"
-  apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null
-fi
-
-python -m pip install -q -e ".[test]"
+# shellcheck disable=SC2046  # one word per package
+era_need_debs $(era_python_debs) chromium libegl1 libegl-mesa0 libgl1-mesa-dri
+[ "${CI:-}" = true ] && export ERA_FRESH_VENV=1
+era_venv .venv-test "-e .[test]"
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
-python -m pytest "$@"
+.venv-test/bin/ruff check .
+exec .venv-test/bin/python -m pytest "$@"

@@ -1,8 +1,9 @@
 """Command authority: one operator at a time commands the arm; anyone may watch.
 
 While nobody holds authority every sender's telecommands are accepted (the plain contract).
-Once an operator holds it, telecommands that do not carry that operator's id are rejected.
-Claims and releases go through ``P/sim/authority`` (control plane, immediate).
+Once an operator holds it, telecommands that do not carry that operator's id are rejected, except
+``tc/stop``: a stop only makes the arm safer, so anyone may send one at any time. Claims and
+releases go through ``P/sim/authority`` (control plane, immediate).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import threading
 import time
 
-from sim_server.protocol import Rejected
+from sim_server.protocol import Rejected, Telecommand
 
 
 class CommandAuthority:
@@ -52,9 +53,14 @@ class CommandAuthority:
             self._holder, self._since = None, None
             return True, f"'{operator}' released command authority"
 
-    def check(self, operator: str | None) -> None:
-        """Raise ``Rejected`` unless ``operator`` may command now."""
+    def check(self, cmd: Telecommand) -> None:
+        """Raise ``Rejected`` unless ``cmd``'s sender may give it now (``cmd.needs_authority``)."""
         holder = self.holder
-        if holder is not None and operator != holder:
-            sender = f"'{operator}'" if operator else "a sender without an operator id"
+        if cmd.needs_authority and holder is not None and cmd.operator != holder:
+            sender = sender_label(cmd.operator)
             raise Rejected(f"command authority is held by '{holder}', not {sender}: claim it on P/sim/authority")
+
+
+def sender_label(operator: str | None) -> str:
+    """How event messages name the sender of a telecommand."""
+    return f"'{operator}'" if operator else "a sender without an operator id"

@@ -64,6 +64,8 @@ class CameraRig:
     Args:
         scene: the scene model (the rig makes its own ``MjData``).
         on_frame: called from the camera thread with each ``CameraFrame``.
+        on_failure: called from the camera thread, with the reason, if rendering fails after a
+            successful start (the rig has then stopped; the caller runs on without cameras).
         fps: frames per second per camera.
         width, height: image size (px).
         jpeg_quality: OpenCV JPEG quality 0..100.
@@ -79,9 +81,11 @@ class CameraRig:
         height: int = 480,
         jpeg_quality: int = 80,
         polylines: Callable[[], list] | None = None,
+        on_failure: Callable[[str], None] | None = None,
     ):
         self.scene = scene
         self.on_frame = on_frame
+        self.on_failure = on_failure
         self.fps = float(fps)
         self.width, self.height = int(width), int(height)
         self.jpeg_quality = int(jpeg_quality)
@@ -166,5 +170,10 @@ class CameraRig:
                         CameraFrame(name, seqs[name], stamp, sim_time, self.width, self.height, jpeg.tobytes())
                     )
                     seqs[name] += 1
+        except Exception as exc:  # a renderer that dies takes only the cameras down, never the sim
+            self.error = f"{type(exc).__name__}: {exc}"
+            log.exception("camera rendering failed; cameras stopped")
+            if self.on_failure is not None:
+                self.on_failure(self.error)
         finally:
             renderer.close()

@@ -70,11 +70,14 @@ def configure_logging(level: str) -> None:
 
 
 @contextlib.contextmanager
-def serving(config) -> Iterator:
-    """A started sim server with its physics running; stopped (sessions closed) on exit."""
+def serving(config, on_fatal=None) -> Iterator:
+    """A started sim server with its physics running; stopped (sessions closed) on exit.
+
+    ``on_fatal`` is called if a thread the arm needs dies (``server.fatal_error`` then says why).
+    """
     from sim_server.server import SimServer
 
-    server = SimServer(config)
+    server = SimServer(config, on_fatal=on_fatal)
     server.start()
     server.serve_in_thread()
     try:
@@ -94,9 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stop = threading.Event()
     install_signal_handlers(stop)
-    with serving(config):
+    with serving(config, on_fatal=stop.set) as server:
         stop.wait()
-    return 0
+    return 1 if server.fatal_error else 0
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ kinematics' base frame is the world. Metres, m/s, radians, seconds. ``world_R_to
 orientation of the blade-tip frame n (blade along ``-x_n``, rotary disc axis along ``y_n``).
 
 Planning (``plan_cut``) validates the request against the wire contract (both points on the
-blanket, ``>= 0.05 m`` apart, speed in (0, 0.1] m/s), then searches the blade's roll about the
+blanket, ``>= 0.05 m`` apart, speed in [0.005, 0.1] m/s), then searches the blade's roll about the
 blanket normal (the blade points along ``-normal``, into the blanket): for each roll it solves IK at
 the cut start and marches along the line with continuation, requiring every joint ``>= 0.02 rad``
 inside its limits and a well-conditioned Jacobian. The rolls are ranked by their smallest joint-limit
@@ -60,6 +60,7 @@ from sim_server.control import LineMotion
 from sim_server.kinematics import (
     JOINT_LOWER_RAD,
     JOINT_UPPER_RAD,
+    MAX_TIP_SPEED_MPS,
     N_JOINTS,
     UnreachableError,
     forward_kinematics_and_jacobian,
@@ -67,9 +68,12 @@ from sim_server.kinematics import (
 )
 from sim_server.model import Blanket, SceneModel
 from sim_server.motions import BrakeMotion, JointPathMotion, RetractMotion, joint_path_duration_s
+from sim_server.protocol import fmt
 
-#: Real ERA maximum tip speed (m/s), seed Table 2.1.
-MAX_SPEED_MPS = 0.1
+#: Cut speed range (m/s): at most the ERA's maximum tip speed; at least what cuts the blanket's
+#: diagonal (1.17 m) in 4 minutes, so a typo like 1e-9 cannot hold the arm at the blanket for years.
+MAX_SPEED_MPS = MAX_TIP_SPEED_MPS
+MIN_SPEED_MPS = 0.005
 #: Shortest accepted cut (m).
 MIN_LENGTH_M = 0.05
 #: Stand-off height (m) above the blanket mid-plane, along the normal.
@@ -475,7 +479,7 @@ def _check_on_blanket(blanket: Blanket, p_m: np.ndarray, which: str) -> None:
         raise CutInfeasible(
             f"{which}_off_blanket",
             f"{which} point {np.round(p_m, 4).tolist()} is off the blanket: its blanket coordinates are "
-            f"u={u:+.4f} m, v={v:+.4f} m, n={n:+.4f} m; valid is |u| <= {blanket.size[0] / 2:.3f} m, "
+            f"u={fmt(u)} m, v={fmt(v)} m, n={fmt(n)} m; valid is |u| <= {blanket.size[0] / 2:.3f} m, "
             f"|v| <= {blanket.size[1] / 2:.3f} m, |n| <= {blanket.thickness:.4f} m "
             f"(center {np.round(blanket.center, 4).tolist()}, normal {np.round(blanket.normal, 4).tolist()})",
         )
@@ -510,7 +514,7 @@ def plan_cut(
 
     Args:
         start, end: line end points (world, m), each on the blanket per the contract.
-        speed_mps: blade-tip speed along the line, in (0, 0.1].
+        speed_mps: blade-tip speed along the line, in [MIN_SPEED_MPS, MAX_SPEED_MPS].
         scene: the scene (default: a freshly loaded ``SceneModel``).
         q_current: joint configuration (rad) the approach starts from (default: home).
         standoff_m: stand-off height above the mid-plane (m).
@@ -545,10 +549,14 @@ def plan_cut(
     try:
         speed_mps = float(speed_mps)
     except (TypeError, ValueError) as exc:
-        raise CutInfeasible("speed", f"speed must be a number in (0, {MAX_SPEED_MPS}] m/s, got {speed_mps!r}") from exc
-    if not (np.isfinite(speed_mps) and 0.0 < speed_mps <= MAX_SPEED_MPS):
         raise CutInfeasible(
-            "speed", f"speed {speed_mps} m/s is outside (0, {MAX_SPEED_MPS}] m/s (the ERA's maximum tip speed)"
+            "speed", f"speed must be a number in [{MIN_SPEED_MPS}, {MAX_SPEED_MPS}] m/s, got {speed_mps!r}"
+        ) from exc
+    if not (np.isfinite(speed_mps) and MIN_SPEED_MPS <= speed_mps <= MAX_SPEED_MPS):
+        raise CutInfeasible(
+            "speed",
+            f"speed {speed_mps:.4g} m/s is outside [{MIN_SPEED_MPS}, {MAX_SPEED_MPS}] m/s (at most the ERA's "
+            "maximum tip speed; at least what finishes the longest cut in 4 minutes)",
         )
     q_from = scene.home_qpos.copy() if q_current is None else np.asarray(q_current, dtype=float).copy()
     if q_from.shape != (N_JOINTS,) or not np.all(np.isfinite(q_from)):

@@ -47,6 +47,9 @@ DH_TABLE: tuple[DHRow, ...] = (
 JOINT_LOWER_RAD = np.full(N_JOINTS, -np.pi / 2)
 JOINT_UPPER_RAD = np.full(N_JOINTS, np.pi / 2)
 
+#: The real ERA's maximum tip speed (m/s), seed Table 2.1: the autonomous cut's speed by default and at most.
+MAX_TIP_SPEED_MPS = 0.1
+
 #: Designed maximum reach (m): the sum of the link lengths of Table 2.2.
 MAX_REACH_M = 5.006
 

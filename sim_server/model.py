@@ -1,6 +1,6 @@
 """The MuJoCo model of the servicing scene and the facts read from it (one source of truth).
 
-The model lives in ``assets/``; this module loads it and reads the names, limits, camera
+The model lives in ``sim_server/assets/``; this module loads it and reads the names, limits, camera
 placement and blanket geometry that the rest of the code needs, so none of them is repeated.
 All positions are in the world frame (= the arm-base D-H frame 0), metres.
 """
@@ -13,10 +13,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from sim_server.assets import SCENE_XML
 from sim_server.kinematics import JOINT_NAMES
-
-ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
-SCENE_XML = ASSETS_DIR / "scene.xml"
 
 #: Camera names on the wire, and the MJCF camera each one renders.
 CAMERA_MJCF_NAMES = {"tool": "tool_cam", "base": "base_cam"}
@@ -84,7 +82,7 @@ class Blanket:
 
 
 def load_model(path: Path | str = SCENE_XML) -> mujoco.MjModel:
-    """Compile the scene (default ``assets/scene.xml``)."""
+    """Compile the scene (default the packaged ``scene.xml``)."""
     return mujoco.MjModel.from_xml_path(str(path))
 
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from sim_server.kinematics import N_JOINTS
+from sim_server.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
 
 PROTOCOL_VERSION = "1.0"
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.
@@ -23,6 +23,12 @@ CUT_ACTIONS = ("start", "abort")
 AUTHORITY_ACTIONS = ("claim", "release")
 MAX_OPERATOR_ID_CHARS = 64
 LINK_FIELDS = ("up_delay_s", "down_delay_s", "jitter_s", "loss")
+#: Longest settable link delay or jitter (s): an hour is beyond any Earth-orbit link.
+MAX_LINK_DELAY_S = 3600.0
+#: Largest ``seq`` accepted: what a signed 64-bit counter holds.
+MAX_SEQ = 2**63 - 1
+#: Blade-tip speed of a cut that names none (m/s).
+DEFAULT_CUT_SPEED_MPS = MAX_TIP_SPEED_MPS
 
 
 @dataclass(frozen=True)
@@ -112,37 +118,76 @@ class Rejected(ValueError):  # noqa: N818 - it is the contract's word for the ou
 
 @dataclass(frozen=True)
 class JointsCommand:
+    name: ClassVar[str] = "tc/joints"
+    needs_authority: ClassVar[bool] = True
+
     seq: int | None
     stamp: float | None
+    operator: str | None
     position_rad: np.ndarray
-    operator: str | None = None
 
 
 @dataclass(frozen=True)
 class CutStartCommand:
+    name: ClassVar[str] = "tc/cut start"
+    needs_authority: ClassVar[bool] = True
+
     seq: int | None
     stamp: float | None
+    operator: str | None
     start_m: np.ndarray
     end_m: np.ndarray
     speed_mps: float
-    operator: str | None = None
 
 
 @dataclass(frozen=True)
 class CutAbortCommand:
+    name: ClassVar[str] = "tc/cut abort"
+    needs_authority: ClassVar[bool] = True
+
     seq: int | None
     stamp: float | None
-    operator: str | None = None
+    operator: str | None
 
 
 @dataclass(frozen=True)
 class StopCommand:
+    """Brake to a hold. Accepted from anyone at any time: a stop only makes the arm safer."""
+
+    name: ClassVar[str] = "tc/stop"
+    needs_authority: ClassVar[bool] = False
+
     seq: int | None
     stamp: float | None
-    operator: str | None = None
+    operator: str | None
 
 
 Telecommand = JointsCommand | CutStartCommand | CutAbortCommand | StopCommand
+
+
+def shown(text: str, limit: int = 64) -> str:
+    """A sender's string as a message may quote it: non-printable characters escaped, cut at ``limit``."""
+    head = text[:limit]
+    head = head if head.isprintable() else repr(head)[1:-1]
+    return head + ("..." if len(text) > limit else "")
+
+
+def fmt(value: float) -> str:
+    """A number for an event message: 4 significant digits (``1e+308``, not 309 of them)."""
+    return f"{value:.4g}"
+
+
+def _as_float(value: Any, field: str) -> float:
+    """A JSON number as a finite float; ``Rejected`` for anything else (bools, huge ints, NaN, inf)."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        raise Rejected(f"'{field}' must be a number, got {type(value).__name__}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise Rejected(f"'{field}' holds an integer of {len(str(abs(value)))} digits: no float holds it") from None
+    if not math.isfinite(number):
+        raise Rejected(f"'{field}' holds NaN or infinity")
+    return number
 
 
 def _finite_vector(obj: dict, field: str, length: int) -> np.ndarray:
@@ -152,28 +197,23 @@ def _finite_vector(obj: dict, field: str, length: int) -> np.ndarray:
     if not isinstance(value, list) or len(value) != length:
         got = f"a list of {len(value)}" if isinstance(value, list) else type(value).__name__
         raise Rejected(f"'{field}' must be a list of {length} numbers, got {got}")
-    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
-        raise Rejected(f"'{field}' must hold only numbers")
-    array = np.array(value, dtype=float)
-    if not np.all(np.isfinite(array)):
-        raise Rejected(f"'{field}' holds NaN or infinity")
-    return array
+    return np.array([_as_float(v, f"{field}[{i}]") for i, v in enumerate(value)])
 
 
 def _optional_number(obj: dict, field: str) -> float | None:
     if field not in obj or obj[field] is None:
         return None
-    value = obj[field]
-    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value):
-        raise Rejected(f"'{field}' must be a finite number")
-    return float(value)
+    return _as_float(obj[field], field)
 
 
-def _header(obj: dict) -> tuple[int | None, float | None, str | None]:
+def _seq(obj: dict) -> int | None:
+    """The optional ``seq``: an integer in 0..2^63-1 (what any client language counts in)."""
     seq = obj.get("seq")
-    if seq is not None and (not isinstance(seq, int) or isinstance(seq, bool)):
-        raise Rejected("'seq' must be an integer")
-    return seq, _optional_number(obj, "stamp"), operator_id(obj.get("operator"))
+    if seq is None:
+        return None
+    if not isinstance(seq, int) or isinstance(seq, bool) or not 0 <= seq <= MAX_SEQ:
+        raise Rejected(f"'seq' must be an integer in 0..{MAX_SEQ}")
+    return seq
 
 
 def operator_id(value) -> str | None:
@@ -192,11 +232,43 @@ def decode_json_object(payload: bytes, what: str = "payload") -> dict[str, Any]:
     try:
         # NaN and Infinity parse here and are rejected by the field checks, once 'seq' is known.
         obj = json.loads(payload.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise Rejected(f"{what} is not valid UTF-8 JSON: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise Rejected(f"{what} is not valid UTF-8 JSON: {exc.reason} at byte {exc.start}") from None
+    except RecursionError:
+        raise Rejected(f"{what} is not valid UTF-8 JSON: nested too deeply") from None
+    except ValueError as exc:  # JSONDecodeError, and integers beyond Python's digit limit
+        raise Rejected(f"{what} is not valid UTF-8 JSON: {str(exc)[:200]}") from None
     if not isinstance(obj, dict):
         raise Rejected(f"{what} must be a JSON object, got {type(obj).__name__}")
     return obj
+
+
+def _parse_joints(obj: dict, header: tuple, joint_lower_rad: np.ndarray, joint_upper_rad: np.ndarray) -> JointsCommand:
+    q = _finite_vector(obj, "position", N_JOINTS)
+    outside = [
+        f"joint{i + 1}={fmt(q[i])} not in [{fmt(joint_lower_rad[i])}, {fmt(joint_upper_rad[i])}]"
+        for i in range(N_JOINTS)
+        if not joint_lower_rad[i] <= q[i] <= joint_upper_rad[i]
+    ]
+    if outside:
+        raise Rejected("joint target outside the limits (rad): " + "; ".join(outside))
+    return JointsCommand(*header, q)
+
+
+def _parse_cut(obj: dict, header: tuple) -> CutStartCommand | CutAbortCommand:
+    action = obj.get("action")
+    if not isinstance(action, str) or action not in CUT_ACTIONS:
+        what = f"'{shown(action, 40)}'" if isinstance(action, str) else type(action).__name__
+        raise Rejected(f"unknown cut action {what}; valid: {', '.join(CUT_ACTIONS)}")
+    if action == "abort":
+        return CutAbortCommand(*header)
+    speed = _optional_number(obj, "speed")
+    return CutStartCommand(
+        *header,
+        _finite_vector(obj, "start", 3),
+        _finite_vector(obj, "end", 3),
+        DEFAULT_CUT_SPEED_MPS if speed is None else speed,
+    )
 
 
 def parse_telecommand(
@@ -205,40 +277,22 @@ def parse_telecommand(
     """Validate one telecommand (``name`` = key after ``P/tc/``) and return it typed.
 
     Raises:
-        Rejected: with the reason, for anything the contract says to reject. Cut lines are
-            checked for geometry and reachability later, by the cut planner.
+        Rejected: with the reason, for anything the contract says to reject; its ``seq`` is the
+            command's when that much could be read. Cut lines are checked for geometry,
+            speed and reachability later, by the cut planner.
     """
     obj = decode_json_object(payload)
-    seq = obj.get("seq") if isinstance(obj.get("seq"), int) and not isinstance(obj.get("seq"), bool) else None
+    seq = None
     try:
-        seq, stamp, operator = _header(obj)
+        seq = _seq(obj)
+        header = (seq, _optional_number(obj, "stamp"), operator_id(obj.get("operator")))
         if name == "joints":
-            q = _finite_vector(obj, "position", N_JOINTS)
-            outside = [
-                f"joint{i + 1}={q[i]:.4f} not in [{joint_lower_rad[i]:.4f}, {joint_upper_rad[i]:.4f}]"
-                for i in range(N_JOINTS)
-                if not joint_lower_rad[i] <= q[i] <= joint_upper_rad[i]
-            ]
-            if outside:
-                raise Rejected("joint target outside the limits (rad): " + "; ".join(outside))
-            return JointsCommand(seq, stamp, q, operator)
+            return _parse_joints(obj, header, joint_lower_rad, joint_upper_rad)
         if name == "cut":
-            action = obj.get("action")
-            if action not in CUT_ACTIONS:
-                raise Rejected(f"unknown cut action {action!r}; valid: {', '.join(CUT_ACTIONS)}")
-            if action == "abort":
-                return CutAbortCommand(seq, stamp)
-            speed = _optional_number(obj, "speed")
-            return CutStartCommand(
-                seq,
-                stamp,
-                _finite_vector(obj, "start", 3),
-                _finite_vector(obj, "end", 3),
-                0.1 if speed is None else speed,
-            )
+            return _parse_cut(obj, header)
         if name == "stop":
-            return StopCommand(seq, stamp)
-        raise Rejected(f"unknown telecommand 'tc/{name}'; valid: tc/joints, tc/cut, tc/stop")
+            return StopCommand(*header)
+        raise Rejected(f"unknown telecommand 'tc/{shown(name)}'; valid: tc/joints, tc/cut, tc/stop")
     except Rejected as exc:
         exc.seq = seq
         raise
@@ -248,8 +302,9 @@ def parse_authority_request(payload: bytes) -> tuple[str, str, bool]:
     """Validate a ``P/sim/authority`` request: ``{"action": "claim"|"release", "operator", "force"?}``."""
     obj = decode_json_object(payload, "authority request")
     action = obj.get("action")
-    if action not in AUTHORITY_ACTIONS:
-        raise Rejected(f"unknown authority action {action!r}; valid: {', '.join(AUTHORITY_ACTIONS)}")
+    if not isinstance(action, str) or action not in AUTHORITY_ACTIONS:
+        what = f"'{shown(action, 40)}'" if isinstance(action, str) else type(action).__name__
+        raise Rejected(f"unknown authority action {what}; valid: {', '.join(AUTHORITY_ACTIONS)}")
     operator = operator_id(obj.get("operator"))
     if operator is None:
         raise Rejected("an authority request needs 'operator'")
@@ -264,16 +319,16 @@ def parse_link_update(payload: bytes) -> dict[str, float]:
     obj = decode_json_object(payload, "link update")
     unknown = sorted(set(obj) - set(LINK_FIELDS))
     if unknown:
-        raise Rejected(f"unknown link field(s) {unknown}; valid: {', '.join(LINK_FIELDS)}")
+        names = ", ".join(f"'{shown(name, 40)}'" for name in unknown[:5])
+        raise Rejected(f"unknown link field(s) {names}; valid: {', '.join(LINK_FIELDS)}")
     update = {}
     for field in LINK_FIELDS:
         value = _optional_number(obj, field)
         if value is None:
             continue
-        if value < 0:
-            raise Rejected(f"'{field}' must be >= 0")
-        if field == "loss" and value > 1:
-            raise Rejected("'loss' must be within 0..1")
+        high = 1.0 if field == "loss" else MAX_LINK_DELAY_S
+        if not 0.0 <= value <= high:
+            raise Rejected(f"'{field}' must be within 0..{fmt(high)}, got {fmt(value)}")
         update[field] = value
     return update
 

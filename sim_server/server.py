@@ -9,15 +9,23 @@ Threads:
     * Zenoh's own threads run the subscriber and queryable callbacks, which only queue.
 
 Every telecommand is answered by exactly one ``accepted``/``rejected`` event once it reaches the
-arm. ``P/sim/**`` is the simulator's control plane and is not delayed.
+arm, whatever it holds: an unexpected error while handling one rejects it (with a logged
+traceback) and the loop runs on. ``P/sim/**`` is the simulator's control plane and is not delayed.
+
+Supervision: if a thread the arm needs (physics, a downlink publisher) ends while the server is not
+stopping, the server sends a ``server_failed`` event (at once, not through the link), logs it,
+and calls ``on_fatal``, so its program exits non-zero and a supervisor restarts it: never a
+process that answers queries with a dead arm. A camera failure only turns the cameras off.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -27,7 +35,7 @@ import zenoh
 
 from sim_server import protocol
 from sim_server.arm import ArmSimulation
-from sim_server.authority import CommandAuthority
+from sim_server.authority import CommandAuthority, sender_label
 from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame, CameraRig
 from sim_server.cut import CutInfeasible, CutTask, plan_cut
@@ -79,9 +87,6 @@ class _PendingCut:
     future: Future
 
 
-_TC_NAMES = {protocol.JointsCommand: "joints", protocol.StopCommand: "stop", protocol.CutAbortCommand: "cut abort"}
-
-
 @dataclass(frozen=True)
 class _Uplinked:
     """A telecommand as it travels the uplink (``payload`` None when it was too big to keep)."""
@@ -91,11 +96,44 @@ class _Uplinked:
     size: int
 
 
-class SimServer:
-    """The sim server. ``start()``, then ``run()`` (blocks) or ``serve_in_thread()``; ``stop()``."""
+def _contained(what: str):
+    """Decorate a Zenoh callback: an unexpected exception is logged (with its traceback), never raised.
 
-    def __init__(self, config: ServerConfig | None = None, scene: SceneModel | None = None):
+    Zenoh would only print it; the sender's input is already rejected by the callback's own checks.
+    """
+
+    def wrap(callback):
+        @functools.wraps(callback)
+        def contained(self, *args):
+            try:
+                return callback(self, *args)
+            except Exception:
+                log.exception("%s failed; the input is ignored", what)
+
+        return contained
+
+    return wrap
+
+
+class SimServer:
+    """The sim server. ``start()``, then ``run()`` (blocks) or ``serve_in_thread()``; ``stop()``.
+
+    Args:
+        config: the settings (``ServerConfig``).
+        scene: the scene model (default: the packaged one).
+        on_fatal: called once, from the failing thread, when a thread the arm needs ended
+            unexpectedly (``fatal_error`` says which and why); the program should then exit non-zero.
+    """
+
+    def __init__(
+        self,
+        config: ServerConfig | None = None,
+        scene: SceneModel | None = None,
+        on_fatal: Callable[[], None] | None = None,
+    ):
         self.config = config or ServerConfig()
+        self.on_fatal = on_fatal
+        self.fatal_error: str | None = None
         self.keys = Keys(self.config.prefix)
         self.scene = scene or SceneModel()
         self.sim = ArmSimulation(self.scene)
@@ -134,9 +172,7 @@ class SimServer:
             s.declare_queryable(k.sim_authority, self._on_authority_query),
         ]
         for queue, name in ((self.link.downlink, "downlink"), (self.link.camera_downlink, "camera-downlink")):
-            t = threading.Thread(target=self._publish_loop, args=(queue,), name=name, daemon=True)
-            t.start()
-            self._threads.append(t)
+            self._spawn(name, self._publish_loop, queue)
         if self.config.cameras:
             self._start_cameras()
         log.info(
@@ -158,6 +194,7 @@ class SimServer:
             c.camera_width,
             c.camera_height,
             polylines=self.cuts.polylines,
+            on_failure=self._on_camera_failure,
         )
         if rig.start():
             self._camera_rig = rig
@@ -167,6 +204,52 @@ class SimServer:
             hint = f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs libegl1 libegl-mesa0 libgl1-mesa-dri"
             log.warning("cameras unavailable, running without them: %s (%s)", rig.error, hint)
             self.event("warning", "camera_unavailable", f"camera rendering unavailable: {rig.error} ({hint})")
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The server's open Zenoh session (after ``start()``); ``era-teleop``'s console shares it."""
+        if self._session is None:
+            raise RuntimeError("the sim server is not started")
+        return self._session
+
+    def _on_camera_failure(self, reason: str) -> None:
+        self.cameras_active = False
+        self.event("warning", "camera_unavailable", f"camera rendering failed, running without cameras: {reason}")
+
+    def _spawn(self, name: str, target: Callable, *args) -> threading.Thread:
+        """Start a daemon thread the arm needs: its unexpected end is fatal (``_fail``)."""
+
+        def supervised():
+            try:
+                target(*args)
+            except BaseException as exc:
+                if not self._stop.is_set():
+                    self._fail(name, f"{type(exc).__name__}: {exc}", exc)
+                raise
+            if not self._stop.is_set():
+                self._fail(name, "it returned while the server runs", None)
+
+        t = threading.Thread(target=supervised, name=name, daemon=True)
+        t.start()
+        self._threads.append(t)
+        return t
+
+    def _fail(self, thread: str, reason: str, exc: BaseException | None) -> None:
+        """A needed thread died: say so (log, and an event sent at once, not through the link) and call ``on_fatal``."""
+        with self._tm_lock:
+            if self.fatal_error is not None:
+                return
+            self.fatal_error = f"the {thread} thread ended: {reason}"
+        log.critical("%s; the sim server stops", self.fatal_error, exc_info=exc)
+        body = {"level": "error", "code": "server_failed", "message": f"{self.fatal_error}; the sim server stops"}
+        try:
+            with self._tm_lock:
+                body = {"seq": self._next_seq(self.keys.events), "stamp": time.time(), **body, "ref": None}
+            self._session.put(self.keys.events, protocol.dumps(body), encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception:
+            log.exception("could not send the server_failed event")
+        if self.on_fatal is not None:
+            self.on_fatal()
 
     def stop(self) -> None:
         """Stop every thread and close the session (idempotent)."""
@@ -187,11 +270,8 @@ class SimServer:
             self._session = None
 
     def serve_in_thread(self) -> threading.Thread:
-        """Run the physics loop in a background thread (for tests and the all-in-one launcher)."""
-        t = threading.Thread(target=self.run, name="physics", daemon=True)
-        t.start()
-        self._threads.append(t)
-        return t
+        """Run the physics loop in a supervised background thread (the programs, tests, the launcher)."""
+        return self._spawn("physics", self.run)
 
     def __enter__(self) -> SimServer:
         self.start()
@@ -309,6 +389,7 @@ class SimServer:
         self.event("error", "safety_stop", message)
 
     # -- telecommands ------------------------------------------------------------------------
+    @_contained("a telecommand callback")
     def _on_telecommand(self, sample: zenoh.Sample) -> None:
         """Zenoh callback: put the telecommand on the uplink (validation happens on arrival onboard)."""
         key = str(sample.key_expr)
@@ -321,7 +402,10 @@ class SimServer:
         self.link.send_up(_Uplinked(name, payload, len(raw)), size=len(payload or b""))
 
     def _apply(self, item: _Uplinked) -> None:
+        """Answer one telecommand that reached the arm: exactly one ``accepted`` or ``rejected`` event
+        (a cut start's comes when its planning ends). Nothing a payload holds escapes this method."""
         key = f"{self.keys.prefix}/tc/{item.name}"
+        label = f"tc/{protocol.shown(item.name)}"
         cmd = None
         try:
             if item.payload is None:
@@ -329,21 +413,34 @@ class SimServer:
             cmd = protocol.parse_telecommand(
                 item.name, item.payload, self.scene.joint_lower_rad, self.scene.joint_upper_rad
             )
-            self.authority.check(cmd.operator)
+            label = cmd.name
+            self.authority.check(cmd)
             message = self._execute(cmd)
             if message is None:
                 return  # answered when the work it started finishes
         except Rejected as exc:
-            if exc.seq is None and cmd is not None:
-                exc.seq = cmd.seq
-            self.event("error", "rejected", f"tc/{item.name} rejected: {exc}", ref={"key": key, "seq": exc.seq})
+            seq = exc.seq if exc.seq is not None or cmd is None else cmd.seq
+            self._answer("rejected", f"{label} rejected: {exc}", key, seq, cmd)
             return
-        self.event("info", "accepted", message, ref={"key": key, "seq": cmd.seq})
+        except Exception as exc:  # a bug of ours, not the sender's: reject, keep the loop running
+            log.exception("%s: unexpected error while handling it", label)
+            reason = f"internal error ({type(exc).__name__}), see the sim server log"
+            self._answer("rejected", f"{label} rejected: {reason}", key, None if cmd is None else cmd.seq, cmd)
+            return
+        self._answer("accepted", message, key, cmd.seq, cmd)
+
+    def _answer(self, code: str, message: str, key: str, seq: int | None, cmd: protocol.Telecommand | None) -> None:
+        """Send a telecommand's ``accepted``/``rejected`` event; its ``ref`` names the command and its sender."""
+        operator = None if cmd is None else cmd.operator
+        if cmd is not None and code == "accepted":
+            message = f"{message} (sent by {sender_label(operator)})"
+        level = "info" if code == "accepted" else "error"
+        self.event(level, code, message, ref={"key": key, "seq": seq, "operator": operator})
 
     def _execute(self, cmd: protocol.Telecommand) -> str | None:
         """Act on a valid telecommand; return the acceptance message (None: answered later) or raise ``Rejected``."""
         dropped_plan = not isinstance(cmd, protocol.CutStartCommand) and self._drop_pending_cut(
-            f"superseded by tc/{_TC_NAMES[type(cmd)]} before its planning finished"
+            f"superseded by {cmd.name} before its planning finished"
         )
         if isinstance(cmd, protocol.JointsCommand):
             self._cancel_task("cancelled by tc/joints")
@@ -381,19 +478,22 @@ class SimServer:
             return
         self._pending_cut = None
         cmd = pending.cmd
-        ref = {"key": self.keys.tc_cut, "seq": cmd.seq}
         try:
             plan = pending.future.result()
+            self.task = CutTask(plan, sim=self.sim)
         except CutInfeasible as exc:
-            self.event("error", "rejected", f"tc/cut rejected: cut infeasible, {exc}", ref=ref)
+            self._answer("rejected", f"{cmd.name} rejected: cut infeasible, {exc}", self.keys.tc_cut, cmd.seq, cmd)
             return
-        self.task = CutTask(plan, sim=self.sim)
+        except Exception as exc:  # a planner bug: this cut is rejected, the arm holds what it was doing
+            log.exception("%s: the cut planner failed", cmd.name)
+            reason = f"internal error in the cut planner ({type(exc).__name__}), see the sim server log"
+            self._answer("rejected", f"{cmd.name} rejected: {reason}", self.keys.tc_cut, cmd.seq, cmd)
+            return
         self.sim.start_motion(self.task)
         self._last_task_state = ""
         self._on_task_transition()
-        self.event(
-            "info", "accepted", f"tc/cut start accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s", ref=ref
-        )
+        message = f"{cmd.name} accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s"
+        self._answer("accepted", message, self.keys.tc_cut, cmd.seq, cmd)
 
     def _drop_pending_cut(self, reason: str) -> bool:
         """Reject the cut being planned, if any (its answer says ``reason``); True if there was one."""
@@ -401,9 +501,8 @@ class SimServer:
         if pending is None:
             return False
         pending.future.cancel()
-        self.event(
-            "error", "rejected", f"tc/cut rejected: {reason}", ref={"key": self.keys.tc_cut, "seq": pending.cmd.seq}
-        )
+        cmd = pending.cmd
+        self._answer("rejected", f"{cmd.name} rejected: {reason}", self.keys.tc_cut, cmd.seq, cmd)
         return True
 
     def _cancel_task(self, reason: str) -> None:
@@ -428,6 +527,7 @@ class SimServer:
             self.event("error", "cut_failed", self.task.message)
 
     # -- control plane -----------------------------------------------------------------------
+    @_contained("a sim/link update")
     def _on_link_put(self, sample: zenoh.Sample) -> None:
         try:
             update = protocol.parse_link_update(sample.payload.to_bytes())
@@ -440,6 +540,7 @@ class SimServer:
         settings = self.link.update(**update)
         log.info("link changed: %s", settings.to_json())
 
+    @_contained("a sim/authority request")
     def _on_authority_query(self, query: zenoh.Query) -> None:
         """``P/sim/authority``: without a payload, who holds it; with one, claim or release."""
         key = self.keys.sim_authority

@@ -1,56 +1,123 @@
-"""Command authority: one operator commands, anyone watches; others' telecommands are rejected."""
+"""Command authority: one operator commands; anyone watches, and anyone may stop the arm."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from console.client import TeleopClient
 from sim_server.link import LinkSettings
+from sim_server.model import Blanket
 from sim_server.zenoh_session import ZenohOptions
-from tests.helpers import running_server
+from tests.helpers import free_port, running_server, start_sim_process
 
 
-def test_only_the_holder_commands_while_authority_is_held():
-    with running_server(LinkSettings(0.05, 0.05), cameras=False) as (_server, ep):
-        options = ZenohOptions(mode="peer", connect=[ep])
-        with TeleopClient(options, operator="alice") as alice, TeleopClient(options, operator="bob") as bob:
-            alice.wait_for(lambda c: c.state() is not None, timeout=20)
-            bob.wait_for(lambda c: c.state() is not None, timeout=20)
-            # Nobody holds it: anyone may command (the plain contract).
-            assert alice.authority()["holder"] is None
-            seq = bob.move_joints([0.05, 0, 0, 0, 0, 0])
-            assert bob.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
-            bob.wait_for(lambda c: c.state()["target"][0] == 0.05, timeout=5)
+def answer(client: TeleopClient, seq: int) -> dict:
+    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20)
 
-            reply = alice.claim_authority()
-            assert reply["granted"] and reply["holder"] == "alice"
-            assert bob.authority()["holder"] == "alice"
-            refused = bob.claim_authority()
-            assert not refused["granted"] and "held by 'alice'" in refused["message"]
 
-            target_before = bob.state()["target"]
-            seq = bob.move_joints([0.2, 0, 0, 0, 0, 0])
-            event = bob.wait_for_event(("accepted", "rejected"), ref_seq=seq)
-            assert event["code"] == "rejected" and "command authority is held by 'alice'" in event["message"]
-            for name in ("cut", "stop"):  # every telecommand needs authority, a stop included
-                seq = bob.stop() if name == "stop" else bob.abort_cut()
-                answer = bob.wait_for_event(("accepted", "rejected"), ref_seq=seq)
-                assert answer["code"] == "rejected", answer
-            np.testing.assert_allclose(bob.state()["target"], target_before)
+@pytest.fixture(scope="module")
+def era_sim():
+    """A real ``era-sim`` process (no cameras, zero-delay link) and its endpoint."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = start_sim_process(endpoint, "--no-cameras")
+    try:
+        yield endpoint
+    finally:
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 0, out
+        assert "Traceback" not in out, out
 
-            seq = alice.move_joints([0.1, 0, 0, 0, 0, 0])
-            assert alice.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
-            alice.wait_for_event("authority", timeout=5)
 
-            # Bob takes over explicitly; then Alice is the one refused.
-            assert bob.claim_authority(force=True)["holder"] == "bob"
-            seq = alice.move_joints([0.0, 0, 0, 0, 0, 0])
-            assert alice.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "rejected"
-            assert not alice.release_authority()["granted"]
-            assert bob.release_authority()["granted"]
-            assert alice.authority()["holder"] is None
-            seq = alice.move_joints([0.0, 0, 0, 0, 0, 0])
-            assert alice.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
+def test_the_holder_commands_everything_others_only_stop(era_sim):
+    options = ZenohOptions(mode="peer", connect=[era_sim])
+    with TeleopClient(options, operator="alice") as alice, TeleopClient(options, operator="bob") as bob:
+        alice.wait_for(lambda c: c.state() is not None, timeout=30)
+        bob.wait_for(lambda c: c.state() is not None, timeout=30)
+        blanket = Blanket.from_json(alice.info()["blanket"])
+        line = blanket.from_plane([-0.2, 0.0, 0.0]), blanket.from_plane([0.2, 0.0, 0.0])
+        # Nobody holds it: anyone may command (the plain contract).
+        assert alice.authority()["holder"] is None
+        seq = bob.move_joints([0.05, 0, 0, 0, 0, 0])
+        assert answer(bob, seq)["code"] == "accepted"
+        bob.wait_for(lambda c: c.state()["target"][0] == 0.05, timeout=5)
+
+        reply = alice.claim_authority()
+        assert reply["granted"] and reply["holder"] == "alice"
+        assert bob.authority()["holder"] == "alice"
+        refused = bob.claim_authority()
+        assert not refused["granted"] and "held by 'alice'" in refused["message"]
+
+        # The holder: joints, cut start, cut abort and stop are all accepted.
+        seq = alice.move_joints([0.1, 0, 0, 0, 0, 0])
+        assert answer(alice, seq)["code"] == "accepted"
+        # (a cut is planned from where the arm is: let it settle first)
+        alice.wait_for(
+            lambda c: abs(c.state()["position"][0] - 0.1) < 1e-3 and max(map(abs, c.state()["velocity"])) < 1e-3,
+            timeout=20,
+        )
+        seq = alice.start_cut(*line)
+        started = answer(alice, seq)
+        assert started["code"] == "accepted", started
+        assert started["ref"]["operator"] == "alice" and "sent by 'alice'" in started["message"]
+        alice.wait_for(lambda c: c.task()["state"] not in ("idle", "done"), timeout=10)
+
+        # Not the holder: joints, a cut start and an abort are rejected, and the cut runs on.
+        target_before = bob.state()["target"]
+        for send in (
+            lambda: bob.move_joints([0.2, 0, 0, 0, 0, 0]),
+            lambda: bob.start_cut(*line),
+            bob.abort_cut,
+        ):
+            event = answer(bob, send())
+            assert event["code"] == "rejected" and "command authority is held by 'alice', not 'bob'" in event["message"]
+        assert bob.task()["state"] not in ("aborted", "idle")
+
+        aborted = answer(alice, alice.abort_cut())
+        assert aborted["code"] == "accepted", aborted["message"]
+        alice.wait_for(lambda c: c.task()["state"] == "aborted", timeout=30)
+        seq = alice.stop()
+        assert answer(alice, seq)["code"] == "accepted"
+
+        # Anyone may stop, whoever holds authority: the answer names who did, so the holder sees it.
+        seq = alice.move_joints([0.3, 0, 0, 0, 0, 0])
+        assert answer(alice, seq)["code"] == "accepted"
+        seq = bob.stop()
+        stopped = answer(alice, seq)
+        assert stopped["code"] == "accepted" and "tc/stop accepted" in stopped["message"]
+        assert stopped["ref"]["operator"] == "bob" and "sent by 'bob'" in stopped["message"]
+        bob.wait_for(lambda c: np.abs(np.subtract(c.state()["target"], target_before)).max() > 1e-6, timeout=5)
+        assert alice.authority()["holder"] == "alice"  # a stop does not take authority
+
+        # Bob takes over explicitly: now Alice is refused (her stop still goes through).
+        assert bob.claim_authority(force=True)["holder"] == "bob"
+        for send in (lambda: alice.move_joints([0.0] * 6), lambda: alice.start_cut(*line), alice.abort_cut):
+            event = answer(alice, send())
+            assert event["code"] == "rejected" and "held by 'bob', not 'alice'" in event["message"]
+        assert answer(alice, alice.stop())["code"] == "accepted"
+        assert answer(bob, bob.move_joints([0.0] * 6))["code"] == "accepted"
+        assert not alice.release_authority()["granted"]
+        assert bob.release_authority()["granted"]
+        assert alice.authority()["holder"] is None
+        assert answer(alice, alice.move_joints([0.0] * 6))["code"] == "accepted"
+
+
+def test_a_sender_without_an_operator_id_is_refused_but_may_stop(era_sim):
+    options = ZenohOptions(mode="peer", connect=[era_sim])
+    with TeleopClient(options, operator="carol") as carol:
+        carol.wait_for(lambda c: c.state() is not None, timeout=30)
+        assert carol.claim_authority(force=True)["granted"]
+        try:
+            after = carol.event_count
+            carol.send_raw("joints", b'{"seq": 5, "position": [0, 0, 0, 0, 0, 0]}')
+            event = carol.wait_for_event(("accepted", "rejected"), ref_seq=5, after=after)
+            assert event["code"] == "rejected" and "not a sender without an operator id" in event["message"]
+            carol.send_raw("stop", b'{"seq": 6}')
+            event = carol.wait_for_event(("accepted", "rejected"), ref_seq=6, after=after)
+            assert event["code"] == "accepted" and "sent by a sender without an operator id" in event["message"]
+        finally:
+            carol.release_authority()
 
 
 def test_malformed_authority_requests_change_nothing():

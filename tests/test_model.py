@@ -2,26 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
+from sim_server.assets import ASSETS_DIR
+from sim_server.assets import build as builder
 from sim_server.kinematics import JOINT_LOWER_RAD, JOINT_NAMES, JOINT_UPPER_RAD
-from sim_server.model import ASSETS_DIR
 
 SCENES = sorted(ASSETS_DIR.glob("scene*.xml"))
-
-
-def load_builder():
-    spec = importlib.util.spec_from_file_location("build_model", ASSETS_DIR / "build_model.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.name)
@@ -39,14 +30,12 @@ def test_scene_compiles_and_steps_under_control_noise_without_warnings(path: Pat
 
 
 def test_generated_model_is_up_to_date(tmp_path):
-    builder = load_builder()
     builder.build(tmp_path)
     assert (tmp_path / "era_arm.xml").read_text() == (ASSETS_DIR / "era_arm.xml").read_text()
 
 
 def test_model_joints_masses_and_limits_follow_the_seed(scene):
     m = scene.model
-    builder = load_builder()
     names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in scene.joint_ids]
     assert names == list(JOINT_NAMES)
     np.testing.assert_allclose(scene.joint_lower_rad, JOINT_LOWER_RAD)

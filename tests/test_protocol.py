@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -29,21 +30,34 @@ MALFORMED = [
     ("joints", b"{}", "missing field 'position'"),
     ("joints", b'{"position": [0, 0, 0]}', "list of 6 numbers, got a list of 3"),
     ("joints", b'{"position": "fast"}', "list of 6 numbers, got str"),
-    ("joints", b'{"position": [0, 0, 0, 0, 0, "a"]}', "only numbers"),
-    ("joints", b'{"position": [0, 0, 0, 0, 0, true]}', "only numbers"),
-    ("joints", b'{"position": [NaN, 0, 0, 0, 0, 0]}', "'position' holds NaN or infinity"),
-    ("joints", b'{"position": [-Infinity, 0, 0, 0, 0, 0]}', "'position' holds NaN or infinity"),
-    ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, NaN, 0]}', "'end' holds NaN"),
+    ("joints", b'{"position": [0, 0, 0, 0, 0, "a"]}', "'position[5]' must be a number, got str"),
+    ("joints", b'{"position": [0, 0, 0, 0, 0, true]}', "'position[5]' must be a number, got bool"),
+    ("joints", b'{"position": [NaN, 0, 0, 0, 0, 0]}', "'position[0]' holds NaN or infinity"),
+    ("joints", b'{"position": [-Infinity, 0, 0, 0, 0, 0]}', "'position[0]' holds NaN or infinity"),
+    ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, NaN, 0]}', "'end[1]' holds NaN"),
     ("joints", b'{"position": [1e999, 0, 0, 0, 0, 0]}', "NaN or infinity"),
-    ("joints", b'{"position": [2.0, 0, 0, 0, 0, 0]}', "joint1=2.0000 not in [-1.5708, 1.5708]"),
+    # An integer no float holds (float() raises OverflowError), and one past Python's digit limit.
+    ("joints", b'{"seq": 7, "position": [1' + b"0" * 400 + b', 0, 0, 0, 0, 0]}', "401 digits: no float holds it"),
+    ("joints", b'{"position": [1' + b"0" * 5000 + b', 0, 0, 0, 0, 0]}', "not valid UTF-8 JSON"),
+    ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, 0, 0], "speed": 1' + b"0" * 400 + b"}", "no float"),
+    ("joints", b'{"stamp": 1' + b"0" * 400 + b', "position": [0, 0, 0, 0, 0, 0]}', "'stamp' holds an integer"),
+    ("joints", b'{"position": [1e308, 0, 0, 0, 0, 0]}', "joint1=1e+308 not in [-1.571, 1.571]"),
+    ("joints", b'{"position": [2.0, 0, 0, 0, 0, 0]}', "joint1=2 not in [-1.571, 1.571]"),
     ("joints", b'{"seq": "one", "position": [0, 0, 0, 0, 0, 0]}', "'seq' must be an integer"),
-    ("joints", b'{"stamp": "now", "position": [0, 0, 0, 0, 0, 0]}', "'stamp' must be a finite number"),
+    ("joints", b'{"seq": -1, "position": [0, 0, 0, 0, 0, 0]}', "'seq' must be an integer in 0..9223372036854775807"),
+    ("joints", b'{"seq": 1' + b"0" * 30 + b', "position": [0, 0, 0, 0, 0, 0]}', "'seq' must be an integer in"),
+    ("joints", b'{"stamp": "now", "position": [0, 0, 0, 0, 0, 0]}', "'stamp' must be a number, got str"),
+    ("joints", b'{"operator": 5, "position": [0, 0, 0, 0, 0, 0]}', "'operator' must be a printable string"),
+    ("stop", b'{"operator": "a\u0000b"}', "'operator' must be a printable string"),
+    ("cut", b'{"action": "abort", "operator": ""}', "'operator' must be a printable string"),
     ("cut", b'{"action": "explode"}', "unknown cut action 'explode'; valid: start, abort"),
-    ("cut", b"{}", "unknown cut action None"),
+    ("cut", b"{}", "unknown cut action NoneType"),
+    ("cut", b'{"action": ["start"]}', "unknown cut action list"),
     ("cut", b'{"action": "start", "start": [0, 0, 0]}', "missing field 'end'"),
     ("cut", b'{"action": "start", "start": [0, 0], "end": [0, 0, 0]}', "list of 3 numbers"),
-    ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, 0, 0], "speed": "slow"}', "finite number"),
+    ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, 0, 0], "speed": "slow"}', "'speed' must be a number"),
     ("dance", b"{}", "unknown telecommand 'tc/dance'"),
+    ("x" * 500, b"{}", "unknown telecommand 'tc/xxxxxxxx"),
     ("joints", b'{"position": ' + b"[" * 100_000 + b"]" * 100_000 + b"}", "exceeds"),
     ("joints", b"[" * 5000 + b"]" * 5000, "not valid UTF-8 JSON"),
 ]
@@ -60,6 +74,21 @@ def test_rejection_carries_the_seq_when_it_could_be_read():
     with pytest.raises(Rejected) as info:
         parse_telecommand("joints", b'{"seq": 41, "position": [9, 0, 0, 0, 0, 0]}', LOWER, UPPER)
     assert info.value.seq == 41
+    with pytest.raises(Rejected) as info:
+        parse_telecommand("joints", b'{"seq": 7, "position": [1' + b"0" * 400 + b", 0, 0, 0, 0, 0]}", LOWER, UPPER)
+    assert info.value.seq == 7
+
+
+def test_every_telecommand_carries_its_operator_and_only_a_stop_needs_no_authority():
+    for name, body in (
+        ("joints", {"position": [0.0] * 6}),
+        ("cut", {"action": "start", "start": [0, 0, 0], "end": [1, 0, 0]}),
+        ("cut", {"action": "abort"}),
+        ("stop", {}),
+    ):
+        cmd = parse_telecommand(name, json.dumps({"operator": "alice", **body}).encode(), LOWER, UPPER)
+        assert cmd.operator == "alice"
+        assert cmd.needs_authority is not isinstance(cmd, StopCommand)
 
 
 def test_valid_telecommands_parse():
@@ -82,12 +111,16 @@ def test_payload_size_limit():
 def test_link_update_validation():
     assert parse_link_update(b'{"up_delay_s": 0.5}') == {"up_delay_s": 0.5}
     for bad, reason in [
-        (b'{"up": 1}', "unknown link field"),
-        (b'{"loss": 3}', "within 0..1"),
-        (b'{"down_delay_s": -1}', ">= 0"),
-        (b'{"jitter_s": NaN}', "finite number"),
+        (b'{"up": 1}', "unknown link field(s) 'up'"),
+        (b'{"loss": 3}', "within 0..1, got 3"),
+        (b'{"down_delay_s": -1}', "within 0..3600, got -1"),
+        (b'{"up_delay_s": 3601}', "within 0..3600, got 3601"),
+        (b'{"up_delay_s": 1e308}', "within 0..3600, got 1e+308"),
+        (b'{"up_delay_s": 1' + b"0" * 400 + b"}", "no float holds it"),
+        (b'{"jitter_s": NaN}', "NaN or infinity"),
+        (b'{"jitter_s": true}', "must be a number, got bool"),
     ]:
-        with pytest.raises(Rejected, match=reason):
+        with pytest.raises(Rejected, match=re.escape(reason)):
             parse_link_update(bad)
 
 
