@@ -16,12 +16,10 @@ ENV PYTHONUNBUFFERED=1 \
 # The programs run as an unprivileged user; uid 10001 is what mounted secrets must be readable by.
 RUN useradd --create-home --uid 10001 --user-group era
 
-WORKDIR /opt/era
 COPY . /opt/era
-# Editable on purpose: the MJCF model is read from assets/ next to the packages (sim_server.model
-# resolves ASSETS_DIR relative to its own file) and assets/ is not part of a built wheel, so a plain
-# `pip install .` would install code that cannot find its model.
-RUN pip install -e /opt/era
+# A plain install: the MJCF model and meshes ship inside the package (sim_server/assets, found
+# with importlib.resources), so the image holds the installed package and not the source tree.
+RUN pip install /opt/era && rm -rf /opt/era
 
 
 FROM base AS sim

@@ -533,9 +533,8 @@ class SimServer:
             update = protocol.parse_link_update(sample.payload.to_bytes())
         except Rejected as exc:
             log.warning("sim/link update rejected: %s", exc)
-            self.event(
-                "error", "rejected", f"sim/link update rejected: {exc}", ref={"key": self.keys.sim_link, "seq": None}
-            )
+            ref = {"key": self.keys.sim_link, "seq": None, "operator": None}
+            self.event("error", "rejected", f"sim/link update rejected: {exc}", ref=ref)
             return
         settings = self.link.update(**update)
         log.info("link changed: %s", settings.to_json())

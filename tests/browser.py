@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 import tempfile
 from collections.abc import Iterator
+
+from tests.helpers import skip_unless
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMIUM_ARGS = [
@@ -20,9 +23,15 @@ CHROMIUM_ARGS = [
 ]
 
 
+def require_chromium() -> None:
+    """Skip the calling test without Debian's Chromium (in CI: fail)."""
+    skip_unless(os.path.exists(CHROMIUM), "Debian chromium is not installed")
+
+
 @contextlib.contextmanager
 def chromium_page(url: str, width: int = 1500, height: int = 950) -> Iterator:
-    """A Playwright page in a fresh headless Chromium profile, at ``url``."""
+    """A Playwright page in a fresh headless Chromium profile, at ``url`` (skips or fails without Chromium)."""
+    require_chromium()
     from playwright.sync_api import sync_playwright
 
     profile = tempfile.mkdtemp(prefix="era-chromium-")

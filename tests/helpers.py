@@ -10,10 +10,24 @@ import sys
 import time
 from collections.abc import Iterator
 
+import pytest
+
 from console.client import TeleopClient
 from sim_server.link import LinkSettings
 from sim_server.server import ServerConfig, SimServer
 from sim_server.zenoh_session import ZenohOptions
+
+#: CI sets CI=true: there a missing system part (Chromium, EGL) fails the test instead of skipping it.
+IN_CI = os.environ.get("CI") == "true"
+
+
+def skip_unless(available: bool, reason: str) -> None:
+    """Skip the calling test when ``available`` is false: outside CI only; in CI the test fails."""
+    if available:
+        return
+    if IN_CI:
+        pytest.fail(f"{reason} (CI must have it: scripts/test.sh installs it)")
+    pytest.skip(reason)
 
 
 def free_port() -> int:

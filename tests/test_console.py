@@ -14,10 +14,8 @@ import numpy as np
 import pytest
 
 from sim_server.zenoh_session import ZenohOptions
-from tests.browser import CHROMIUM, chromium_page, slider
+from tests.browser import chromium_page, require_chromium, slider
 from tests.helpers import client_for, free_port, start_sim_process, wait_for_port
-
-pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium is not installed")
 
 DELAY_S = 0.2
 
@@ -25,6 +23,7 @@ DELAY_S = 0.2
 @pytest.fixture(scope="module")
 def teleop():
     """``era-teleop`` as a user runs it, on free ports, 0.2 s + 0.2 s link, small cameras."""
+    require_chromium()
     web_port, zenoh_port = free_port(), free_port()
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
     proc = subprocess.Popen(
@@ -165,6 +164,57 @@ def test_stop_holds_the_arm(page, teleop):
         time.sleep(1.5)
         np.testing.assert_allclose(watcher.state()["position"], held, atol=2e-4)
         assert np.abs(np.array(watcher.state()["position"]) - goal).max() > 0.05  # it stopped short
+
+
+def click(page, name: str) -> None:
+    # force: skip Playwright's wait for a layout stable over two animation frames (seconds on
+    # software WebGL); the click itself is a real one.
+    page.get_by_role("button", name=name, exact=True).click(force=True)
+
+
+def wait_enabled(page, name: str) -> None:
+    page.wait_for_function(
+        f"() => [...document.querySelectorAll('button')].some(b => b.textContent.includes({name!r}) && !b.disabled)",
+        timeout=60_000,
+    )
+
+
+def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(page, teleop):
+    """After "Take command" the console's buttons act for its operator; others are refused meanwhile."""
+    _url, endpoint, _lines = teleop
+    with client_for(endpoint) as other:
+        other.wait_for(lambda c: c.state() is not None, timeout=20)
+        click(page, "Take command")
+        other.wait_for(lambda c: c.authority()["holder"] is not None, timeout=20)
+        console_operator = other.authority()["holder"]
+        page.wait_for_selector("text=You hold command authority", timeout=20_000)
+        try:
+            refused = other.wait_for_event(("accepted", "rejected"), ref_seq=other.move_joints([0.0] * 6))
+            assert refused["code"] == "rejected" and f"held by '{console_operator}'" in refused["message"]
+
+            def press(name: str, key: str, state: tuple[str, ...]) -> dict:
+                count = other.event_count
+                click(page, name)
+                answer = other.wait_for_event(("accepted", "rejected"), timeout=30, after=count)
+                assert answer["ref"]["key"] == f"era/tc/{key}", answer
+                assert answer["code"] == "accepted", answer["message"]
+                assert answer["ref"]["operator"] == console_operator
+                other.wait_for(lambda c: (c.task() or {}).get("state") in state, timeout=60)
+                return answer
+
+            wait_enabled(page, "Start autonomous cut")
+            press("Start autonomous cut", "cut", ("approach", "cutting"))
+            press("Abort cut", "cut", ("aborted",))
+            other.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-3, timeout=60)
+            wait_enabled(page, "Start autonomous cut")
+            press("Start autonomous cut", "cut", ("approach", "cutting"))
+            other.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.01, timeout=20)
+            stopped = press("Stop", "stop", ("aborted",))
+            assert "cancelled by tc/stop" in other.task()["message"], (stopped, other.task())
+            other.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-4, timeout=20)
+        finally:
+            click(page, "Release command")
+            other.wait_for(lambda c: c.authority()["holder"] is None, timeout=20)
 
 
 def start_sim(endpoint: str) -> subprocess.Popen:

@@ -62,3 +62,42 @@ def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
             np.testing.assert_allclose(app.gizmo.uv("end"), [0.499, 0.0])
         finally:
             app.close()
+
+
+def _viser_wire_bytes(message: bytes) -> bytes:
+    """One viser websocket message, its zstd-compressed msgpack part decompressed (viser 1.1's layout:
+    8-byte raw size, 8-byte compressed size, the zstd frame, then raw binary buffers)."""
+    import zstandard
+
+    compressed_size = int.from_bytes(message[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(message[16 : 16 + compressed_size])
+    return inner + message[16 + compressed_size :]
+
+
+def test_jpeg_pass_through_sends_the_camera_bytes_unchanged_to_a_browser_connection():
+    """show_jpeg relies on viser internals: a viser that changes them fails here, not in the field."""
+    import cv2
+    import viser
+    from websockets.sync.client import connect
+
+    from console.image_passthrough import show_jpeg
+
+    port = free_port()
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    try:
+        pane = server.gui.add_image(np.zeros((8, 8, 3), np.uint8), label="camera", format="jpeg")
+        _ok, encoded = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 255, (48, 64, 3), np.uint8))
+        jpeg = encoded.tobytes()
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
+            show_jpeg(pane, jpeg)
+            deadline = time.monotonic() + 10
+            while True:
+                assert time.monotonic() < deadline, "the JPEG bytes never reached the websocket"
+                try:
+                    message = ws.recv(timeout=1)
+                except TimeoutError:
+                    continue
+                if isinstance(message, bytes) and jpeg in _viser_wire_bytes(message):
+                    break
+    finally:
+        server.stop()

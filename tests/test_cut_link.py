@@ -20,7 +20,7 @@ from sim_server.cameras import CameraRig
 from sim_server.cut import STANDOFF_M
 from sim_server.link import LinkSettings
 from sim_server.model import Blanket
-from tests.helpers import client_for, running_server
+from tests.helpers import client_for, running_server, skip_unless
 
 REPO = Path(__file__).resolve().parent.parent
 UP, DOWN = 0.2, 0.2
@@ -204,8 +204,7 @@ def _render_uncut(server, qpos) -> np.ndarray:
 
 def test_the_cut_is_drawn_in_the_tool_camera(link_session):
     server, client, b, info = link_session
-    if not info["cameras"]:
-        pytest.skip("camera rendering unavailable on this machine")
+    skip_unless(bool(info["cameras"]), "camera rendering unavailable on this machine")
     reset(client)
     start, end = b.from_plane([-0.25, 0.05, 0.0]), b.from_plane([0.1, -0.05, 0.0])
     assert run_cut(client, start, end)["state"] == "done"

@@ -1,0 +1,194 @@
+"""A user's install: the built wheel in a fresh venv, with no test extras, run from another folder.
+
+The suite itself runs in a venv without system site-packages (scripts/test.sh), so a dependency
+missing from pyproject.toml fails everywhere; this module adds what only an installed wheel shows:
+the model found inside the installed package, the console scripts, and the three programs serving
+a real browser. ``era-teleop`` runs here with ``--zenoh-config``, the case where its console used
+to connect nowhere.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.browser import chromium_page, require_chromium
+from tests.helpers import free_port
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Program:
+    """A program of the installed wheel, its output collected in the background."""
+
+    def __init__(self, venv: Path, name: str, *args: str, cwd: Path):
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+        env |= {"PYTHONUNBUFFERED": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        self.proc = subprocess.Popen(
+            [str(venv / "bin" / name), *args],
+            cwd=cwd,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self.lines: list[str] = []
+        threading.Thread(target=lambda: self.lines.extend(self.proc.stdout), daemon=True).start()
+
+    @property
+    def output(self) -> str:
+        return "".join(self.lines)
+
+    def wait_for_line(self, text: str, timeout_s: float = 90.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not any(text in line for line in self.lines):
+            assert self.proc.poll() is None, f"exited with {self.proc.returncode}:\n{self.output}"
+            assert time.monotonic() < deadline, f"no {text!r} within {timeout_s} s:\n{self.output}"
+            time.sleep(0.1)
+
+    def stop(self) -> int:
+        """SIGTERM; return the exit code (killed after 20 s)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            return self.proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            pytest.fail(f"did not stop within 20 s of SIGTERM:\n{self.output}")
+
+    def assert_clean_exit(self) -> None:
+        code = self.stop()
+        assert code == 0, self.output
+        assert "Traceback" not in self.output, self.output
+
+
+@pytest.fixture(scope="module")
+def wheel_venv(tmp_path_factory) -> Path:
+    """A fresh venv (no system site-packages) with only the built wheel and its dependencies."""
+    require_chromium()
+    base = tmp_path_factory.mktemp("install")
+    # Build from a copy of the tracked files: setuptools builds in the source tree (build/), and the
+    # wheel must hold what a clean clone holds, not what lies around in this checkout.
+    source, dist = base / "source", base / "dist"
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
+    for name in filter(None, tracked.decode().split("\0")):
+        if (ROOT / name).is_file():  # (a file deleted but not yet committed is skipped)
+            (source / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, source / name)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(source)],
+        check=True,
+        capture_output=True,
+    )
+    (wheel,) = dist.glob("era_teleop-*.whl")
+    venv = base / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", str(wheel)], check=True)
+    return venv
+
+
+def test_the_wheel_ships_the_model_and_only_its_dependencies(wheel_venv, tmp_path):
+    probe = "\n".join(
+        [
+            "import importlib.util, json",
+            "from sim_server.assets import ASSETS_DIR",
+            "from sim_server.model import SceneModel",
+            "meshes = sorted(p.name for p in (ASSETS_DIR / 'meshes').iterdir())",
+            "has_pytest = importlib.util.find_spec('pytest') is not None",
+            "nbody = SceneModel().model.nbody",
+            "print(json.dumps({'assets': str(ASSETS_DIR), 'meshes': meshes, 'nbody': nbody, 'pytest': has_pytest}))",
+        ]
+    )
+    out = subprocess.run(
+        [str(wheel_venv / "bin" / "python"), "-c", probe], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    found = json.loads(out.stdout)
+    assert Path(found["assets"]).is_relative_to(wheel_venv), found  # inside the installed package
+    assert not Path(found["assets"]).is_relative_to(ROOT)
+    assert "link1.stl" in found["meshes"] and "cutter.stl" in found["meshes"]
+    assert found["nbody"] > 8
+    assert not found["pytest"], "the test extra leaked into a plain install"
+
+
+def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_file(wheel_venv, tmp_path):
+    zenoh_port, web_port = free_port(), free_port()
+    config = tmp_path / "zenoh.json5"
+    config.write_text(
+        json.dumps(
+            {
+                "mode": "peer",
+                "listen": {"endpoints": [f"tcp/127.0.0.1:{zenoh_port}"]},
+                "scouting": {"multicast": {"enabled": False}},
+            }
+        )
+    )
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    teleop = Program(
+        wheel_venv,
+        "era-teleop",
+        "--zenoh-config",
+        str(config),
+        "--port",
+        str(web_port),
+        "--up-delay",
+        "0.2",
+        "--down-delay",
+        "0.2",
+        "--camera-size",
+        "160x120",
+        "--camera-fps",
+        "5",
+        cwd=elsewhere,
+    )
+    try:
+        teleop.wait_for_line("era-teleop ready")
+        with chromium_page(f"http://127.0.0.1:{web_port}") as page:
+            page.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
+            for name in ("Start autonomous cut", "Stop", "Take command", "Apply joint targets"):
+                assert page.get_by_role("button", name=name, exact=True).count() == 1, name
+            page.wait_for_function(
+                "() => [...document.querySelectorAll('img')].filter(i => i.naturalWidth === 160).length >= 2",
+                timeout=90_000,
+            )
+            assert teleop.proc.poll() is None, teleop.output
+    finally:
+        teleop.assert_clean_exit()
+    assert list(elsewhere.iterdir()) == [], "era-teleop wrote into the folder it was started from"
+
+
+def test_era_sim_and_era_console_from_the_wheel_serve_a_live_console(wheel_venv, tmp_path):
+    endpoint, web_port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    sim = Program(
+        wheel_venv,
+        "era-sim",
+        "--listen",
+        endpoint,
+        "--no-cameras",
+        "--up-delay",
+        "0",
+        "--down-delay",
+        "0",
+        cwd=tmp_path,
+    )
+    console = Program(wheel_venv, "era-console", "--connect", endpoint, "--port", str(web_port), cwd=tmp_path)
+    try:
+        sim.wait_for_line("sim server up")
+        console.wait_for_line("era-console ready")
+        with chromium_page(f"http://127.0.0.1:{web_port}") as page:
+            page.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
+            assert page.get_by_role("button", name="Start autonomous cut", exact=True).count() == 1
+        assert sim.proc.poll() is None and console.proc.poll() is None
+    finally:
+        console.assert_clean_exit()
+        sim.assert_clean_exit()
