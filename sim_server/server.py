@@ -222,10 +222,10 @@ class SimServer:
         def supervised():
             try:
                 target(*args)
-            except BaseException as exc:
+            except BaseException as exc:  # logged by _fail with its traceback (or expected, on shutdown)
                 if not self._stop.is_set():
                     self._fail(name, f"{type(exc).__name__}: {exc}", exc)
-                raise
+                return
             if not self._stop.is_set():
                 self._fail(name, "it returned while the server runs", None)
 

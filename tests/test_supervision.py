@@ -1,0 +1,130 @@
+"""Supervision: a dead thread the arm needs ends the server (loudly, non-zero); dead cameras do not.
+
+The faults are injected by making one real component raise (the physics step, the renderer), in a
+real sim server on loopback Zenoh; everything else is the production code path.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import numpy as np
+
+from sim_server.arm import ArmSimulation
+from sim_server.cameras import CameraRig
+from sim_server.link import LinkSettings
+from tests.helpers import client_for, free_port, running_server, skip_unless
+
+
+class InjectedFaultError(RuntimeError):
+    pass
+
+
+def test_a_dead_physics_thread_is_reported_and_makes_era_sim_exit_non_zero():
+    """era-sim whose physics step raises 2 s after its first: a server_failed event, a log line, exit code 1."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    script = textwrap.dedent(
+        f"""
+        import sys, time
+        from sim_server import cli
+        from sim_server.arm import ArmSimulation
+
+        step, first_step_s = ArmSimulation.step, []
+
+        def failing_step(self, *args, **kwargs):
+            first_step_s[:] = first_step_s or [time.monotonic()]
+            if time.monotonic() - first_step_s[0] > 2.0:
+                raise RuntimeError("injected fault in the physics step")
+            return step(self, *args, **kwargs)
+
+        ArmSimulation.step = failing_step
+        sys.exit(cli.main(["--listen", "{endpoint}", "--no-cameras", "--up-delay", "0", "--down-delay", "0"]))
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        with client_for(endpoint) as client:
+            client.wait_for(lambda c: c.state() is not None, timeout=30)
+            failed = client.wait_for_event("server_failed", timeout=30)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert failed["level"] == "error" and "the physics thread ended" in failed["message"], failed
+    assert "injected fault in the physics step" in failed["message"]
+    assert proc.returncode == 1, out
+    assert "CRITICAL" in out and "injected fault" in out, out
+
+
+def test_a_dead_publisher_thread_stops_the_server(monkeypatch):
+    fatal = threading.Event()
+    with running_server(LinkSettings(0.0, 0.0), cameras=False) as (server, ep), client_for(ep) as client:
+        server.on_fatal = fatal.set
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+
+        def broken_wait(_timeout_s):
+            raise InjectedFaultError("injected fault in the downlink queue")
+
+        monkeypatch.setattr(server.link.downlink, "wait_due", broken_wait)
+        assert fatal.wait(10), "on_fatal was not called"
+        assert "the downlink thread ended" in server.fatal_error and "InjectedFaultError" in server.fatal_error
+
+
+def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypatch):
+    make_renderer = CameraRig._make_renderer
+    frames = 0
+
+    class FailingRenderer:
+        """The real renderer, failing from its 6th frame on."""
+
+        def __init__(self, renderer):
+            self._renderer = renderer
+
+        def render(self):
+            nonlocal frames
+            frames += 1
+            if frames > 5:
+                raise InjectedFaultError("injected fault in the renderer")
+            return self._renderer.render()
+
+        def __getattr__(self, name):
+            return getattr(self._renderer, name)
+
+    monkeypatch.setattr(CameraRig, "_make_renderer", lambda rig: FailingRenderer(make_renderer(rig)))
+    config = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
+    with running_server(LinkSettings(0.0, 0.0), **config) as (server, ep), client_for(ep) as client:
+        info = client.info()
+        skip_unless(bool(info["cameras"]), "camera rendering unavailable on this machine")
+        event = client.wait_for_event("camera_unavailable", timeout=30)
+        assert "injected fault in the renderer" in event["message"]
+        assert client.info()["cameras"] == []
+        # The arm still moves and reports.
+        seq = client.move_joints([0.1, 0, 0, 0, 0, 0])
+        assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
+        client.wait_for(lambda c: abs(c.state()["position"][0] - 0.1) < 1e-3, timeout=20)
+        assert server.fatal_error is None
+        stamp = client.state()["stamp"]
+        time.sleep(0.5)
+        assert client.state()["stamp"] > stamp
+        assert np.isfinite(client.state()["position"]).all()
+
+
+def test_an_unexpected_error_while_executing_a_telecommand_rejects_it_and_the_arm_runs_on(monkeypatch):
+    """A bug behind a valid command: that command is rejected (internal error), the loop keeps its rate."""
+    with running_server(LinkSettings(0.0, 0.0), cameras=False) as (server, ep), client_for(ep) as client:
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+
+        def broken_set_goal(self, q):
+            raise InjectedFaultError("injected fault in set_goal")
+
+        monkeypatch.setattr(ArmSimulation, "set_goal", broken_set_goal)
+        seq = client.move_joints([0.2, 0, 0, 0, 0, 0])
+        answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10)
+        assert answer["code"] == "rejected" and "internal error (InjectedFaultError)" in answer["message"], answer
+        monkeypatch.undo()
+        seq = client.move_joints([0.2, 0, 0, 0, 0, 0])
+        assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10)["code"] == "accepted"
+        assert server.fatal_error is None
