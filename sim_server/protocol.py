@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, ClassVar
 
 import numpy as np
 
 from sim_server.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
+from sim_server.link import LinkSettings
 
 PROTOCOL_VERSION = "1.0"
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.
@@ -22,9 +23,7 @@ MAX_TELECOMMAND_BYTES = 16 * 1024
 CUT_ACTIONS = ("start", "abort")
 AUTHORITY_ACTIONS = ("claim", "release")
 MAX_OPERATOR_ID_CHARS = 64
-LINK_FIELDS = ("up_delay_s", "down_delay_s", "jitter_s", "loss")
-#: Longest settable link delay or jitter (s): an hour is beyond any Earth-orbit link.
-MAX_LINK_DELAY_S = 3600.0
+LINK_FIELDS = tuple(f.name for f in fields(LinkSettings))
 #: Largest ``seq`` accepted: what a signed 64-bit counter holds.
 MAX_SEQ = 2**63 - 1
 #: Blade-tip speed of a cut that names none (m/s).
@@ -321,15 +320,11 @@ def parse_link_update(payload: bytes) -> dict[str, float]:
     if unknown:
         names = ", ".join(f"'{shown(name, 40)}'" for name in unknown[:5])
         raise Rejected(f"unknown link field(s) {names}; valid: {', '.join(LINK_FIELDS)}")
-    update = {}
-    for field in LINK_FIELDS:
-        value = _optional_number(obj, field)
-        if value is None:
-            continue
-        high = 1.0 if field == "loss" else MAX_LINK_DELAY_S
-        if not 0.0 <= value <= high:
-            raise Rejected(f"'{field}' must be within 0..{fmt(high)}, got {fmt(value)}")
-        update[field] = value
+    update = {field: value for field in LINK_FIELDS if (value := _optional_number(obj, field)) is not None}
+    try:
+        LinkSettings(**update)  # the ranges live there
+    except ValueError as exc:
+        raise Rejected(str(exc)) from None
     return update
 
 

@@ -112,10 +112,10 @@ def test_link_update_validation():
     assert parse_link_update(b'{"up_delay_s": 0.5}') == {"up_delay_s": 0.5}
     for bad, reason in [
         (b'{"up": 1}', "unknown link field(s) 'up'"),
-        (b'{"loss": 3}', "within 0..1, got 3"),
-        (b'{"down_delay_s": -1}', "within 0..3600, got -1"),
-        (b'{"up_delay_s": 3601}', "within 0..3600, got 3601"),
-        (b'{"up_delay_s": 1e308}', "within 0..3600, got 1e+308"),
+        (b'{"loss": 3}', "'loss' must be within 0..1, got 3"),
+        (b'{"down_delay_s": -1}', "'down_delay_s' must be within 0..3600 s, got -1"),
+        (b'{"up_delay_s": 3601}', "'up_delay_s' must be within 0..3600 s, got 3601"),
+        (b'{"up_delay_s": 1e308}', "within 0..3600 s, got 1e+308"),
         (b'{"up_delay_s": 1' + b"0" * 400 + b"}", "no float holds it"),
         (b'{"jitter_s": NaN}', "NaN or infinity"),
         (b'{"jitter_s": true}', "must be a number, got bool"),
