@@ -12,7 +12,9 @@ duration over plan, planning time, and the sim step rate while cutting as a frac
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -20,7 +22,9 @@ import numpy as np
 from sim_server.arm import ArmSimulation
 from sim_server.blanket import BlanketCuts
 from sim_server.cut import CutInfeasible, CutTask, plan_cut
-from sim_server.model import SceneModel, random_line
+from sim_server.model import SceneModel
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def bare_step_time_s(model: mujoco.MjModel, n: int = 20000) -> float:
@@ -61,6 +65,8 @@ def main(argv=None) -> int:
     parser.add_argument("--from-home", action="store_true", help="start every cut from the home pose")
     parser.add_argument("--aligned", action="store_true", help="rotary disc plane along the line (2 rolls)")
     args = parser.parse_args(argv)
+    sys.path.insert(0, str(ROOT))  # run as a script, only benchmarks/ is on the path
+    from tests.lines import random_line  # the random lines the cut tests use
 
     scene = SceneModel()
     sim, cuts = ArmSimulation(scene), BlanketCuts(scene.blanket)

@@ -7,7 +7,8 @@ Layout (one shared GUI: every browser tab shows the same state):
     * Cut: the cut-line gizmo's feasibility, Start autonomous cut / Abort cut / Stop,
     * Task: state, progress, deviation and completion,
     * Cameras: ``tool camera`` and ``base camera`` panes with age and frame rate,
-    * Link: editable delays, measured telemetry age, commands in flight,
+    * Link: editable delays, measured telemetry age, commands in flight, and the telemetry
+      dropped as malformed (one line per key, shown only when there is some),
     * Events: the latest events.
 
 A refresh thread (``REFRESH_HZ``) drives the scene and the widgets from the client's latest
@@ -29,7 +30,9 @@ from console.client import TeleopClient
 from console.cut_gizmo import CutGizmo, Feasibility
 from console.image_passthrough import show_jpeg
 from console.scene import ConsoleScene
+from console.telemetry import shown_key
 from sim_server.kinematics import JOINT_NAMES
+from sim_server.link import MAX_DELAY_S
 from sim_server.model import SceneModel
 
 log = logging.getLogger("era.console")
@@ -91,9 +94,34 @@ class ConsoleApp:
         return f"http://{self.server.get_host()}:{self.port}"
 
     def close(self) -> None:
+        """Stop the refresh thread, the gizmo's checker and viser: well under a second, browsers open.
+
+        viser's own stop waits for every browser connection to end: a closing handshake with a busy
+        browser (software WebGL), and a socket Chromium opened ahead of use, whose handshake
+        waits up to websockets' 10 s ``open_timeout``. So browsers are cut off first, on viser's
+        event loop: stop accepting, abort open connections (a browser sees what it sees when a
+        console dies, and reconnects by itself), cancel handshakes not begun. viser 1.1 and
+        websockets internals, as in ``console/image_passthrough.py``.
+        """
+        from websockets.protocol import State
+
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.gizmo.close()
+        websock = self.server._websock_server
+
+        def cut_off_browsers() -> None:
+            for ws_server in {connection.server for connection in websock._live_connections.values()}:
+                ws_server.server.close()
+                for connection, handler in tuple(ws_server.handlers.items()):
+                    if connection.protocol.state is State.CONNECTING:
+                        handler.cancel()  # aborts the socket, logs nothing
+                    else:
+                        connection.transport.abort()
+
+        loop = websock._background_event_loop
+        if loop is not None and not loop.is_closed():
+            loop.call_soon_threadsafe(cut_off_browsers)
         self.server.stop()
 
     # -- layout ------------------------------------------------------------------------------
@@ -179,11 +207,13 @@ class ConsoleApp:
                 self.camera_labels[name] = gui.add_markdown(f"**{label}**: waiting for frames")
 
         with gui.add_folder("Link", order=50):
-            self.up_delay = gui.add_number("Up delay (s)", 2.5, min=0.0, max=3600.0, step=0.1)
-            self.down_delay = gui.add_number("Down delay (s)", 2.5, min=0.0, max=3600.0, step=0.1)
+            self.up_delay = gui.add_number("Up delay (s)", 2.5, min=0.0, max=MAX_DELAY_S, step=0.1)
+            self.down_delay = gui.add_number("Down delay (s)", 2.5, min=0.0, max=MAX_DELAY_S, step=0.1)
             self.link_apply = gui.add_button("Apply link delays", icon=viser.Icon.CLOCK)
             self.link_apply.on_click(lambda _e: self._apply_link())
             self.link_status = gui.add_markdown("")
+            # Telemetry the client dropped as malformed: one line per key, hidden while there is none.
+            self.rejected_log = gui.add_html("", visible=False)
 
         with gui.add_folder("Events", order=60):
             self.event_log = gui.add_html("")
@@ -192,7 +222,10 @@ class ConsoleApp:
     # -- operator actions --------------------------------------------------------------------
     def _telemetered_q(self) -> np.ndarray | None:
         state = self.client.state()
-        return None if state is None else np.array(state["position"])
+        if state is None:
+            return None
+        # Within the joint limits, as the arm is: odd telemetry must not send the planner astray.
+        return np.clip(np.array(state["position"]), self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad)
 
     def _slider_q(self) -> np.ndarray:
         return np.array([s.value for s in self.sliders], dtype=float)
@@ -370,8 +403,13 @@ class ConsoleApp:
             task = self.client.task()
             _set_content(self.task_status, self._task_markdown(task))
             if task is not None:
-                self.task_progress.value = round(100.0 * float(task.get("progress", 0.0)), 1)
+                progress = float(np.clip(100.0 * float(task.get("progress", 0.0)), 0.0, 100.0))
+                self.task_progress.value = round(progress, 1)
             _set_content(self.link_status, self._link_markdown())
+            rejected = self._rejected_html()
+            _set_content(self.rejected_log, rejected)
+            if self.rejected_log.visible != bool(rejected):
+                self.rejected_log.visible = bool(rejected)
             _set_content(self.event_log, self._events_html())
             for event in self.client.events(EVENT_ROWS):
                 if event.get("code") == "authority" and event["seq"] > self._authority_event_seq:
@@ -418,14 +456,14 @@ class ConsoleApp:
             return "Telemetered joints: —"
         rows = ["| joint | telemetry (rad) | target (rad) |", "|---|---|---|"]
         for name, q, t in zip(state["name"], state["position"], state["target"], strict=True):
-            rows.append(f"| {name} | {q:+.4f} | {t:+.4f} |")
+            rows.append(f"| {html.escape(name)} | {_angle(q)} | {_angle(t)} |")
         return "\n".join(rows)
 
     @staticmethod
     def _task_markdown(task: dict | None) -> str:
         if task is None:
             return "Cut: no task telemetry yet"
-        lines = [f"**State:** `{task['state']}` · progress {100 * task.get('progress', 0):.0f} %"]
+        lines = [f"**State:** `{html.escape(task['state'])}` · progress {100 * task.get('progress', 0):.0f} %"]
         if task.get("cut_length_m"):
             lines.append(
                 f"cut {1000 * task['cut_length_m']:.0f} mm · deviation RMS {1000 * task['deviation_rms_m']:.2f} mm, "
@@ -457,13 +495,27 @@ class ConsoleApp:
         colours = {"info": "#9bd39b", "warning": "#f0c060", "error": "#ff7b72"}
         rows = []
         for event in reversed(self.client.events(EVENT_ROWS)):
-            stamp = time.strftime("%H:%M:%S", time.localtime(float(event.get("stamp", 0))))
+            stamp = _clock(event.get("stamp", 0))
             colour = colours.get(event.get("level"), "#ccc")
             rows.append(
                 f"<div style='font-family:monospace;font-size:11px;color:{colour}'>{stamp} "
                 f"<b>{html.escape(str(event.get('code')))}</b> {html.escape(str(event.get('message')))}</div>"
             )
         return "".join(rows) or "<div style='font-size:11px'>No events yet.</div>"
+
+    def _rejected_html(self) -> str:
+        """'Telemetry rejected': one line per key whose samples the client dropped; empty when none."""
+        bad = self.client.bad_samples()
+        if not bad:
+            return ""
+        rows = ["<div id='era-rejected' style='font-size:12px;color:#f0c060'><b>Telemetry rejected</b></div>"]
+        for key, entry in sorted(bad.items()):
+            rows.append(
+                "<div class='era-rejected-key' style='font-family:monospace;font-size:11px;color:#f0c060'>"
+                f"{html.escape(shown_key(key))}: {entry.count} dropped, last at {_clock(entry.last_s)}: "
+                f"{html.escape(entry.last_reason)}</div>"
+            )
+        return "".join(rows)
 
 
 def _set_content(handle, content: str) -> None:
@@ -474,3 +526,16 @@ def _set_content(handle, content: str) -> None:
 
 def _eta(seconds: float) -> str:
     return f"in {seconds:.1f} s" if seconds > 0 else f"{-seconds:.1f} s ago"
+
+
+def _angle(rad: float) -> str:
+    """A telemetered angle for the joint table: fixed point, or exponent form when absurdly large."""
+    return f"{rad:+.4f}" if abs(rad) < 1e6 else f"{rad:+.3e}"
+
+
+def _clock(stamp) -> str:
+    """``HH:MM:SS`` local time of a Unix stamp, ``--:--:--`` when no clock can show it."""
+    try:
+        return time.strftime("%H:%M:%S", time.localtime(float(stamp)))
+    except (OverflowError, OSError, ValueError, TypeError):
+        return "--:--:--"

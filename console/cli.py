@@ -6,7 +6,7 @@ import argparse
 import sys
 import threading
 
-from sim_server.cli import configure_logging, install_signal_handlers
+from sim_server.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
 from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 
@@ -37,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     install_signal_handlers(stop)
     with TeleopClient(options_from_args(args), prefix=args.prefix) as client:
         serve_console(client, args, stop, "era-console ready at {url}")
+    freeze_heap_for_exit()
     return 0
 
 

@@ -5,6 +5,11 @@ It speaks only the wire contract (docs/protocol.md): it subscribes to ``P/tm/**`
 telemetry with the wall time it arrived, tracks the commands it sent until the sim answers
 them, and is thread safe: Zenoh callbacks write under a lock, readers get copies.
 
+Every telemetry sample is checked first (``console.telemetry``): a malformed one (not a JSON
+object, a wrong type or length, NaN, a huge list, a payload that is no JPEG…) is dropped, never
+stored nor passed to listeners, and counted per key with its last reason (``bad_samples()``).
+Keys under ``P/tm/`` that the contract does not define are ignored: newer servers may add some.
+
 Example:
     >>> with TeleopClient() as client:
     ...     client.wait_for(lambda c: c.state() is not None, timeout=10)
@@ -16,6 +21,7 @@ from __future__ import annotations
 
 import getpass
 import json
+import logging
 import os
 import random
 import socket
@@ -27,10 +33,20 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from console import telemetry
 from sim_server.protocol import Keys, dumps
 from sim_server.zenoh_session import DEFAULT_ENDPOINT, ZenohOptions
 
+log = logging.getLogger("era.console.client")
+
 EVENT_HISTORY = 1000
+#: Distinct camera names kept (frames of further names are bad samples: a stranger could invent many).
+MAX_CAMERAS = 16
+#: Distinct keys counted in ``bad_samples()``; bad samples on further keys count under ``OTHER_KEYS``.
+MAX_BAD_KEYS = 32
+OTHER_KEYS = "(other keys)"
+#: A key's bad samples, and a failing listener, are logged at most once per this many seconds.
+LOG_EVERY_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -46,6 +62,15 @@ class Frame:
     def age_s(self) -> float:
         """Telemetry age of the frame now: ``time.time() - stamp``."""
         return time.time() - float(self.meta.get("stamp", self.received_s))
+
+
+@dataclass(frozen=True)
+class BadSamples:
+    """The telemetry samples dropped on one key: how many, the last one's reason, when (wall s)."""
+
+    count: int
+    last_reason: str
+    last_s: float
 
 
 @dataclass
@@ -119,6 +144,8 @@ class TeleopClient:
         self._sent: dict[tuple[str, int], SentCommand] = {}
         self._sent_order: deque[tuple[str, int]] = deque(maxlen=500)
         self._listeners: list[Callable[[str, dict], None]] = []
+        self._bad: dict[str, BadSamples] = {}
+        self._logged_s: dict[object, tuple[float, int]] = {}  # what -> (last logged at, count then)
         self._seq = random.randrange(1 << 30)
         self._link_cache: dict | None = None
         self._subscriber = self._session.declare_subscriber(self.keys.telemetry, self._on_sample)
@@ -141,23 +168,46 @@ class TeleopClient:
 
     # -- telemetry in ------------------------------------------------------------------------
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        # Zenoh's callback thread: nothing may escape from here.
+        try:
+            self._take_sample(sample)
+        except Exception:
+            if self._log_due("take_sample") is not None:
+                log.exception("telemetry sample on %s not handled", telemetry.shown_key(str(sample.key_expr)))
+
+    def _take_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         now = time.time()
         kind = key[len(self.keys.prefix) + len("/tm/") :]
         try:
             if kind.startswith("camera/"):
                 camera = kind[len("camera/") :]
-                meta = json.loads(sample.attachment.to_bytes()) if sample.attachment is not None else {}
-                frame = Frame(camera, sample.payload.to_bytes(), meta, now)
-                with self._cond:
-                    self._frames[camera] = frame
+                if len(sample.payload) > telemetry.MAX_JPEG_BYTES:  # refused before it is copied
+                    raise telemetry.BadSample(f"JPEG of {len(sample.payload)} bytes exceeds the limit")
+                attachment = None if sample.attachment is None else sample.attachment.to_bytes()
+                jpeg = sample.payload.to_bytes()
+                meta = telemetry.check_camera_frame(camera, jpeg, attachment)
+            elif kind in telemetry.JSON_KINDS:
+                if len(sample.payload) > telemetry.JSON_KINDS[kind].max_bytes:
+                    raise telemetry.BadSample(f"payload of {len(sample.payload)} bytes exceeds the limit")
+                body = telemetry.parse_json_sample(kind, sample.payload.to_bytes())
+            else:
+                return  # not in the contract (perhaps a newer server's): ignored, see the module docstring
+        except telemetry.BadSample as exc:
+            self._count_bad(key, str(exc), now)
+            return
+        if kind.startswith("camera/"):
+            with self._cond:
+                full = camera not in self._frames and len(self._frames) >= MAX_CAMERAS
+                if not full:
+                    self._frames[camera] = Frame(camera, jpeg, meta, now)
                     self._rates.setdefault(kind, _Rate()).add(now)
                     self._cond.notify_all()
+            if full:
+                self._count_bad(key, f"more than {MAX_CAMERAS} cameras", now)
+            else:
                 self._notify(kind, meta)
-                return
-            body = json.loads(sample.payload.to_bytes())
-        except (ValueError, UnicodeDecodeError):
-            return  # not ours to judge: a malformed sample from elsewhere is ignored
+            return
         with self._cond:
             self._latest[kind] = (body, now)
             self._rates.setdefault(kind, _Rate()).add(now)
@@ -171,13 +221,67 @@ class TeleopClient:
             self._cond.notify_all()
         self._notify(kind, body)
 
+    def _count_bad(self, key: str, reason: str, now: float) -> None:
+        """Count a dropped sample on ``key``; log the first, then at most once per ``LOG_EVERY_S``."""
+        with self._cond:
+            if key not in self._bad and len(self._bad) >= MAX_BAD_KEYS:
+                key = OTHER_KEYS
+            previous = self._bad.get(key)
+            count = 1 if previous is None else previous.count + 1
+            self._bad[key] = BadSamples(count, reason, now)
+            due = self._log_due(("bad", key), count)
+            self._cond.notify_all()
+        if due is None:
+            return
+        if count == 1:
+            log.warning(
+                "dropped a bad telemetry sample on %s: %s (more on this key are logged once a minute)",
+                telemetry.shown_key(key),
+                reason,
+            )
+        else:
+            log.warning(
+                "dropped %d more bad telemetry samples on %s (%d in all), the last: %s",
+                due,
+                telemetry.shown_key(key),
+                count,
+                reason,
+            )
+
+    def _log_due(self, what: object, count: int = 0) -> int | None:
+        """Rate limit: the count since ``what`` was last logged, when it is due again; else None."""
+        now = time.monotonic()
+        with self._cond:
+            last = self._logged_s.get(what)
+            if last is not None and now - last[0] < LOG_EVERY_S:
+                return None
+            if len(self._logged_s) > 4 * MAX_BAD_KEYS:  # listeners come and go: bound the table
+                self._logged_s.clear()
+            self._logged_s[what] = (now, count)
+            return count - (0 if last is None else last[1])
+
+    def bad_samples(self) -> dict[str, BadSamples]:
+        """The telemetry dropped so far, per key (``P/tm/...``): ``{key: BadSamples(count, last_reason, last_s)}``.
+
+        At most ``MAX_BAD_KEYS`` keys; bad samples on further keys count under ``OTHER_KEYS``.
+        """
+        with self._cond:
+            return dict(self._bad)
+
     def _notify(self, kind: str, body: dict) -> None:
         for listener in list(self._listeners):
-            listener(kind, body)
+            try:
+                listener(kind, body)
+            except Exception:  # a script's bug must not stop the client from taking telemetry
+                if self._log_due(("listener", id(listener))) is not None:
+                    log.exception("telemetry listener %r failed on %s (logged once a minute)", listener, kind)
 
     def add_listener(self, callback: Callable[[str, dict], None]) -> None:
-        """Call ``callback(kind, body)`` from Zenoh's thread for every sample (kind: ``joint_states``,
-        ``camera/tool`` (body = attachment), ``task``, ``blanket``, ``events``). Keep it quick."""
+        """Call ``callback(kind, body)`` from Zenoh's thread for every stored sample (kind:
+        ``joint_states``, ``camera/tool`` (body = attachment), ``task``, ``blanket``, ``events``).
+
+        Keep it quick, and do not change ``body``: it is the stored sample. An exception it raises is
+        logged (once a minute) and does not stop the others or the client."""
         self._listeners.append(callback)
 
     def remove_listener(self, callback: Callable[[str, dict], None]) -> None:

@@ -8,6 +8,7 @@ Coordinates: world frame (m); ``(u, v)`` are the blanket's in-plane coordinates 
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,6 +24,8 @@ FEASIBLE_RGB = (40, 200, 80)
 INFEASIBLE_RGB = (230, 50, 40)
 PENDING_RGB = (240, 200, 40)
 EDGE_MARGIN_M = 0.001
+
+log = logging.getLogger("era.console.cut_gizmo")
 
 
 @dataclass(frozen=True)
@@ -144,6 +147,9 @@ class CutGizmo:
                 result = Feasibility(tuple(start), tuple(end), True, "", plan.duration_s)
             except CutInfeasible as exc:
                 result = Feasibility(tuple(start), tuple(end), False, str(exc))
+            except Exception as exc:  # the worker must outlive any input (odd telemetry included)
+                log.exception("cut planner failed")
+                result = Feasibility(tuple(start), tuple(end), False, f"planner failed: {type(exc).__name__}: {exc}")
             with self._lock:
                 stale = self._request is not None
             if stale:
@@ -153,6 +159,10 @@ class CutGizmo:
             self.on_change(result)
 
     def close(self) -> None:
+        """End the checker thread: at once when idle; a check in progress is waited for (up to 1 s),
+        so that it ends before viser stops."""
         with self._lock:
             self._stop = True
             self._lock.notify()
+        if self._worker is not threading.current_thread():
+            self._worker.join(timeout=1.0)

@@ -15,7 +15,7 @@ import threading
 
 from console.cli import add_web_arguments, serve_console
 from sim_server.cli import build_parser as build_sim_parser
-from sim_server.cli import config_from_args, configure_logging, install_signal_handlers, serving
+from sim_server.cli import config_from_args, configure_logging, freeze_heap_for_exit, install_signal_handlers, serving
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     install_signal_handlers(stop)
     with serving(config, on_fatal=stop.set) as sim, TeleopClient(session=sim.session, prefix=config.prefix) as client:
         serve_console(client, args, stop, "era-teleop ready: open {url}  (Ctrl-C to stop)", scene_model=sim.scene)
+    freeze_heap_for_exit()
     return 1 if sim.fatal_error else 0
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import trimesh
 import viser
 
-from sim_server.kinematics import N_JOINTS, frame_transforms
+from sim_server.kinematics import N_JOINTS, as_joint_angles, frame_transforms
 from sim_server.model import ARM_BODIES, SceneModel
 
 #: Geom groups drawn by the console: 1 = spacecraft, 2 = arm visual meshes (3 = collision, skipped).
@@ -34,6 +34,10 @@ GHOST_ROOT = "/ghost"
 DH_ROOT = "/dh"
 CUTS_NODE = "/cuts"
 TOOL_PATH_NODE = "/tool_path"
+
+#: Line points farther than this from the world origin (m) are not drawn: the scene spans a few
+#: metres, and beyond about 3e38 m a point is not even a float32 (what the browser draws with).
+MAX_DRAWN_DISTANCE_M = 1000.0
 
 
 @dataclass(frozen=True)
@@ -180,21 +184,14 @@ class ArmPoser:
 
     def body_poses(self, q) -> tuple[np.ndarray, np.ndarray]:
         """``(positions (7, 3), wxyz (7, 4))`` of the arm bodies in the world frame, in ``ARM_BODIES`` order."""
-        q = _as_q(q)
+        q = as_joint_angles(q)
         self._scene.set_joint_positions(self._data, q)
         mujoco.mj_kinematics(self._model, self._data)
         return self._data.xpos[self.body_ids].copy(), self._data.xquat[self.body_ids].copy()
 
     def dh_frames(self, q) -> list[np.ndarray]:
         """``world_T_i`` (4x4) of the D-H frames 0..n, from ``sim_server.kinematics.frame_transforms``."""
-        return [self.world_T_base @ base_T_i for base_T_i in frame_transforms(_as_q(q))]
-
-
-def _as_q(q) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    if q.shape != (N_JOINTS,) or not np.all(np.isfinite(q)):
-        raise ValueError(f"q must be {N_JOINTS} finite joint angles (rad), got {q!r}")
-    return q
+        return [self.world_T_base @ base_T_i for base_T_i in frame_transforms(q)]
 
 
 def polylines_to_segments(polylines: Sequence[np.ndarray]) -> np.ndarray:
@@ -205,6 +202,15 @@ def polylines_to_segments(polylines: Sequence[np.ndarray]) -> np.ndarray:
         if len(pts) >= 2:
             segments.append(np.stack([pts[:-1], pts[1:]], axis=1))
     return np.concatenate(segments) if segments else np.zeros((0, 2, 3))
+
+
+def drawable_segments(segments: np.ndarray) -> np.ndarray:
+    """The segments whose points are finite and within ``MAX_DRAWN_DISTANCE_M`` of the origin."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        keep = np.all(np.isfinite(segments), axis=(1, 2)) & np.all(
+            np.abs(segments) <= MAX_DRAWN_DISTANCE_M, axis=(1, 2)
+        )
+    return segments[keep]
 
 
 # --------------------------------------------------------------------------------------------
@@ -361,7 +367,7 @@ class ConsoleScene:
 
     def set_arm(self, q) -> None:
         """Pose the telemetered arm (and its D-H frames, when shown) at joint positions ``q`` (rad)."""
-        q = _as_q(q)
+        q = as_joint_angles(q)
         with self._lock, self.server.atomic():
             self._arm_q = q.copy()
             self._pose_nodes(self.arm_handles, q)
@@ -370,7 +376,7 @@ class ConsoleScene:
 
     def set_ghost(self, q) -> None:
         """Pose the translucent ghost arm at the commanded joint positions ``q`` (rad)."""
-        q = _as_q(q)
+        q = as_joint_angles(q)
         with self._lock, self.server.atomic():
             self._ghost_q = q.copy()
             self._pose_nodes(self.ghost_handles, q)
@@ -414,11 +420,12 @@ class ConsoleScene:
         """Draw the blanket cuts: ``(k, 3)`` world-frame polylines, shown just outside the blanket surface.
 
         Each point is projected along the blanket normal onto the outer surface plus ``cut_lift_m``;
-        an empty list hides the cuts.
+        an empty list hides the cuts. Segments with a point that is not finite or is more than
+        ``MAX_DRAWN_DISTANCE_M`` away (odd telemetry) are left out.
         """
-        segments = polylines_to_segments(polylines)
+        segments = drawable_segments(polylines_to_segments(polylines))
         if len(segments):
-            segments = self._lift_onto_blanket(segments)
+            segments = drawable_segments(self._lift_onto_blanket(segments))
         with self._lock, self.server.atomic():
             self._cuts_handle = self._draw_lines(
                 self._cuts_handle, CUTS_NODE, segments, self.style.cut_rgb, self.style.cut_thickness_m
@@ -426,7 +433,7 @@ class ConsoleScene:
 
     def set_tool_path(self, points: np.ndarray | None) -> None:
         """Draw the blade-tip path, a ``(k, 3)`` world-frame polyline, as is; ``None`` or ``k < 2`` hides it."""
-        segments = polylines_to_segments([] if points is None else [points])
+        segments = drawable_segments(polylines_to_segments([] if points is None else [points]))
         with self._lock, self.server.atomic():
             self._tool_path_handle = self._draw_lines(
                 self._tool_path_handle,

@@ -1,10 +1,10 @@
 """The cuts made in the MLI blanket: the blade-tip path through the blanket material, as polylines.
 
 The cut model is geometric (the blade does not touch the blanket in MuJoCo): wherever the blade
-tip is inside the blanket material (``|n| <= thickness / 2`` about the mid-plane and inside the
-outline) the blanket counts as cut. ``BlanketCuts.update`` is called every physics tick from the
-simulation thread; readers (camera renderer, telemetry) call ``polylines`` / ``to_json`` from other
-threads. All positions are in the world frame, metres.
+tip is inside the blanket material (``Blanket.inside_material``: ``|n| <= thickness / 2`` about the
+mid-plane and inside the outline) the blanket counts as cut. ``BlanketCuts.update`` is called every
+physics tick from the simulation thread; readers (camera renderer, telemetry) call ``polylines`` /
+``to_json`` from other threads. All positions are in the world frame, metres.
 """
 
 from __future__ import annotations
@@ -35,10 +35,6 @@ class BlanketCuts:
     def __init__(self, blanket: Blanket, min_spacing_m: float = DEFAULT_MIN_SPACING_M):
         self.blanket = blanket
         self.min_spacing_m = float(min_spacing_m)
-        # world -> (u, v, n): rows are the blanket axes.
-        self._plane_R_world = np.array([blanket.u, blanket.v, blanket.normal], dtype=float)
-        self._center = np.asarray(blanket.center, dtype=float)
-        self._half_extent = np.array([blanket.size[0] / 2, blanket.size[1] / 2, blanket.thickness / 2])
         self._lock = threading.Lock()
         self._done: list[np.ndarray] = []
         self._current: list[np.ndarray] | None = None
@@ -46,17 +42,10 @@ class BlanketCuts:
         self._spacing_sq = self.min_spacing_m**2
         self.version = 0
 
-    def inside(self, p_world) -> bool:
-        """True when a world point (m) lies inside the blanket material."""
-        uvn = self._plane_R_world @ (np.asarray(p_world, dtype=float) - self._center)
-        return bool(np.all(np.abs(uvn) <= self._half_extent))
-
     def update(self, p_tip_world) -> None:
         """Record one blade-tip sample (world, m); called every physics tick, O(1)."""
         p = np.array(p_tip_world, dtype=float)
-        uvn = self._plane_R_world @ (p - self._center)
-        is_inside = bool(np.all(np.abs(uvn) <= self._half_extent))
-        if is_inside:
+        if self.blanket.inside_material(p):
             with self._lock:
                 if self._current is None:
                     self._current = [p]

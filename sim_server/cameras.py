@@ -114,6 +114,7 @@ class CameraRig:
         return self.error is None and self._ready.is_set()
 
     def stop(self) -> None:
+        """End the camera thread; it finishes the render in progress first (waited for up to 2 s)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
@@ -152,6 +153,8 @@ class CameraRig:
                 mujoco.mj_camlight(self.scene.model, data)
                 cuts = self.polylines() if self.polylines is not None else []
                 for name in self.names:
+                    if self._stop.is_set():
+                        break  # stopping: the next camera's render would only delay it
                     t0 = time.perf_counter()
                     renderer.update_scene(data, camera=self.scene.camera_ids[name])
                     if cuts:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import logging
 import signal
 import sys
@@ -59,6 +60,13 @@ def config_from_args(args: argparse.Namespace):
     )
 
 
+def freeze_heap_for_exit() -> None:
+    """Call last in a program's ``main``, once everything is closed: the interpreter's final garbage
+    collections, full passes over every object (a second and more on a loaded machine, most of a
+    program's exit time), then skip the heap."""
+    gc.freeze()
+
+
 def install_signal_handlers(stop: threading.Event) -> None:
     """SIGINT and SIGTERM set ``stop`` (the main thread then shuts down cleanly)."""
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -99,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     install_signal_handlers(stop)
     with serving(config, on_fatal=stop.set) as server:
         stop.wait()
+    freeze_heap_for_exit()
     return 1 if server.fatal_error else 0
 
 

@@ -7,6 +7,7 @@ Units: rad, rad/s, N m, m, m/s, s. Vectors are ordered joint1..joint6.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -118,6 +119,30 @@ class SetpointShaper:
         return bool(np.all(np.abs(self.goal - self.position) < 1e-9) and np.all(np.abs(self.velocity) < 1e-9))
 
 
+#: Duration (s) of the half-cosine speed ramp at each end of a ``LineMotion`` (shorter on short lines).
+LINE_RAMP_S = 1.0
+
+
+class LineTiming(NamedTuple):
+    """The timing of a ``LineMotion``: its ramp at each end and its total duration (s)."""
+
+    ramp_s: float
+    duration_s: float
+
+
+def line_timing(length_m: float, speed_mps: float, ramp_s: float = LINE_RAMP_S) -> LineTiming:
+    """Timing of a ``LineMotion`` of ``length_m`` at ``speed_mps`` (zero for no line, ``length_m <= 0``).
+
+    The ramp is ``ramp_s``, or the cruise time ``length_m / speed_mps`` when that is shorter. A ramp
+    covers half the distance of a cruise as long, so the duration is the cruise time plus one ramp.
+    """
+    if length_m <= 0.0:
+        return LineTiming(0.0, 0.0)
+    cruise_s = length_m / speed_mps
+    ramp_s = min(ramp_s, cruise_s)
+    return LineTiming(ramp_s, cruise_s + ramp_s)
+
+
 @dataclass
 class LineMotion:
     """Resolved-rate motion of the blade tip along a straight line at constant speed (seed eq. 3.21-3.22).
@@ -133,7 +158,7 @@ class LineMotion:
         base_R_tool: orientation held along the line.
         q_start: setpoint at ``start_m`` (rad).
         ramp_s: the speed rises and falls along a half-cosine over ``ramp_s`` at each end (no
-            acceleration step for the PID to chase); the cruise is at ``speed_mps``.
+            acceleration step for the PID to chase); the cruise is at ``speed_mps``. See ``line_timing``.
     """
 
     start_m: np.ndarray
@@ -143,7 +168,7 @@ class LineMotion:
     q_start: np.ndarray
     position_gain_per_s: float = 20.0
     rotation_gain_per_s: float = 20.0
-    ramp_s: float = 1.0
+    ramp_s: float = LINE_RAMP_S
     elapsed_s: float = 0.0
 
     def __post_init__(self):
@@ -154,8 +179,7 @@ class LineMotion:
         if self.length_m <= 0 or self.speed_mps <= 0:
             raise ValueError("a line motion needs a positive length and speed")
         self.direction = delta / self.length_m
-        self.ramp_s = min(self.ramp_s, self.length_m / self.speed_mps)
-        self.duration_s = self.length_m / self.speed_mps + self.ramp_s
+        self.ramp_s, self.duration_s = line_timing(self.length_m, self.speed_mps, self.ramp_s)
         self.q = np.array(self.q_start, dtype=float)
 
     @property

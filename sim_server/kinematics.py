@@ -53,6 +53,10 @@ MAX_TIP_SPEED_MPS = 0.1
 #: Designed maximum reach (m): the sum of the link lengths of Table 2.2.
 MAX_REACH_M = 5.006
 
+#: Smallest singular value of the Jacobian above which the damped solves are undamped
+#: (``adaptive_damping``); the cut planner keeps its plans above it.
+UNDAMPED_SIGMA_MIN = 0.05
+
 
 class UnreachableError(ValueError):
     """The requested pose has no solution within the joint limits."""
@@ -72,16 +76,17 @@ def dh_transform(theta_rad: float, d_m: float, a_m: float, alpha_rad: float) -> 
     )
 
 
-def _as_q(q) -> np.ndarray:
+def as_joint_angles(q) -> np.ndarray:
+    """``q`` as a float array of ``N_JOINTS`` finite joint angles (rad); ValueError when it is not one."""
     q = np.asarray(q, dtype=float)
-    if q.shape != (N_JOINTS,):
-        raise ValueError(f"q must have shape ({N_JOINTS},), got {q.shape}")
+    if q.shape != (N_JOINTS,) or not np.isfinite(q).all():
+        raise ValueError(f"q must be {N_JOINTS} finite joint angles (rad), got {q!r}")
     return q
 
 
 def frame_transforms(q) -> list[np.ndarray]:
     """Return ``[base_T_0, base_T_1, ..., base_T_n]``: all seven D-H frames in the base frame."""
-    q = _as_q(q)
+    q = as_joint_angles(q)
     frames = [np.eye(4)]
     for qi, row in zip(q, DH_TABLE, strict=True):
         step = dh_transform(qi + row.theta_offset_rad, row.d_m, row.a_m, row.alpha_rad)
@@ -141,18 +146,12 @@ def damped_pinv_solve(jac: np.ndarray, rhs: np.ndarray, damping: float) -> np.nd
     return jac.T @ np.linalg.solve(jjt + (damping**2) * np.eye(jjt.shape[0]), rhs)
 
 
-def adaptive_damping(jac: np.ndarray, lambda_max: float = 0.05, sigma_threshold: float = 0.05) -> float:
+def adaptive_damping(jac: np.ndarray, lambda_max: float = 0.05, sigma_threshold: float = UNDAMPED_SIGMA_MIN) -> float:
     """Damping that is zero away from singularities and grows as the smallest singular value drops."""
     sigma_min = np.linalg.svd(jac, compute_uv=False)[-1]
     if sigma_min >= sigma_threshold:
         return 0.0
     return lambda_max * np.sqrt(1.0 - (sigma_min / sigma_threshold) ** 2)
-
-
-def within_limits(q, tol_rad: float = 0.0) -> bool:
-    """True when every joint lies inside its limits (widened by ``tol_rad``)."""
-    q = _as_q(q)
-    return bool(np.all(q >= JOINT_LOWER_RAD - tol_rad) and np.all(q <= JOINT_UPPER_RAD + tol_rad))
 
 
 def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad):
@@ -219,7 +218,7 @@ def inverse_kinematics(
     if base_T_target.shape != (4, 4) or not np.all(np.isfinite(base_T_target)):
         raise ValueError("base_T_target must be a finite 4x4 homogeneous transform")
     rng = np.random.default_rng(seed)
-    starts = [np.zeros(N_JOINTS) if q0 is None else _as_q(q0)]
+    starts = [np.zeros(N_JOINTS) if q0 is None else as_joint_angles(q0)]
     starts += [rng.uniform(JOINT_LOWER_RAD, JOINT_UPPER_RAD) for _ in range(restarts)]
     best_err = np.inf
     for q_init in starts:

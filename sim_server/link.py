@@ -68,6 +68,7 @@ class DelayQueue:
         self._last_release_s = 0.0
         self._rng = random.Random(seed)
         self._cond = threading.Condition()
+        self._woken = False  # set by wake(): shutting down, wait_due no longer blocks
         self.dropped_loss = 0
         self.dropped_overflow = 0
         self.pushed = 0
@@ -111,14 +112,17 @@ class DelayQueue:
         return out
 
     def wait_due(self, timeout_s: float) -> list[Any]:
-        """Block until an item is due (or ``timeout_s`` passes); return the due items."""
+        """Block until an item is due (or ``timeout_s`` passes); return the due items.
+
+        Once ``wake()`` was called it no longer blocks (returns ``[]`` when nothing is due).
+        """
         deadline = time.time() + timeout_s
         with self._cond:
             while True:
                 now = time.time()
                 if self._entries and self._entries[0].release_s <= now:
                     break
-                if now >= deadline:
+                if now >= deadline or self._woken:
                     return []
                 wake = deadline if not self._entries else min(deadline, self._entries[0].release_s)
                 self._cond.wait(max(0.0, wake - now))
@@ -135,8 +139,10 @@ class DelayQueue:
             return n
 
     def wake(self) -> None:
-        """Wake a thread blocked in ``wait_due`` (for shutdown)."""
+        """Wake every thread blocked in ``wait_due``, and keep later calls from blocking (for shutdown:
+        a thread between its stop check and ``wait_due`` would otherwise sleep its whole timeout)."""
         with self._cond:
+            self._woken = True
             self._cond.notify_all()
 
     def __len__(self) -> int:

@@ -8,6 +8,7 @@ All positions are in the world frame (= the arm-base D-H frame 0), metres.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import mujoco
@@ -29,9 +30,15 @@ SPACECRAFT_BODIES = ("servicer", "client", "blanket")
 class Blanket:
     """The MLI blanket panel in the world frame.
 
-    A point p is on the blanket when ``|dot(p - center, normal)| <= thickness`` and its
-    ``(u, v)`` coordinates lie within half of ``size``. ``center`` is the mid-plane's centre;
-    ``normal`` points out of the client satellite, towards the arm.
+    ``center`` is the mid-plane's centre; ``normal`` points out of the client satellite, towards
+    the arm; ``thickness`` is the full thickness of the material. Two regions, on purpose:
+
+    * ``on_blanket``: where a cut request may put its points (the wire contract,
+      ``docs/protocol.md``): ``|dot(p - center, normal)| <= thickness`` and the ``(u, v)``
+      coordinates within half of ``size``. The band is twice the material's: it takes points on
+      either face and up to half a thickness beyond it (the planner projects them onto the
+      mid-plane anyway).
+    * ``inside_material``: where the blade tip cuts: ``|n| <= thickness / 2`` and within the outline.
     """
 
     center: np.ndarray
@@ -51,12 +58,26 @@ class Blanket:
         uvn = np.asarray(uvn, dtype=float)
         return self.center + uvn[..., :1] * self.u + uvn[..., 1:2] * self.v + uvn[..., 2:3] * self.normal
 
-    def contains(self, p_world, margin_m: float = 0.0) -> bool:
-        """True when a point lies on the blanket (within its thickness and outline less ``margin_m``)."""
+    def on_blanket(self, p_world) -> bool:
+        """True when a world point (m) is on the blanket as a cut request's point: within ``thickness``
+        of the mid-plane and inside the outline."""
         u, v, n = self.to_plane(p_world)
-        return bool(
-            abs(n) <= self.thickness and abs(u) <= self.size[0] / 2 - margin_m and abs(v) <= self.size[1] / 2 - margin_m
-        )
+        return bool(abs(n) <= self.thickness and abs(u) <= self.size[0] / 2 and abs(v) <= self.size[1] / 2)
+
+    def inside_material(self, p_world) -> bool:
+        """True when a world point (m) is inside the blanket material: within ``thickness / 2`` of the
+        mid-plane and inside the outline. Cheap: called every physics tick."""
+        uvn = self._plane_R_world @ (np.asarray(p_world, dtype=float) - self.center)
+        return bool(np.all(np.abs(uvn) <= self._material_half_extent_m))
+
+    @cached_property
+    def _plane_R_world(self) -> np.ndarray:
+        """World -> (u, v, n): rows are the blanket axes."""
+        return np.array([self.u, self.v, self.normal], dtype=float)
+
+    @cached_property
+    def _material_half_extent_m(self) -> np.ndarray:
+        return np.array([self.size[0] / 2, self.size[1] / 2, self.thickness / 2])
 
     @classmethod
     def from_json(cls, obj: dict) -> Blanket:
@@ -169,26 +190,3 @@ class SceneModel:
         name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom_id)
         body = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, self.model.geom_bodyid[geom_id])
         return name or f"{body}/geom{geom_id}"
-
-
-def random_line(
-    blanket: Blanket,
-    rng: np.random.Generator,
-    min_length_m: float = 0.2,
-    max_length_m: float = 0.8,
-    edge_margin_m: float = 0.01,
-) -> tuple[np.ndarray, np.ndarray]:
-    """A random straight cut line (start, end: world, m) on the blanket's mid-plane, for demos and tests.
-
-    The length is uniform in [min, max]; then start and direction are uniform among those that keep
-    both ends ``edge_margin_m`` inside the outline.
-    """
-    half = np.array(blanket.size) / 2 - edge_margin_m
-    while True:
-        length_m = rng.uniform(min_length_m, max_length_m)
-        for _ in range(200):
-            uv0 = rng.uniform(-half, half)
-            angle = rng.uniform(0, 2 * np.pi)
-            uv1 = uv0 + length_m * np.array([np.cos(angle), np.sin(angle)])
-            if np.all(np.abs(uv1) <= half):
-                return blanket.from_plane(np.append(uv0, 0.0)), blanket.from_plane(np.append(uv1, 0.0))

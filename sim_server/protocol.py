@@ -271,9 +271,10 @@ def _parse_cut(obj: dict, header: tuple) -> CutStartCommand | CutAbortCommand:
 
 
 def parse_telecommand(
-    name: str, payload: bytes, joint_lower_rad: np.ndarray, joint_upper_rad: np.ndarray
+    name: str | None, payload: bytes, joint_lower_rad: np.ndarray, joint_upper_rad: np.ndarray
 ) -> Telecommand:
-    """Validate one telecommand (``name`` = key after ``P/tc/``) and return it typed.
+    """Validate one telecommand (``name`` = key after ``P/tc/``; None for a key ``P/tc/**`` matched
+    that is not under ``P/tc/``: the bare ``P/tc``, a wildcard put) and return it typed.
 
     Raises:
         Rejected: with the reason, for anything the contract says to reject; its ``seq`` is the
@@ -291,7 +292,8 @@ def parse_telecommand(
             return _parse_cut(obj, header)
         if name == "stop":
             return StopCommand(*header)
-        raise Rejected(f"unknown telecommand 'tc/{shown(name)}'; valid: tc/joints, tc/cut, tc/stop")
+        what = "not a telecommand key" if name is None else f"unknown telecommand 'tc/{shown(name)}'"
+        raise Rejected(f"{what}; valid: tc/joints, tc/cut, tc/stop")
     except Rejected as exc:
         exc.seq = seq
         raise

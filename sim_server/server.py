@@ -89,9 +89,11 @@ class _PendingCut:
 
 @dataclass(frozen=True)
 class _Uplinked:
-    """A telecommand as it travels the uplink (``payload`` None when it was too big to keep)."""
+    """A telecommand as it travels the uplink: its key as received, its name after ``P/tc/`` (None when
+    the key is not under it: the bare ``P/tc``, or a wildcard put), ``payload`` (None when too big to keep)."""
 
-    name: str
+    key: str
+    name: str | None
     payload: bytes | None
     size: int
 
@@ -166,7 +168,7 @@ class SimServer:
         self._declared += [
             s.declare_subscriber(k.telecommands, self._on_telecommand),
             s.declare_subscriber(k.sim_link, self._on_link_put),
-            s.declare_subscriber(k.sim_reset, lambda _sample: self._reset_requested.set()),
+            s.declare_subscriber(k.sim_reset, self._on_reset_put),
             s.declare_queryable(k.sim_info, lambda q: q.reply(k.sim_info, protocol.dumps(self.info()))),
             s.declare_queryable(k.sim_link, lambda q: q.reply(k.sim_link, protocol.dumps(self.link_json()))),
             s.declare_queryable(k.sim_authority, self._on_authority_query),
@@ -252,16 +254,21 @@ class SimServer:
             self.on_fatal()
 
     def stop(self) -> None:
-        """Stop every thread and close the session (idempotent)."""
+        """Stop every thread and close the session (idempotent).
+
+        Every thread is told first and joined after, so they wind down together: the camera's
+        frame in progress (the slowest, a render) overlaps physics and the publishers ending.
+        """
         self._stop.set()
         self._planner.shutdown(wait=False, cancel_futures=True)
-        if self._camera_rig is not None:
-            self._camera_rig.stop()
         for queue in (self.link.downlink, self.link.camera_downlink):
             queue.wake()
+        if self._camera_rig is not None:
+            self._camera_rig.stop()
+        deadline_s = time.monotonic() + 1.0
         for t in self._threads:
             if t is not threading.current_thread():
-                t.join(timeout=1.0)
+                t.join(timeout=max(0.0, deadline_s - time.monotonic()))
         for handle in self._declared:
             handle.undeclare()
         self._declared.clear()
@@ -396,16 +403,16 @@ class SimServer:
         try:
             name = self.keys.tc_name(key)
         except ValueError:
-            return
+            name = None  # the bare P/tc, or a wildcard put P/tc/** matched: answered (rejected) like the rest
         raw = sample.payload.to_bytes()
         payload = raw if len(raw) <= protocol.MAX_TELECOMMAND_BYTES else None
-        self.link.send_up(_Uplinked(name, payload, len(raw)), size=len(payload or b""))
+        self.link.send_up(_Uplinked(key, name, payload, len(raw)), size=len(payload or b""))
 
     def _apply(self, item: _Uplinked) -> None:
         """Answer one telecommand that reached the arm: exactly one ``accepted`` or ``rejected`` event
         (a cut start's comes when its planning ends). Nothing a payload holds escapes this method."""
-        key = f"{self.keys.prefix}/tc/{item.name}"
-        label = f"tc/{protocol.shown(item.name)}"
+        key = item.key
+        label = protocol.shown(key) if item.name is None else f"tc/{protocol.shown(item.name)}"
         cmd = None
         try:
             if item.payload is None:
@@ -527,9 +534,19 @@ class SimServer:
             self.event("error", "cut_failed", self.task.message)
 
     # -- control plane -----------------------------------------------------------------------
+    def _on_reset_put(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        if key == self.keys.sim_reset:
+            self._reset_requested.set()
+        else:  # a wildcard put (P/**, P/sim/*) that matched: a reset must be asked for by name
+            log.warning("ignored a put on %s: a reset is a put on %s", protocol.shown(key), self.keys.sim_reset)
+
     @_contained("a sim/link update")
     def _on_link_put(self, sample: zenoh.Sample) -> None:
         try:
+            key = str(sample.key_expr)
+            if key != self.keys.sim_link:  # a wildcard put that matched: link changes are asked for by name
+                raise Rejected(f"a put on {protocol.shown(key)}: link updates are puts on {self.keys.sim_link}")
             update = protocol.parse_link_update(sample.payload.to_bytes())
         except Rejected as exc:
             log.warning("sim/link update rejected: %s", exc)

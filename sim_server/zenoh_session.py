@@ -15,6 +15,8 @@ import zenoh
 
 ZenohMode = Literal["peer", "client", "router"]
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: Zenoh's ``connect/retry``: first retry after 0.25 s, backing off to at most 1 s.
+RECONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
 
 
 @dataclass
@@ -46,6 +48,9 @@ class ZenohOptions:
             config.insert_json5("listen/endpoints", json.dumps(self.listen))
         if not self.config_file:
             config.insert_json5("scouting/multicast/enabled", "false")
+            # Reconnect to a peer or router that went away within a second, not Zenoh's default
+            # backoff to 4 s: a console waiting for a restarting sim shows it live that much sooner.
+            config.insert_json5("connect/retry", json.dumps(RECONNECT_RETRY))
             if not self.listen and self.mode != "client":
                 # A peer that only connects still listens on an ephemeral loopback port, so peers that
                 # learn of it (gossip) can reach it directly: peers do not forward for each other.

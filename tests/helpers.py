@@ -1,12 +1,14 @@
-"""Test helpers: free loopback ports and a sim server + client pair on real Zenoh."""
+"""Test helpers: free loopback ports, a sim server + client pair on real Zenoh, programs under test."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 
@@ -28,6 +30,10 @@ def skip_unless(available: bool, reason: str) -> None:
     if IN_CI:
         pytest.fail(f"{reason} (CI must have it: scripts/test.sh installs it)")
     pytest.skip(reason)
+
+
+#: A program coming up, a page's first telemetry, on a loaded machine (s).
+START_TIMEOUT_S = 90.0
 
 
 def free_port() -> int:
@@ -81,3 +87,56 @@ def start_sim_process(endpoint: str, *args: str, env: dict | None = None, captur
         text=True,
         env=os.environ | {"PYTHONUNBUFFERED": "1"} | (env or {}),
     )
+
+
+class Program:
+    """A program under test (a ``subprocess.Popen`` with one text pipe for stdout and stderr), its
+    output collected line by line with the wall time each line arrived; killed on exit if still up."""
+
+    def __init__(self, proc: subprocess.Popen, name: str):
+        self.proc, self.name = proc, name
+        self.lines: list[tuple[float, str]] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append((time.time(), line))
+
+    def output(self, since: int = 0) -> str:
+        return "".join(line for _stamp, line in self.lines[since:])
+
+    def wait_line(self, text: str, timeout_s: float = START_TIMEOUT_S) -> float:
+        """The wall time (s) at which the program printed a line containing ``text``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for stamp, line in list(self.lines):
+                if text in line:
+                    return stamp
+            if self.proc.poll() is not None:
+                self._reader.join(timeout=5)
+                raise AssertionError(f"{self.name} exited ({self.proc.returncode}):\n{self.output()}")
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{self.name} printed no {text!r} within {timeout_s} s:\n{self.output()}")
+            time.sleep(0.05)
+
+    def terminate(self) -> tuple[float, int, str]:
+        """SIGTERM; return the seconds until the process exited, its exit code and what it printed since."""
+        mark = len(self.lines)
+        signalled_s = time.monotonic()
+        self.proc.send_signal(signal.SIGTERM)
+        code = self.proc.wait(timeout=30)
+        exit_s = time.monotonic() - signalled_s
+        self._reader.join(timeout=5)
+        return exit_s, code, self.output(mark)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+
+    def __enter__(self) -> Program:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.kill()

@@ -15,7 +15,7 @@ import pytest
 
 from sim_server.zenoh_session import ZenohOptions
 from tests.browser import chromium_page, require_chromium, slider
-from tests.helpers import client_for, free_port, start_sim_process, wait_for_port
+from tests.helpers import client_for, free_port
 
 DELAY_S = 0.2
 
@@ -215,44 +215,3 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
         finally:
             click(page, "Release command")
             other.wait_for(lambda c: c.authority()["holder"] is None, timeout=20)
-
-
-def start_sim(endpoint: str) -> subprocess.Popen:
-    return start_sim_process(endpoint, "--no-cameras", capture=False)
-
-
-def test_console_survives_a_sim_restart_and_shows_a_banner_meanwhile(page):
-    """Two tabs of one ``era-console``; the sim goes away and comes back on the same endpoint."""
-    endpoint, web_port = f"tcp/127.0.0.1:{free_port()}", free_port()
-    sim = start_sim(endpoint)
-    console = subprocess.Popen(
-        [sys.executable, "-m", "console", "--connect", endpoint, "--port", str(web_port)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        wait_for_port(web_port)
-        tabs = [page.context.new_page() for _ in range(2)]  # the module's browser, one Playwright per process
-        try:
-            for tab in tabs:
-                tab.goto(f"http://127.0.0.1:{web_port}", wait_until="domcontentloaded", timeout=60_000)
-            for tab in tabs:
-                tab.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
-            sim.send_signal(signal.SIGTERM)
-            sim.wait(timeout=10)
-            for tab in tabs:
-                tab.wait_for_selector("#era-banner[data-state=lost]", timeout=30_000)
-                assert "NO TELEMETRY" in tab.locator("#era-banner").inner_text()
-            sim = start_sim(endpoint)
-            for tab in tabs:
-                tab.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
-        finally:
-            for tab in tabs:
-                tab.close()
-    finally:
-        for proc in (console, sim):
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()

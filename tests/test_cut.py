@@ -16,7 +16,8 @@ from sim_server.assets import SCENE_XML
 from sim_server.blanket import BlanketCuts
 from sim_server.collision import ClearanceChecker
 from sim_server.cut import CutInfeasible, CutTask, plan_cut
-from sim_server.model import SceneModel, random_line
+from sim_server.model import SceneModel
+from tests.lines import random_line
 
 #: Random lines cut one after the other (the first from home, the others from the last stand-off).
 N_CHAINED_LINES = 30

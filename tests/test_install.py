@@ -12,64 +12,33 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
 
 from tests.browser import chromium_page, require_chromium
-from tests.helpers import free_port
+from tests.helpers import Program, free_port
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-class Program:
-    """A program of the installed wheel, its output collected in the background."""
+def installed(venv: Path, name: str, *args: str, cwd: Path) -> Program:
+    """A program of the installed wheel, run from ``cwd`` with nothing of the checkout on its path."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env |= {"PYTHONUNBUFFERED": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.Popen(
+        [str(venv / "bin" / name), *args], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    return Program(proc, name)
 
-    def __init__(self, venv: Path, name: str, *args: str, cwd: Path):
-        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-        env |= {"PYTHONUNBUFFERED": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-        self.proc = subprocess.Popen(
-            [str(venv / "bin" / name), *args],
-            cwd=cwd,
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-        )
-        self.lines: list[str] = []
-        threading.Thread(target=lambda: self.lines.extend(self.proc.stdout), daemon=True).start()
 
-    @property
-    def output(self) -> str:
-        return "".join(self.lines)
-
-    def wait_for_line(self, text: str, timeout_s: float = 90.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not any(text in line for line in self.lines):
-            assert self.proc.poll() is None, f"exited with {self.proc.returncode}:\n{self.output}"
-            assert time.monotonic() < deadline, f"no {text!r} within {timeout_s} s:\n{self.output}"
-            time.sleep(0.1)
-
-    def stop(self) -> int:
-        """SIGTERM; return the exit code (killed after 20 s)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        try:
-            return self.proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-            pytest.fail(f"did not stop within 20 s of SIGTERM:\n{self.output}")
-
-    def assert_clean_exit(self) -> None:
-        code = self.stop()
-        assert code == 0, self.output
-        assert "Traceback" not in self.output, self.output
+def assert_clean_exit(program: Program) -> None:
+    """SIGTERM: the program exits 0 and printed no traceback, ever."""
+    _exit_s, code, _tail = program.terminate()
+    assert code == 0, program.output()
+    assert "Traceback" not in program.output(), program.output()
 
 
 @pytest.fixture(scope="module")
@@ -134,7 +103,7 @@ def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_fil
     )
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    teleop = Program(
+    teleop = installed(
         wheel_venv,
         "era-teleop",
         "--zenoh-config",
@@ -151,8 +120,8 @@ def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_fil
         "5",
         cwd=elsewhere,
     )
-    try:
-        teleop.wait_for_line("era-teleop ready")
+    with teleop:
+        teleop.wait_line("era-teleop ready")
         with chromium_page(f"http://127.0.0.1:{web_port}") as page:
             page.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
             for name in ("Start autonomous cut", "Stop", "Take command", "Apply joint targets"):
@@ -161,34 +130,23 @@ def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_fil
                 "() => [...document.querySelectorAll('img')].filter(i => i.naturalWidth === 160).length >= 2",
                 timeout=90_000,
             )
-            assert teleop.proc.poll() is None, teleop.output
-    finally:
-        teleop.assert_clean_exit()
+            assert teleop.proc.poll() is None, teleop.output()
+        assert_clean_exit(teleop)
     assert list(elsewhere.iterdir()) == [], "era-teleop wrote into the folder it was started from"
 
 
 def test_era_sim_and_era_console_from_the_wheel_serve_a_live_console(wheel_venv, tmp_path):
     endpoint, web_port = f"tcp/127.0.0.1:{free_port()}", free_port()
-    sim = Program(
-        wheel_venv,
-        "era-sim",
-        "--listen",
-        endpoint,
-        "--no-cameras",
-        "--up-delay",
-        "0",
-        "--down-delay",
-        "0",
-        cwd=tmp_path,
-    )
-    console = Program(wheel_venv, "era-console", "--connect", endpoint, "--port", str(web_port), cwd=tmp_path)
-    try:
-        sim.wait_for_line("sim server up")
-        console.wait_for_line("era-console ready")
+    zero_delay = ("--up-delay", "0", "--down-delay", "0")
+    with (
+        installed(wheel_venv, "era-sim", "--listen", endpoint, "--no-cameras", *zero_delay, cwd=tmp_path) as sim,
+        installed(wheel_venv, "era-console", "--connect", endpoint, "--port", str(web_port), cwd=tmp_path) as console,
+    ):
+        sim.wait_line("sim server up")
+        console.wait_line("era-console ready")
         with chromium_page(f"http://127.0.0.1:{web_port}") as page:
             page.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
             assert page.get_by_role("button", name="Start autonomous cut", exact=True).count() == 1
         assert sim.proc.poll() is None and console.proc.poll() is None
-    finally:
-        console.assert_clean_exit()
-        sim.assert_clean_exit()
+        assert_clean_exit(console)
+        assert_clean_exit(sim)

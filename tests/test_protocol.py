@@ -48,7 +48,7 @@ MALFORMED = [
     ("joints", b'{"seq": 1' + b"0" * 30 + b', "position": [0, 0, 0, 0, 0, 0]}', "'seq' must be an integer in"),
     ("joints", b'{"stamp": "now", "position": [0, 0, 0, 0, 0, 0]}', "'stamp' must be a number, got str"),
     ("joints", b'{"operator": 5, "position": [0, 0, 0, 0, 0, 0]}', "'operator' must be a printable string"),
-    ("stop", b'{"operator": "a\u0000b"}', "'operator' must be a printable string"),
+    ("stop", b'{"operator": "a\\u0000b"}', "'operator' must be a printable string"),
     ("cut", b'{"action": "abort", "operator": ""}', "'operator' must be a printable string"),
     ("cut", b'{"action": "explode"}', "unknown cut action 'explode'; valid: start, abort"),
     ("cut", b"{}", "unknown cut action NoneType"),
@@ -58,6 +58,8 @@ MALFORMED = [
     ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, 0, 0], "speed": "slow"}', "'speed' must be a number"),
     ("dance", b"{}", "unknown telecommand 'tc/dance'"),
     ("x" * 500, b"{}", "unknown telecommand 'tc/xxxxxxxx"),
+    # A key P/tc/** matched that is not under P/tc/ (the bare P/tc, a wildcard put): rejected, not dropped.
+    (None, b'{"action": "abort"}', "not a telecommand key; valid: tc/joints"),
     ("joints", b'{"position": ' + b"[" * 100_000 + b"]" * 100_000 + b"}", "exceeds"),
     ("joints", b"[" * 5000 + b"]" * 5000, "not valid UTF-8 JSON"),
 ]
@@ -77,6 +79,9 @@ def test_rejection_carries_the_seq_when_it_could_be_read():
     with pytest.raises(Rejected) as info:
         parse_telecommand("joints", b'{"seq": 7, "position": [1' + b"0" * 400 + b", 0, 0, 0, 0, 0]}", LOWER, UPPER)
     assert info.value.seq == 7
+    with pytest.raises(Rejected) as info:
+        parse_telecommand(None, b'{"seq": 12, "position": [0, 0, 0, 0, 0, 0]}', LOWER, UPPER)
+    assert info.value.seq == 12
 
 
 def test_every_telecommand_carries_its_operator_and_only_a_stop_needs_no_authority():

@@ -264,3 +264,20 @@ def test_a_full_camera_queue_drops_the_newest_frames_and_says_so():
         assert server.link.camera_downlink.queued_bytes <= 30_000
         client.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=10)  # frames still arrive
         assert client.state() is not None  # and joint states are untouched
+
+
+def test_a_wildcard_put_neither_resets_the_sim_nor_changes_the_link():
+    """``P/**`` matches the control plane's subscribers too; only a put on the key itself counts."""
+    with running_server(LinkSettings(0.0, 0.0), cameras=False) as (_server, ep), client_for(ep) as client:
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+        seq = client.move_joints([0.2, 0, 0, 0, 0, 0])
+        assert client.wait_for_event(("accepted", "rejected"), ref_seq=seq)["code"] == "accepted"
+        after = client.event_count
+        for key in ("era/**", "era/sim/*"):
+            client._session.put(key, b'{"loss": 1}')
+        rejected = client.wait_for_event("rejected", timeout=10, after=after)
+        assert "link updates are puts on era/sim/link" in rejected["message"], rejected
+        time.sleep(0.5)  # a reset, had one been made, would show in the events by now
+        assert client.link()["loss"] == 0.0
+        assert not [e for e in client.events()[-20:] if e["code"] == "reset"]
+        assert client.state()["target"][0] == 0.2
