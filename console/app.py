@@ -94,34 +94,11 @@ class ConsoleApp:
         return f"http://{self.server.get_host()}:{self.port}"
 
     def close(self) -> None:
-        """Stop the refresh thread, the gizmo's checker and viser: well under a second, browsers open.
-
-        viser's own stop waits for every browser connection to end: a closing handshake with a busy
-        browser (software WebGL), and a socket Chromium opened ahead of use, whose handshake
-        waits up to websockets' 10 s ``open_timeout``. So browsers are cut off first, on viser's
-        event loop: stop accepting, abort open connections (a browser sees what it sees when a
-        console dies, and reconnects by itself), cancel handshakes not begun. viser 1.1 and
-        websockets internals, as in ``console/image_passthrough.py``.
-        """
-        from websockets.protocol import State
-
+        """Stop the refresh thread, the gizmo's checker and viser: well under a second, browsers open."""
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.gizmo.close()
-        websock = self.server._websock_server
-
-        def cut_off_browsers() -> None:
-            for ws_server in {connection.server for connection in websock._live_connections.values()}:
-                ws_server.server.close()
-                for connection, handler in tuple(ws_server.handlers.items()):
-                    if connection.protocol.state is State.CONNECTING:
-                        handler.cancel()  # aborts the socket, logs nothing
-                    else:
-                        connection.transport.abort()
-
-        loop = websock._background_event_loop
-        if loop is not None and not loop.is_closed():
-            loop.call_soon_threadsafe(cut_off_browsers)
+        _cut_off_browsers(self.server)
         self.server.stop()
 
     # -- layout ------------------------------------------------------------------------------
@@ -539,3 +516,39 @@ def _clock(stamp) -> str:
         return time.strftime("%H:%M:%S", time.localtime(float(stamp)))
     except (OverflowError, OSError, ValueError, TypeError):
         return "--:--:--"
+
+
+def _cut_off_browsers(server: viser.ViserServer) -> None:
+    """Drop every browser connection of ``server`` at once, so that its ``stop()`` does not wait.
+
+    viser's own stop waits for every browser connection to end: a closing handshake with a busy
+    browser (software WebGL), and a socket Chromium opened ahead of use, whose handshake waits up
+    to websockets' 10 s ``open_timeout``. So browsers are cut off first, on viser's event loop:
+    stop accepting, abort open connections (a browser sees what it sees when a console dies, and
+    reconnects by itself), cancel handshakes not begun. This uses viser 1.1 and websockets
+    internals (as ``console/image_passthrough.py`` does); should they change, the stop is only
+    slower (up to about 6 s), never broken: tests/test_faults.py measures it.
+    """
+    from websockets.protocol import State
+
+    try:
+        websock = server._websock_server
+        loop = websock._background_event_loop
+    except AttributeError:
+        log.warning("this viser keeps its websocket server elsewhere: stopping may take seconds")
+        return
+
+    def cut_off() -> None:
+        try:
+            for ws_server in {connection.server for connection in websock._live_connections.values()}:
+                ws_server.server.close()
+                for connection, handler in tuple(ws_server.handlers.items()):
+                    if connection.protocol.state is State.CONNECTING:
+                        handler.cancel()  # aborts the socket, logs nothing
+                    else:
+                        connection.transport.abort()
+        except AttributeError:
+            log.warning("this viser/websockets keeps its connections elsewhere: stopping may take seconds")
+
+    if loop is not None and not loop.is_closed():
+        loop.call_soon_threadsafe(cut_off)
