@@ -61,7 +61,7 @@ import cv2
 import numpy as np
 
 from console.client import TeleopClient
-from sim_server.zenoh_session import ZenohOptions
+from era_common.zenoh_session import ZenohOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = ("tool", "base")  # DOM order of the panes (console.app.CAMERAS)

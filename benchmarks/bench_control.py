@@ -32,9 +32,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from era_common.kinematics import inverse_kinematics
 from sim_server.arm import ArmSimulation
 from sim_server.control import LineMotion
-from sim_server.kinematics import inverse_kinematics
 
 # -- (a) seed sine tracking -------------------------------------------------------------------------
 

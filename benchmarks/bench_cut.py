@@ -19,10 +19,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from era_common.cut import CutInfeasible, plan_cut
+from era_common.model import SceneModel
 from sim_server.arm import ArmSimulation
 from sim_server.blanket import BlanketCuts
-from sim_server.cut import CutInfeasible, CutTask, plan_cut
-from sim_server.model import SceneModel
+from sim_server.cut import CutTask
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -67,8 +67,8 @@ from bench_console import CLK_TCK, Driver, free_port, link_args, started, wait_f
 from bench_server import seq_gaps, system_busy_s
 
 from console.client import TeleopClient
+from era_common.zenoh_session import ZenohOptions
 from sim_server.cli import parse_size
-from sim_server.zenoh_session import ZenohOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = ("tool", "base")

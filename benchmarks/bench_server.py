@@ -47,11 +47,11 @@ from collections.abc import Callable
 import numpy as np
 
 from console.client import TeleopClient
+from era_common.link_settings import LinkSettings
+from era_common.model import SceneModel
+from era_common.zenoh_session import ZenohOptions
 from sim_server.cli import parse_size
-from sim_server.link import LinkSettings
-from sim_server.model import SceneModel
 from sim_server.server import ServerConfig, SimServer
-from sim_server.zenoh_session import ZenohOptions
 
 # -- measurement helpers ----------------------------------------------------------------------------
 

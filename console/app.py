@@ -31,9 +31,9 @@ from console.cut_gizmo import CutGizmo, Feasibility
 from console.image_passthrough import show_jpeg
 from console.scene import ConsoleScene
 from console.telemetry import shown_key
-from sim_server.kinematics import JOINT_NAMES
-from sim_server.link import MAX_DELAY_S
-from sim_server.model import SceneModel
+from era_common.kinematics import JOINT_NAMES
+from era_common.link_settings import MAX_DELAY_S
+from era_common.model import SceneModel
 
 log = logging.getLogger("era.console")
 

@@ -6,8 +6,8 @@ import argparse
 import sys
 import threading
 
-from sim_server.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
-from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
+from era_common.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
+from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 
 def add_web_arguments(parser: argparse.ArgumentParser) -> None:

@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 import zenoh
 
 from console import telemetry
-from sim_server.protocol import Keys, dumps
-from sim_server.zenoh_session import DEFAULT_ENDPOINT, ZenohOptions
+from era_common.protocol import Keys, dumps
+from era_common.zenoh_session import DEFAULT_ENDPOINT, ZenohOptions
 
 log = logging.getLogger("era.console.client")
 

@@ -17,8 +17,8 @@ import numpy as np
 import viser
 
 from console.scene import matrix_to_wxyz
-from sim_server.cut import CutInfeasible, plan_cut
-from sim_server.model import Blanket, SceneModel
+from era_common.cut import CutInfeasible, plan_cut
+from era_common.model import Blanket, SceneModel
 
 FEASIBLE_RGB = (40, 200, 80)
 INFEASIBLE_RGB = (230, 50, 40)

@@ -14,8 +14,9 @@ import sys
 import threading
 
 from console.cli import add_web_arguments, serve_console
+from era_common.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
 from sim_server.cli import build_parser as build_sim_parser
-from sim_server.cli import config_from_args, configure_logging, freeze_heap_for_exit, install_signal_handlers, serving
+from sim_server.cli import config_from_args, serving
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,7 +1,7 @@
 """The console's 3D scene: the MJCF scene drawn in viser, with the telemetered arm, its ghost, D-H frames and cuts.
 
 Scene code only, no GUI: the viewer (``console/app.py``) owns the widgets and calls the setters here.
-The meshes come from the very MJCF the sim loads (``sim_server.model.SceneModel``): every visual
+The meshes come from the very MJCF the sim loads (``era_common.model.SceneModel``): every visual
 geom (groups 1 and 2; collision group 3 is skipped) is converted to a trimesh and the geoms of each
 body are merged into one node. World-fixed bodies (servicer, client, blanket) are sent once; the arm
 bodies are posed from forward kinematics of a private ``MjData``, so an update sends only 7 poses.
@@ -21,8 +21,8 @@ import numpy as np
 import trimesh
 import viser
 
-from sim_server.kinematics import N_JOINTS, as_joint_angles, frame_transforms
-from sim_server.model import ARM_BODIES, SceneModel
+from era_common.kinematics import N_JOINTS, as_joint_angles, frame_transforms
+from era_common.model import ARM_BODIES, SceneModel
 
 #: Geom groups drawn by the console: 1 = spacecraft, 2 = arm visual meshes (3 = collision, skipped).
 VISUAL_GROUPS: tuple[int, ...] = (1, 2)
@@ -190,7 +190,7 @@ class ArmPoser:
         return self._data.xpos[self.body_ids].copy(), self._data.xquat[self.body_ids].copy()
 
     def dh_frames(self, q) -> list[np.ndarray]:
-        """``world_T_i`` (4x4) of the D-H frames 0..n, from ``sim_server.kinematics.frame_transforms``."""
+        """``world_T_i`` (4x4) of the D-H frames 0..n, from ``era_common.kinematics.frame_transforms``."""
         return [self.world_T_base @ base_T_i for base_T_i in frame_transforms(q)]
 
 

@@ -28,8 +28,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sim_server.kinematics import N_JOINTS
-from sim_server.protocol import MAX_SEQ, shown
+from era_common.kinematics import N_JOINTS
+from era_common.protocol import MAX_SEQ, shown
 
 #: Longest JSON payload accepted per kind (bytes); longer ones are refused unparsed.
 MAX_JOINT_STATES_BYTES = 16 * 1024

@@ -17,7 +17,7 @@ ENV PYTHONUNBUFFERED=1 \
 RUN useradd --create-home --uid 10001 --user-group era
 
 COPY . /opt/era
-# A plain install: the MJCF model and meshes ship inside the package (sim_server/assets, found
+# A plain install: the MJCF model and meshes ship inside the package (era_common/assets, found
 # with importlib.resources), so the image holds the installed package and not the source tree.
 RUN pip install /opt/era && rm -rf /opt/era
 

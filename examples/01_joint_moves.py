@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from console.client import TeleopClient
-from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
+from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 MOVES_RAD = [
     [0.3, 0.2, -0.2, 0.3, 0.0, 0.0],

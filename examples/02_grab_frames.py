@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from console.client import TeleopClient
-from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
+from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 
 def main() -> None:

@@ -15,9 +15,9 @@ import time
 import numpy as np
 
 from console.client import TeleopClient
-from sim_server.cut import CutInfeasible, plan_cut
-from sim_server.model import Blanket, SceneModel
-from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
+from era_common.cut import CutInfeasible, plan_cut
+from era_common.model import Blanket, SceneModel
+from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 
 def main() -> None:

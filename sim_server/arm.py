@@ -13,13 +13,9 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
+from era_common.model import SceneModel
 from sim_server.control import JointPid, PidGains, SetpointShaper
-from sim_server.model import SceneModel
-
-#: Joint velocity limits (rad/s) of the setpoint shaper; not in the seed (the real ERA's tip speed
-#: limit is 0.1 m/s, Table 2.1; these let the 5 m arm move at a few tenths of a m/s at most).
-DEFAULT_VELOCITY_LIMIT_RADPS = np.array([0.2, 0.15, 0.2, 0.25, 0.4, 0.4])
-DEFAULT_ACCEL_LIMIT_RADPS2 = np.array([0.4, 0.3, 0.4, 0.5, 0.8, 0.8])
 
 
 class Motion(Protocol):

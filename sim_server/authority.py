@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 import time
 
-from sim_server.protocol import Rejected, Telecommand
+from era_common.protocol import Rejected, Telecommand
 
 
 class CommandAuthority:

@@ -13,7 +13,7 @@ import threading
 
 import numpy as np
 
-from sim_server.model import Blanket
+from era_common.model import Blanket
 
 #: Minimum spacing (m) of the points kept in a cut polyline.
 DEFAULT_MIN_SPACING_M = 0.002

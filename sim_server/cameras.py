@@ -20,7 +20,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from sim_server.model import SceneModel
+from era_common.model import SceneModel
 
 log = logging.getLogger(__name__)
 

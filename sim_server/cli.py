@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import logging
-import signal
 import sys
 import threading
 from collections.abc import Iterator
 
-from sim_server.link import LinkSettings
-from sim_server.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
+from era_common.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
+from era_common.link_settings import LinkSettings
+from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -58,23 +57,6 @@ def config_from_args(args: argparse.Namespace):
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )
-
-
-def freeze_heap_for_exit() -> None:
-    """Call last in a program's ``main``, once everything is closed: the interpreter's final garbage
-    collections, full passes over every object (a second and more on a loaded machine, most of a
-    program's exit time), then skip the heap."""
-    gc.freeze()
-
-
-def install_signal_handlers(stop: threading.Event) -> None:
-    """SIGINT and SIGTERM set ``stop`` (the main thread then shuts down cleanly)."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-
-
-def configure_logging(level: str) -> None:
-    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
 
 
 @contextlib.contextmanager

@@ -7,17 +7,17 @@ Units: rad, rad/s, N m, m, m/s, s. Vectors are ordered joint1..joint6.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
-from sim_server.kinematics import (
+from era_common.kinematics import (
     N_JOINTS,
     adaptive_damping,
     damped_pinv_solve,
     forward_kinematics_and_jacobian,
     rotation_error,
 )
+from era_common.trajectory import LINE_RAMP_S, line_timing
 
 
 @dataclass(frozen=True)
@@ -117,30 +117,6 @@ class SetpointShaper:
     @property
     def settled(self) -> bool:
         return bool(np.all(np.abs(self.goal - self.position) < 1e-9) and np.all(np.abs(self.velocity) < 1e-9))
-
-
-#: Duration (s) of the half-cosine speed ramp at each end of a ``LineMotion`` (shorter on short lines).
-LINE_RAMP_S = 1.0
-
-
-class LineTiming(NamedTuple):
-    """The timing of a ``LineMotion``: its ramp at each end and its total duration (s)."""
-
-    ramp_s: float
-    duration_s: float
-
-
-def line_timing(length_m: float, speed_mps: float, ramp_s: float = LINE_RAMP_S) -> LineTiming:
-    """Timing of a ``LineMotion`` of ``length_m`` at ``speed_mps`` (zero for no line, ``length_m <= 0``).
-
-    The ramp is ``ramp_s``, or the cruise time ``length_m / speed_mps`` when that is shorter. A ramp
-    covers half the distance of a cruise as long, so the duration is the cruise time plus one ramp.
-    """
-    if length_m <= 0.0:
-        return LineTiming(0.0, 0.0)
-    cruise_s = length_m / speed_mps
-    ramp_s = min(ramp_s, cruise_s)
-    return LineTiming(ramp_s, cruise_s + ramp_s)
 
 
 @dataclass

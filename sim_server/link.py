@@ -13,35 +13,10 @@ import random
 import threading
 import time
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
-#: Longest delay or jitter a link may be set to (s): an hour is beyond any Earth-orbit link.
-MAX_DELAY_S = 3600.0
-
-
-@dataclass
-class LinkSettings:
-    """Link parameters (s, fraction). Defaults: the seed's 5 s round trip (§2.4).
-
-    The field names are the wire's (``P/sim/link``); the ranges checked here are the only ones.
-    """
-
-    up_delay_s: float = 2.5
-    down_delay_s: float = 2.5
-    jitter_s: float = 0.0
-    loss: float = 0.0
-
-    def __post_init__(self):
-        for name in ("up_delay_s", "down_delay_s", "jitter_s"):
-            value = getattr(self, name)
-            if not 0 <= value <= MAX_DELAY_S:
-                raise ValueError(f"'{name}' must be within 0..{MAX_DELAY_S:g} s, got {value:.4g}")
-        if not 0 <= self.loss <= 1:
-            raise ValueError(f"'loss' must be within 0..1, got {self.loss:.4g}")
-
-    def to_json(self) -> dict:
-        return asdict(self)
+from era_common.link_settings import LinkSettings
 
 
 @dataclass

@@ -14,40 +14,10 @@ Units: rad, rad/s, rad/s^2, m, m/s, s. Positions and directions in the base (= w
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
+from era_common.trajectory import segment_limits
 from sim_server.control import LineMotion, SetpointShaper, resolved_rate_step
-
-
-def _segment_limits(delta_rad: np.ndarray, velocity_limit_radps, accel_limit_radps2) -> tuple[float, float]:
-    """Speed and acceleration limits (1/s, 1/s^2) of the path parameter s in [0, 1] along ``delta_rad``."""
-    span = np.abs(delta_rad)
-    moving = span > 1e-12
-    if not moving.any():
-        return np.inf, np.inf
-    v_s = float(np.min(np.asarray(velocity_limit_radps)[moving] / span[moving]))
-    a_s = float(np.min(np.asarray(accel_limit_radps2)[moving] / span[moving]))
-    return v_s, a_s
-
-
-def trapezoid_duration_s(distance: float, speed_limit: float, accel_limit: float) -> float:
-    """Rest-to-rest time (s) over ``distance`` under a trapezoidal (or triangular) velocity profile."""
-    if distance <= 0.0 or not np.isfinite(speed_limit):
-        return 0.0
-    if distance >= speed_limit**2 / accel_limit:
-        return distance / speed_limit + speed_limit / accel_limit
-    return 2.0 * np.sqrt(distance / accel_limit)
-
-
-def joint_path_duration_s(waypoints, velocity_limit_radps, accel_limit_radps2) -> float:
-    """Planned duration (s) of a ``JointPathMotion`` through ``waypoints`` (rest at every waypoint)."""
-    total = 0.0
-    for q_a, q_b in itertools.pairwise(waypoints):
-        v_s, a_s = _segment_limits(np.asarray(q_b) - np.asarray(q_a), velocity_limit_radps, accel_limit_radps2)
-        total += trapezoid_duration_s(1.0, v_s, a_s)
-    return total
 
 
 class JointPathMotion:
@@ -80,7 +50,7 @@ class JointPathMotion:
             self._target += 1
             goal = self.waypoints[self._target]
             delta = goal - self.shaper.position
-            v_s, a_s = _segment_limits(delta, self.velocity_limit_radps, self.accel_limit_radps2)
+            v_s, a_s = segment_limits(delta, self.velocity_limit_radps, self.accel_limit_radps2)
             if np.isfinite(v_s):
                 span = np.abs(delta)
                 self.shaper.velocity_limit_radps = v_s * span

@@ -33,17 +33,19 @@ import mujoco
 import numpy as np
 import zenoh
 
-from sim_server import protocol
+from era_common import protocol
+from era_common.cut import CutInfeasible, plan_cut
+from era_common.kinematics import DH_TABLE, JOINT_NAMES
+from era_common.link_settings import LinkSettings
+from era_common.model import SceneModel
+from era_common.protocol import Keys, Rejected
+from era_common.zenoh_session import ZenohOptions
 from sim_server.arm import ArmSimulation
 from sim_server.authority import CommandAuthority, sender_label
 from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame, CameraRig
-from sim_server.cut import CutInfeasible, CutTask, plan_cut
-from sim_server.kinematics import DH_TABLE, JOINT_NAMES
-from sim_server.link import LatencyLink, LinkSettings
-from sim_server.model import SceneModel
-from sim_server.protocol import Keys, Rejected
-from sim_server.zenoh_session import ZenohOptions
+from sim_server.cut import CutTask
+from sim_server.link import LatencyLink
 
 log = logging.getLogger("era.sim")
 

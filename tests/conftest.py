@@ -5,7 +5,7 @@ from __future__ import annotations
 import hypothesis
 import pytest
 
-from sim_server.model import SceneModel
+from era_common.model import SceneModel
 
 
 @pytest.fixture(scope="session")

@@ -15,9 +15,9 @@ from collections.abc import Iterator
 import pytest
 
 from console.client import TeleopClient
-from sim_server.link import LinkSettings
+from era_common.link_settings import LinkSettings
+from era_common.zenoh_session import ZenohOptions
 from sim_server.server import ServerConfig, SimServer
-from sim_server.zenoh_session import ZenohOptions
 
 #: CI sets CI=true: there a missing system part (Chromium, EGL) fails the test instead of skipping it.
 IN_CI = os.environ.get("CI") == "true"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_server.model import Blanket
+from era_common.model import Blanket
 
 
 def random_line(

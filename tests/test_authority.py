@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from console.client import TeleopClient
-from sim_server.link import LinkSettings
-from sim_server.model import Blanket
-from sim_server.zenoh_session import ZenohOptions
+from era_common.link_settings import LinkSettings
+from era_common.model import Blanket
+from era_common.zenoh_session import ZenohOptions
 from tests.helpers import free_port, running_server, start_sim_process
 
 

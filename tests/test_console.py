@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from sim_server.zenoh_session import ZenohOptions
+from era_common.zenoh_session import ZenohOptions
 from tests.browser import chromium_page, require_chromium, slider
 from tests.helpers import client_for, free_port
 

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from console.app import ConsoleApp
-from sim_server.link import LinkSettings
+from era_common.link_settings import LinkSettings
 from tests.helpers import client_for, free_port, running_server
 
 

@@ -1,7 +1,7 @@
 """The console's 3D scene against the MJCF: meshes per body, arm and ghost poses, D-H frames, cut lines.
 
 A real viser server on 127.0.0.1 (no browser): the node handles are read back and compared with
-MuJoCo's own forward kinematics and with ``sim_server.kinematics``.
+MuJoCo's own forward kinematics and with ``era_common.kinematics``.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import trimesh
 import viser
 
 from console.scene import ARM_ROOT, CUTS_NODE, GHOST_ROOT, ConsoleScene
-from sim_server.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD, frame_transforms
-from sim_server.model import ARM_BODIES, SPACECRAFT_BODIES
+from era_common.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD, frame_transforms
+from era_common.model import ARM_BODIES, SPACECRAFT_BODIES
 
 POSE_TOL = 1e-9
 

@@ -34,9 +34,9 @@ from console.telemetry import (
     check_camera_frame,
     parse_json_sample,
 )
-from sim_server.link import LinkSettings
-from sim_server.protocol import MAX_SEQ
-from sim_server.zenoh_session import ZenohOptions
+from era_common.link_settings import LinkSettings
+from era_common.protocol import MAX_SEQ
+from era_common.zenoh_session import ZenohOptions
 from tests.helpers import client_for, free_port, running_server
 
 STAMP = 1.75e9

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from era_common.kinematics import forward_kinematics, inverse_kinematics
 from sim_server.arm import ArmSimulation
 from sim_server.control import LineMotion, SetpointShaper
-from sim_server.kinematics import forward_kinematics, inverse_kinematics
 
 
 def seed_sine(t_s):

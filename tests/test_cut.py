@@ -11,12 +11,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from era_common.assets import SCENE_XML
+from era_common.collision import ClearanceChecker
+from era_common.cut import CutInfeasible, plan_cut
+from era_common.model import SceneModel
 from sim_server.arm import ArmSimulation
-from sim_server.assets import SCENE_XML
 from sim_server.blanket import BlanketCuts
-from sim_server.collision import ClearanceChecker
-from sim_server.cut import CutInfeasible, CutTask, plan_cut
-from sim_server.model import SceneModel
+from sim_server.cut import CutTask
 from tests.lines import random_line
 
 #: Random lines cut one after the other (the first from home, the others from the last stand-off).

@@ -16,10 +16,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from era_common.cut import STANDOFF_M
+from era_common.link_settings import LinkSettings
+from era_common.model import Blanket
 from sim_server.cameras import CameraRig
-from sim_server.cut import STANDOFF_M
-from sim_server.link import LinkSettings
-from sim_server.model import Blanket
 from tests.helpers import client_for, running_server, skip_unless
 
 REPO = Path(__file__).resolve().parent.parent

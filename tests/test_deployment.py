@@ -22,8 +22,8 @@ import yaml
 import zenoh
 
 from console.cli import build_parser as console_parser
+from era_common.zenoh_session import options_from_args
 from sim_server.cli import build_parser as sim_parser
-from sim_server.zenoh_session import options_from_args
 from tests.helpers import free_port
 
 ROOT = Path(__file__).resolve().parent.parent

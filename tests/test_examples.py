@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sim_server.link import LinkSettings
+from era_common.link_settings import LinkSettings
 from tests.helpers import running_server
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

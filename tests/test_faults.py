@@ -27,7 +27,7 @@ import zenoh
 
 from console.app import TELEMETRY_LOST_S
 from console.client import TeleopClient
-from sim_server.model import Blanket
+from era_common.model import Blanket
 from tests.browser import chromium_page
 from tests.helpers import START_TIMEOUT_S, Program, client_for, free_port, start_sim_process
 from tests.test_router import DOCKER, client_options, config_copy

@@ -70,8 +70,8 @@ def test_the_wheel_ships_the_model_and_only_its_dependencies(wheel_venv, tmp_pat
     probe = "\n".join(
         [
             "import importlib.util, json",
-            "from sim_server.assets import ASSETS_DIR",
-            "from sim_server.model import SceneModel",
+            "from era_common.assets import ASSETS_DIR",
+            "from era_common.model import SceneModel",
             "meshes = sorted(p.name for p in (ASSETS_DIR / 'meshes').iterdir())",
             "has_pytest = importlib.util.find_spec('pytest') is not None",
             "nbody = SceneModel().model.nbody",

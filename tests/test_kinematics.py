@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_server.kinematics import (
+from era_common.kinematics import (
     JOINT_LOWER_RAD,
     JOINT_UPPER_RAD,
     MAX_REACH_M,

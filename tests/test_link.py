@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sim_server.link import DelayQueue, LatencyLink, LinkSettings
+from era_common.link_settings import LinkSettings
+from sim_server.link import DelayQueue, LatencyLink
 
 
 def test_items_are_released_after_the_delay_in_order():

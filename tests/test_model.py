@@ -8,9 +8,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_server.assets import ASSETS_DIR
-from sim_server.assets import build as builder
-from sim_server.kinematics import JOINT_LOWER_RAD, JOINT_NAMES, JOINT_UPPER_RAD
+from era_common.assets import ASSETS_DIR
+from era_common.assets import build as builder
+from era_common.kinematics import JOINT_LOWER_RAD, JOINT_NAMES, JOINT_UPPER_RAD
 
 SCENES = sorted(ASSETS_DIR.glob("scene*.xml"))
 

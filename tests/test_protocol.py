@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from sim_server.protocol import (
+from era_common.protocol import (
     MAX_TELECOMMAND_BYTES,
     CutAbortCommand,
     CutStartCommand,

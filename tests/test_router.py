@@ -21,10 +21,10 @@ import pytest
 import zenoh
 
 from console.client import TeleopClient
-from sim_server.link import LinkSettings
-from sim_server.protocol import Keys
+from era_common.link_settings import LinkSettings
+from era_common.protocol import Keys
+from era_common.zenoh_session import ZenohOptions
 from sim_server.server import ServerConfig, SimServer
-from sim_server.zenoh_session import ZenohOptions
 from tests.helpers import free_port
 
 DOCKER = Path(__file__).resolve().parent.parent / "docker"

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sim_server.link import LinkSettings
+from era_common.link_settings import LinkSettings
 from tests.helpers import client_for, free_port, running_server, start_sim_process
 
 UP, DOWN = 0.3, 0.3

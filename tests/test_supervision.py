@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
+from era_common.link_settings import LinkSettings
 from sim_server.arm import ArmSimulation
 from sim_server.cameras import CameraRig
-from sim_server.link import LinkSettings
 from tests.helpers import client_for, free_port, running_server, skip_unless
 
 

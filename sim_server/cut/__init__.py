@@ -1,12 +1,6 @@
-"""The onboard autonomous MLI cut: planning (``plan_cut``) and execution (``CutTask``).
+"""The onboard autonomous MLI cut: planning (``era_common.cut``, shared with the console) and
+execution here, onboard:
 
-Modules:
-
-* ``params``: every tunable number (unit, origin) and the task's states and phases (``TaskState``,
-  ``Phase``);
-* ``request``: validating a cut request (points on the blanket, length, speed; ``CutInfeasible``);
-* ``planning``: route planning (roll scan, march, verification, approach routes; ``CutPlan``,
-  ``plan_cut``);
 * ``quality``: the cut's quality from blade-tip samples (``CutQuality``);
 * ``task``: the state machine that executes a plan (``CutTask``).
 
@@ -57,10 +51,7 @@ descend) it brakes to rest on the checked path (phase ``abort_stop``); then stat
 holding. ``fail(reason)`` holds the current setpoint at once (state ``failed``).
 """
 
-from sim_server.cut.params import STANDOFF_M, Phase, TaskState
-from sim_server.cut.planning import CutPlan, plan_cut
 from sim_server.cut.quality import CutQuality
-from sim_server.cut.request import CutInfeasible
 from sim_server.cut.task import CutTask
 
-__all__ = ["STANDOFF_M", "CutInfeasible", "CutPlan", "CutQuality", "CutTask", "Phase", "TaskState", "plan_cut"]
+__all__ = ["CutQuality", "CutTask"]

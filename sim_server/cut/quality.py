@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_server.cut.params import CUT_DEPTH_N_M, CUT_LATERAL_TOL_M
-from sim_server.model import Blanket
+from era_common.cut.params import CUT_DEPTH_N_M, CUT_LATERAL_TOL_M
+from era_common.model import Blanket
 
 
 class CutQuality:

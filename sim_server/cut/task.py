@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_server.arm import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
-from sim_server.control import LineMotion
-from sim_server.cut.params import (
+from era_common.cut.params import (
     FINISHED_STATES,
     NORMAL_MOVE_SPEED_MPS,
     PLANNED_PHASES,
@@ -19,9 +17,15 @@ from sim_server.cut.params import (
     Phase,
     TaskState,
 )
-from sim_server.cut.planning import CutPlan
+from era_common.cut.planning import CutPlan
+from era_common.kinematics import (
+    DEFAULT_ACCEL_LIMIT_RADPS2,
+    DEFAULT_VELOCITY_LIMIT_RADPS,
+    N_JOINTS,
+    forward_kinematics_and_jacobian,
+)
+from sim_server.control import LineMotion
 from sim_server.cut.quality import CutQuality
-from sim_server.kinematics import N_JOINTS, forward_kinematics_and_jacobian
 from sim_server.motions import BrakeMotion, JointPathMotion, RetractMotion
 
 

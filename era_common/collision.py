@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim_server.model import SceneModel
+from era_common.model import SceneModel
 
 #: Required clearance (m) of the cutter body (blade, motor block) from the spacecraft near the cut
 #: (plunge, line, retract). The blade tip works 3 mm above the hull at the cut depth (blanket

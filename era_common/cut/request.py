@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_server.cut.params import CUT_DEPTH_N_M, MAX_SPEED_MPS, MIN_LENGTH_M, MIN_SPEED_MPS
-from sim_server.kinematics import N_JOINTS
-from sim_server.model import Blanket
-from sim_server.protocol import fmt
+from era_common.cut.params import CUT_DEPTH_N_M, MAX_SPEED_MPS, MIN_LENGTH_M, MIN_SPEED_MPS
+from era_common.kinematics import N_JOINTS
+from era_common.model import Blanket
+from era_common.protocol import fmt
 
 
 class CutInfeasible(ValueError):  # noqa: N818 (the name is the project's API)

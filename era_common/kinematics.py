@@ -47,6 +47,11 @@ DH_TABLE: tuple[DHRow, ...] = (
 JOINT_LOWER_RAD = np.full(N_JOINTS, -np.pi / 2)
 JOINT_UPPER_RAD = np.full(N_JOINTS, np.pi / 2)
 
+#: Joint velocity limits (rad/s) of the setpoint shaper; not in the seed (the real ERA's tip speed
+#: limit is 0.1 m/s, Table 2.1; these let the 5 m arm move at a few tenths of a m/s at most).
+DEFAULT_VELOCITY_LIMIT_RADPS = np.array([0.2, 0.15, 0.2, 0.25, 0.4, 0.4])
+DEFAULT_ACCEL_LIMIT_RADPS2 = np.array([0.4, 0.3, 0.4, 0.5, 0.8, 0.8])
+
 #: The real ERA's maximum tip speed (m/s), seed Table 2.1: the autonomous cut's speed by default and at most.
 MAX_TIP_SPEED_MPS = 0.1
 

@@ -1,6 +1,6 @@
 """The MuJoCo model of the servicing scene and the facts read from it (one source of truth).
 
-The model lives in ``sim_server/assets/``; this module loads it and reads the names, limits, camera
+The model lives in ``era_common/assets/``; this module loads it and reads the names, limits, camera
 placement and blanket geometry that the rest of the code needs, so none of them is repeated.
 All positions are in the world frame (= the arm-base D-H frame 0), metres.
 """
@@ -14,8 +14,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from sim_server.assets import SCENE_XML
-from sim_server.kinematics import JOINT_NAMES
+from era_common.assets import SCENE_XML
+from era_common.kinematics import JOINT_NAMES
 
 #: Camera names on the wire, and the MJCF camera each one renders.
 CAMERA_MJCF_NAMES = {"tool": "tool_cam", "base": "base_cam"}

@@ -14,8 +14,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sim_server.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
-from sim_server.link import LinkSettings
+from era_common.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
+from era_common.link_settings import LinkSettings
 
 PROTOCOL_VERSION = "1.0"
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.

@@ -1,6 +1,6 @@
 """Route planning of a cut: the roll scan, the march along the line, its verification, the approach routes.
 
-``plan_cut`` turns a request (checked by ``sim_server.cut.request``) into a ``CutPlan``; the search is
+``plan_cut`` turns a request (checked by ``era_common.cut.request``) into a ``CutPlan``; the search is
 described in ``sim_server.cut``. World frame (= the arm-base D-H frame 0), m, m/s, rad, s.
 """
 
@@ -11,10 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_server.arm import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
-from sim_server.collision import CUTTER_CLEARANCE_M, LINK_CLEARANCE_M, ClearanceChecker
-from sim_server.control import line_timing
-from sim_server.cut.params import (
+from era_common.collision import CUTTER_CLEARANCE_M, LINK_CLEARANCE_M, ClearanceChecker
+from era_common.cut.params import (
     ABORT_CHECK_STEP_M,
     BRANCH_TOL_RAD,
     COLD_IK_ITERS,
@@ -40,8 +38,10 @@ from sim_server.cut.params import (
     WARM_IK_ITERS,
     Phase,
 )
-from sim_server.cut.request import CutInfeasible, check_request
-from sim_server.kinematics import (
+from era_common.cut.request import CutInfeasible, check_request
+from era_common.kinematics import (
+    DEFAULT_ACCEL_LIMIT_RADPS2,
+    DEFAULT_VELOCITY_LIMIT_RADPS,
     JOINT_LOWER_RAD,
     JOINT_UPPER_RAD,
     N_JOINTS,
@@ -49,8 +49,8 @@ from sim_server.kinematics import (
     forward_kinematics_and_jacobian,
     inverse_kinematics,
 )
-from sim_server.model import Blanket, SceneModel
-from sim_server.motions import joint_path_duration_s
+from era_common.model import Blanket, SceneModel
+from era_common.trajectory import joint_path_duration_s, line_timing
 
 
 @dataclass(frozen=True)
@@ -399,7 +399,7 @@ def plan_cut(
     """Validate and plan a straight cut from ``start`` to ``end`` (world, m) at ``speed_mps``.
 
     The stand-off, the plunge and retract speeds and the rolls tried are those of
-    ``sim_server.cut.params``; the approach is timed with the arm's default joint limits
+    ``era_common.cut.params``; the approach is timed with the arm's default joint limits
     (``sim_server.arm.DEFAULT_VELOCITY_LIMIT_RADPS``, ``DEFAULT_ACCEL_LIMIT_RADPS2``).
 
     Args:

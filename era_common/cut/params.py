@@ -3,7 +3,7 @@
 Units: m, m/s, rad, s. Heights "above the mid-plane" are along the blanket normal. Where a number
 says "chosen here" no outside source exists: it is this project's choice, and the cut benchmark
 (``benchmarks/README.md``, "Cut") records what the planner and the task achieve with these values.
-The clearances the planner requires are ``sim_server.collision.CUTTER_CLEARANCE_M`` and
+The clearances the planner requires are ``era_common.collision.CUTTER_CLEARANCE_M`` and
 ``LINK_CLEARANCE_M``; the joint speed and acceleration limits that time the approach are
 ``sim_server.arm.DEFAULT_VELOCITY_LIMIT_RADPS`` and ``DEFAULT_ACCEL_LIMIT_RADPS2``.
 """
@@ -14,7 +14,7 @@ import enum
 
 import numpy as np
 
-from sim_server.kinematics import MAX_TIP_SPEED_MPS, UNDAMPED_SIGMA_MIN
+from era_common.kinematics import MAX_TIP_SPEED_MPS, UNDAMPED_SIGMA_MIN
 
 # -- the request (wire contract, docs/protocol.md) ---------------------------------------------
 #: Cut speed range (m/s): at most the ERA's maximum tip speed (seed Table 2.1); at least what cuts the

@@ -1,0 +1,25 @@
+"""What every program's ``main`` does alike: logging, Ctrl-C/SIGTERM handling, a quick exit."""
+
+from __future__ import annotations
+
+import gc
+import logging
+import signal
+import threading
+
+
+def freeze_heap_for_exit() -> None:
+    """Call last in a program's ``main``, once everything is closed: the interpreter's final garbage
+    collections, full passes over every object (a second and more on a loaded machine, most of a
+    program's exit time), then skip the heap."""
+    gc.freeze()
+
+
+def install_signal_handlers(stop: threading.Event) -> None:
+    """SIGINT and SIGTERM set ``stop`` (the main thread then shuts down cleanly)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+
+
+def configure_logging(level: str) -> None:
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
