@@ -173,7 +173,8 @@ def test_the_router_config_opens_with_the_dictionary_and_endpoint_moved(tmp_path
 def test_the_images_run_the_programs_as_a_non_root_user_with_egl_for_the_sim():
     stages = dockerfile_stages()
     assert stages["base"][0].split()[1] == "python:3.11-slim-bookworm"
-    assert any(re.fullmatch(r"RUN pip install (-e )?/opt/era", line) for line in stages["base"])
+    # a plain install (the model ships in the package), the source tree removed after it
+    assert any(re.fullmatch(r"RUN pip install /opt/era && rm -rf /opt/era", line) for line in stages["base"])
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     for name, (program, _parser) in PROGRAMS.items():
         stage = stages[name]
