@@ -96,8 +96,8 @@ def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypa
     monkeypatch.setattr(CameraRig, "_make_renderer", lambda rig: FailingRenderer(make_renderer(rig)))
     config = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
     with running_server(LinkSettings(0.0, 0.0), **config) as (server, ep), client_for(ep) as client:
-        info = client.info()
-        skip_unless(bool(info["cameras"]), "camera rendering unavailable on this machine")
+        # (the rig is kept only when it started, i.e. when this machine renders at all)
+        skip_unless(server._camera_rig is not None, "camera rendering unavailable on this machine")
         event = client.wait_for_event("camera_unavailable", timeout=30)
         assert "injected fault in the renderer" in event["message"]
         assert client.info()["cameras"] == []
