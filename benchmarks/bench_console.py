@@ -61,10 +61,11 @@ import cv2
 import numpy as np
 
 from console.client import TeleopClient
+from era_common.cameras import CAMERA_NAMES
 from era_common.zenoh_session import ZenohOptions
 
 ROOT = Path(__file__).resolve().parents[1]
-CAMERAS = ("tool", "base")  # DOM order of the panes (console.app.CAMERAS)
+CAMERAS = CAMERA_NAMES  # DOM order of the panes (the console shows them in registry order)
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 # -- processes -------------------------------------------------------------------------------------

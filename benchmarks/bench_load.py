@@ -67,11 +67,12 @@ from bench_console import CLK_TCK, Driver, free_port, link_args, started, wait_f
 from bench_server import seq_gaps, system_busy_s
 
 from console.client import TeleopClient
+from era_common.cameras import CAMERA_NAMES
 from era_common.zenoh_session import ZenohOptions
 from sim_server.cli import parse_size
 
 ROOT = Path(__file__).resolve().parents[1]
-CAMERAS = ("tool", "base")
+CAMERAS = CAMERA_NAMES
 ROLES = ("sim", "console", "subscribers", "browser", "benchmark")
 RESULT_TAG = "HELPER_RESULT "
 

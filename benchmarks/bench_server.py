@@ -47,6 +47,7 @@ from collections.abc import Callable
 import numpy as np
 
 from console.client import TeleopClient
+from era_common.cameras import CAMERA_NAMES
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel
 from era_common.zenoh_session import ZenohOptions
@@ -359,7 +360,7 @@ def run_rtf_and_cost(args) -> None:
     for name in names:
         rs = runs[name]
         ratio = med(r["cpu_share"] / b["cpu_share"] for r, b in zip(rs, base, strict=True))
-        fps = {cam: med(r["fps"].get(cam, 0.0) for r in rs) for cam in ("tool", "base")}
+        fps = {cam: med(r["fps"].get(cam, 0.0) for r in rs) for cam in CAMERA_NAMES}
         gaps = sum(r["state_seq_gaps"] + sum(r["frame_seq_gaps"].values()) for r in rs)
         drops = sum(sum(r["dropped"].values()) for r in rs)
         print(
@@ -459,7 +460,7 @@ def run_delay(args) -> None:
             f"| {sum(e > 0.05 for e in err)} "
             f"| {med(r['state_hz'] for r in rs):.1f} | {gaps} |"
         )
-        for c in ("tool", "base"):
+        for c in CAMERA_NAMES:
             tot = [e for r in rs for e in r["frame_total_s"].get(c, [])]
             if not tot:
                 continue
@@ -478,7 +479,7 @@ def run_delay(args) -> None:
     states_p99 = pct([e for r in runs[names[0]] for e in r["state_delay_err_s"]], 99)
     for name in names[1:]:
         rs = runs[name]
-        for c in ("tool", "base"):
+        for c in CAMERA_NAMES:
             onboard = [e for r in rs for e in r["frame_onboard_s"].get(c, [])]
             link = [e for r in rs for e in r["frame_link_s"].get(c, [])]
             if not onboard:

@@ -6,7 +6,8 @@ Layout (one shared GUI: every browser tab shows the same state):
       the translucent ghost arm follows the sliders at once (predictive display),
     * Cut: the cut-line gizmo's feasibility, Start autonomous cut / Abort cut / Stop,
     * Task: state, progress, deviation and completion,
-    * Cameras: ``tool camera`` and ``base camera`` panes with age and frame rate,
+    * Cameras: a pane per camera of ``era_common.cameras`` (``tool camera``, ``base camera``) with
+      age and frame rate,
     * Link: editable delays, measured telemetry age, commands in flight, and the telemetry
       dropped as malformed (one line per key, shown only when there is some),
     * Events: the latest events.
@@ -32,7 +33,7 @@ from console.image_passthrough import show_jpeg
 from console.scene import ConsoleScene
 from console.telemetry import shown_key
 from era_common.kinematics import JOINT_NAMES
-from era_common.link_settings import MAX_DELAY_S
+from era_common.link_settings import link_field
 from era_common.model import SceneModel
 
 log = logging.getLogger("era.console")
@@ -43,7 +44,6 @@ TEXT_EVERY = 4  # text panels every 4th refresh (5 Hz): readable, and no layout 
 LIVE_SEND_PERIOD_S = 0.2  # live mode sends at most 5 targets per second
 TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises the banner
 EVENT_ROWS = 12
-CAMERAS = (("tool", "tool camera"), ("base", "base camera"))
 
 
 class ConsoleApp:
@@ -73,7 +73,8 @@ class ConsoleApp:
         self._last_edit_s = -np.inf
         self._live_pending = False
         self._last_live_send = 0.0
-        self._camera_seq = dict.fromkeys(name for name, _ in CAMERAS)
+        self._camera_seq = dict.fromkeys(c.name for c in self.scene_model.cameras)
+        self._unshown_cameras: set = set()  # cameras the sim has and this console has no pane for
         self._cuts_seq = None
         self._authority: dict = {"holder": None, "since": None}
         self._authority_event_seq = -1
@@ -103,10 +104,18 @@ class ConsoleApp:
 
     # -- layout ------------------------------------------------------------------------------
     def _build_gui(self) -> None:
-        gui = self.server.gui
-        self.banner = gui.add_html(self._banner_html(None), order=0)
-        lower, upper = self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad
+        """The panels, one builder each (built in this order; ``order=`` places them on the page)."""
+        self.banner = self.server.gui.add_html(self._banner_html(None), order=0)
+        self._build_authority_panel()
+        self._build_joints_panel()
+        self._build_cut_panel()
+        self._build_task_panel()
+        self._build_cameras_panel()
+        self._build_link_panel()
+        self._build_events_panel()
 
+    def _build_authority_panel(self) -> None:
+        gui = self.server.gui
         with gui.add_folder("Command authority", order=70):
             self.authority_status = gui.add_markdown(self._authority_markdown())
             self.take_button = gui.add_button(
@@ -119,6 +128,9 @@ class ConsoleApp:
             self.release_button = gui.add_button("Release command", icon=viser.Icon.HAND_OFF)
             self.release_button.on_click(lambda _e: self._request_authority(self.client.release_authority))
 
+    def _build_joints_panel(self) -> None:
+        gui = self.server.gui
+        lower, upper = self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad
         with gui.add_folder("Joints", order=40):
             self.mode = gui.add_dropdown(
                 "Mode",
@@ -152,6 +164,8 @@ class ConsoleApp:
             self.show_frames = gui.add_checkbox("Show D-H frames", False)
             self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
 
+    def _build_cut_panel(self) -> None:
+        gui = self.server.gui
         with gui.add_folder("Autonomous cut", order=30):
             self.cut_status = gui.add_markdown("Drag the two handles on the blanket to set the cut line.")
             self.cut_start_uv = gui.add_vector2("Start (u, v) m", (-0.2, 0.0), step=0.01)
@@ -171,29 +185,39 @@ class ConsoleApp:
             )
             self.stop_button.on_click(lambda _e: self._stop_arm())
 
+    def _build_task_panel(self) -> None:
+        gui = self.server.gui
         with gui.add_folder("Task", order=20):
             self.task_progress = gui.add_progress_bar(0.0, color="yellow")
             self.task_status = gui.add_markdown(self._task_markdown(None))
 
+    def _build_cameras_panel(self) -> None:
+        """A pane per camera of the scene model (``era_common.cameras``), in its order."""
+        gui = self.server.gui
         with gui.add_folder("Cameras", order=10):
             placeholder = np.zeros((48, 64, 3), dtype=np.uint8)
             self.camera_images = {}
             self.camera_labels = {}
-            for name, label in CAMERAS:
-                self.camera_images[name] = gui.add_image(placeholder, label=label, format="jpeg")
-                self.camera_labels[name] = gui.add_markdown(f"**{label}**: waiting for frames")
+            for camera in self.scene_model.cameras:
+                label = camera.label
+                self.camera_images[camera.name] = gui.add_image(placeholder, label=label, format="jpeg")
+                self.camera_labels[camera.name] = gui.add_markdown(f"**{label}**: waiting for frames")
 
+    def _build_link_panel(self) -> None:
+        """The editable delays: labels, defaults and ranges from ``LinkSettings``."""
+        gui = self.server.gui
         with gui.add_folder("Link", order=50):
-            self.up_delay = gui.add_number("Up delay (s)", 2.5, min=0.0, max=MAX_DELAY_S, step=0.1)
-            self.down_delay = gui.add_number("Down delay (s)", 2.5, min=0.0, max=MAX_DELAY_S, step=0.1)
+            self.up_delay = _link_number(gui, "up_delay_s")
+            self.down_delay = _link_number(gui, "down_delay_s")
             self.link_apply = gui.add_button("Apply link delays", icon=viser.Icon.CLOCK)
             self.link_apply.on_click(lambda _e: self._apply_link())
             self.link_status = gui.add_markdown("")
             # Telemetry the client dropped as malformed: one line per key, hidden while there is none.
             self.rejected_log = gui.add_html("", visible=False)
 
-        with gui.add_folder("Events", order=60):
-            self.event_log = gui.add_html("")
+    def _build_events_panel(self) -> None:
+        with self.server.gui.add_folder("Events", order=60):
+            self.event_log = self.server.gui.add_html("")
         self._link_loaded = False
 
     # -- operator actions --------------------------------------------------------------------
@@ -334,6 +358,10 @@ class ConsoleApp:
             self._set_authority(info["authority"])
         for slider, joint in zip(self.sliders, info["joints"], strict=True):
             slider.min, slider.max = float(joint["lower"]), float(joint["upper"])
+        unshown = {c.get("name") for c in info.get("cameras", [])} - set(self.camera_images) - self._unshown_cameras
+        if unshown:  # a sim with cameras this console's model lacks: say so once, not drop them silently
+            self._unshown_cameras |= unshown
+            log.warning("the sim has cameras %s that this console has no pane for", sorted(unshown, key=str))
         if not self._link_loaded:
             self.up_delay.value = info["link"]["up_delay_s"]
             self.down_delay.value = info["link"]["down_delay_s"]
@@ -394,7 +422,8 @@ class ConsoleApp:
                     self._set_authority(event["authority"])
 
     def _refresh_cameras(self) -> None:
-        for name, label in CAMERAS:
+        for camera in self.scene_model.cameras:
+            name, label = camera.name, camera.label
             frame = self.client.latest_frame(name)
             if frame is None:
                 continue
@@ -493,6 +522,12 @@ class ConsoleApp:
                 f"{html.escape(entry.last_reason)}</div>"
             )
         return "".join(rows)
+
+
+def _link_number(gui: viser.GuiApi, name: str) -> viser.GuiNumberHandle:
+    """A number field for the ``LinkSettings`` field ``name``: its label, unit, default and range."""
+    f = link_field(name)
+    return gui.add_number(f.label_with_unit, f.default, min=0.0, max=f.maximum, step=0.1)
 
 
 def _set_content(handle, content: str) -> None:

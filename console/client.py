@@ -10,6 +10,12 @@ object, a wrong type or length, NaN, a huge list, a payload that is no JPEG…) 
 stored nor passed to listeners, and counted per key with its last reason (``bad_samples()``).
 Keys under ``P/tm/`` that the contract does not define are ignored: newer servers may add some.
 
+Telemetry getters (``state()``, ``task()``, ``blanket()``, ``events()``, listeners) return the
+checked JSON bodies as dicts, wire names and all, for scripts; the typed messages of
+``era_common.messages`` read them (``Event.from_json(body)``, ``Frame.attachment``), and the
+client reads the events it matches to its commands through them. Telecommands are built from the
+typed classes of ``era_common.protocol`` (``JointsCommand``…), so the payload is the contract's.
+
 Example:
     >>> with TeleopClient() as client:
     ...     client.wait_for(lambda c: c.state() is not None, timeout=10)
@@ -31,10 +37,20 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
+import numpy as np
 import zenoh
 
 from console import telemetry
-from era_common.protocol import Keys, dumps
+from era_common.messages import AuthorityRequest, CameraAttachment, Event
+from era_common.protocol import (
+    CutAbortCommand,
+    CutStartCommand,
+    JointsCommand,
+    Keys,
+    StopCommand,
+    TelecommandMessage,
+    dumps,
+)
 from era_common.zenoh_session import DEFAULT_ENDPOINT, ZenohOptions
 
 log = logging.getLogger("era.console.client")
@@ -59,9 +75,14 @@ class Frame:
     received_s: float
 
     @property
+    def attachment(self) -> CameraAttachment:
+        """The attachment as a typed message (``meta`` is the same as a dict)."""
+        return CameraAttachment.from_json(self.meta)
+
+    @property
     def age_s(self) -> float:
         """Telemetry age of the frame now: ``time.time() - stamp``."""
-        return time.time() - float(self.meta.get("stamp", self.received_s))
+        return time.time() - float(self.attachment.stamp)
 
 
 @dataclass(frozen=True)
@@ -214,9 +235,9 @@ class TeleopClient:
             if kind == "events":
                 self._events.append(body)
                 self._event_count += 1
-                ref = body.get("ref") or {}
-                sent = self._sent.get((ref.get("key"), ref.get("seq")))
-                if sent is not None and body.get("code") in ("accepted", "rejected"):
+                event = Event.from_json(body)
+                sent = None if event.ref is None else self._sent.get((event.ref.key, event.ref.seq))
+                if sent is not None and event.code in ("accepted", "rejected"):
                     sent.answer = body
             self._cond.notify_all()
         self._notify(kind, body)
@@ -424,21 +445,23 @@ class TeleopClient:
 
         Returns the reply ``{"holder", "since", "granted", "message"}``.
         """
-        return self._query(
-            self.keys.sim_authority, timeout, {"action": "claim", "operator": self.operator, "force": force}
-        )
+        request = AuthorityRequest(action="claim", operator=self.operator, force=force)
+        return self._query(self.keys.sim_authority, timeout, request.to_json())
 
     def release_authority(self, timeout: float = 5.0) -> dict:
-        return self._query(self.keys.sim_authority, timeout, {"action": "release", "operator": self.operator})
+        request = AuthorityRequest(action="release", operator=self.operator)
+        return self._query(self.keys.sim_authority, timeout, request.to_json())
 
     # -- telecommands ------------------------------------------------------------------------
-    def _send(self, key: str, body: dict) -> int:
+    def _send(self, command: type[TelecommandMessage], **fields) -> int:
+        """Send one telecommand of class ``command`` (its own fields given; seq, stamp and operator added)."""
         with self._cond:
             self._seq += 1
             seq = self._seq
             link = self._link_cache
         stamp = time.time()
-        payload = {"seq": seq, "stamp": stamp, "operator": self.operator, **body}
+        key = self.keys.tc(command)
+        payload = command(seq=seq, stamp=stamp, operator=self.operator, **fields).to_json()
         sent = SentCommand(key, seq, stamp, payload)
         if link is not None:
             sent.reaches_arm_s = stamp + float(link["up_delay_s"])
@@ -457,26 +480,23 @@ class TeleopClient:
 
     def move_joints(self, q_rad: Iterable[float]) -> int:
         """Send new joint targets (rad); return the command's ``seq``."""
-        return self._send(self.keys.tc_joints, {"position": [float(v) for v in q_rad]})
+        return self._send(JointsCommand, position_rad=np.array([float(v) for v in q_rad]))
 
     def stop(self) -> int:
         """Hold the current position and cancel any task; return the ``seq``."""
-        return self._send(self.keys.tc_stop, {})
+        return self._send(StopCommand)
 
     def start_cut(self, start_m: Iterable[float], end_m: Iterable[float], speed_mps: float = 0.1) -> int:
         """Start the onboard autonomous cut along start -> end (world frame, m); return the ``seq``."""
         return self._send(
-            self.keys.tc_cut,
-            {
-                "action": "start",
-                "start": [float(v) for v in start_m],
-                "end": [float(v) for v in end_m],
-                "speed": float(speed_mps),
-            },
+            CutStartCommand,
+            start_m=np.array([float(v) for v in start_m]),
+            end_m=np.array([float(v) for v in end_m]),
+            speed_mps=float(speed_mps),
         )
 
     def abort_cut(self) -> int:
-        return self._send(self.keys.tc_cut, {"action": "abort"})
+        return self._send(CutAbortCommand)
 
     def sent_commands(self, in_flight_only: bool = False) -> list[SentCommand]:
         """Commands sent by this client (oldest first); ``in_flight_only``: not yet answered."""

@@ -14,35 +14,29 @@ import sys
 import threading
 
 from console.cli import add_web_arguments, serve_console
-from era_common.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
+from era_common.link_settings import LinkSettings
 from sim_server.cli import build_parser as build_sim_parser
-from sim_server.cli import config_from_args, serving
+from sim_server.cli import run_with_sim
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = build_sim_parser()
     parser.prog = "era-teleop"
-    parser.description = "Sim server + web console on one machine (loopback Zenoh, 2.5 s + 2.5 s link)."
+    parser.description = f"Sim server + web console on one machine (loopback Zenoh, {LinkSettings().describe()})."
     add_web_arguments(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    configure_logging(args.log_level)
-    try:
-        config = config_from_args(args)
-    except ValueError as exc:
-        print(f"era-teleop: {exc}", file=sys.stderr)
-        return 2
-    from console.client import TeleopClient
 
-    stop = threading.Event()
-    install_signal_handlers(stop)
-    with serving(config, on_fatal=stop.set) as sim, TeleopClient(session=sim.session, prefix=config.prefix) as client:
-        serve_console(client, args, stop, "era-teleop ready: open {url}  (Ctrl-C to stop)", scene_model=sim.scene)
-    freeze_heap_for_exit()
-    return 1 if sim.fatal_error else 0
+    def serve(sim, stop: threading.Event) -> None:
+        from console.client import TeleopClient
+
+        with TeleopClient(session=sim.session, prefix=sim.config.prefix) as client:
+            serve_console(client, args, stop, "era-teleop ready: open {url}  (Ctrl-C to stop)", scene_model=sim.scene)
+
+    return run_with_sim(args, "era-teleop", serve)
 
 
 if __name__ == "__main__":

@@ -11,9 +11,13 @@ One check per kind, taking the parsed body and returning nothing (``check_camera
 the attachment metadata). They check types, lengths and the few ranges that make a sample
 unreadable (``seq``, ``stamp``, image sides, a unit quaternion); odd values otherwise pass (a joint
 far beyond its limits, a cut far off the blanket, a progress of 1e300) and the console copes with
-them. A later "typed messages"
-change can replace this module: ``JSON_KINDS``, ``parse_json_sample`` and ``check_camera_frame``
-are all the client uses.
+them. ``JSON_KINDS``, ``parse_json_sample`` and ``check_camera_frame`` are all the client uses.
+
+The typed messages (``era_common.messages``) are the payloads' one definition: the caps of
+names, texts, cuts, image sides, ``seq`` and ``stamp`` are theirs, ``JSON_KINDS`` is keyed by
+their ``kind`` and names each kind's message, and the task's numbers are read off
+``TaskStatus``'s fields. The checks stay here, by hand, for what a schema cannot say or say as
+clearly: a reason that names the field, a unit quaternion, a total of points, a JPEG's markers.
 
 Units are the contract's: rad, rad/s, N·m, m, s; positions in the world frame (= D-H frame 0);
 quaternions ``wxyz``, scalar first; ``stamp`` Unix wall-clock seconds.
@@ -28,28 +32,35 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from era_common.codec import wire_fields
 from era_common.kinematics import N_JOINTS
-from era_common.protocol import MAX_SEQ, shown
+from era_common.messages import (
+    MAX_CUT_POINTS,
+    MAX_CUTS,
+    MAX_IMAGE_SIDE_PX,
+    MAX_NAME_CHARS,
+    MAX_SEQ,
+    MAX_STAMP_S,
+    MAX_TEXT_CHARS,
+    BlanketState,
+    CameraAttachment,
+    Event,
+    JointStates,
+    JointVector,
+    Pixels,
+    TaskStatus,
+    Telemetry,
+)
+from era_common.protocol import shown
 
 #: Longest JSON payload accepted per kind (bytes); longer ones are refused unparsed.
 MAX_JOINT_STATES_BYTES = 16 * 1024
 MAX_TASK_BYTES = 16 * 1024
 MAX_EVENT_BYTES = 64 * 1024
 MAX_BLANKET_BYTES = 2 * 1024 * 1024
-#: Blanket cuts: at most this many polylines and points in all. One 1 m cut is about 500 points
-#: (a point every 2 mm), so 20 000 points is 40 m of cut in a blanket about 1 m wide.
-MAX_CUTS = 1000
-MAX_CUT_POINTS = 20_000
-#: Camera frames: the JPEG bytes, the attachment, and the image sides the attachment may claim.
+#: Camera frames: the JPEG bytes and the attachment (the image sides' cap is the message's).
 MAX_JPEG_BYTES = 8 * 1024 * 1024
 MAX_ATTACHMENT_BYTES = 1024
-MAX_IMAGE_SIDE_PX = 8192
-#: Strings (characters): names (codes, states, levels, operator ids) and free text (messages: long
-#: enough for any reason the server gives, a failed thread's exception included).
-MAX_NAME_CHARS = 64
-MAX_TEXT_CHARS = 16 * 1024
-#: ``stamp`` range (Unix s): 0 up to 10000-01-01, the end of what clocks and ``strftime`` show.
-MAX_STAMP_S = 253_402_300_800.0
 #: A tool quaternion is a unit quaternion to within this.
 UNIT_QUATERNION_TOL = 1e-3
 #: Camera names: what a key chunk and the console's labels hold safely.
@@ -187,6 +198,12 @@ def _header(body: dict) -> None:
 # --------------------------------------------------------------------------------------------
 
 
+#: ``P/tm/joint_states`` fields of one number per joint (``JointStates``'s ``JointVector`` fields).
+JOINT_VECTORS = tuple(f.name for f in wire_fields(JointStates) if f.type == JointVector)
+#: Camera attachment fields of a whole number of pixels (``CameraAttachment``'s ``Pixels`` fields).
+IMAGE_SIDES = tuple(f.name for f in wire_fields(CameraAttachment) if f.type == Pixels)
+
+
 def check_joint_states(body: dict) -> None:
     """``P/tm/joint_states``: the arm's state when it was sampled onboard.
 
@@ -202,7 +219,7 @@ def check_joint_states(body: dict) -> None:
         raise BadSample(f"'name' must be a list of {N_JOINTS} joint names, got {_type(names)}")
     for i, name in enumerate(names):
         _name(name, f"name[{i}]")
-    for field in ("position", "velocity", "effort", "target"):
+    for field in JOINT_VECTORS:
         _vector(_required(body, field), field, N_JOINTS)
     tool = _required(body, "tool")
     if not isinstance(tool, dict):
@@ -215,15 +232,10 @@ def check_joint_states(body: dict) -> None:
         raise BadSample(f"'tool.wxyz' must be a unit quaternion, its norm is {norm:.4g}")
 
 
-#: ``P/tm/task`` numbers the contract always sends, and the extra ones checked when present.
-TASK_NUMBERS = ("progress", "cut_length_m", "deviation_rms_m", "deviation_max_m")
-TASK_EXTRA_NUMBERS = (
-    "completion",
-    "line_length_m",
-    "depth_error_max_m",
-    "duration_s",
-    "planned_duration_s",
-)
+#: ``P/tm/task`` numbers the contract always sends, and the extra ones checked when present
+#: (``TaskStatus``'s number fields, required or not).
+TASK_NUMBERS = tuple(f.name for f in wire_fields(TaskStatus) if f.type is float and f.required)
+TASK_EXTRA_NUMBERS = tuple(f.name for f in wire_fields(TaskStatus) if f.type == float | None and not f.required)
 
 
 def check_task(body: dict) -> None:
@@ -329,7 +341,7 @@ def check_camera_frame(camera: str, jpeg: bytes, attachment: bytes | None) -> di
         raise BadSample("camera frame without its attachment")
     meta = decode_json_object(attachment, MAX_ATTACHMENT_BYTES)
     _header(meta)
-    for field in ("width", "height"):
+    for field in IMAGE_SIDES:
         _integer(_required(meta, field), field, 1, MAX_IMAGE_SIDE_PX)
     _optional(meta, "sim_time", _number)
     return meta
@@ -346,14 +358,18 @@ class JsonKind:
 
     max_bytes: int
     check: Callable[[dict], None]
+    message: type[Telemetry]  # the typed message a checked body reads into (``message.from_json``)
 
 
 #: The JSON kinds of telemetry (key after ``P/tm/``). Camera frames are ``camera/<name>``.
 JSON_KINDS: dict[str, JsonKind] = {
-    "joint_states": JsonKind(MAX_JOINT_STATES_BYTES, check_joint_states),
-    "task": JsonKind(MAX_TASK_BYTES, check_task),
-    "blanket": JsonKind(MAX_BLANKET_BYTES, check_blanket),
-    "events": JsonKind(MAX_EVENT_BYTES, check_event),
+    message.kind: JsonKind(max_bytes, check, message)
+    for message, max_bytes, check in (
+        (JointStates, MAX_JOINT_STATES_BYTES, check_joint_states),
+        (TaskStatus, MAX_TASK_BYTES, check_task),
+        (BlanketState, MAX_BLANKET_BYTES, check_blanket),
+        (Event, MAX_EVENT_BYTES, check_event),
+    )
 }
 
 

@@ -3,8 +3,11 @@
 The space segment (``sim_server``) and the ground segment (``console``) both import this package;
 it imports neither, and nothing here runs the onboard loop:
 
-* ``protocol``: the keys and the telecommand validation of docs/protocol.md;
-* ``link_settings``: the latency link's fields, defaults and ranges;
+* ``protocol``: the keys, the telecommands (a registry of typed messages) and their validation;
+* ``messages``: the telemetry and control-plane payloads of docs/protocol.md as typed messages;
+* ``codec``: frozen dataclasses to and from JSON, and their JSON Schemas (``schemas`` writes them);
+* ``link_settings``: the latency link's fields, defaults, ranges and their CLI flags;
+* ``cameras``: the camera registry (wire name, MJCF name, label, pose, default size);
 * ``zenoh_session``: every program's Zenoh flags and session;
 * ``cli``: logging, signals, exit;
 * ``kinematics``: the seed's D-H chain, joint limits and rates, FK, Jacobian, IK;

@@ -7,6 +7,7 @@ All positions are in the world frame (= the arm-base D-H frame 0), metres.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -15,10 +16,8 @@ import mujoco
 import numpy as np
 
 from era_common.assets import SCENE_XML
+from era_common.cameras import CAMERAS, CameraSpec
 from era_common.kinematics import JOINT_NAMES
-
-#: Camera names on the wire, and the MJCF camera each one renders.
-CAMERA_MJCF_NAMES = {"tool": "tool_cam", "base": "base_cam"}
 
 #: Bodies of the arm (joints 1..6 and the cutter).
 ARM_BODIES = (*(f"link{i}" for i in range(1, 7)), "cutter")
@@ -108,9 +107,14 @@ def load_model(path: Path | str = SCENE_XML) -> mujoco.MjModel:
 
 
 class SceneModel:
-    """A compiled scene plus the indices and facts read from it."""
+    """A compiled scene plus the indices and facts read from it.
 
-    def __init__(self, model: mujoco.MjModel | None = None):
+    Args:
+        model: the compiled scene (default: the packaged one).
+        cameras: the cameras it carries (default: the registry, ``era_common.cameras.CAMERAS``).
+    """
+
+    def __init__(self, model: mujoco.MjModel | None = None, cameras: Sequence[CameraSpec] = CAMERAS):
         self.model = model if model is not None else load_model()
         m = self.model
         self.joint_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in JOINT_NAMES])
@@ -124,9 +128,12 @@ class SceneModel:
         self.torque_limit_nm = m.actuator_ctrlrange[self.actuator_ids, 1].copy()
         self.tool_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool_tip")
         self.base_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "arm_base")
-        self.camera_ids = {
-            wire: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, mjcf) for wire, mjcf in CAMERA_MJCF_NAMES.items()
-        }
+        #: The cameras, in order, and the MJCF camera id of each wire name.
+        self.cameras = tuple(cameras)
+        self.camera_ids = {c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, c.mjcf_name) for c in self.cameras}
+        missing = [c.mjcf_name for c in self.cameras if self.camera_ids[c.name] < 0]
+        if missing:
+            raise ValueError(f"model lacks the cameras {missing}; it has {self._mjcf_camera_names()}")
         self.arm_body_ids = frozenset(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in ARM_BODIES)
         self.spacecraft_body_ids = frozenset(
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in SPACECRAFT_BODIES
@@ -159,6 +166,9 @@ class SceneModel:
 
     def set_joint_positions(self, data: mujoco.MjData, q) -> None:
         data.qpos[self.qpos_adr] = q
+
+    def _mjcf_camera_names(self) -> list[str]:
+        return [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
 
     def camera_info(self, name: str) -> dict:
         """``{"name", "fovy"}`` of a wire camera (fovy in degrees, as MJCF)."""

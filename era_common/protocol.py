@@ -1,31 +1,37 @@
-"""The wire contract (docs/protocol.md) in code: key names, telecommand parsing and validation.
+"""The wire contract (docs/protocol.md) in code: key names, the telecommands, their parsing and validation.
 
 Both sides import this module: the sim server validates every telecommand with it, the ground
-client builds its keys from it. Telecommand payloads are UTF-8 JSON objects; units are SI
-(rad, m, m/s, s); ``stamp`` is Unix wall-clock seconds.
+client builds its keys and its telecommands from it. Telecommand payloads are UTF-8 JSON
+objects; units are SI (rad, m, m/s, s); ``stamp`` is Unix wall-clock seconds.
+
+Each telecommand is a typed message (``era_common.codec``) that carries its key name after
+``P/tc/`` (``key``), its ``action`` when several share a key (``cut``) and its ``parse``; the
+registry ``TELECOMMANDS`` holds them all, and everything that lists telecommands reads it:
+``parse_telecommand``, the "valid: ..." of an unknown one, ``Keys.tc``, the schemas.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import typing
+from collections.abc import Iterable
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 
+from era_common.codec import Bounds, Message, wire
 from era_common.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
 from era_common.link_settings import LinkSettings
+from era_common.messages import MAX_SEQ, AuthorityRequest, Name, Seq, Stamp
 
 PROTOCOL_VERSION = "1.0"
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.
 MAX_TELECOMMAND_BYTES = 16 * 1024
-CUT_ACTIONS = ("start", "abort")
-AUTHORITY_ACTIONS = ("claim", "release")
+AUTHORITY_ACTIONS = typing.get_args(typing.get_type_hints(AuthorityRequest)["action"])
 MAX_OPERATOR_ID_CHARS = 64
 LINK_FIELDS = tuple(f.name for f in fields(LinkSettings))
-#: Largest ``seq`` accepted: what a signed 64-bit counter holds.
-MAX_SEQ = 2**63 - 1
 #: Blade-tip speed of a cut that names none (m/s).
 DEFAULT_CUT_SPEED_MPS = MAX_TIP_SPEED_MPS
 
@@ -67,17 +73,12 @@ class Keys:
     def telemetry(self) -> str:
         return f"{self.prefix}/tm/**"
 
-    @property
-    def tc_joints(self) -> str:
-        return f"{self.prefix}/tc/joints"
-
-    @property
-    def tc_cut(self) -> str:
-        return f"{self.prefix}/tc/cut"
-
-    @property
-    def tc_stop(self) -> str:
-        return f"{self.prefix}/tc/stop"
+    def tc(self, command: str | type[TelecommandMessage]) -> str:
+        """``P/tc/<key>`` of a registered telecommand (its class or its key name, ``"joints"``)."""
+        name = command if isinstance(command, str) else command.key
+        if name not in TELECOMMANDS.names:
+            raise ValueError(f"unknown telecommand {name!r}; valid: {', '.join(TELECOMMANDS.names)}")
+        return f"{self.prefix}/tc/{name}"
 
     @property
     def telecommands(self) -> str:
@@ -113,55 +114,6 @@ class Rejected(ValueError):  # noqa: N818 - it is the contract's word for the ou
     def __init__(self, reason: str, seq: int | None = None):
         super().__init__(reason)
         self.seq = seq
-
-
-@dataclass(frozen=True)
-class JointsCommand:
-    name: ClassVar[str] = "tc/joints"
-    needs_authority: ClassVar[bool] = True
-
-    seq: int | None
-    stamp: float | None
-    operator: str | None
-    position_rad: np.ndarray
-
-
-@dataclass(frozen=True)
-class CutStartCommand:
-    name: ClassVar[str] = "tc/cut start"
-    needs_authority: ClassVar[bool] = True
-
-    seq: int | None
-    stamp: float | None
-    operator: str | None
-    start_m: np.ndarray
-    end_m: np.ndarray
-    speed_mps: float
-
-
-@dataclass(frozen=True)
-class CutAbortCommand:
-    name: ClassVar[str] = "tc/cut abort"
-    needs_authority: ClassVar[bool] = True
-
-    seq: int | None
-    stamp: float | None
-    operator: str | None
-
-
-@dataclass(frozen=True)
-class StopCommand:
-    """Brake to a hold. Accepted from anyone at any time: a stop only makes the arm safer."""
-
-    name: ClassVar[str] = "tc/stop"
-    needs_authority: ClassVar[bool] = False
-
-    seq: int | None
-    stamp: float | None
-    operator: str | None
-
-
-Telecommand = JointsCommand | CutStartCommand | CutAbortCommand | StopCommand
 
 
 def shown(text: str, limit: int = 64) -> str:
@@ -242,37 +194,180 @@ def decode_json_object(payload: bytes, what: str = "payload") -> dict[str, Any]:
     return obj
 
 
-def _parse_joints(obj: dict, header: tuple, joint_lower_rad: np.ndarray, joint_upper_rad: np.ndarray) -> JointsCommand:
-    q = _finite_vector(obj, "position", N_JOINTS)
-    outside = [
-        f"joint{i + 1}={fmt(q[i])} not in [{fmt(joint_lower_rad[i])}, {fmt(joint_upper_rad[i])}]"
-        for i in range(N_JOINTS)
-        if not joint_lower_rad[i] <= q[i] <= joint_upper_rad[i]
-    ]
-    if outside:
-        raise Rejected("joint target outside the limits (rad): " + "; ".join(outside))
-    return JointsCommand(*header, q)
+# --------------------------------------------------------------------------------------------
+# The telecommands and their registry
+# --------------------------------------------------------------------------------------------
+
+JointTargets = Annotated[np.ndarray, Bounds(length=N_JOINTS)]
+Point3 = Annotated[np.ndarray, Bounds(length=3)]
 
 
-def _parse_cut(obj: dict, header: tuple) -> CutStartCommand | CutAbortCommand:
-    action = obj.get("action")
-    if not isinstance(action, str) or action not in CUT_ACTIONS:
-        what = f"'{shown(action, 40)}'" if isinstance(action, str) else type(action).__name__
-        raise Rejected(f"unknown cut action {what}; valid: {', '.join(CUT_ACTIONS)}")
-    if action == "abort":
-        return CutAbortCommand(*header)
-    speed = _optional_number(obj, "speed")
-    return CutStartCommand(
-        *header,
-        _finite_vector(obj, "start", 3),
-        _finite_vector(obj, "end", 3),
-        DEFAULT_CUT_SPEED_MPS if speed is None else speed,
+@dataclass(frozen=True)
+class JointLimits:
+    """What a telecommand's values are checked against: the joint limits (rad, D-H order)."""
+
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+
+
+@dataclass(frozen=True, kw_only=True)
+class TelecommandMessage(Message):
+    """What every telecommand carries (all optional): ``seq``, ``stamp`` (sent at) and ``operator``.
+
+    A subclass sets ``key`` (its name after ``P/tc/``), ``action`` (when several share the key:
+    the value of its ``action`` field) and ``needs_authority``, and implements ``parse``; its
+    ``label``, how events name it, follows (``tc/cut start``).
+    """
+
+    key: ClassVar[str]
+    action: ClassVar[str | None] = None
+    label: ClassVar[str]
+    needs_authority: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls.label = f"tc/{cls.key}" + (f" {cls.action}" if cls.action else "")
+
+    seq: Seq | None = wire(doc="counted up by the sender: events refer to it", required=False)
+    stamp: Stamp | None = wire(doc="when the ground sent it (Unix s)", required=False)
+    operator: Name | None = wire(doc="the sender's id (command authority)", required=False)
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> TelecommandMessage:
+        """The command from its JSON object (``header``: the checked ``seq``, ``stamp``, ``operator``);
+        raises ``Rejected`` with the reason."""
+        return cls(**header)
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointsCommand(TelecommandMessage):
+    """``P/tc/joints``: move the joints to these targets (rad); cancels a running task."""
+
+    key: ClassVar[str] = "joints"
+
+    position_rad: JointTargets = wire("position", "the 6 joint targets (rad), within the joint limits")
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> JointsCommand:
+        q = _finite_vector(obj, "position", N_JOINTS)
+        lower, upper = limits.lower_rad, limits.upper_rad
+        outside = [
+            f"joint{i + 1}={fmt(q[i])} not in [{fmt(lower[i])}, {fmt(upper[i])}]"
+            for i in range(N_JOINTS)
+            if not lower[i] <= q[i] <= upper[i]
+        ]
+        if outside:
+            raise Rejected("joint target outside the limits (rad): " + "; ".join(outside))
+        return cls(**header, position_rad=q)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CutStartCommand(TelecommandMessage):
+    """``P/tc/cut`` start: plan and run the autonomous cut along start -> end (world frame, m)."""
+
+    key: ClassVar[str] = "cut"
+    action: ClassVar[str] = "start"
+
+    action_name: Literal["start"] = wire("action", default="start")
+    start_m: Point3 = wire("start", "where the cut starts, world frame (m)")
+    end_m: Point3 = wire("end", "where it ends, world frame (m)")
+    speed_mps: float = wire(
+        "speed",
+        f"blade-tip speed (m/s, 0.005..0.1; default {DEFAULT_CUT_SPEED_MPS:g})",
+        required=False,
+        default=DEFAULT_CUT_SPEED_MPS,
     )
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> CutStartCommand:
+        speed = _optional_number(obj, "speed")
+        return cls(
+            **header,
+            start_m=_finite_vector(obj, "start", 3),
+            end_m=_finite_vector(obj, "end", 3),
+            speed_mps=DEFAULT_CUT_SPEED_MPS if speed is None else speed,
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class CutAbortCommand(TelecommandMessage):
+    """``P/tc/cut`` abort: abort the running cut (brake, or retract to the stand-off, and hold)."""
+
+    key: ClassVar[str] = "cut"
+    action: ClassVar[str] = "abort"
+
+    action_name: Literal["abort"] = wire("action", default="abort")
+
+
+@dataclass(frozen=True, kw_only=True)
+class StopCommand(TelecommandMessage):
+    """``P/tc/stop``: brake to a hold. Accepted from anyone at any time: a stop only makes the arm safer."""
+
+    key: ClassVar[str] = "stop"
+    needs_authority: ClassVar[bool] = False
+
+
+class TelecommandRegistry:
+    """The telecommands a server understands, by key name (and action, for keys shared by several)."""
+
+    def __init__(self, commands: Iterable[type[TelecommandMessage]] = ()):
+        self._by_key: dict[str, dict[str | None, type[TelecommandMessage]]] = {}
+        for command in commands:
+            self.register(command)
+
+    def register(self, command: type[TelecommandMessage]) -> type[TelecommandMessage]:
+        """Add a telecommand class (usable as a class decorator); its key and action must be new."""
+        actions = self._by_key.setdefault(command.key, {})
+        if command.action in actions or (None in actions) or (actions and command.action is None):
+            raise ValueError(f"telecommand tc/{command.key} {command.action or ''} is registered already")
+        actions[command.action] = command
+        return command
+
+    def copy(self) -> TelecommandRegistry:
+        return TelecommandRegistry(self.commands)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The key names after ``P/tc/``, in registration order."""
+        return tuple(self._by_key)
+
+    @property
+    def commands(self) -> tuple[type[TelecommandMessage], ...]:
+        return tuple(c for actions in self._by_key.values() for c in actions.values())
+
+    def actions(self, name: str) -> tuple[str, ...]:
+        """The actions of a key several commands share (``cut``: start, abort); () for the others."""
+        return tuple(a for a in self._by_key.get(name, {}) if a is not None)
+
+    def command_for(self, name: str | None, obj: dict) -> type[TelecommandMessage]:
+        """The class a payload on ``P/tc/<name>`` is; ``Rejected`` for an unknown key or action."""
+        actions = self._by_key.get(name) if name is not None else None
+        if actions is None:
+            what = "not a telecommand key" if name is None else f"unknown telecommand 'tc/{shown(name)}'"
+            raise Rejected(f"{what}; valid: {', '.join(f'tc/{n}' for n in self.names)}")
+        if None in actions:
+            return actions[None]
+        action = obj.get("action")
+        if not isinstance(action, str) or action not in actions:
+            what = f"'{shown(action, 40)}'" if isinstance(action, str) else type(action).__name__
+            raise Rejected(f"unknown {name} action {what}; valid: {', '.join(self.actions(name))}")
+        return actions[action]
+
+
+#: The contract's telecommands (docs/protocol.md).
+TELECOMMANDS = TelecommandRegistry([JointsCommand, CutStartCommand, CutAbortCommand, StopCommand])
+CUT_ACTIONS = TELECOMMANDS.actions("cut")
+
+Telecommand = TelecommandMessage
 
 
 def parse_telecommand(
-    name: str | None, payload: bytes, joint_lower_rad: np.ndarray, joint_upper_rad: np.ndarray
-) -> Telecommand:
+    name: str | None,
+    payload: bytes,
+    joint_lower_rad: np.ndarray,
+    joint_upper_rad: np.ndarray,
+    registry: TelecommandRegistry = TELECOMMANDS,
+) -> TelecommandMessage:
     """Validate one telecommand (``name`` = key after ``P/tc/``; None for a key ``P/tc/**`` matched
     that is not under ``P/tc/``: the bare ``P/tc``, a wildcard put) and return it typed.
 
@@ -285,21 +380,15 @@ def parse_telecommand(
     seq = None
     try:
         seq = _seq(obj)
-        header = (seq, _optional_number(obj, "stamp"), operator_id(obj.get("operator")))
-        if name == "joints":
-            return _parse_joints(obj, header, joint_lower_rad, joint_upper_rad)
-        if name == "cut":
-            return _parse_cut(obj, header)
-        if name == "stop":
-            return StopCommand(*header)
-        what = "not a telecommand key" if name is None else f"unknown telecommand 'tc/{shown(name)}'"
-        raise Rejected(f"{what}; valid: tc/joints, tc/cut, tc/stop")
+        header = {"seq": seq, "stamp": _optional_number(obj, "stamp"), "operator": operator_id(obj.get("operator"))}
+        command = registry.command_for(name, obj)
+        return command.parse(obj, header, JointLimits(joint_lower_rad, joint_upper_rad))
     except Rejected as exc:
         exc.seq = seq
         raise
 
 
-def parse_authority_request(payload: bytes) -> tuple[str, str, bool]:
+def parse_authority_request(payload: bytes) -> AuthorityRequest:
     """Validate a ``P/sim/authority`` request: ``{"action": "claim"|"release", "operator", "force"?}``."""
     obj = decode_json_object(payload, "authority request")
     action = obj.get("action")
@@ -312,7 +401,7 @@ def parse_authority_request(payload: bytes) -> tuple[str, str, bool]:
     force = obj.get("force", False)
     if not isinstance(force, bool):
         raise Rejected("'force' must be true or false")
-    return action, operator, force
+    return AuthorityRequest(action=action, operator=operator, force=force)
 
 
 def parse_link_update(payload: bytes) -> dict[str, float]:

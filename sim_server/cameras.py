@@ -1,8 +1,8 @@
-"""The two end-effector cameras: offscreen MuJoCo rendering and JPEG encoding in their own thread.
+"""The end-effector cameras (``era_common.cameras``): offscreen MuJoCo rendering, JPEG encoding, own thread.
 
 The physics loop hands over a snapshot of joint positions (``CameraRig.submit_state``); the
 camera thread, with its own ``MjData`` and its own GL context (``mujoco.Renderer`` made in that
-thread), renders both cameras at ``fps`` from the latest snapshot, draws the blanket's cut
+thread), renders every camera of the scene at ``fps`` from the latest snapshot, draws the blanket's cut
 polylines as extra geoms, encodes JPEGs with OpenCV and hands them to ``on_frame``. Physics never
 waits for rendering: a snapshot is a copy under a short lock.
 """
@@ -20,6 +20,7 @@ import cv2
 import mujoco
 import numpy as np
 
+from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.model import SceneModel
 
 log = logging.getLogger(__name__)
@@ -59,7 +60,7 @@ def add_polylines(
 
 
 class CameraRig:
-    """Renders the ``tool`` and ``base`` cameras in a thread of their own.
+    """Renders the scene's cameras (``SceneModel.cameras``) in a thread of their own.
 
     Args:
         scene: the scene model (the rig makes its own ``MjData``).
@@ -77,8 +78,8 @@ class CameraRig:
         scene: SceneModel,
         on_frame: Callable[[CameraFrame], None],
         fps: float = 15.0,
-        width: int = 640,
-        height: int = 480,
+        width: int = DEFAULT_WIDTH_PX,
+        height: int = DEFAULT_HEIGHT_PX,
         jpeg_quality: int = 80,
         polylines: Callable[[], list] | None = None,
         on_failure: Callable[[str], None] | None = None,

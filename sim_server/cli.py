@@ -7,10 +7,11 @@ import contextlib
 import logging
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
+from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
-from era_common.link_settings import LinkSettings
+from era_common.link_settings import add_link_arguments, link_from_args
 from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
 
@@ -25,18 +26,14 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    defaults = LinkSettings()
     parser = argparse.ArgumentParser(prog="era-sim", description="Headless MuJoCo sim of the ERA arm on Zenoh.")
-    link = parser.add_argument_group("latency link")
-    link.add_argument("--up-delay", type=float, default=defaults.up_delay_s, help="uplink delay, s (default 2.5)")
-    link.add_argument("--down-delay", type=float, default=defaults.down_delay_s, help="downlink delay, s (default 2.5)")
-    link.add_argument("--jitter", type=float, default=defaults.jitter_s, help="extra random delay up to this, s")
-    link.add_argument("--loss", type=float, default=defaults.loss, help="fraction of messages dropped, 0..1")
+    add_link_arguments(parser)
     sim = parser.add_argument_group("simulation")
     sim.add_argument("--speed", type=float, default=1.0, help="sim time per wall time (default 1: real time)")
     sim.add_argument("--state-rate", type=float, default=50.0, help="joint state rate, Hz (default 50)")
     sim.add_argument("--camera-fps", type=float, default=15.0, help="frames per second per camera (default 15)")
-    sim.add_argument("--camera-size", type=parse_size, default=(640, 480), help="WIDTHxHEIGHT (default 640x480)")
+    size = (DEFAULT_WIDTH_PX, DEFAULT_HEIGHT_PX)
+    sim.add_argument("--camera-size", type=parse_size, default=size, help=f"WIDTHxHEIGHT (default {size[0]}x{size[1]})")
     sim.add_argument("--no-cameras", action="store_true", help="do not render the cameras")
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
@@ -47,7 +44,7 @@ def config_from_args(args: argparse.Namespace):
     from sim_server.server import ServerConfig
 
     return ServerConfig(
-        link=LinkSettings(args.up_delay, args.down_delay, args.jitter, args.loss),
+        link=link_from_args(args),
         speed=args.speed,
         state_rate_hz=args.state_rate,
         camera_fps=args.camera_fps,
@@ -77,20 +74,29 @@ def serving(config, on_fatal=None) -> Iterator:
         server.stop()
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def run_with_sim(args: argparse.Namespace, prog: str, body: Callable) -> int:
+    """The main of every program that carries the sim (``era-sim``, ``era-teleop``); its exit code.
+
+    Logging, the config from the flags (2 with the reason when they are bad), Ctrl-C and SIGTERM,
+    then ``body(server, stop)`` runs while the sim serves, and returns once ``stop`` is set (by a
+    signal, or by the server when a thread it needs died: then the exit code is 1).
+    """
     configure_logging(args.log_level)
     try:
         config = config_from_args(args)
     except ValueError as exc:
-        print(f"era-sim: {exc}", file=sys.stderr)
+        print(f"{prog}: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
     install_signal_handlers(stop)
     with serving(config, on_fatal=stop.set) as server:
-        stop.wait()
+        body(server, stop)
     freeze_heap_for_exit()
     return 1 if server.fatal_error else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_with_sim(build_parser().parse_args(argv), "era-sim", lambda _server, stop: stop.wait())
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 """Joint control: PID position controllers driving the effort actuators, a joint setpoint shaper,
-and Cartesian resolved-rate motion of the blade tip along a straight line.
+and Cartesian resolved-rate motion of the blade tip (``TipMotion``, its straight line ``LineMotion``).
 
 Units: rad, rad/s, N m, m, m/s, s. Vectors are ordered joint1..joint6.
 """
@@ -18,6 +18,10 @@ from era_common.kinematics import (
     rotation_error,
 )
 from era_common.trajectory import LINE_RAMP_S, line_timing
+
+#: Gain (1/s) of the resolved-rate loop on the tip's position and orientation errors (k_p, k_r of seed
+#: eq. 3.21-3.22, which gives no value): picked by hand, not tuned further; every tip motion uses it.
+TRACKING_GAIN_PER_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -119,8 +123,56 @@ class SetpointShaper:
         return bool(np.all(np.abs(self.goal - self.position) < 1e-9) and np.all(np.abs(self.velocity) < 1e-9))
 
 
+class TipMotion:
+    """A blade-tip motion tracked by resolved rate on the controller setpoint (``resolved_rate_step``).
+
+    A subclass sets ``duration_s`` and says where the tip should be (``tip_reference``); each
+    ``step`` advances the setpoint ``q`` towards that reference, holding ``base_R_tool``.
+
+    Args:
+        p0_m: the tip position (base frame, m) of ``q_start``.
+        base_R_tool: orientation held (base frame).
+        q_start: the setpoint at the start (rad).
+        position_gain_per_s, rotation_gain_per_s: the tracking gains.
+    """
+
+    duration_s: float
+
+    def __init__(
+        self,
+        p0_m,
+        base_R_tool,
+        q_start,
+        position_gain_per_s: float = TRACKING_GAIN_PER_S,
+        rotation_gain_per_s: float = TRACKING_GAIN_PER_S,
+    ):
+        self.p0_m = np.asarray(p0_m, dtype=float)
+        self.base_R_tool = np.asarray(base_R_tool, dtype=float)
+        self.position_gain_per_s = position_gain_per_s
+        self.rotation_gain_per_s = rotation_gain_per_s
+        self.q = np.array(q_start, dtype=float)
+        self.elapsed_s = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.elapsed_s >= self.duration_s
+
+    def tip_reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(tip position (m), tip velocity (m/s)) of the reference ``t_s`` into the motion (base frame)."""
+        raise NotImplementedError
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
+        self.elapsed_s += dt_s
+        p_ref, v_ref = self.tip_reference(self.elapsed_s)
+        self.q, qdot = resolved_rate_step(
+            self.q, p_ref, v_ref, self.base_R_tool, dt_s, self.position_gain_per_s, self.rotation_gain_per_s
+        )
+        return self.q.copy(), qdot
+
+
 @dataclass
-class LineMotion:
+class LineMotion(TipMotion):
     """Resolved-rate motion of the blade tip along a straight line at constant speed (seed eq. 3.21-3.22).
 
     Each step: ``qdot = J(q)^-1 xdot`` with ``xdot = [v_line + k_p (p_ref - p); k_r rot_err]``, damped
@@ -142,8 +194,8 @@ class LineMotion:
     speed_mps: float
     base_R_tool: np.ndarray
     q_start: np.ndarray
-    position_gain_per_s: float = 20.0
-    rotation_gain_per_s: float = 20.0
+    position_gain_per_s: float = TRACKING_GAIN_PER_S
+    rotation_gain_per_s: float = TRACKING_GAIN_PER_S
     ramp_s: float = LINE_RAMP_S
     elapsed_s: float = 0.0
 
@@ -157,10 +209,6 @@ class LineMotion:
         self.direction = delta / self.length_m
         self.ramp_s, self.duration_s = line_timing(self.length_m, self.speed_mps, self.ramp_s)
         self.q = np.array(self.q_start, dtype=float)
-
-    @property
-    def done(self) -> bool:
-        return self.elapsed_s >= self.duration_s
 
     @property
     def progress(self) -> float:
@@ -186,20 +234,9 @@ class LineMotion:
         """Blade-tip reference point (base frame, m) at time ``t_s`` into the motion."""
         return self.start_m + self.direction * self.path_distance(t_s)[0]
 
-    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
-        self.elapsed_s += dt_s
-        distance_m, speed_mps = self.path_distance(self.elapsed_s)
-        self.q, qdot = resolved_rate_step(
-            self.q,
-            self.start_m + self.direction * distance_m,
-            self.direction * speed_mps,
-            self.base_R_tool,
-            dt_s,
-            self.position_gain_per_s,
-            self.rotation_gain_per_s,
-        )
-        return self.q.copy(), qdot
+    def tip_reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        distance_m, speed_mps = self.path_distance(t_s)
+        return self.start_m + self.direction * distance_m, self.direction * speed_mps
 
 
 def resolved_rate_step(
@@ -208,8 +245,8 @@ def resolved_rate_step(
     v_ref_mps,
     base_R_tool,
     dt_s: float,
-    position_gain_per_s: float = 20.0,
-    rotation_gain_per_s: float = 20.0,
+    position_gain_per_s: float = TRACKING_GAIN_PER_S,
+    rotation_gain_per_s: float = TRACKING_GAIN_PER_S,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One closed-loop resolved-rate step of the setpoint ``q`` (seed eq. 3.21-3.22).
 

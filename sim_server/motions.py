@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from era_common.trajectory import segment_limits
-from sim_server.control import LineMotion, SetpointShaper, resolved_rate_step
+from sim_server.control import LineMotion, SetpointShaper, TipMotion
 
 
 class JointPathMotion:
@@ -90,14 +90,14 @@ def braking_profile(t_s: float, brake_s: float) -> tuple[float, float]:
     return t_s - t_s**2 / (2.0 * brake_s), 1.0 - t_s / brake_s
 
 
-class RetractMotion:
+class RetractMotion(TipMotion):
     """Brake the blade tip's sideways velocity and rise along ``direction`` by ``rise_m``.
 
     The reference is ``p0 + v0_side * g(t) + direction * r(t)``: ``g`` brakes the part of the
     initial tip velocity ``v0_mps`` that is perpendicular to ``direction`` at ``brake_mps2``
     (its component along ``direction``, e.g. a plunge, is dropped at once: it is small), and
     ``r`` is the half-cosine-ramped profile of ``LineMotion`` at ``speed_mps``. Tracking is
-    resolved-rate on the setpoint, exactly as ``LineMotion``; the orientation is held.
+    resolved-rate on the setpoint (``TipMotion``), exactly as ``LineMotion``; the orientation is held.
 
     Args:
         p0_m: tip position (base frame, m) of the setpoint ``q_start`` (rad).
@@ -107,6 +107,8 @@ class RetractMotion:
         speed_mps: rise speed.
         base_R_tool: orientation to hold.
         brake_mps2: sideways deceleration.
+
+    The tracking gains are ``TipMotion``'s (``TRACKING_GAIN_PER_S``).
     """
 
     def __init__(
@@ -119,46 +121,26 @@ class RetractMotion:
         base_R_tool: np.ndarray,
         q_start,
         brake_mps2: float = 0.5,
-        position_gain_per_s: float = 20.0,
-        rotation_gain_per_s: float = 20.0,
     ):
-        self.p0_m = np.asarray(p0_m, dtype=float)
+        super().__init__(p0_m, base_R_tool, q_start)
         self.direction = np.asarray(direction, dtype=float)
         v0 = np.asarray(v0_mps, dtype=float)
         self.v0_side_mps = v0 - (v0 @ self.direction) * self.direction
         self.brake_s = float(np.linalg.norm(self.v0_side_mps)) / brake_mps2
-        self.base_R_tool = np.asarray(base_R_tool, dtype=float)
-        self.position_gain_per_s = position_gain_per_s
-        self.rotation_gain_per_s = rotation_gain_per_s
         rise_m = max(float(rise_m), 1e-6)
         self._rise = LineMotion(self.p0_m, self.p0_m + rise_m * self.direction, speed_mps, self.base_R_tool, q_start)
         self.duration_s = max(self.brake_s, self._rise.duration_s)
         self.end_m = self.p0_m + self.v0_side_mps * self.brake_s / 2.0 + rise_m * self.direction
-        self.q = np.array(q_start, dtype=float)
-        self.elapsed_s = 0.0
 
-    @property
-    def done(self) -> bool:
-        return self.elapsed_s >= self.duration_s
-
-    def reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def tip_reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(tip position (m), tip velocity (m/s)) of the reference at ``t_s``."""
         g, g_dot = braking_profile(t_s, self.brake_s)
         r, r_dot = self._rise.path_distance(t_s)
         p = self.p0_m + self.v0_side_mps * g + self.direction * r
         return p, self.v0_side_mps * g_dot + self.direction * r_dot
 
-    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
-        self.elapsed_s += dt_s
-        p_ref, v_ref = self.reference(self.elapsed_s)
-        self.q, qdot = resolved_rate_step(
-            self.q, p_ref, v_ref, self.base_R_tool, dt_s, self.position_gain_per_s, self.rotation_gain_per_s
-        )
-        return self.q.copy(), qdot
 
-
-class BrakeMotion:
+class BrakeMotion(TipMotion):
     """Brake the blade tip from velocity ``v0_mps`` to rest on its line at ``brake_mps2``, holding the orientation.
 
     The reference is ``p0 + v0 * g(t)`` with ``g`` the constant-deceleration profile (it stops
@@ -169,6 +151,8 @@ class BrakeMotion:
         v0_mps: tip velocity (base frame, m/s) at the start.
         base_R_tool: orientation to hold.
         brake_mps2: deceleration (m/s^2).
+
+    The tracking gains are ``TipMotion``'s (``TRACKING_GAIN_PER_S``).
     """
 
     def __init__(
@@ -178,36 +162,16 @@ class BrakeMotion:
         base_R_tool: np.ndarray,
         q_start,
         brake_mps2: float = 0.5,
-        position_gain_per_s: float = 20.0,
-        rotation_gain_per_s: float = 20.0,
     ):
-        self.p0_m = np.asarray(p0_m, dtype=float)
+        super().__init__(p0_m, base_R_tool, q_start)
         self.v0_mps = np.asarray(v0_mps, dtype=float)
         self.brake_s = float(np.linalg.norm(self.v0_mps)) / brake_mps2
-        self.base_R_tool = np.asarray(base_R_tool, dtype=float)
-        self.position_gain_per_s = position_gain_per_s
-        self.rotation_gain_per_s = rotation_gain_per_s
         self.duration_s = self.brake_s
         self.end_m = self.p0_m + self.v0_mps * self.brake_s / 2.0
-        self.q = np.array(q_start, dtype=float)
-        self.elapsed_s = 0.0
 
-    @property
-    def done(self) -> bool:
-        return self.elapsed_s >= self.duration_s
-
-    def reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def tip_reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(tip position (m), tip velocity (m/s)) of the reference at ``t_s``."""
         if t_s >= self.brake_s:
             return self.end_m.copy(), np.zeros(3)
         g, g_dot = braking_profile(t_s, self.brake_s)
         return self.p0_m + self.v0_mps * g, self.v0_mps * g_dot
-
-    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
-        self.elapsed_s += dt_s
-        p_ref, v_ref = self.reference(self.elapsed_s)
-        self.q, qdot = resolved_rate_step(
-            self.q, p_ref, v_ref, self.base_R_tool, dt_s, self.position_gain_per_s, self.rotation_gain_per_s
-        )
-        return self.q.copy(), qdot

@@ -2,7 +2,7 @@
 
 Threads:
     * physics (``run``): paces ``ArmSimulation`` to wall-clock time x ``speed``, applies
-      telecommands as the uplink releases them, runs the cut task, checks safety, and queues
+      telecommands as the uplink releases them, runs the cut task, checks safety (``safety``), and queues
       telemetry samples on the downlink;
     * two downlink publishers (telemetry, camera frames): publish what the link releases;
     * the camera rig: renders and encodes frames (``sim_server.cameras``);
@@ -20,6 +20,7 @@ process that answers queries with a dead arm. A camera failure only turns the ca
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import os
@@ -34,9 +35,22 @@ import numpy as np
 import zenoh
 
 from era_common import protocol
+from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.cut import CutInfeasible, plan_cut
 from era_common.kinematics import DH_TABLE, JOINT_NAMES
 from era_common.link_settings import LinkSettings
+from era_common.messages import (
+    AuthorityReply,
+    AuthorityState,
+    BlanketState,
+    CameraAttachment,
+    Event,
+    EventRef,
+    JointStates,
+    TaskStatus,
+    Telemetry,
+    ToolPose,
+)
 from era_common.model import SceneModel
 from era_common.protocol import Keys, Rejected
 from era_common.zenoh_session import ZenohOptions
@@ -46,6 +60,7 @@ from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame, CameraRig
 from sim_server.cut import CutTask
 from sim_server.link import LatencyLink
+from sim_server.safety import SafetyMonitor
 
 log = logging.getLogger("era.sim")
 
@@ -54,7 +69,6 @@ IDLE_RATE_HZ = 1.0  # task and blanket telemetry otherwise
 MAX_CATCHUP_S = 0.25  # beyond this lag the loop drops the backlog instead of racing
 CAMERA_SNAPSHOT_PERIOD_S = 0.01
 EVENT_LOG_LEVELS = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
-SAFETY_DEEPER_M = 0.001  # still in contact after a stop: pushing this much deeper stops the arm again
 
 
 @dataclass
@@ -65,8 +79,8 @@ class ServerConfig:
     speed: float = 1.0
     state_rate_hz: float = 50.0
     camera_fps: float = 15.0
-    camera_width: int = 640
-    camera_height: int = 480
+    camera_width: int = DEFAULT_WIDTH_PX
+    camera_height: int = DEFAULT_HEIGHT_PX
     cameras: bool = True
     prefix: str = "era"
     zenoh: ZenohOptions = field(default_factory=lambda: ZenohOptions(mode="peer", listen=["tcp/127.0.0.1:7447"]))
@@ -141,10 +155,13 @@ class SimServer:
         self.keys = Keys(self.config.prefix)
         self.scene = scene or SceneModel()
         self.sim = ArmSimulation(self.scene)
+        self.safety = SafetyMonitor(self.scene, self.sim)
         self.link = LatencyLink(self.config.link, seed=self.config.seed)
         self.cuts = BlanketCuts(self.scene.blanket)
         self.task: CutTask | None = None
         self.authority = CommandAuthority()
+        #: The telecommands this server parses (a test may give it a copy with more).
+        self.telecommands = protocol.TELECOMMANDS
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cut-planner")
         self._pending_cut: _PendingCut | None = None
         self._seq: dict[str, int] = {}
@@ -157,7 +174,6 @@ class SimServer:
         self._camera_rig: CameraRig | None = None
         self.cameras_active = False
         self.real_time_factor = 0.0
-        self._contact_depth_m: float | None = None  # penetration when the last safety stop latched
         self._last_task_state = "idle"
         self._published_cuts_version = -1
         self._overflow_reported: dict[str, int] = {}
@@ -245,11 +261,13 @@ class SimServer:
                 return
             self.fatal_error = f"the {thread} thread ended: {reason}"
         log.critical("%s; the sim server stops", self.fatal_error, exc_info=exc)
-        body = {"level": "error", "code": "server_failed", "message": f"{self.fatal_error}; the sim server stops"}
+        event = Event(level="error", code="server_failed", message=f"{self.fatal_error}; the sim server stops")
         try:
             with self._tm_lock:
-                body = {"seq": self._next_seq(self.keys.events), "stamp": time.time(), **body, "ref": None}
-            self._session.put(self.keys.events, protocol.dumps(body), encoding=zenoh.Encoding.APPLICATION_JSON)
+                event = dataclasses.replace(event, seq=self._next_seq(self.keys.events), stamp=time.time())
+            self._session.put(
+                self.keys.events, protocol.dumps(event.to_json()), encoding=zenoh.Encoding.APPLICATION_JSON
+            )
         except Exception:
             log.exception("could not send the server_failed event")
         if self.on_fatal is not None:
@@ -376,23 +394,10 @@ class SimServer:
         self._check_safety()
 
     def _check_safety(self) -> None:
-        """Stop the arm on contact with a satellite, and again if, still touching, it pushes deeper.
-
-        Backing off a contact is allowed (that is how the operator gets clear after a stop).
-        """
-        contacts, depth_m = self.scene.forbidden_contact_depth(self.sim.data) if self.sim.data.ncon else ([], 0.0)
-        if not contacts:
-            if not self.sim.holding:
-                self._contact_depth_m = None  # clear of it under a new command: the next contact stops again
-            return  # (a held arm bouncing off and back after a stop is the same impact)
-        latched = self._contact_depth_m
-        if latched is not None and (self.sim.holding or depth_m <= latched + SAFETY_DEEPER_M):
-            self._contact_depth_m = min(latched, depth_m)  # backing off lowers the bar
+        """Run the safety monitor; a stop fails the task and is an event."""
+        message = self.safety.check()
+        if message is None:
             return
-        self._contact_depth_m = depth_m
-        self.sim.hold()
-        pairs = ", ".join(f"{a} with {b}" for a, b in sorted(set(contacts)))
-        message = f"contact of {pairs} ({1000 * depth_m:.1f} mm deep): arm stopped"
         if self.task is not None and not self.task.finished:
             self.task.fail(f"safety stop: {message}")
         self.event("error", "safety_stop", message)
@@ -420,9 +425,9 @@ class SimServer:
             if item.payload is None:
                 raise Rejected(f"payload of {item.size} bytes exceeds the {protocol.MAX_TELECOMMAND_BYTES}-byte limit")
             cmd = protocol.parse_telecommand(
-                item.name, item.payload, self.scene.joint_lower_rad, self.scene.joint_upper_rad
+                item.name, item.payload, self.scene.joint_lower_rad, self.scene.joint_upper_rad, self.telecommands
             )
-            label = cmd.name
+            label = cmd.label
             self.authority.check(cmd)
             message = self._execute(cmd)
             if message is None:
@@ -444,41 +449,53 @@ class SimServer:
         if cmd is not None and code == "accepted":
             message = f"{message} (sent by {sender_label(operator)})"
         level = "info" if code == "accepted" else "error"
-        self.event(level, code, message, ref={"key": key, "seq": seq, "operator": operator})
+        self.event(level, code, message, ref=EventRef(key=key, seq=seq, operator=operator))
 
+    @functools.singledispatchmethod
     def _execute(self, cmd: protocol.Telecommand) -> str | None:
-        """Act on a valid telecommand; return the acceptance message (None: answered later) or raise ``Rejected``."""
-        dropped_plan = not isinstance(cmd, protocol.CutStartCommand) and self._drop_pending_cut(
-            f"superseded by {cmd.name} before its planning finished"
+        """Act on a valid telecommand; return the acceptance message (None: answered later) or raise ``Rejected``.
+
+        One handler per command class, registered below; a parsed command no handler is registered
+        for (a registry with more than this server handles) changes nothing and is rejected.
+        """
+        raise Rejected(f"unhandled telecommand {cmd.label} ({type(cmd).__name__}): this server does not handle it")
+
+    @_execute.register
+    def _execute_joints(self, cmd: protocol.JointsCommand) -> str | None:
+        self._supersede_pending_cut(cmd)
+        self._cancel_task("cancelled by tc/joints")
+        self.sim.set_goal(cmd.position_rad)
+        return f"tc/joints accepted: moving to {np.round(cmd.position_rad, 4).tolist()} rad"
+
+    @_execute.register
+    def _execute_stop(self, cmd: protocol.StopCommand) -> str | None:
+        self._supersede_pending_cut(cmd)
+        self._cancel_task("cancelled by tc/stop")
+        self.sim.brake()
+        return "tc/stop accepted: braking to a hold"
+
+    @_execute.register
+    def _execute_cut_abort(self, cmd: protocol.CutAbortCommand) -> str | None:
+        if self._supersede_pending_cut(cmd):
+            return "tc/cut abort accepted: the cut being planned was cancelled"
+        if self.task is None or self.task.finished:
+            raise Rejected("no cut is running")
+        self.task.abort()
+        return "tc/cut abort accepted: retracting"
+
+    @_execute.register
+    def _execute_cut_start(self, cmd: protocol.CutStartCommand) -> str | None:
+        if self.task is not None and not self.task.finished:
+            raise Rejected(f"a cut is already running (state {self.task.state}); abort it first")
+        if self._pending_cut is not None:
+            raise Rejected("another cut is being planned")
+        # Planning takes a few tenths of a second: off the physics thread, answered when done.
+        q_now = self.sim.q
+        future = self._planner.submit(
+            plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self.scene, q_current=q_now
         )
-        if isinstance(cmd, protocol.JointsCommand):
-            self._cancel_task("cancelled by tc/joints")
-            self.sim.set_goal(cmd.position_rad)
-            return f"tc/joints accepted: moving to {np.round(cmd.position_rad, 4).tolist()} rad"
-        if isinstance(cmd, protocol.StopCommand):
-            self._cancel_task("cancelled by tc/stop")
-            self.sim.brake()
-            return "tc/stop accepted: braking to a hold"
-        if isinstance(cmd, protocol.CutAbortCommand):
-            if dropped_plan:
-                return "tc/cut abort accepted: the cut being planned was cancelled"
-            if self.task is None or self.task.finished:
-                raise Rejected("no cut is running")
-            self.task.abort()
-            return "tc/cut abort accepted: retracting"
-        if isinstance(cmd, protocol.CutStartCommand):
-            if self.task is not None and not self.task.finished:
-                raise Rejected(f"a cut is already running (state {self.task.state}); abort it first")
-            if self._pending_cut is not None:
-                raise Rejected("another cut is being planned")
-            # Planning takes a few tenths of a second: off the physics thread, answered when done.
-            q_now = self.sim.q
-            future = self._planner.submit(
-                plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self.scene, q_current=q_now
-            )
-            self._pending_cut = _PendingCut(cmd, future)
-            return None
-        raise Rejected(f"unhandled telecommand {type(cmd).__name__}")
+        self._pending_cut = _PendingCut(cmd, future)
+        return None
 
     def _finish_pending_cut(self) -> None:
         """On the physics thread: start the planned cut, or reject it, once its planning is done."""
@@ -491,18 +508,23 @@ class SimServer:
             plan = pending.future.result()
             self.task = CutTask(plan, sim=self.sim)
         except CutInfeasible as exc:
-            self._answer("rejected", f"{cmd.name} rejected: cut infeasible, {exc}", self.keys.tc_cut, cmd.seq, cmd)
+            message = f"{cmd.label} rejected: cut infeasible, {exc}"
+            self._answer("rejected", message, self.keys.tc(cmd.key), cmd.seq, cmd)
             return
         except Exception as exc:  # a planner bug: this cut is rejected, the arm holds what it was doing
-            log.exception("%s: the cut planner failed", cmd.name)
+            log.exception("%s: the cut planner failed", cmd.label)
             reason = f"internal error in the cut planner ({type(exc).__name__}), see the sim server log"
-            self._answer("rejected", f"{cmd.name} rejected: {reason}", self.keys.tc_cut, cmd.seq, cmd)
+            self._answer("rejected", f"{cmd.label} rejected: {reason}", self.keys.tc(cmd.key), cmd.seq, cmd)
             return
         self.sim.start_motion(self.task)
         self._last_task_state = ""
         self._on_task_transition()
-        message = f"{cmd.name} accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s"
-        self._answer("accepted", message, self.keys.tc_cut, cmd.seq, cmd)
+        message = f"{cmd.label} accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s"
+        self._answer("accepted", message, self.keys.tc(cmd.key), cmd.seq, cmd)
+
+    def _supersede_pending_cut(self, cmd: protocol.Telecommand) -> bool:
+        """A command that supersedes the cut being planned rejects it, if any; True if there was one."""
+        return self._drop_pending_cut(f"superseded by {cmd.label} before its planning finished")
 
     def _drop_pending_cut(self, reason: str) -> bool:
         """Reject the cut being planned, if any (its answer says ``reason``); True if there was one."""
@@ -511,7 +533,7 @@ class SimServer:
             return False
         pending.future.cancel()
         cmd = pending.cmd
-        self._answer("rejected", f"{cmd.name} rejected: {reason}", self.keys.tc_cut, cmd.seq, cmd)
+        self._answer("rejected", f"{cmd.label} rejected: {reason}", self.keys.tc(cmd.key), cmd.seq, cmd)
         return True
 
     def _cancel_task(self, reason: str) -> None:
@@ -529,7 +551,7 @@ class SimServer:
             self.event("info", "cut_started", "autonomous cut started: approach")
         elif state == "done":
             result = self.task.result()
-            self.event("info", "cut_done", f"cut done: {self.task.message}", extra={"result": result})
+            self.event("info", "cut_done", f"cut done: {self.task.message}", result=result)
         elif state == "aborted":
             self.event("warning", "cut_aborted", self.task.message)
         elif state == "failed":
@@ -552,7 +574,7 @@ class SimServer:
             update = protocol.parse_link_update(sample.payload.to_bytes())
         except Rejected as exc:
             log.warning("sim/link update rejected: %s", exc)
-            ref = {"key": self.keys.sim_link, "seq": None, "operator": None}
+            ref = EventRef(key=self.keys.sim_link)
             self.event("error", "rejected", f"sim/link update rejected: {exc}", ref=ref)
             return
         settings = self.link.update(**update)
@@ -563,22 +585,28 @@ class SimServer:
         """``P/sim/authority``: without a payload, who holds it; with one, claim or release."""
         key = self.keys.sim_authority
         if query.payload is None:
-            query.reply(key, protocol.dumps(self.authority.to_json()))
+            query.reply(key, protocol.dumps(self._authority_state().to_json()))
             return
         try:
-            action, operator, force = protocol.parse_authority_request(query.payload.to_bytes())
+            request = protocol.parse_authority_request(query.payload.to_bytes())
         except Rejected as exc:
-            query.reply(key, protocol.dumps(self.authority.to_json() | {"granted": False, "message": str(exc)}))
+            query.reply(key, protocol.dumps(self._authority_reply(False, str(exc)).to_json()))
             return
-        if action == "claim":
-            granted, message = self.authority.claim(operator, force)
+        if request.action == "claim":
+            granted, message = self.authority.claim(request.operator, request.force)
         else:
-            granted, message = self.authority.release(operator)
+            granted, message = self.authority.release(request.operator)
         if granted:
-            self.event("info", "authority", message, extra={"authority": self.authority.to_json()})
+            self.event("info", "authority", message, authority=self._authority_state())
         else:
             log.info("authority request refused: %s", message)
-        query.reply(key, protocol.dumps(self.authority.to_json() | {"granted": granted, "message": message}))
+        query.reply(key, protocol.dumps(self._authority_reply(granted, message).to_json()))
+
+    def _authority_state(self) -> AuthorityState:
+        return AuthorityState.from_json(self.authority.to_json())
+
+    def _authority_reply(self, granted: bool, message: str) -> AuthorityReply:
+        return AuthorityReply.from_json(self.authority.to_json() | {"granted": granted, "message": message})
 
     def _do_reset(self) -> None:
         self._drop_pending_cut("the simulation was reset")
@@ -587,7 +615,7 @@ class SimServer:
         self._last_task_state = "idle"
         self.sim.reset()
         self.cuts.reset()
-        self._contact_depth_m = None
+        self.safety.reset()
         log.info("reset: arm home, blanket uncut, %d queued messages dropped", dropped)
         self.event("info", "reset", f"simulation reset: arm home, blanket uncut, {dropped} queued messages dropped")
         self._publish_task()
@@ -630,65 +658,51 @@ class SimServer:
         self._seq[key] = seq + 1
         return seq
 
-    def _downlink_json(self, key: str, body: dict) -> None:
+    def _downlink_json(self, key: str, message: Telemetry) -> None:
+        """Number, stamp and queue one telemetry message on the downlink."""
         # Events come from Zenoh callback threads too: numbering and queueing happen together.
         with self._tm_lock:
-            body = {"seq": self._next_seq(key), "stamp": time.time(), **body}
-            payload = protocol.dumps(body)
+            message = dataclasses.replace(message, seq=self._next_seq(key), stamp=time.time())
+            payload = protocol.dumps(message.to_json())
             self.link.send_down((key, payload, "application/json", None), size=len(payload))
 
     def _publish_joint_states(self) -> None:
         T = self.sim.world_T_tool()
         wxyz = np.empty(4)
         mujoco.mju_mat2Quat(wxyz, T[:3, :3].ravel())
-        self._downlink_json(
-            self.keys.joint_states,
-            {
-                "sim_time": self.sim.data.time,
-                "name": list(JOINT_NAMES),
-                "position": self.sim.q.tolist(),
-                "velocity": self.sim.qdot.tolist(),
-                "effort": self.sim.effort.tolist(),
-                "target": self.sim.goal.tolist(),
-                "tool": {"position": T[:3, 3].tolist(), "wxyz": wxyz.tolist()},
-            },
+        state = JointStates(
+            sim_time_s=float(self.sim.data.time),
+            joint_names=JOINT_NAMES,
+            position_rad=tuple(self.sim.q.tolist()),
+            velocity_rad_s=tuple(self.sim.qdot.tolist()),
+            effort_nm=tuple(self.sim.effort.tolist()),
+            target_rad=tuple(self.sim.goal.tolist()),
+            tool=ToolPose(world_p_tool_m=tuple(T[:3, 3].tolist()), world_q_tool_wxyz=tuple(wxyz.tolist())),
         )
+        self._downlink_json(self.keys.joint_states, state)
 
     def _publish_task(self) -> None:
-        if self.task is None:
-            body = {
-                "task": "cut",
-                "state": "idle",
-                "progress": 0.0,
-                "cut_length_m": 0.0,
-                "deviation_rms_m": 0.0,
-                "deviation_max_m": 0.0,
-                "message": "",
-            }
-        else:
-            body = self.task.telemetry()
-        self._downlink_json(self.keys.task, body)
+        state = TaskStatus.idle() if self.task is None else self.task.telemetry()
+        self._downlink_json(self.keys.task, state)
 
     def _publish_blanket(self) -> None:
         self._published_cuts_version = self.cuts.version
-        self._downlink_json(self.keys.blanket, {"cuts": self.cuts.to_json()})
+        self._downlink_json(self.keys.blanket, BlanketState(cuts_world_m=self.cuts.to_json()))
 
-    def event(self, level: str, code: str, message: str, ref: dict | None = None, extra: dict | None = None) -> None:
-        """Log an event and send it down on ``P/tm/events``."""
+    def event(self, level: str, code: str, message: str, ref: EventRef | None = None, **fields) -> None:
+        """Log an event and send it down on ``P/tm/events``; ``fields``: the code's own (``result``, ``authority``)."""
         log.log(EVENT_LOG_LEVELS[level], "event %s: %s", code, message)
-        self._downlink_json(
-            self.keys.events, {"level": level, "code": code, "message": message, "ref": ref, **(extra or {})}
-        )
+        self._downlink_json(self.keys.events, Event(level=level, code=code, message=message, ref=ref, **fields))
 
     def _on_camera_frame(self, frame: CameraFrame) -> None:
         attachment = protocol.dumps(
-            {
-                "seq": frame.seq,
-                "stamp": frame.stamp,
-                "sim_time": frame.sim_time,
-                "width": frame.width,
-                "height": frame.height,
-            }
+            CameraAttachment(
+                seq=frame.seq,
+                stamp=frame.stamp,
+                sim_time_s=frame.sim_time,
+                width_px=frame.width,
+                height_px=frame.height,
+            ).to_json()
         )
         self.link.send_down(
             (self.keys.camera(frame.camera), frame.jpeg, "image/jpeg", attachment), size=len(frame.jpeg), camera=True

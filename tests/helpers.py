@@ -16,6 +16,7 @@ import pytest
 
 from console.client import TeleopClient
 from era_common.link_settings import LinkSettings
+from era_common.model import SceneModel
 from era_common.zenoh_session import ZenohOptions
 from sim_server.server import ServerConfig, SimServer
 
@@ -43,13 +44,16 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def running_server(link: LinkSettings | None = None, **config) -> Iterator[tuple[SimServer, str]]:
-    """A started sim server on a fresh loopback port, physics running; yields (server, endpoint)."""
+def running_server(
+    link: LinkSettings | None = None, scene: SceneModel | None = None, **config
+) -> Iterator[tuple[SimServer, str]]:
+    """A started sim server (on ``scene``, default the packaged one) on a fresh loopback port, physics
+    running; yields (server, endpoint)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cfg = ServerConfig(
         link=link or LinkSettings(0.0, 0.0), zenoh=ZenohOptions(mode="peer", listen=[endpoint]), **config
     )
-    server = SimServer(cfg)
+    server = SimServer(cfg, scene=scene)
     server.start()
     server.serve_in_thread()
     try:

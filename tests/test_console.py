@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
 from tests.browser import chromium_page, require_chromium, slider
 from tests.helpers import client_for, free_port
@@ -74,15 +75,16 @@ def page(teleop):
         yield page
 
 
-def test_page_shows_six_joint_sliders_and_both_camera_panes(page, teleop):
+def test_page_shows_six_joint_sliders_and_a_pane_per_camera(page, teleop):
     for i in range(1, 7):
         assert slider(page, f"joint{i}").count() == 1
-    for label in ("tool camera", "base camera"):
-        assert page.get_by_text(label, exact=False).count() >= 1
-    # both panes show decoded camera images of the advertised size
+    for camera in CAMERAS:
+        assert page.get_by_text(camera.label, exact=False).count() >= 1
+    # every pane shows decoded camera images of the advertised size
     page.wait_for_function(
-        "() => [...document.querySelectorAll('img')].filter(i => i.src.startsWith('blob:') && i.naturalWidth === 320)"
-        ".length >= 2",
+        "n => [...document.querySelectorAll('img')].filter(i => i.src.startsWith('blob:') && i.naturalWidth === 320)"
+        ".length >= n",
+        arg=len(CAMERAS),
         timeout=60_000,
     )
     page.screenshot(path=os.path.join(os.environ.get("ERA_SCREENSHOT_DIR", "/tmp"), "era_console.png"))

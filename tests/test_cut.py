@@ -414,7 +414,7 @@ def test_fail_holds_the_setpoint(scene):
     q_hold = sim.q_target.copy()
     for _ in range(10):
         sim.step()
-    assert task.state == "failed" and task.finished and task.telemetry()["message"] == "operator says so"
+    assert task.state == "failed" and task.finished and task.telemetry().message == "operator says so"
     np.testing.assert_allclose(sim.q_target, q_hold)
 
 
@@ -437,7 +437,7 @@ def test_telemetry_matches_the_contract(scene):
     progress = []
     run(sim, task, on_tick=lambda _t: progress.append(task.progress))
     assert np.all(np.diff(progress) >= -1e-12) and progress[-1] == 1.0
-    tm = task.telemetry()
+    tm = task.telemetry().to_json()
     contract = {"task", "state", "progress", "cut_length_m", "deviation_rms_m", "deviation_max_m", "message"}
     extra = {"completion", "depth_error_max_m", "duration_s", "planned_duration_s", "phase"}
     assert contract | extra <= set(tm)

@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from era_common.cameras import CAMERA_NAMES
 from era_common.link_settings import LinkSettings
 from tests.helpers import running_server
 
@@ -35,6 +36,6 @@ def test_frame_grabber_saves_decodable_jpegs(tmp_path):
     with running_server(LinkSettings(0.1, 0.1), **config) as (_server, ep):
         out = run_example("02_grab_frames.py", "--connect", ep, "--out", str(tmp_path), "--count", "2")
     files = sorted(tmp_path.glob("*.jpg"))
-    assert {f.name.split("_")[0] for f in files} == {"tool", "base"} and len(files) == 4, out
+    assert {f.name.split("_")[0] for f in files} == set(CAMERA_NAMES) and len(files) == 2 * len(CAMERA_NAMES), out
     for f in files:
         assert cv2.imread(str(f)).shape == (240, 320, 3)

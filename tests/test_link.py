@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from era_common.link_settings import LinkSettings
+from era_common.link_settings import LinkSettings, link_field, link_fields
 from sim_server.link import DelayQueue, LatencyLink
 
 
@@ -62,3 +62,20 @@ def test_link_settings_validate_and_update():
     with pytest.raises(ValueError, match="loss"):
         link.update(loss=2.0)
     assert link.settings.up_delay_s == 0.5  # a bad update changes nothing
+
+
+def test_cli_flags_and_console_labels_come_from_the_link_settings_fields():
+    from sim_server.cli import build_parser, config_from_args
+
+    parser = build_parser()
+    assert config_from_args(parser.parse_args([])).link == LinkSettings()
+    args = ["--up-delay", "1.5", "--down-delay", "0.25", "--jitter", "0.1", "--loss", "0.5"]
+    assert config_from_args(parser.parse_args(args)).link == LinkSettings(1.5, 0.25, 0.1, 0.5)
+    assert "uplink delay, s (default 2.5)" in " ".join(parser.format_help().split())
+    assert [f.flag for f in link_fields()] == ["--up-delay", "--down-delay", "--jitter", "--loss"]
+    assert link_field("up_delay_s").label_with_unit == "Up delay (s)"
+    assert LinkSettings().describe() == "2.5 s + 2.5 s link"
+    with pytest.raises(ValueError, match=r"'loss' must be within 0..1, got 2"):
+        config_from_args(parser.parse_args(["--loss", "2"]))
+    with pytest.raises(ValueError, match=r"no link field 'delay'; the fields are \['up_delay_s'"):
+        link_field("delay")

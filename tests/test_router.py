@@ -212,7 +212,7 @@ def test_a_peer_without_credentials_neither_reads_telemetry_nor_commands_the_arm
     with zenoh.open(config) as intruder:
         subscriber = intruder.declare_subscriber(keys.telemetry, heard.append)
         sent_s = time.time()
-        intruder.put(keys.tc_joints, json.dumps({"seq": marker, "stamp": sent_s, "position": [0.5, 0, 0, 0, 0, 0]}))
+        intruder.put(keys.tc("joints"), json.dumps({"seq": marker, "stamp": sent_s, "position": [0.5, 0, 0, 0, 0, 0]}))
         # Long enough for the command to have reached the arm (UP) and its answer to be back (DOWN):
         # wait for telemetry sampled well after it would have acted, as seen by the real console.
         client.wait_for(lambda c: c.state()["stamp"] > sent_s + UP + 0.5, timeout=10)

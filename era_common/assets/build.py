@@ -8,12 +8,14 @@ Body frames: body ``link<i>`` sits on D-H frame i-1 turned by joint i (its hinge
 local z axis through its origin). Its child is placed by the fixed part of the D-H row
 ``Rz(theta_offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, so the MuJoCo chain is the D-H chain exactly.
 Every mesh vertex is written in its body's frame; inertias come from the meshes (uniform density
-per link, the link's mass from the seed's Table 2.2).
+per link, the link's mass from the seed's Table 2.2). The cameras on link 6 are the registry's
+(``era_common.cameras``); ``build(out, cameras=...)`` writes a model with others.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +23,7 @@ import numpy as np
 import trimesh
 
 from era_common.assets import ASSETS_DIR
+from era_common.cameras import CAMERAS, CameraSpec
 from era_common.kinematics import DH_TABLE, JOINT_LOWER_RAD, JOINT_NAMES, JOINT_UPPER_RAD, dh_transform
 
 #: Link masses (kg), seed Table 2.2. The cutter is its own body on link 6.
@@ -168,8 +171,22 @@ def camera_xyaxes(position, look_at, up_hint) -> str:
     return fmt(np.concatenate([right, up]), 6)
 
 
-def arm_xml(inertials: dict[str, Inertial]) -> str:
-    """The MJCF text of the arm (robot only, menagerie style)."""
+def camera_lines(cameras: Sequence[CameraSpec], pad: str) -> list[str]:
+    """The ``<camera>`` elements of ``cameras`` (link-6 frame), then a black housing box at each."""
+    lines = [
+        f'{pad}<camera name="{c.mjcf_name}" pos="{fmt(c.position_m)}" fovy="{c.fovy_deg:g}" '
+        f'xyaxes="{camera_xyaxes(c.position_m, c.look_at_m, c.up_hint)}"/>'
+        for c in cameras
+    ]
+    lines += [
+        f'{pad}<geom class="visual" type="box" size="0.03 0.025 0.025" pos="{fmt(c.position_m)}" material="camera"/>'
+        for c in cameras
+    ]
+    return lines
+
+
+def arm_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAMERAS) -> str:
+    """The MJCF text of the arm (robot only, menagerie style), with ``cameras`` on the end-effector."""
     a6 = DH_TABLE[5].a_m
     lines = []
     indent = "    "
@@ -194,24 +211,7 @@ def arm_xml(inertials: dict[str, Inertial]) -> str:
             f'fromto="{fmt(np.concatenate([start, end]))}"/>'
         )
         if name == "link6":
-            cam_tool = np.array([-0.66, 0.09, 0.19])
-            cam_base = np.array([-0.42, -0.09, -0.19])
-            lines.append(
-                f'{inner}<camera name="tool_cam" pos="{fmt(cam_tool)}" fovy="60" '
-                f'xyaxes="{camera_xyaxes(cam_tool, [a6 - 0.05, 0, 0], [1, 0, 0])}"/>'
-            )
-            lines.append(
-                f'{inner}<camera name="base_cam" pos="{fmt(cam_base)}" fovy="70" '
-                f'xyaxes="{camera_xyaxes(cam_base, [2.0, 0, -0.6], [0, 0, -1])}"/>'
-            )
-            lines.append(
-                f'{inner}<geom class="visual" type="box" size="0.03 0.025 0.025" pos="{fmt(cam_tool)}" '
-                'material="camera"/>'
-            )
-            lines.append(
-                f'{inner}<geom class="visual" type="box" size="0.03 0.025 0.025" pos="{fmt(cam_base)}" '
-                'material="camera"/>'
-            )
+            lines += camera_lines(cameras, inner)
             lines.append(f'{inner}<body name="cutter">')
             lines.append(f"{inner}{indent}{inertial_xml(inertials['cutter'])}")
             lines.append(f'{inner}{indent}<geom class="visual" mesh="cutter" material="blade"/>')
@@ -283,14 +283,14 @@ def arm_xml(inertials: dict[str, Inertial]) -> str:
 """
 
 
-def build(out_dir: Path = ASSETS_DIR) -> dict[str, Inertial]:
-    """Write the meshes and ``era_arm.xml`` into ``out_dir``; return the inertials."""
+def build(out_dir: Path = ASSETS_DIR, cameras: Sequence[CameraSpec] = CAMERAS) -> dict[str, Inertial]:
+    """Write the meshes and ``era_arm.xml`` (with ``cameras``) into ``out_dir``; return the inertials."""
     (out_dir / "meshes").mkdir(parents=True, exist_ok=True)
     inertials = {}
     for name, mesh in link_meshes().items():
         mesh.export(out_dir / "meshes" / f"{name}.stl")
         inertials[name] = inertial_of(mesh, LINK_MASS_KG[name])
-    (out_dir / "era_arm.xml").write_text(arm_xml(inertials))
+    (out_dir / "era_arm.xml").write_text(arm_xml(inertials, cameras))
     return inertials
 
 

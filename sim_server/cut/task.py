@@ -24,6 +24,7 @@ from era_common.kinematics import (
     N_JOINTS,
     forward_kinematics_and_jacobian,
 )
+from era_common.messages import TaskStatus
 from sim_server.control import LineMotion
 from sim_server.cut.quality import CutQuality
 from sim_server.motions import BrakeMotion, JointPathMotion, RetractMotion
@@ -158,24 +159,24 @@ class CutTask:
             passed += planned[name]
         return float(min(1.0, passed / total)) if total > 0 else 0.0
 
-    def telemetry(self) -> dict:
-        """The ``P/tm/task`` payload without ``seq``/``stamp`` (m, s)."""
+    def telemetry(self) -> TaskStatus:
+        """The ``P/tm/task`` message (the server sets ``seq`` and ``stamp``; m, s)."""
         q = self.quality
-        return {
-            "task": "cut",
-            "state": self.state,
-            "progress": self.progress,
-            "cut_length_m": q.cut_length_m,
-            "deviation_rms_m": q.deviation_rms_m,
-            "deviation_max_m": q.deviation_max_m,
-            "message": self.message,
-            "phase": self.phase,
-            "completion": q.completion,
-            "line_length_m": q.length_m,
-            "depth_error_max_m": q.depth_error_max_m,
-            "duration_s": self.elapsed_s,
-            "planned_duration_s": self.plan.duration_s,
-        }
+        return TaskStatus(
+            task="cut",
+            state=str(self.state),
+            progress=float(self.progress),
+            cut_length_m=float(q.cut_length_m),
+            deviation_rms_m=float(q.deviation_rms_m),
+            deviation_max_m=float(q.deviation_max_m),
+            message=self.message,
+            phase=str(self.phase),
+            completion=float(q.completion),
+            line_length_m=float(q.length_m),
+            depth_error_max_m=float(q.depth_error_max_m),
+            duration_s=float(self.elapsed_s),
+            planned_duration_s=float(self.plan.duration_s),
+        )
 
     def result(self) -> dict:
         """Summary for the ``cut_done`` / ``cut_aborted`` / ``cut_failed`` event (m, s)."""
