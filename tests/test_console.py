@@ -146,6 +146,12 @@ def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop)
         page.wait_for_selector("text=done", timeout=10_000)
 
 
+def click(page, name: str) -> None:
+    # force: skip Playwright's wait for a layout stable over two animation frames (seconds on
+    # software WebGL); the click itself is a real one.
+    page.get_by_role("button", name=name, exact=True).click(force=True)
+
+
 def test_stop_holds_the_arm(page, teleop):
     _url, endpoint, _lines = teleop
     with client_for(endpoint) as watcher:
@@ -154,24 +160,21 @@ def test_stop_holds_the_arm(page, teleop):
         watcher.move_joints(goal)
         watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.02, timeout=20)
         count = watcher.event_count
-        t0 = time.monotonic()
-        # force: skip Playwright's wait for a layout stable over two animation frames, which takes
-        # seconds on software WebGL; the click itself is a real one.
-        page.get_by_role("button", name="Stop", exact=True).click(force=True)
-        print(f"click took {time.monotonic() - t0:.2f} s")
+        click(page, "Stop")
         event = watcher.wait_for_event(("accepted", "rejected"), timeout=10, after=count)
-        assert event["ref"]["key"] == "era/tc/stop", event
-        watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-4, timeout=20)
-        held = np.array(watcher.state()["position"])
+        assert event["ref"]["key"] == "era/tc/stop" and event["code"] == "accepted", event
+
+        def on_hold(c) -> bool:
+            state = c.state()
+            return np.abs(np.subtract(state["position"], state["target"])).max() < 2e-4
+
+        # The brake ends in a hold setpoint short of the goal; the arm settles on it and stays.
+        watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-4 and on_hold(c), timeout=20)
+        hold = np.array(watcher.state()["target"])
+        assert np.abs(hold - goal).max() > 0.05  # it stopped short
         time.sleep(1.5)
-        np.testing.assert_allclose(watcher.state()["position"], held, atol=2e-4)
-        assert np.abs(np.array(watcher.state()["position"]) - goal).max() > 0.05  # it stopped short
-
-
-def click(page, name: str) -> None:
-    # force: skip Playwright's wait for a layout stable over two animation frames (seconds on
-    # software WebGL); the click itself is a real one.
-    page.get_by_role("button", name=name, exact=True).click(force=True)
+        np.testing.assert_allclose(watcher.state()["target"], hold)
+        np.testing.assert_allclose(watcher.state()["position"], hold, atol=2e-4)
 
 
 def wait_enabled(page, name: str) -> None:
