@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import socket
 import sys
 import threading
 
-from era_common.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
+import zenoh
+
+from era_common.cli import StartupError, configure_logging, freeze_heap_for_exit, install_signal_handlers
 from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
+
+DEFAULT_WEB_PORT = 8080
 
 
 def add_web_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,7 +22,49 @@ def add_web_arguments(parser: argparse.ArgumentParser) -> None:
         default="127.0.0.1",
         help="address viser serves on (default 127.0.0.1; viser has no login: see README)",
     )
-    web.add_argument("--port", type=int, default=8080, help="web port (default 8080)")
+    web.add_argument(
+        "--port",
+        type=int,
+        default=None,
+        help=f"web port (default {DEFAULT_WEB_PORT}, or the next free one when it is taken)",
+    )
+
+
+def port_is_free(host: str, port: int) -> bool:
+    """Whether a server could listen on ``host:port`` now (bound as a server binds, with SO_REUSEADDR)."""
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+        return True
+
+
+def choose_web_port(host: str, requested: int | None, default: int = DEFAULT_WEB_PORT) -> tuple[int, str | None]:
+    """The web port to serve on, and a note for the first line of output when it is not the default.
+
+    A port the user named (``--port``) is that port or a ``StartupError``; without one, the default
+    or the next free port above it.
+    """
+    if requested is not None:
+        if not port_is_free(host, requested):
+            raise StartupError(
+                f"port {requested} on {host} is in use (another console?): stop that program or choose another --port"
+            )
+        return requested, None
+    for port in range(default, default + 100):
+        if port_is_free(host, port):
+            note = None if port == default else f"port {default} is in use: serving on {port} (choose one with --port)"
+            return port, note
+    raise StartupError(f"ports {default}..{default + 99} on {host} are all in use: choose one with --port")
+
+
+def resolve_web_port(args: argparse.Namespace) -> None:
+    """Set ``args.port`` to the port to serve on (see ``choose_web_port``), saying so when it moved."""
+    args.port, note = choose_web_port(args.host, args.port)
+    if note:
+        print(note, flush=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,12 +77,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        resolve_web_port(args)
+    except StartupError as exc:
+        print(f"era-console: {exc}", file=sys.stderr)
+        return 2
     configure_logging(args.log_level)
     from console.client import TeleopClient
 
     stop = threading.Event()
     install_signal_handlers(stop)
-    with TeleopClient(options_from_args(args), prefix=args.prefix) as client:
+    options = options_from_args(args)
+    try:
+        client = TeleopClient(options, prefix=args.prefix)
+    except zenoh.ZError as exc:
+        print(f"era-console: cannot open its Zenoh session: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    with client:
         serve_console(client, args, stop, "era-console ready at {url}")
     freeze_heap_for_exit()
     return 0

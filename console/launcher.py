@@ -13,7 +13,8 @@ import argparse
 import sys
 import threading
 
-from console.cli import add_web_arguments, serve_console
+from console.cli import add_web_arguments, resolve_web_port, serve_console
+from era_common.cli import StartupError
 from era_common.link_settings import LinkSettings
 from sim_server.cli import build_parser as build_sim_parser
 from sim_server.cli import run_with_sim
@@ -29,6 +30,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        resolve_web_port(args)
+    except StartupError as exc:
+        print(f"era-teleop: {exc}", file=sys.stderr)
+        return 2
 
     def serve(sim, stop: threading.Event) -> None:
         from console.client import TeleopClient

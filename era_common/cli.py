@@ -21,5 +21,13 @@ def install_signal_handlers(stop: threading.Event) -> None:
         signal.signal(sig, lambda *_: stop.set())
 
 
+class StartupError(Exception):
+    """A start-up problem the user fixes (a busy port, an endpoint in use): ``main`` prints it as one
+    line, ``<program>: <message>``, and exits with code 2; no traceback."""
+
+
 def configure_logging(level: str) -> None:
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if logging.getLevelName(level) > logging.DEBUG:
+        # PyOpenGL says at INFO on every start that an optional accelerator is missing: debug noise.
+        logging.getLogger("OpenGL").setLevel(logging.WARNING)

@@ -94,5 +94,12 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def link_from_args(args: argparse.Namespace) -> LinkSettings:
-    """The ``LinkSettings`` of parsed ``add_link_arguments`` flags (checked: may raise ValueError)."""
-    return LinkSettings(**{f.name: getattr(args, f.name) for f in link_fields()})
+    """The ``LinkSettings`` of parsed ``add_link_arguments`` flags (checked: may raise ValueError,
+    whose message names the flags the user typed, not the fields)."""
+    try:
+        return LinkSettings(**{f.name: getattr(args, f.name) for f in link_fields()})
+    except ValueError as exc:
+        message = str(exc)
+        for f in link_fields():
+            message = message.replace(f"'{f.name}'", f.flag)
+        raise ValueError(message) from None

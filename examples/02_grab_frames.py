@@ -1,11 +1,13 @@
 """Save the latest JPEG of each end-effector camera to a folder, as the link delivers them.
 
-python examples/02_grab_frames.py --out frames --count 3
+python examples/02_grab_frames.py --count 3                 # into <system temp>/era-frames
+python examples/02_grab_frames.py --out my_frames --count 3
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 from pathlib import Path
 
@@ -15,7 +17,8 @@ from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, opti
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("frames"), help="output folder")
+    default_out = Path(tempfile.gettempdir()) / "era-frames"
+    parser.add_argument("--out", type=Path, default=default_out, help=f"output folder (default {default_out})")
     parser.add_argument("--count", type=int, default=3, help="frames to save per camera")
     parser.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for each frame")
     add_zenoh_arguments(parser, default_connect=[DEFAULT_ENDPOINT])

@@ -9,8 +9,10 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 
+import zenoh
+
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
-from era_common.cli import configure_logging, freeze_heap_for_exit, install_signal_handlers
+from era_common.cli import StartupError, configure_logging, freeze_heap_for_exit, install_signal_handlers
 from era_common.link_settings import add_link_arguments, link_from_args
 from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
@@ -65,7 +67,15 @@ def serving(config, on_fatal=None) -> Iterator:
     from sim_server.server import SimServer
 
     server = SimServer(config, on_fatal=on_fatal)
-    server.start()
+    try:
+        server.start()
+    except zenoh.ZError as exc:
+        z = config.zenoh
+        raise StartupError(
+            f"cannot open its Zenoh session (listen {z.listen or 'none'}, connect {z.connect or 'none'}): "
+            f"{str(exc).splitlines()[0]}; is another era-sim or era-teleop running there? "
+            "Choose another endpoint with --listen"
+        ) from None
     server.serve_in_thread()
     try:
         yield server
@@ -89,8 +99,12 @@ def run_with_sim(args: argparse.Namespace, prog: str, body: Callable) -> int:
         return 2
     stop = threading.Event()
     install_signal_handlers(stop)
-    with serving(config, on_fatal=stop.set) as server:
-        body(server, stop)
+    try:
+        with serving(config, on_fatal=stop.set) as server:
+            body(server, stop)
+    except StartupError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
     freeze_heap_for_exit()
     return 1 if server.fatal_error else 0
 
