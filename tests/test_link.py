@@ -75,7 +75,8 @@ def test_cli_flags_and_console_labels_come_from_the_link_settings_fields():
     assert [f.flag for f in link_fields()] == ["--up-delay", "--down-delay", "--jitter", "--loss"]
     assert link_field("up_delay_s").label_with_unit == "Up delay (s)"
     assert LinkSettings().describe() == "2.5 s + 2.5 s link"
-    with pytest.raises(ValueError, match=r"'loss' must be within 0..1, got 2"):
+    # a flag's error names the flag the user typed, not the field
+    with pytest.raises(ValueError, match=r"^--loss must be within 0..1, got 2$"):
         config_from_args(parser.parse_args(["--loss", "2"]))
     with pytest.raises(ValueError, match=r"no link field 'delay'; the fields are \['up_delay_s'"):
         link_field("delay")
