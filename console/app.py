@@ -44,6 +44,7 @@ TEXT_EVERY = 4  # text panels every 4th refresh (5 Hz): readable, and no layout 
 LIVE_SEND_PERIOD_S = 0.2  # live mode sends at most 5 targets per second
 TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises the banner
 EVENT_ROWS = 12
+VISER_STOP_WAIT_S = 0.5  # how long close() waits for viser's own stop
 
 
 class ConsoleApp:
@@ -100,7 +101,14 @@ class ConsoleApp:
         self._thread.join(timeout=2.0)
         self.gizmo.close()
         _cut_off_browsers(self.server)
-        self.server.stop()
+        # viser's stop can still wait seconds on a socket the cut-off could not reach (a browser's
+        # half-open one): give it VISER_STOP_WAIT_S, then leave the rest to the process exit (its
+        # threads are daemons; the sockets close with the process).
+        stopper = threading.Thread(target=self.server.stop, name="viser-stop", daemon=True)
+        stopper.start()
+        stopper.join(timeout=VISER_STOP_WAIT_S)
+        if stopper.is_alive():
+            log.info("viser still closing browser connections after %.1f s: left to the exit", VISER_STOP_WAIT_S)
 
     # -- layout ------------------------------------------------------------------------------
     def _build_gui(self) -> None:
