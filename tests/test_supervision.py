@@ -76,6 +76,7 @@ def test_a_dead_publisher_thread_stops_the_server(monkeypatch):
 def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypatch):
     make_renderer = CameraRig._make_renderer
     frames = 0
+    armed = threading.Event()
 
     class FailingRenderer:
         """The real renderer, failing from its 6th frame on."""
@@ -86,7 +87,7 @@ def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypa
         def render(self):
             nonlocal frames
             frames += 1
-            if frames > 5:
+            if armed.is_set() and frames > 5:
                 raise InjectedFaultError("injected fault in the renderer")
             return self._renderer.render()
 
@@ -98,6 +99,8 @@ def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypa
     with running_server(LinkSettings(0.0, 0.0), **config) as (server, ep), client_for(ep) as client:
         # (the rig is kept only when it started, i.e. when this machine renders at all)
         skip_unless(server._camera_rig is not None, "camera rendering unavailable on this machine")
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+        armed.set()  # fail only once the client listens, so it sees the event
         event = client.wait_for_event("camera_unavailable", timeout=30)
         assert "injected fault in the renderer" in event["message"]
         assert client.info()["cameras"] == []
