@@ -1,0 +1,184 @@
+"""One Zenoh sample under ``P`` into the records of the channel layout (``recorder.channels``).
+
+Wire samples are recorded as their bytes came; a telemetry sample the ground client would drop
+(``console.telemetry``'s checks) is recorded raw with the reason, and no Foxglove view is derived
+from it. A ``reset`` or ``authority`` event and a put on ``P/sim/link`` or ``P/sim/reset`` ask for a
+fresh ``P/sim/info`` (``Translation.wants_info``).
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import json
+import math
+from dataclasses import dataclass, field
+
+from console import telemetry
+from era_common.messages import MAX_SEQ, MAX_STAMP_S
+from era_common.model import Blanket
+from era_common.protocol import TELECOMMANDS, dumps
+from recorder.channels import ChannelLayout, Record
+from recorder.views import FoxgloveViews
+
+#: Raw channels opened at most (one per key: anyone on the network may invent keys); samples beyond are
+#: dropped and counted.
+MAX_RAW_CHANNELS = 64
+#: Events after which the sim's info is queried again (and puts on P/sim/link, P/sim/reset).
+INFO_EVENTS = ("reset", "authority")
+
+
+@dataclass
+class Translation:
+    """The records of one sample, and whether it asks for a fresh ``P/sim/info``."""
+
+    records: list[Record] = field(default_factory=list)
+    wants_info: bool = False
+
+
+def ns(stamp_s: float) -> int:
+    """Unix seconds to Unix ns."""
+    return round(stamp_s * 1e9)
+
+
+def _stamp_ns(value, fallback_ns: int) -> int:
+    """A ``stamp`` field as ns, or ``fallback_ns`` when it is not a usable stamp."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    if number and math.isfinite(value) and 0 <= value <= MAX_STAMP_S:
+        return ns(value)
+    return fallback_ns
+
+
+def _sequence(value) -> int:
+    """A ``seq`` as MCAP's 32-bit sequence (0 when there is none)."""
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= MAX_SEQ:
+        return value % 2**32
+    return 0
+
+
+def _json_object(payload: bytes) -> dict | None:
+    try:
+        obj = json.loads(payload.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        return None
+    return obj if isinstance(obj, dict) else None
+
+
+class SampleTranslator:
+    """Turns samples under one prefix into records.
+
+    Args:
+        prefix: the key prefix ``P`` recorded.
+        views: the Foxglove view builder (default: on the packaged scene model).
+    """
+
+    def __init__(self, prefix: str, views: FoxgloveViews | None = None):
+        self.layout = ChannelLayout(prefix)
+        self.keys = self.layout.keys
+        self.views = views or FoxgloveViews()
+        self.blanket: Blanket | None = None  # from the latest P/sim/info
+        self.dropped = 0  # samples on keys beyond MAX_RAW_CHANNELS raw channels
+
+    # -- entry points ------------------------------------------------------------------------
+    def sample(
+        self, key: str, payload: bytes, attachment: bytes | None, encoding: str, received_ns: int
+    ) -> Translation:
+        """The records of a sample received on ``key`` at ``received_ns`` (Unix ns)."""
+        head = self.keys.prefix + "/"
+        rest = key[len(head) :] if key.startswith(head) else None
+        out = Translation()
+        try:
+            if rest is None:
+                raise telemetry.BadSample(f"not under {head}")
+            if rest.startswith("tm/camera/"):
+                self._camera(rest[len("tm/camera/") :], payload, attachment, received_ns, out)
+            elif rest.startswith("tm/") and rest[3:] in telemetry.JSON_KINDS:
+                self._telemetry(rest[3:], payload, received_ns, out)
+            elif rest.startswith("tc/") and rest[3:] in TELECOMMANDS.names:
+                self._telecommand(rest[3:], payload, received_ns, out)
+            elif key in (self.keys.sim_link, self.keys.sim_reset):
+                self._control(key, payload, received_ns, out)
+            else:
+                raise telemetry.BadSample("a key outside the contract")
+        except telemetry.BadSample as exc:
+            self._raw(key, str(exc), payload, attachment, encoding, received_ns, out)
+        return out
+
+    def sim_info(self, payload: bytes, received_ns: int) -> Translation:
+        """A ``P/sim/info`` reply (received at ``received_ns``): recorded, and its blanket kept for the scene."""
+        info = _json_object(payload)
+        out = Translation()
+        if info is None:
+            self._raw(self.keys.sim_info, "reply is not a JSON object", payload, None, "", received_ns, out)
+            return out
+        with contextlib.suppress(KeyError, TypeError, ValueError):  # no scene box then; the info is recorded
+            self.blanket = Blanket.from_json(info["blanket"])
+        out.records.append(Record(self.layout.sim_info(), payload, received_ns, received_ns))
+        return out
+
+    # -- kinds -------------------------------------------------------------------------------
+    def _telemetry(self, kind: str, payload: bytes, received_ns: int, out: Translation) -> None:
+        body = telemetry.parse_json_sample(kind, payload)  # BadSample: recorded raw
+        publish_ns, seq = _stamp_ns(body["stamp"], received_ns), _sequence(body["seq"])
+        out.records.append(Record(self.layout.telemetry(kind), payload, received_ns, publish_ns, seq))
+
+        def view(name: str, message) -> None:
+            spec = self.layout.foxglove(name, type(message))
+            out.records.append(Record(spec, message.encode(), received_ns, publish_ns, seq))
+
+        if kind == "joint_states":
+            view("joint_states", self.views.joint_states(body))
+            view("tf", self.views.frame_transforms(body))
+        elif kind == "blanket":
+            view("scene", self.views.scene_update(body["cuts"], body["stamp"], self.blanket))
+        elif kind == "events":
+            view("log", self.views.log(body))
+            out.wants_info = body["code"] in INFO_EVENTS
+
+    def _camera(self, name: str, jpeg: bytes, attachment: bytes | None, received_ns: int, out: Translation) -> None:
+        meta = telemetry.check_camera_frame(name, jpeg, attachment)  # BadSample: recorded raw
+        publish_ns, seq = _stamp_ns(meta["stamp"], received_ns), _sequence(meta["seq"])
+        image = self.views.compressed_image(name, jpeg, meta["stamp"])
+        out.records.append(Record(self.layout.camera_attachment(name), attachment, received_ns, publish_ns, seq))
+        out.records.append(Record(self.layout.camera(name), image.encode(), received_ns, publish_ns, seq))
+
+    def _telecommand(self, name: str, payload: bytes, received_ns: int, out: Translation) -> None:
+        body = _json_object(payload)
+        if body is None:
+            raise telemetry.BadSample("telecommand payload is not a JSON object")
+        publish_ns = _stamp_ns(body.get("stamp"), received_ns)
+        spec = self.layout.telecommand(name)
+        out.records.append(Record(spec, payload, received_ns, publish_ns, _sequence(body.get("seq"))))
+
+    def _control(self, key: str, payload: bytes, received_ns: int, out: Translation) -> None:
+        out.wants_info = True
+        if key == self.keys.sim_reset:
+            body = dumps({"payload_bytes": len(payload)})
+            out.records.append(Record(self.layout.sim_reset(), body, received_ns, received_ns))
+            return
+        if _json_object(payload) is None:
+            raise telemetry.BadSample("link update is not a JSON object")
+        out.records.append(Record(self.layout.sim_link(), payload, received_ns, received_ns))
+
+    def _raw(
+        self,
+        key: str,
+        reason: str,
+        payload: bytes,
+        attachment: bytes | None,
+        encoding: str,
+        received_ns: int,
+        out: Translation,
+    ) -> None:
+        layout = self.layout
+        if not layout.has_raw(key) and layout.raw_channel_count() >= MAX_RAW_CHANNELS:
+            self.dropped += 1
+            return
+        body = {
+            "key": key,
+            "reason": reason,
+            "encoding": encoding,
+            "payload_base64": base64.b64encode(payload).decode("ascii"),
+            "attachment_base64": None if attachment is None else base64.b64encode(attachment).decode("ascii"),
+        }
+        out.records.append(Record(layout.raw(key), dumps(body), received_ns, received_ns))
