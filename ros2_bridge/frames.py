@@ -1,0 +1,164 @@
+"""The arm's frame tree as ROS sees it (URDF links, ``/tf``), read from the MJCF model.
+
+Frames (all right-handed, metres; names get ``--frame-prefix`` in front):
+
+* ``base_link``: the arm base, D-H frame 0 (MJCF site ``arm_base``), which is the sim's world frame:
+  z up, the client satellite along -x.
+* ``link1`` … ``link6``: the MJCF bodies. ``link<i>`` has its origin at D-H frame ``i-1``'s origin and
+  turns with joint ``i`` about its own z axis: at ``q_i = 0`` it is D-H frame ``i-1``. Joint ``i`` (a
+  URDF ``revolute`` joint, axis z) links ``link<i-1>`` (``base_link`` for i = 1) to ``link<i>``; its
+  fixed origin is D-H row ``i-1`` at zero angle.
+* ``cutter``: the cutter body, fixed to ``link6`` (same frame).
+* ``tool_tip``: the blade tip, D-H frame n (MJCF site ``tool_tip``); the blade points along its -x.
+* ``<camera>_camera``: each MJCF camera (``tool``, ``base``): MuJoCo's convention, x right, y up,
+  looking along -z. ``<camera>_camera_optical_frame``: the same camera in ROS's optical convention
+  (x right, y down, z forward), the ``frame_id`` of its images.
+
+``/tf`` carries the six joint transforms, computed from the telemetered joint angles with the D-H
+forward kinematics (``era_common.kinematics``); ``/tf_static`` the fixed ones, from the MJCF. The
+URDF (``ros2_bridge.urdf``) is written from the same tree, so RViz2 poses the model with these frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from era_common.kinematics import DEFAULT_VELOCITY_LIMIT_RADPS, JOINT_NAMES, N_JOINTS, frame_transforms
+from era_common.model import SceneModel
+
+BASE_FRAME = "base_link"
+#: Camera frames: MuJoCo's camera frame -> ROS's optical frame (a half turn about x).
+CAMERA_T_OPTICAL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+@dataclass(frozen=True)
+class FrameJoint:
+    """One edge of the tree: ``child`` hangs from ``parent`` at ``parent_T_origin`` (4x4, fixed), turned
+    about the origin's z axis by the revolute joint ``joint`` when it has one."""
+
+    child: str
+    parent: str
+    parent_T_origin: np.ndarray
+    joint: str | None = None
+    lower_rad: float = 0.0
+    upper_rad: float = 0.0
+    effort_nm: float = 0.0
+    velocity_rad_s: float = 0.0
+
+    @property
+    def name(self) -> str:
+        """The URDF joint's name: the arm's joint names, ``<child>_joint`` for the fixed ones."""
+        return self.joint or f"{self.child}_joint"
+
+
+def pose(pos, quat_wxyz) -> np.ndarray:
+    """4x4 homogeneous transform of a position and a unit quaternion (w, x, y, z)."""
+    T = np.eye(4)
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(quat_wxyz, dtype=float))
+    T[:3, :3] = rot.reshape(3, 3)
+    T[:3, 3] = pos
+    return T
+
+
+def rot_z(angle_rad: float) -> np.ndarray:
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+class ArmFrames:
+    """The frame tree of the arm in ``scene`` (its MJCF model), parents before children.
+
+    Args:
+        scene: the model (default: the packaged one).
+        prefix: put in front of every frame name (several arms on one ``/tf``), e.g. ``arm2/``.
+    """
+
+    def __init__(self, scene: SceneModel | None = None, prefix: str = ""):
+        self.scene = scene or SceneModel()
+        self.prefix = prefix
+        m = self.scene.model
+        self.base = prefix + BASE_FRAME
+        body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+        self.link_bodies = {f"link{i}": body(f"link{i}") for i in range(1, N_JOINTS + 1)} | {"cutter": body("cutter")}
+        site = self.scene.base_site
+        world_T_base = pose(m.site_pos[site], m.site_quat[site])
+        edges: list[FrameJoint] = []
+        parent = self.base
+        for i, name in enumerate(JOINT_NAMES):
+            b = self.link_bodies[f"link{i + 1}"]
+            jnt = self.scene.joint_ids[i]
+            if not np.allclose(m.jnt_axis[jnt], [0, 0, 1]) or not np.allclose(m.jnt_pos[jnt], 0):
+                raise ValueError(f"{name} must turn about its body's z axis through its origin, as D-H joints do")
+            origin = pose(m.body_pos[b], m.body_quat[b])
+            if i == 0:
+                origin = np.linalg.inv(world_T_base) @ origin
+            edges.append(
+                FrameJoint(
+                    child=prefix + f"link{i + 1}",
+                    parent=parent,
+                    parent_T_origin=origin,
+                    joint=name,
+                    lower_rad=float(self.scene.joint_lower_rad[i]),
+                    upper_rad=float(self.scene.joint_upper_rad[i]),
+                    effort_nm=float(self.scene.torque_limit_nm[i]),
+                    velocity_rad_s=float(DEFAULT_VELOCITY_LIMIT_RADPS[i]),
+                )
+            )
+            parent = prefix + f"link{i + 1}"
+        cutter = self.link_bodies["cutter"]
+        edges.append(FrameJoint(prefix + "cutter", parent, pose(m.body_pos[cutter], m.body_quat[cutter])))
+        tip = self.scene.tool_site
+        edges.append(FrameJoint(prefix + "tool_tip", prefix + "cutter", pose(m.site_pos[tip], m.site_quat[tip])))
+        for camera in self.scene.cameras:
+            cam = self.scene.camera_ids[camera.name]
+            cam_parent = self.body_frame(int(m.cam_bodyid[cam]))
+            frame = self.camera_frame(camera.name, optical=False)
+            edges.append(FrameJoint(frame, cam_parent, pose(m.cam_pos[cam], m.cam_quat[cam])))
+            edges.append(FrameJoint(self.camera_frame(camera.name), frame, CAMERA_T_OPTICAL))
+        self.edges: tuple[FrameJoint, ...] = tuple(edges)
+
+    def body_frame(self, body_id: int) -> str:
+        for name, b in self.link_bodies.items():
+            if b == body_id:
+                return self.prefix + name
+        raise ValueError(f"body {body_id} is not a body of the arm")
+
+    def camera_frame(self, camera: str, optical: bool = True) -> str:
+        """``<camera>_camera_optical_frame`` (``optical``) or ``<camera>_camera``."""
+        return f"{self.prefix}{camera}_camera" + ("_optical_frame" if optical else "")
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        return (self.base, *(e.child for e in self.edges))
+
+    @property
+    def joints(self) -> tuple[FrameJoint, ...]:
+        """The six revolute edges, in D-H order."""
+        return tuple(e for e in self.edges if e.joint is not None)
+
+    @property
+    def fixed(self) -> tuple[FrameJoint, ...]:
+        return tuple(e for e in self.edges if e.joint is None)
+
+    def static_transforms(self) -> list[tuple[str, str, np.ndarray]]:
+        """``(parent, child, parent_T_child)`` of every fixed edge (``/tf_static``)."""
+        return [(e.parent, e.child, e.parent_T_origin) for e in self.fixed]
+
+    def joint_transforms(self, q_rad) -> list[tuple[str, str, np.ndarray]]:
+        """``(parent, child, parent_T_child)`` of the six joints at angles ``q_rad`` (``/tf``), from the
+        D-H forward kinematics: ``base_T_link<i> = base_T_<D-H frame i-1> · Rz(q_i)``."""
+        q = np.asarray(q_rad, dtype=float)
+        dh = frame_transforms(q)
+        base_T_parent = np.eye(4)
+        out = []
+        for i, edge in enumerate(self.joints):
+            base_T_child = dh[i] @ rot_z(q[i])
+            out.append((edge.parent, edge.child, np.linalg.solve(base_T_parent, base_T_child)))
+            base_T_parent = base_T_child
+        return out
