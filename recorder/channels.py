@@ -85,7 +85,7 @@ def telecommand_schema(name: str) -> dict[str, Any]:
         "title": f"P/tc/{name}",
         "description": f"one of: {', '.join(titles)}",
         "type": "object",
-        "oneOf": [_without_dialect(wire_schemas()[t]) for t in titles],
+        "anyOf": [_without_dialect(wire_schemas()[t]) for t in titles],
     }
 
 
@@ -183,7 +183,9 @@ class ChannelLayout:
         return self._spec(self.keys.sim_info, lambda: json_channel(self.keys.sim_info, sim_info_schema()))
 
     def sim_link(self) -> ChannelSpec:
-        return self._spec(self.keys.sim_link, lambda: json_channel(self.keys.sim_link, wire_schemas()["P/sim/link"]))
+        """Puts on ``P/sim/link``: any subset of the link settings."""
+        schema = wire_schemas()["P/sim/link"] | {"title": "P/sim/link put", "required": []}
+        return self._spec(self.keys.sim_link, lambda: json_channel(self.keys.sim_link, schema))
 
     def sim_reset(self) -> ChannelSpec:
         return self._spec(self.keys.sim_reset, lambda: json_channel(self.keys.sim_reset, SIM_RESET_SCHEMA))
