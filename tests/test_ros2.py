@@ -1,0 +1,364 @@
+"""era-ros2 as a ROS 2 user meets it, checked with zenoh-ros2-sdk (an implementation of rmw_zenoh's wire
+format that we did not write) on a real Zenoh router, a real sim and the real ``era-ros2`` process.
+
+The topology is ROS 2's: a Zenoh session in ``router`` mode stands in for ``rmw_zenohd``; the sim
+server, ``era-ros2`` and the SDK are peers connected to it. ROS domain 7; command authority decided
+by the sim, as for every telecommand.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+
+import cv2
+import numpy as np
+import pytest
+import zenoh
+from zenoh_ros2_sdk import ROS2Publisher, ROS2Subscriber, ZenohSession, get_topic_info, get_topic_names_and_types
+from zenoh_ros2_sdk.qos import QosDurability, QosProfile
+
+from console.client import TeleopClient
+from era_common.kinematics import JOINT_NAMES
+from era_common.link_settings import LinkSettings
+from era_common.zenoh_session import ZenohOptions
+from ros2_bridge import ros_messages
+from ros2_bridge.rmw_zenoh import topic_key
+from ros2_bridge.ros_messages import JAZZY_TYPE_HASHES
+from sim_server.server import ServerConfig, SimServer
+from tests.helpers import Program, free_port
+from tests.ros2_sdk import sdk_session
+
+DOMAIN = 7
+OPERATOR = "ros2-test-bridge"
+CAMERA_W, CAMERA_H = 160, 120
+TOPICS = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/robot_description": "std_msgs/msg/String",
+    "/camera/tool/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
+    "/camera/base/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
+    "/camera/tool/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/camera/base/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/era/task": "std_msgs/msg/String",
+    "/era/events": "std_msgs/msg/String",
+    "/joint_command": "sensor_msgs/msg/JointState",
+}
+LATCHED = QosProfile(durability=QosDurability.TRANSIENT_LOCAL, history_depth=1)
+
+
+def wait_until(predicate, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{what} within {timeout_s} s")
+        time.sleep(0.1)
+
+
+class Received:
+    """What an SDK subscriber got: messages with their arrival time."""
+
+    def __init__(self):
+        self.messages: list = []
+
+    def __call__(self, message) -> None:
+        self.messages.append(message)
+
+
+def _router_config(endpoint: str) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", '"router"')
+    config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return config
+
+
+@pytest.fixture(scope="module")
+def ros(scene):
+    """Router + sim (peer) + ``era-ros2`` (process) + the SDK's session + a watching TeleopClient."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    sim_config = ServerConfig(
+        link=LinkSettings(0.0, 0.0),
+        camera_width=CAMERA_W,
+        camera_height=CAMERA_H,
+        camera_fps=10,
+        zenoh=ZenohOptions(mode="peer", connect=[endpoint]),
+    )
+    with zenoh.open(_router_config(endpoint)) as _router:
+        server = SimServer(sim_config, scene=scene)
+        server.start()
+        server.serve_in_thread()
+        try:
+            command = [sys.executable, "-m", "ros2_bridge", "--connect", endpoint, "--domain-id", str(DOMAIN)]
+            command += ["--operator", OPERATOR, "--command-rate", "10"]
+            proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            with (
+                Program(proc, "era-ros2") as bridge,
+                ZenohOptions(mode="peer", connect=[endpoint]).open() as session,
+                TeleopClient(session=session, operator="test-watcher") as watcher,
+                sdk_session(port),
+            ):
+                bridge.wait_line("era-ros2 ready")
+                watcher.wait_for(lambda c: c.state() is not None, timeout=30)
+                yield {"port": port, "bridge": bridge, "watcher": watcher, "session": session}
+        finally:
+            server.stop()
+
+
+def subscribe(ros, topic: str, qos=None) -> tuple[ROS2Subscriber, Received]:
+    received = Received()
+    sub = ROS2Subscriber(topic, TOPICS[topic], received, domain_id=DOMAIN, router_port=ros["port"], qos=qos)
+    return sub, received
+
+
+def test_discovery_lists_the_node_and_its_topics_with_their_types_and_qos(ros):
+    def listed():
+        found = dict(get_topic_names_and_types(domain_id=DOMAIN, router_port=ros["port"], timeout=2.0))
+        return found if all(found.get(t) == [ty] for t, ty in TOPICS.items()) else None
+
+    # The SDK's wildcard liveliness queries now and then come back short on this Zenoh: ask until complete.
+    wait_until(listed, 30, "every topic listed with its type")
+    info = wait_until(lambda: _topic_info("/robot_description", ros), 30, "/robot_description's info")
+    (publisher,) = info.publishers
+    assert (publisher.node_name, publisher.node_namespace) == ("era_ros2_bridge", "/")
+    qos = QosProfile.decode(publisher.qos)
+    assert (qos.durability, qos.history_depth) == (QosDurability.TRANSIENT_LOCAL, 1)
+    command = wait_until(lambda: _topic_info("/joint_command", ros), 30, "/joint_command's info")
+    assert (command.subscriber_count, command.publisher_count) == (1, 0)
+    assert command.subscribers[0].node_name == "era_ros2_bridge"
+
+
+def _topic_info(topic: str, ros):
+    return get_topic_info(topic, domain_id=DOMAIN, router_port=ros["port"], timeout=2.0, verbose=True)
+
+
+def _bridge_tokens() -> list[str]:
+    """The liveliness tokens of domain DOMAIN that name the bridge's node (one plain query of the SDK's session)."""
+    session = ZenohSession.get_instance().session
+    replies = session.liveliness().get(f"@ros2_lv/{DOMAIN}/**", timeout=2.0)
+    return [str(r.ok.key_expr) for r in replies if r.ok is not None and "/era_ros2_bridge" in str(r.ok.key_expr)]
+
+
+def test_joint_states_arrive_with_the_telemetered_names_positions_and_onboard_stamps(ros):
+    telemetry: dict[float, dict] = {}
+    watcher = ros["watcher"]
+    listener = lambda kind, body: telemetry.__setitem__(body["stamp"], body) if kind == "joint_states" else None  # noqa: E731
+    watcher.add_listener(listener)
+    sub, received = subscribe(ros, "/joint_states")
+    try:
+        wait_until(lambda: len(received.messages) >= 20, 30, "20 joint states")
+    finally:
+        sub.close()
+        watcher.remove_listener(listener)
+    matched = 0
+    for msg in received.messages:
+        # A float Unix time holds about 0.2 µs; samples are 20 ms apart.
+        body = next((b for s, b in telemetry.items() if abs(s - _stamp(msg)) < 1e-6), None)
+        if body is None:
+            continue
+        matched += 1
+        assert list(msg.name) == list(JOINT_NAMES)
+        assert msg.position.tolist() == body["position"] and msg.velocity.tolist() == body["velocity"]
+        assert msg.effort.tolist() == body["effort"]
+    assert matched >= 10, f"only {matched} of {len(received.messages)} matched a telemetry stamp"
+    rate = (len(received.messages) - 1) / (_stamp(received.messages[-1]) - _stamp(received.messages[0]))
+    assert 40 < rate < 60  # the sim's 50 Hz
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def test_compressed_images_decode_and_camera_info_matches_them(ros):
+    image_sub, images = subscribe(ros, "/camera/tool/image_raw/compressed")
+    info_sub, infos = subscribe(ros, "/camera/tool/camera_info")
+    try:
+        wait_until(lambda: images.messages and infos.messages, 30, "a tool camera frame and its camera_info")
+    finally:
+        image_sub.close()
+        info_sub.close()
+    msg = images.messages[0]
+    assert msg.format == "jpeg" and msg.header.frame_id == "tool_camera_optical_frame"
+    picture = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    assert picture is not None and picture.shape == (CAMERA_H, CAMERA_W, 3)
+    assert picture.std() > 1.0  # a rendered scene, not a blank frame
+    info = infos.messages[0]
+    assert (info.width, info.height, info.header.frame_id) == (CAMERA_W, CAMERA_H, "tool_camera_optical_frame")
+    assert info.k[2] == (CAMERA_W - 1) / 2 and info.k[0] == info.k[4] > 0
+
+
+def latched(ros, topic: str, attempts: int = 5) -> Received:
+    """Subscribe to a transient-local topic as a late joiner: the SDK finds the publisher by one wildcard
+    liveliness query, then asks its cache; that query sometimes comes back short (see the discovery test),
+    so a fresh subscriber tries again."""
+    for _ in range(attempts):
+        sub, received = subscribe(ros, topic, LATCHED)
+        try:
+            wait_until(lambda: received.messages, 3, f"{topic}'s cached sample")  # noqa: B023
+            return received
+        except TimeoutError:
+            continue
+        finally:
+            sub.close()
+    raise TimeoutError(f"no late subscriber got {topic}'s cached sample in {attempts} attempts")
+
+
+def test_a_late_subscriber_gets_the_urdf_and_the_static_frames(ros):
+    urdfs, statics = latched(ros, "/robot_description"), latched(ros, "/tf_static")
+    robot = ET.fromstring(urdfs.messages[0].data)
+    links = {link.get("name") for link in robot.iter("link")}
+    assert {"base_link", "link6", "tool_tip", "tool_camera_optical_frame"} <= links
+    static_children = {t.child_frame_id for t in statics.messages[0].transforms}
+    cameras = {f"{name}_camera{end}" for name in ("tool", "base") for end in ("", "_optical_frame")}
+    assert static_children == {"cutter", "tool_tip", *cameras}
+    assert static_children <= links
+
+
+def _publish_until(publisher: ROS2Publisher, header_cls, q, events: Received, code: str, timeout_s: float) -> dict:
+    """Publish a joint_command every 0.5 s until ``events`` has a ``code`` event for the bridge's operator."""
+    deadline = time.monotonic() + timeout_s
+    seen = len(events.messages)
+    while time.monotonic() < deadline:
+        publisher.publish(
+            header=header_cls(stamp=_time_now(publisher), frame_id=""),
+            name=list(JOINT_NAMES),
+            position=np.array(q, dtype=np.float64),
+            velocity=np.array([], dtype=np.float64),
+            effort=np.array([], dtype=np.float64),
+        )
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            for message in events.messages[seen:]:
+                event = json.loads(message.data)
+                ref = event.get("ref") or {}
+                if event["code"] == code and ref.get("operator") == OPERATOR and ref.get("key") == "era/tc/joints":
+                    return event
+            time.sleep(0.05)
+    raise TimeoutError(f"no {code} event for {OPERATOR} within {timeout_s} s")
+
+
+def _time_now(publisher: ROS2Publisher):
+    now = time.time_ns()
+    return publisher.session_mgr.store.types["builtin_interfaces/msg/Time"](
+        sec=now // 1_000_000_000, nanosec=now % 1_000_000_000
+    )
+
+
+def test_a_joint_command_from_ros_moves_the_arm_when_the_bridge_holds_authority_and_tf_follows(ros):
+    watcher = ros["watcher"]
+    with TeleopClient(session=ros["session"], operator=OPERATOR) as as_bridge:
+        assert as_bridge.claim_authority(force=True)["granted"]
+    events_sub, events = subscribe(ros, "/era/events")
+    tf_sub, tfs = subscribe(ros, "/tf")
+    statics = latched(ros, "/tf_static")
+    publisher = ROS2Publisher("/joint_command", TOPICS["/joint_command"], domain_id=DOMAIN, router_port=ros["port"])
+    header_cls = publisher.session_mgr.store.types["std_msgs/msg/Header"]
+    target = [0.15, 0.1, -0.1, 0.1, 0.15, -0.2]
+    try:
+        event = _publish_until(publisher, header_cls, target, events, "accepted", 30)
+        assert f"(sent by '{OPERATOR}')" in event["message"]
+        watcher.wait_for(lambda c: np.allclose(c.state()["position"], target, atol=2e-3), timeout=30)
+        # Settled: MuJoCo's site pose (the telemetered tool pose) is one 2 ms step behind the joint angles.
+        watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-4, timeout=30)
+        states: list[dict] = []
+        listener = lambda kind, body: states.append(body) if kind == "joint_states" else None  # noqa: E731
+        watcher.add_listener(listener)
+        tfs.messages.clear()
+        wait_until(lambda: len(tfs.messages) >= 5, 10, "/tf messages")
+        watcher.remove_listener(listener)
+        tf = tfs.messages[2]
+        stamp = _stamp(tf.transforms[0])
+        state = next(body for body in states if abs(body["stamp"] - stamp) < 1e-6)
+    finally:
+        publisher.close()
+        events_sub.close()
+        tf_sub.close()
+    # The blade tip from /tf and /tf_static, as tf2 composes it, against the sim's (MuJoCo's site) at that stamp.
+    chain = {
+        t.child_frame_id: (t.header.frame_id, _matrix(t.transform))
+        for t in [*statics.messages[0].transforms, *tf.transforms]
+    }
+    base_T_tip = _compose(chain, "tool_tip")
+    assert np.allclose(base_T_tip[:3, 3], state["tool"]["position"], atol=1e-6)
+    assert np.allclose(base_T_tip[:3, :3], _rotation(*state["tool"]["wxyz"]), atol=1e-6)
+
+
+def test_a_joint_command_from_ros_is_rejected_when_another_operator_holds_authority(ros):
+    watcher = ros["watcher"]
+    with TeleopClient(session=ros["session"], operator="console-operator") as console:
+        assert console.claim_authority(force=True)["granted"]
+        events_sub, events = subscribe(ros, "/era/events")
+        publisher = ROS2Publisher("/joint_command", TOPICS["/joint_command"], domain_id=DOMAIN, router_port=ros["port"])
+        header_cls = publisher.session_mgr.store.types["std_msgs/msg/Header"]
+        before = list(watcher.state()["target"])
+        try:
+            event = _publish_until(publisher, header_cls, [-0.2, 0, 0, 0, 0, 0], events, "rejected", 30)
+            assert "console-operator" in event["message"]
+            time.sleep(0.3)
+            assert watcher.state()["target"] == before  # nothing moved
+        finally:
+            publisher.close()
+            events_sub.close()
+            console.release_authority()
+
+
+def test_a_command_without_rmw_zenohs_attachment_is_dropped_and_logged(ros):
+    """As rmw_zenoh subscribers do: a sample without the attachment is no ROS message."""
+    watcher = ros["watcher"]
+    key = topic_key(DOMAIN, "/joint_command", TOPICS["/joint_command"], JAZZY_TYPE_HASHES[TOPICS["/joint_command"]])
+    message = ros_messages.message_class(ros_messages.JOINT_STATE)(
+        header=ros_messages.header(time.time()),
+        name=[],
+        position=np.full(6, 0.05),
+        velocity=np.array([], dtype=np.float64),
+        effort=np.array([], dtype=np.float64),
+    )
+    before = list(watcher.state()["target"])
+    mark = len(ros["bridge"].lines)
+    ros["session"].put(key, ros_messages.serialize(message, ros_messages.JOINT_STATE))
+    ros["bridge"].wait_line("dropped 1 bad sample(s) so far, the last: a sample without an attachment", 10)
+    assert "joint_command ->" not in ros["bridge"].output(mark)
+    assert watcher.state()["target"] == before
+
+
+def test_sigterm_stops_the_bridge_and_its_node_leaves_the_graph(ros):
+    tokens = wait_until(_bridge_tokens, 10, "the bridge's liveliness tokens")
+    assert sum("/NN/" in t for t in tokens) == 1 and sum("/MP/" in t for t in tokens) == len(TOPICS) - 1
+    exit_s, code, output = ros["bridge"].terminate()
+    assert code == 0 and exit_s < 10, output
+    assert "Traceback" not in output
+    absent = []
+    wait_until(lambda: absent.append(not _bridge_tokens()) or absent[-3:] == [True] * 3, 15, "its tokens to go")
+
+
+def _rotation(w: float, x: float, y: float, z: float) -> np.ndarray:
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _matrix(transform) -> np.ndarray:
+    q, t = transform.rotation, transform.translation
+    T = np.eye(4)
+    T[:3, :3] = _rotation(q.w, q.x, q.y, q.z)
+    T[:3, 3] = [t.x, t.y, t.z]
+    return T
+
+
+def _compose(chain: dict, frame: str) -> np.ndarray:
+    if frame == "base_link":
+        return np.eye(4)
+    parent, T = chain[frame]
+    return _compose(chain, parent) @ T
