@@ -1,35 +1,39 @@
 """The ground operator's console: a viser web app over ``TeleopClient`` (no private channel).
 
-Layout (one shared GUI: every browser tab shows the same state):
-    * a status banner (telemetry live / lost),
-    * Joints: six sliders ``joint1``..``joint6`` beside the telemetered angles, live or apply mode;
-      the translucent ghost arm follows the sliders at once (predictive display),
-    * Cut: the cut-line gizmo's feasibility, Start autonomous cut / Abort cut / Stop,
-    * Task: state, progress, deviation and completion,
-    * Cameras: a pane per camera of ``era_common.cameras`` (``tool camera``, ``base camera``) with
-      age and frame rate,
-    * Link: editable delays, measured telemetry age, commands in flight, and the telemetry
-      dropped as malformed (one line per key, shown only when there is some),
-    * Events: the latest events.
+Layout (one shared GUI: every browser tab shows the same state, units included):
+    * always in view, whatever tab is open: the status banner (telemetry live / lost, age,
+      who holds command), the Stop button (also the Esc key, from any tab), and the camera panes
+      over the 3D view (``console/static/console.js``, fed outside viser: ``console.frame_channel``);
+    * tabs: **Operate** (task state and phase, cut line, Start autonomous cut, Abort), **Joints**
+      (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
+      follows them at once: the predictive display), **Link** (editable delays, telemetry age,
+      commands in flight, telemetry dropped as malformed), **Events**, **Authority**.
 
-A refresh thread (``REFRESH_HZ``) drives the scene and the widgets from the client's latest
-state, so viser's batching never sees more than one update per node per frame.
+The page is served through ``console.front_door`` (one public port: viser behind it on a private
+loopback port, the console's own routes under ``/era/``). A refresh thread (``REFRESH_HZ``)
+drives the scene and the widgets from the client's latest state, so viser's batching never sees
+more than one update per node per frame.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import html
+import io
 import logging
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import viser
 
 from console.client import TeleopClient
 from console.cut_gizmo import CutGizmo, Feasibility
-from console.image_passthrough import show_jpeg
+from console.frame_channel import FrameHub
+from console.front_door import FrontDoor
+from console.page import BOOTSTRAP_HTML, page_routes
 from console.scene import ConsoleScene
 from console.telemetry import shown_key
 from era_common.kinematics import JOINT_NAMES
@@ -38,13 +42,36 @@ from era_common.model import SceneModel
 
 log = logging.getLogger("era.console")
 
-REFRESH_HZ = 20.0  # scene and camera panes
+REFRESH_HZ = 20.0  # scene updates (coalesced to the latest pose)
 POSE_RESOLUTION_RAD = 1e-5  # 0.05 mm at the 5 m tip: smaller changes are not drawn
 TEXT_EVERY = 4  # text panels every 4th refresh (5 Hz): readable, and no layout churn
 LIVE_SEND_PERIOD_S = 0.2  # live mode sends at most 5 targets per second
 TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises the banner
 EVENT_ROWS = 12
 VISER_STOP_WAIT_S = 0.5  # how long close() waits for viser's own stop
+UNSENT_RAD = 1.5e-3  # sliders this far from what was last sent hold an edit not sent yet
+
+
+@dataclass(frozen=True)
+class AngleUnit:
+    """How the joint sliders show angles; the wire is always radians."""
+
+    name: str
+    symbol: str
+    per_rad: float
+    step: float  # slider step, in this unit
+    precision: int  # decimals the slider keeps (its step's)
+    digits: int  # decimals the tables show
+
+    def show(self, rad: float) -> str:
+        """An angle (rad) in this unit, fixed point, or exponent form when absurdly large."""
+        value = rad * self.per_rad
+        return f"{value:+.{self.digits}f}{self.symbol}" if abs(value) < 1e6 else f"{value:+.3e}{self.symbol}"
+
+
+DEGREES = AngleUnit("degrees", "°", 180.0 / np.pi, 0.1, 1, 2)
+RADIANS = AngleUnit("radians", " rad", 1.0, 0.001, 3, 4)
+ANGLE_UNITS = {u.name: u for u in (DEGREES, RADIANS)}
 
 
 class ConsoleApp:
@@ -61,7 +88,18 @@ class ConsoleApp:
     ):
         self.client = client
         self.scene_model = scene_model or SceneModel()
-        self.server = viser.ViserServer(host=host, port=port, label="ERA teleop console", verbose=False)
+        # viser on a private loopback port; the public one is the front door's (console.front_door).
+        with contextlib.redirect_stdout(io.StringIO()):  # viser prints its private address: not the user's
+            self.server = viser.ViserServer(host="127.0.0.1", port=0, label="ERA teleop console", verbose=False)
+        self.frames = FrameHub(client, tuple(c.name for c in self.scene_model.cameras))
+        try:
+            self.front_door = FrontDoor(
+                host, port, ("127.0.0.1", self.server.get_port()), page_routes(self.frames, self.scene_model.cameras)
+            )
+        except OSError:
+            self.frames.close()
+            self.server.stop()
+            raise
         self.server.gui.configure_theme(
             show_share_button=False, control_width="large", dark_mode=True, brand_color=(212, 160, 50)
         )
@@ -69,12 +107,12 @@ class ConsoleApp:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._ghost_q = self.scene_model.home_qpos.copy()
+        self._unit = DEGREES
         self._synced_q: np.ndarray | None = None  # slider values last sent or taken from telemetry
         self._seen_target: np.ndarray | None = None
         self._last_edit_s = -np.inf
         self._live_pending = False
         self._last_live_send = 0.0
-        self._camera_seq = dict.fromkeys(c.name for c in self.scene_model.cameras)
         self._unshown_cameras: set = set()  # cameras the sim has and this console has no pane for
         self._cuts_seq = None
         self._authority: dict = {"holder": None, "since": None}
@@ -89,17 +127,21 @@ class ConsoleApp:
 
     @property
     def port(self) -> int:
-        return self.server.get_port()
+        """The public web port (the front door's)."""
+        return self.front_door.port
 
     @property
     def url(self) -> str:
-        return f"http://{self.server.get_host()}:{self.port}"
+        host = self.front_door.host
+        return f"http://{f'[{host}]' if ':' in host else host}:{self.port}"
 
     def close(self) -> None:
         """Stop the refresh thread, the gizmo's checker and viser: well under a second, browsers open."""
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.gizmo.close()
+        self.frames.close()
+        self.front_door.close()
         _cut_off_browsers(self.server)
         # viser's stop can still wait seconds on a socket the cut-off could not reach (a browser's
         # half-open one): give it VISER_STOP_WAIT_S, then leave the rest to the process exit (its
@@ -112,120 +154,122 @@ class ConsoleApp:
 
     # -- layout ------------------------------------------------------------------------------
     def _build_gui(self) -> None:
-        """The panels, one builder each (built in this order; ``order=`` places them on the page)."""
-        self.banner = self.server.gui.add_html(self._banner_html(None), order=0)
-        self._build_authority_panel()
-        self._build_joints_panel()
-        self._build_cut_panel()
-        self._build_task_panel()
-        self._build_cameras_panel()
-        self._build_link_panel()
-        self._build_events_panel()
+        """Banner, Stop and the tabs (one builder per tab); the camera panes are the page script's."""
+        gui = self.server.gui
+        self.banner = gui.add_html(self._banner_html(None), order=0)
+        gui.add_html(BOOTSTRAP_HTML, order=1)  # loads console/static/console.js: camera panes, keys
+        self.stop_button = gui.add_button(
+            "Stop (Esc)",
+            icon=viser.Icon.HAND_STOP,
+            color="red",
+            hint="hold the arm where it is and cancel any task; accepted from any operator",
+            order=2,
+        )
+        self.stop_button.on_click(lambda event: self._stop_arm(event))
+        self.stop_command = gui.add_command(
+            "Stop the arm", description="hold the arm where it is; cancels any task", hotkey="escape"
+        )
+        self.stop_command.on_trigger(lambda event: self._stop_arm(event))
+        self.tabs = gui.add_tab_group(order=3)
+        with self.tabs.add_tab("Operate", viser.Icon.SCISSORS):
+            self._build_task_panel()
+            self._build_cut_panel()
+        with self.tabs.add_tab("Joints", viser.Icon.ADJUSTMENTS_HORIZONTAL):
+            self._build_joints_panel()
+        with self.tabs.add_tab("Link", viser.Icon.ANTENNA):
+            self._build_link_panel()
+        with self.tabs.add_tab("Events", viser.Icon.LIST):
+            self._build_events_panel()
+        with self.tabs.add_tab("Authority", viser.Icon.STEERING_WHEEL):
+            self._build_authority_panel()
 
     def _build_authority_panel(self) -> None:
         gui = self.server.gui
-        with gui.add_folder("Command authority", order=70):
-            self.authority_status = gui.add_markdown(self._authority_markdown())
-            self.take_button = gui.add_button(
-                "Take command",
-                icon=viser.Icon.STEERING_WHEEL,
-                hint="claim command authority (takes it from another operator)",
-            )
-            take = functools.partial(self.client.claim_authority, force=True)
-            self.take_button.on_click(lambda _e: self._request_authority(take))
-            self.release_button = gui.add_button("Release command", icon=viser.Icon.HAND_OFF)
-            self.release_button.on_click(lambda _e: self._request_authority(self.client.release_authority))
+        self.authority_status = gui.add_markdown(self._authority_markdown())
+        self.take_button = gui.add_button(
+            "Take command",
+            icon=viser.Icon.STEERING_WHEEL,
+            hint="claim command authority (takes it from another operator)",
+        )
+        take = functools.partial(self.client.claim_authority, force=True)
+        self.take_button.on_click(lambda _e: self._request_authority(take))
+        self.release_button = gui.add_button("Release command", icon=viser.Icon.HAND_OFF)
+        self.release_button.on_click(lambda _e: self._request_authority(self.client.release_authority))
 
     def _build_joints_panel(self) -> None:
         gui = self.server.gui
-        lower, upper = self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad
-        with gui.add_folder("Joints", order=40):
-            self.mode = gui.add_dropdown(
-                "Mode",
-                ("live", "apply"),
-                initial_value="apply",
-                hint="live: send while dragging (rate-limited); apply: send on Apply",
-            )
-            self.sliders = []
-            for i, name in enumerate(JOINT_NAMES):
-                slider = gui.add_slider(
-                    name,
-                    min=float(lower[i]),
-                    max=float(upper[i]),
-                    step=0.001,
-                    initial_value=float(self._ghost_q[i]),
-                    hint=f"{name} target (rad); limits from P/sim/info",
-                )
-                slider.on_update(lambda event, i=i: self._on_slider(i, event))
-                self.sliders.append(slider)
-            self.joint_readout = gui.add_markdown(self._joint_readout(None))
-            self.apply_button = gui.add_button("Apply joint targets", icon=viser.Icon.SEND)
-            self.apply_button.on_click(lambda _e: self._send_joint_targets())
-            self.ghost_to_arm = gui.add_button(
-                "Ghost to telemetry",
-                icon=viser.Icon.ARROW_BACK_UP,
-                hint="put the sliders and the ghost back on the telemetered arm",
-            )
-            self.ghost_to_arm.on_click(lambda _e: self._reset_ghost())
-            self.show_ghost = gui.add_checkbox("Show ghost arm", True)
-            self.show_ghost.on_update(lambda _e: self.scene.set_ghost_visible(self.show_ghost.value))
-            self.show_frames = gui.add_checkbox("Show D-H frames", False)
-            self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
+        self.units = gui.add_dropdown(
+            "Angles",
+            tuple(ANGLE_UNITS),
+            initial_value=self._unit.name,
+            hint="how the sliders and the table show angles (shared by every browser tab; the wire is radians)",
+        )
+        self.units.on_update(lambda _e: self._set_unit(ANGLE_UNITS[self.units.value]))
+        self.mode = gui.add_dropdown(
+            "Mode",
+            ("live", "apply"),
+            initial_value="apply",
+            hint="live: send while dragging (rate-limited); apply: send on Apply",
+        )
+        self.sliders = []
+        for i, name in enumerate(JOINT_NAMES):
+            slider = gui.add_slider(name, min=-1.0, max=1.0, step=1.0, initial_value=0.0)
+            slider.on_update(lambda event, i=i: self._on_slider(i, event))
+            self.sliders.append(slider)
+        self._lower_rad = self.scene_model.joint_lower_rad.copy()
+        self._upper_rad = self.scene_model.joint_upper_rad.copy()
+        self._show_sliders(self._ghost_q)
+        self.apply_button = gui.add_button("Apply joint targets", icon=viser.Icon.SEND)
+        self.apply_button.on_click(lambda _e: self._send_joint_targets())
+        self.ghost_to_arm = gui.add_button(
+            "Ghost to telemetry",
+            icon=viser.Icon.ARROW_BACK_UP,
+            hint="put the sliders and the ghost back on the telemetered arm",
+        )
+        self.ghost_to_arm.on_click(lambda _e: self._reset_ghost())
+        self.joint_readout = gui.add_markdown(self._joint_readout(None))
+        self.show_ghost = gui.add_checkbox("Show ghost arm", True)
+        self.show_ghost.on_update(lambda _e: self.scene.set_ghost_visible(self.show_ghost.value))
+        self.show_frames = gui.add_checkbox("Show D-H frames", False)
+        self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
 
     def _build_cut_panel(self) -> None:
         gui = self.server.gui
-        with gui.add_folder("Autonomous cut", order=30):
-            self.cut_status = gui.add_markdown("Drag the two handles on the blanket to set the cut line.")
+        self.cut_status = gui.add_markdown("Drag the two handles on the blanket to set the cut line.")
+        self.start_cut_button = gui.add_button(
+            "Start autonomous cut", icon=viser.Icon.SCISSORS, disabled=True, color="green"
+        )
+        self.start_cut_button.on_click(lambda _e: self._start_cut())
+        self.abort_button = gui.add_button(
+            "Abort cut", icon=viser.Icon.PLAYER_STOP, color="orange", hint="retract the blade and end the cut"
+        )
+        self.abort_button.on_click(lambda _e: self.client.abort_cut())
+        with gui.add_folder("Cut line"):
             self.cut_start_uv = gui.add_vector2("Start (u, v) m", (-0.2, 0.0), step=0.01)
             self.cut_end_uv = gui.add_vector2("End (u, v) m", (0.2, 0.0), step=0.01)
             self.cut_start_uv.on_update(lambda e: self._on_cut_uv("start", e))
             self.cut_end_uv.on_update(lambda e: self._on_cut_uv("end", e))
             self.cut_speed = gui.add_slider("Speed (m/s)", min=0.01, max=0.1, step=0.01, initial_value=0.1)
             self.cut_speed.on_update(self._on_cut_speed)
-            self.start_cut_button = gui.add_button(
-                "Start autonomous cut", icon=viser.Icon.SCISSORS, disabled=True, color="green"
-            )
-            self.start_cut_button.on_click(lambda _e: self._start_cut())
-            self.abort_button = gui.add_button("Abort cut", icon=viser.Icon.PLAYER_STOP, color="orange")
-            self.abort_button.on_click(lambda _e: self.client.abort_cut())
-            self.stop_button = gui.add_button(
-                "Stop", icon=viser.Icon.HAND_STOP, color="red", hint="hold the arm where it is; cancels any task"
-            )
-            self.stop_button.on_click(lambda _e: self._stop_arm())
 
     def _build_task_panel(self) -> None:
         gui = self.server.gui
-        with gui.add_folder("Task", order=20):
-            self.task_progress = gui.add_progress_bar(0.0, color="yellow")
-            self.task_status = gui.add_markdown(self._task_markdown(None))
-
-    def _build_cameras_panel(self) -> None:
-        """A pane per camera of the scene model (``era_common.cameras``), in its order."""
-        gui = self.server.gui
-        with gui.add_folder("Cameras", order=10):
-            placeholder = np.zeros((48, 64, 3), dtype=np.uint8)
-            self.camera_images = {}
-            self.camera_labels = {}
-            for camera in self.scene_model.cameras:
-                label = camera.label
-                self.camera_images[camera.name] = gui.add_image(placeholder, label=label, format="jpeg")
-                self.camera_labels[camera.name] = gui.add_markdown(f"**{label}**: waiting for frames")
+        self.task_status = gui.add_markdown(self._task_markdown(None))
+        self.task_progress = gui.add_progress_bar(0.0, color="yellow")
 
     def _build_link_panel(self) -> None:
         """The editable delays: labels, defaults and ranges from ``LinkSettings``."""
         gui = self.server.gui
-        with gui.add_folder("Link", order=50):
-            self.up_delay = _link_number(gui, "up_delay_s")
-            self.down_delay = _link_number(gui, "down_delay_s")
-            self.link_apply = gui.add_button("Apply link delays", icon=viser.Icon.CLOCK)
-            self.link_apply.on_click(lambda _e: self._apply_link())
-            self.link_status = gui.add_markdown("")
-            # Telemetry the client dropped as malformed: one line per key, hidden while there is none.
-            self.rejected_log = gui.add_html("", visible=False)
+        self.up_delay = _link_number(gui, "up_delay_s")
+        self.down_delay = _link_number(gui, "down_delay_s")
+        self.link_apply = gui.add_button("Apply link delays", icon=viser.Icon.CLOCK)
+        self.link_apply.on_click(lambda _e: self._apply_link())
+        self.link_status = gui.add_markdown("")
+        # Telemetry the client dropped as malformed: one line per key, hidden while there is none.
+        self.rejected_log = gui.add_html("", visible=False)
 
     def _build_events_panel(self) -> None:
-        with self.server.gui.add_folder("Events", order=60):
-            self.event_log = self.server.gui.add_html("")
+        self.event_log = self.server.gui.add_html("")
         self._link_loaded = False
 
     # -- operator actions --------------------------------------------------------------------
@@ -236,8 +280,46 @@ class ConsoleApp:
         # Within the joint limits, as the arm is: odd telemetry must not send the planner astray.
         return np.clip(np.array(state["position"]), self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad)
 
+    @property
+    def slider_targets_rad(self) -> np.ndarray:
+        """The joint sliders' angles in radians (the wire's unit), whatever unit they show."""
+        return self._slider_q()
+
     def _slider_q(self) -> np.ndarray:
-        return np.array([s.value for s in self.sliders], dtype=float)
+        """The sliders' angles in radians (the wire's unit), whatever unit they show."""
+        return np.array([s.value for s in self.sliders], dtype=float) / self._unit.per_rad
+
+    def _show_sliders(self, q_rad) -> None:
+        """Put the sliders on ``q_rad`` (clipped to the joint limits), in the unit they show now.
+
+        Range and value are set in an order that never leaves the old value outside the new range
+        (the page would clamp it).
+        """
+        u = self._unit
+        for i, slider in enumerate(self.sliders):
+            lower, upper = round(self._lower_rad[i] * u.per_rad, 6), round(self._upper_rad[i] * u.per_rad, 6)
+            value = float(np.clip(round(float(q_rad[i]) * u.per_rad, 6), lower, upper))
+            slider.min, slider.max = min(slider.min, lower), max(slider.max, upper)
+            slider.step = u.step
+            slider.precision = u.precision  # viser derives it only at creation; Mantine rounds to it
+            slider.value = value
+            slider.min, slider.max = lower, upper
+            slider.label = f"{JOINT_NAMES[i]} ({u.symbol.strip()})"
+            slider.hint = (
+                f"{JOINT_NAMES[i]} target, {u.show(self._lower_rad[i])} .. {u.show(self._upper_rad[i])} "
+                "(limits from P/sim/info)"
+            )
+
+    def _set_unit(self, unit: AngleUnit) -> None:
+        if unit == self._unit:
+            return
+        q = self._slider_q()
+        self._unit = unit
+        self._show_sliders(q)
+        with self._lock:
+            self._ghost_q = q
+        state = self.client.state()
+        _set_content(self.joint_readout, self._joint_readout(state))
 
     def _on_slider(self, i: int, event: viser.GuiEvent) -> None:
         with self._lock:
@@ -248,9 +330,8 @@ class ConsoleApp:
                 self._live_pending = True
         self.scene.set_ghost(self._ghost_q)
 
-    def _set_sliders(self, q) -> None:
-        for slider, value in zip(self.sliders, q, strict=True):
-            slider.value = float(np.clip(value, slider.min, slider.max))
+    def _set_sliders(self, q_rad) -> None:
+        self._show_sliders(q_rad)  # not under the lock: viser runs the sliders' callbacks as it sets them
         with self._lock:
             self._ghost_q = self._slider_q()
         self.scene.set_ghost(self._ghost_q)
@@ -265,7 +346,7 @@ class ConsoleApp:
         if self._seen_target is not None and np.abs(target - self._seen_target).max() < 1e-6:
             return
         self._seen_target = target
-        unsent = self._synced_q is not None and np.abs(self._slider_q() - self._synced_q).max() > 1.5e-3
+        unsent = self._synced_q is not None and np.abs(self._slider_q() - self._synced_q).max() > UNSENT_RAD
         round_trip_s = float(self.up_delay.value) + float(self.down_delay.value)
         if unsent or time.monotonic() - self._last_edit_s < round_trip_s + 1.0:
             return
@@ -284,8 +365,11 @@ class ConsoleApp:
             self._set_sliders(q)
             self._synced_q = self._slider_q()
 
-    def _stop_arm(self) -> None:
-        self.client.stop()
+    def _stop_arm(self, event=None) -> None:
+        """Stop (button or Esc): accepted from any operator; the event names who sent it."""
+        seq = self.client.stop()
+        who = getattr(getattr(event, "client", None), "client_id", None)
+        log.info("sent tc/stop seq %d (browser client %s)", seq, who)
         # The ghost shows what was commanded: after a stop that is "hold here".
         self._reset_ghost()
 
@@ -364,9 +448,14 @@ class ConsoleApp:
             return
         if info.get("authority") is not None and info["authority"] != self._authority:
             self._set_authority(info["authority"])
-        for slider, joint in zip(self.sliders, info["joints"], strict=True):
-            slider.min, slider.max = float(joint["lower"]), float(joint["upper"])
-        unshown = {c.get("name") for c in info.get("cameras", [])} - set(self.camera_images) - self._unshown_cameras
+        lower = np.array([float(j["lower"]) for j in info["joints"]])
+        upper = np.array([float(j["upper"]) for j in info["joints"]])
+        if not (np.array_equal(lower, self._lower_rad) and np.array_equal(upper, self._upper_rad)):
+            q = self._slider_q()
+            self._lower_rad, self._upper_rad = lower, upper
+            self._show_sliders(q)
+        panes = {c.name for c in self.scene_model.cameras}
+        unshown = {c.get("name") for c in info.get("cameras", [])} - panes - self._unshown_cameras
         if unshown:  # a sim with cameras this console's model lacks: say so once, not drop them silently
             self._unshown_cameras |= unshown
             log.warning("the sim has cameras %s that this console has no pane for", sorted(unshown, key=str))
@@ -384,10 +473,6 @@ class ConsoleApp:
         if text or lost != self._lost:
             self._lost = lost
             _set_content(self.banner, self._banner_html(None if lost else self.client.telemetry_age(), since))
-        # Camera panes first, in their own websocket batch: the viewer applies batches that touch only
-        # the GUI at once, but scene updates wait for its next 3D frame (slow on software WebGL).
-        self._refresh_cameras()
-        self.server.flush()
         if state is not None:
             q = np.array(state["position"])
             if self._drawn_q is None or np.abs(q - self._drawn_q).max() > POSE_RESOLUTION_RAD:
@@ -429,64 +514,54 @@ class ConsoleApp:
                     self._authority_event_seq = event["seq"]
                     self._set_authority(event["authority"])
 
-    def _refresh_cameras(self) -> None:
-        for camera in self.scene_model.cameras:
-            name, label = camera.name, camera.label
-            frame = self.client.latest_frame(name)
-            if frame is None:
-                continue
-            if frame.meta.get("seq") != self._camera_seq[name]:
-                self._camera_seq[name] = frame.meta.get("seq")
-                show_jpeg(self.camera_images[name], frame.jpeg)
-            if self._tick % TEXT_EVERY:
-                continue
-            fps = self.client.rate_hz(f"camera/{name}")
-            _set_content(
-                self.camera_labels[name],
-                (
-                    f"**{label}** · age {frame.age_s:.2f} s · {fps:.1f} fps received · "
-                    f"{frame.meta.get('width')}×{frame.meta.get('height')} · frame {frame.meta.get('seq')}"
-                ),
-            )
-
     # -- text --------------------------------------------------------------------------------
-    @staticmethod
-    def _banner_html(age_s: float | None, since_s: float | None = None) -> str:
+    def _banner_html(self, age_s: float | None, since_s: float | None = None) -> str:
+        """The banner: telemetry live (age) or lost, and who holds command."""
+        command = html.escape(self._command_words())
         if age_s is None:
             detail = "no telemetry yet" if since_s is None else f"no telemetry for {since_s:.1f} s"
             return (
                 "<div id='era-banner' data-state='lost' style='background:#b3261e;color:white;padding:8px;"
                 f"border-radius:6px;font-weight:600'>NO TELEMETRY — {detail}: sim server down or unreachable."
-                "</div>"
+                f"<div style='font-weight:400;font-size:12px'>{command}</div></div>"
             )
         return (
             "<div id='era-banner' data-state='live' style='background:#1e6b34;color:white;padding:8px;"
-            f"border-radius:6px'>Telemetry live · age {age_s:.2f} s</div>"
+            f"border-radius:6px'>Telemetry live · age {age_s:.2f} s"
+            f"<div style='font-size:12px'>{command}</div></div>"
         )
 
-    @staticmethod
-    def _joint_readout(state: dict | None) -> str:
-        if state is None:
-            return "Telemetered joints: —"
-        rows = ["| joint | telemetry (rad) | target (rad) |", "|---|---|---|"]
-        for name, q, t in zip(state["name"], state["position"], state["target"], strict=True):
-            rows.append(f"| {html.escape(name)} | {_angle(q)} | {_angle(t)} |")
-        return "\n".join(rows)
+    def _command_words(self) -> str:
+        holder = self._authority.get("holder")
+        if holder is None:
+            return "Command: open to anyone"
+        return "Command: you" if holder == self.client.operator else f"Command: {holder} (yours are rejected)"
+
+    def _joint_readout(self, state: dict | None) -> str:
+        return joint_table(state, self._unit)
 
     @staticmethod
     def _task_markdown(task: dict | None) -> str:
+        """State and phase as one ("approach · plunge"), then the two fractions, named apart."""
         if task is None:
-            return "Cut: no task telemetry yet"
-        lines = [f"**State:** `{html.escape(task['state'])}` · progress {100 * task.get('progress', 0):.0f} %"]
+            return "**Task:** no task telemetry yet"
+        state, phase = str(task["state"]), task.get("phase")
+        words = state if phase in (None, state) else f"{state} · {phase}"
+        lines = [f"**Task:** `{html.escape(words)}`"]
+        if task.get("message"):
+            lines[0] += f" — {html.escape(task['message'])}"
+        if state != "idle":
+            timing = f"time through plan {100 * task.get('progress', 0):.0f} %"
+            if task.get("completion") is not None:
+                length = task.get("line_length_m")
+                of = f" of {1000 * length:.0f} mm" if length else ""
+                timing += f" · line cut {100 * task['completion']:.1f} %{of}"
+            lines.append(timing)
         if task.get("cut_length_m"):
             lines.append(
-                f"cut {1000 * task['cut_length_m']:.0f} mm · deviation RMS {1000 * task['deviation_rms_m']:.2f} mm, "
-                f"max {1000 * task['deviation_max_m']:.2f} mm"
+                f"blade path {1000 * task['cut_length_m']:.0f} mm · deviation RMS "
+                f"{1000 * task['deviation_rms_m']:.2f} mm, max {1000 * task['deviation_max_m']:.2f} mm"
             )
-        if "completion" in task:
-            lines.append(f"completion {100 * task['completion']:.1f} %")
-        if task.get("message"):
-            lines.append(html.escape(task["message"]))
         return "  \n".join(lines)
 
     def _link_markdown(self) -> str:
@@ -548,9 +623,21 @@ def _eta(seconds: float) -> str:
     return f"in {seconds:.1f} s" if seconds > 0 else f"{-seconds:.1f} s ago"
 
 
-def _angle(rad: float) -> str:
-    """A telemetered angle for the joint table: fixed point, or exponent form when absurdly large."""
-    return f"{rad:+.4f}" if abs(rad) < 1e6 else f"{rad:+.3e}"
+def joint_table(state: dict | None, unit: AngleUnit) -> str:
+    """The telemetered and target angles of a ``P/tm/joint_states`` body, as a markdown table in ``unit``."""
+    if state is None:
+        return "Telemetered joints: —"
+    head = unit.symbol.strip()
+    rows = [f"| joint | telemetry ({head}) | target ({head}) |", "|---|---|---|"]
+    for name, q, t in zip(state["name"], state["position"], state["target"], strict=True):
+        shown = (_number(angle * unit.per_rad, unit.digits) for angle in (q, t))
+        rows.append(f"| {html.escape(name)} | {' | '.join(shown)} |")
+    return "\n".join(rows)
+
+
+def _number(value: float, digits: int = 2) -> str:
+    """A telemetered value for a table: fixed point, or exponent form when absurdly large."""
+    return f"{value:+.{digits}f}" if abs(value) < 1e6 else f"{value:+.3e}"
 
 
 def _clock(stamp) -> str:

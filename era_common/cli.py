@@ -29,5 +29,7 @@ class StartupError(Exception):
 def configure_logging(level: str) -> None:
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     if logging.getLevelName(level) > logging.DEBUG:
-        # PyOpenGL says at INFO on every start that an optional accelerator is missing: debug noise.
-        logging.getLogger("OpenGL").setLevel(logging.WARNING)
+        # PyOpenGL says at INFO on every start that an optional accelerator is missing, and
+        # websockets says at INFO that it listens and that each browser connection opened: noise.
+        for name in ("OpenGL", "websockets"):
+            logging.getLogger(name).setLevel(logging.WARNING)

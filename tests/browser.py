@@ -59,3 +59,20 @@ def slider(page, label: str):
     label_el = page.locator("label", has_text=label).first
     for_id = label_el.get_attribute("for")
     return page.locator(f"[id='{for_id}'] [role=slider]")
+
+
+#: A page function (arg: [camera names, width, height]): true once every camera pane of the page
+#: script (console/static/console.js) has drawn a frame of that size that is not all black.
+PANES_DRAWN = """([names, w, h]) => names.every((name) => {
+    const c = document.getElementById(`era-cam-${name}`);
+    if (!c || c.dataset.seq === "" || c.width !== w || c.height !== h) return false;
+    const px = c.getContext("2d").getImageData(0, 0, w, h).data;
+    for (let i = 0; i < px.length; i += 4 * 97) if (px[i] + px[i + 1] + px[i + 2] > 30) return true;
+    return false;
+})"""
+
+
+def show_tab(page, name: str) -> None:
+    """Open the console's tab ``name`` (Operate, Joints, Link, Events, Authority)."""
+    page.get_by_role("tab", name=name).click(force=True)
+    page.get_by_role("tab", name=name, selected=True).wait_for(timeout=10_000)

@@ -144,3 +144,25 @@ class Program:
 
     def __exit__(self, *exc) -> None:
         self.kill()
+
+
+def console_frame(url: str, match, timeout_s: float = 15.0) -> tuple[dict, bytes]:
+    """The first frame on a console's frame channel (``/era/frames``) whose header satisfies ``match``.
+
+    Returns (header, JPEG bytes); fails the test after ``timeout_s``.
+    """
+    from websockets.sync.client import connect
+
+    from console.frame_channel import FRAMES_PATH, decode_frame
+
+    deadline = time.monotonic() + timeout_s
+    with connect(url.replace("http://", "ws://") + FRAMES_PATH, max_size=None, open_timeout=timeout_s) as ws:
+        while True:
+            left = deadline - time.monotonic()
+            assert left > 0, f"no matching frame on {url}{FRAMES_PATH} in {timeout_s} s"
+            try:
+                header, jpeg = decode_frame(ws.recv(timeout=left))
+            except TimeoutError:
+                continue
+            if match(header):
+                return header, jpeg

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import shutil
+from urllib.request import urlopen
 
 import mujoco
 import numpy as np
@@ -14,7 +16,7 @@ from era_common.assets import build as builder
 from era_common.cameras import CAMERAS, CameraSpec
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel, load_model
-from tests.helpers import client_for, free_port, running_server
+from tests.helpers import client_for, console_frame, free_port, running_server
 
 #: A third camera, on the end-effector's side, looking at the blade.
 SIDE = CameraSpec("side", "side_cam", "side camera", 50.0, (-0.5, 0.2, 0.0), (0.8, 0.0, 0.0), (0, 0, 1))
@@ -73,11 +75,13 @@ def test_a_third_camera_is_rendered_published_listed_and_shown(three_camera_scen
         assert info["cameras"][2] == {"name": "side", "fovy": 50.0, "width": 64, "height": 48, "fps": 10.0}
         app = ConsoleApp(client, port=free_port(), scene_model=three_camera_scene)
         try:
-            assert list(app.camera_images) == ["tool", "base", "side"]
-            assert app.camera_images["side"].label == "side camera"
+            with urlopen(app.url + "/era/config.json") as response:  # what the page builds its panes from
+                panes = json.load(response)["cameras"]
+            assert panes[2] == {"name": "side", "label": "side camera"} and len(panes) == 3
             client.wait_for(lambda c: all(c.latest_frame(n) is not None for n in ("tool", "base", "side")), 30)
             frame = client.latest_frame("side")
             assert (frame.meta["width"], frame.meta["height"]) == (64, 48) and frame.jpeg[:2] == b"\xff\xd8"
-            client.wait_for(lambda _c: app._camera_seq["side"] is not None, 10)
+            header, _jpeg = console_frame(app.url, lambda h: h["camera"] == "side")
+            assert (header["width"], header["height"]) == (64, 48)
         finally:
             app.close()

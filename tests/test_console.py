@@ -15,7 +15,7 @@ import pytest
 
 from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
-from tests.browser import chromium_page, require_chromium, slider
+from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider
 from tests.helpers import client_for, free_port
 
 DELAY_S = 0.2
@@ -76,17 +76,13 @@ def page(teleop):
 
 
 def test_page_shows_six_joint_sliders_and_a_pane_per_camera(page, teleop):
+    show_tab(page, "Joints")
     for i in range(1, 7):
         assert slider(page, f"joint{i}").count() == 1
     for camera in CAMERAS:
         assert page.get_by_text(camera.label, exact=False).count() >= 1
-    # every pane shows decoded camera images of the advertised size
-    page.wait_for_function(
-        "n => [...document.querySelectorAll('img')].filter(i => i.src.startsWith('blob:') && i.naturalWidth === 320)"
-        ".length >= n",
-        arg=len(CAMERAS),
-        timeout=60_000,
-    )
+    # every pane draws decoded camera images of the advertised size
+    page.wait_for_function(PANES_DRAWN, arg=[[c.name for c in CAMERAS], 320, 240], timeout=60_000)
     page.screenshot(path=os.path.join(os.environ.get("ERA_SCREENSHOT_DIR", "/tmp"), "era_console.png"))
 
 
@@ -97,6 +93,7 @@ def test_moving_a_slider_sends_tc_joints_and_the_arm_follows(page, teleop):
     with options.open() as session, client_for(endpoint) as watcher:
         sub = session.declare_subscriber("era/tc/joints", lambda s: seen.append(json.loads(s.payload.to_bytes())))
         watcher.wait_for(lambda c: c.state() is not None, timeout=20)
+        show_tab(page, "Joints")
         track = page.locator(f"[id='{page.locator('label', has_text='joint1').first.get_attribute('for')}']")
         track.scroll_into_view_if_needed()
         box = track.bounding_box()
@@ -108,7 +105,7 @@ def test_moving_a_slider_sends_tc_joints_and_the_arm_follows(page, teleop):
         sub.undeclare()
         assert seen, "no P/tc/joints command was sent"
         q_goal = seen[-1]["position"]
-        assert q_goal[0] > 0.3  # about 70 % along the joint1 slider
+        assert 0.5 < q_goal[0] < 0.75  # about 70 % along the joint1 slider: +36° of -90..+90°
         watcher.wait_for(lambda c: abs(c.state()["position"][0] - q_goal[0]) < 2e-3, timeout=30)
 
 
@@ -127,6 +124,7 @@ def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop)
     _url, endpoint, _lines = teleop
     with client_for(endpoint) as watcher:
         watcher.wait_for(lambda c: c.state() is not None, timeout=20)
+        show_tab(page, "Operate")
         set_vector2(page, "Start (u, v) m", (-0.15, 0.05))
         set_vector2(page, "End (u, v) m", (0.15, 0.05))
         page.wait_for_selector("text=Feasible", timeout=60_000)
@@ -138,12 +136,31 @@ def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop)
         )
         button.click()
         watcher.wait_for(lambda c: (c.task() or {}).get("state") in ("approach", "cutting"), timeout=20)
+        # While it runs, on a 1366x768 screen: Stop and both camera panes in view, the panes drawing
+        # new frames although the moving arm keeps the 3D view busy.
+        page.set_viewport_size({"width": 1366, "height": 768})
+        try:
+            in_view = [page.get_by_role("button", name="Stop (Esc)")]
+            in_view += [page.locator(f"#era-cam-{c.name}") for c in CAMERAS]
+            for element in in_view:
+                box = element.bounding_box()
+                assert box and box["x"] >= 0 and box["y"] >= 0, box
+                assert box["x"] + box["width"] <= 1366 and box["y"] + box["height"] <= 768, box
+            drawn = page.evaluate("() => Object.values(window.eraConsole.stats).map((s) => s.drawn)")
+            page.wait_for_function(
+                "before => Object.values(window.eraConsole.stats).every((s, i) => s.drawn >= before[i] + 10)",
+                arg=drawn,
+                timeout=30_000,
+            )
+            page.screenshot(path=os.path.join(os.environ.get("ERA_SCREENSHOT_DIR", "/tmp"), "era_console_cut.png"))
+        finally:
+            page.set_viewport_size({"width": 1500, "height": 950})
         watcher.wait_for(lambda c: (c.task() or {}).get("state") in ("done", "failed", "aborted"), timeout=180)
         task = watcher.task()
         assert task["state"] == "done", task
         assert task["completion"] >= 0.99
         assert task["deviation_max_m"] <= 2e-3
-        page.wait_for_selector("text=done", timeout=10_000)
+        page.wait_for_selector("text=line cut 100.0 %", timeout=10_000)
 
 
 def click(page, name: str) -> None:
@@ -160,9 +177,11 @@ def test_stop_holds_the_arm(page, teleop):
         watcher.move_joints(goal)
         watcher.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.02, timeout=20)
         count = watcher.event_count
-        click(page, "Stop")
+        show_tab(page, "Link")  # Esc stops from any tab, whatever has the focus
+        page.locator("body").press("Escape")
         event = watcher.wait_for_event(("accepted", "rejected"), timeout=10, after=count)
         assert event["ref"]["key"] == "era/tc/stop" and event["code"] == "accepted", event
+        assert event["ref"]["operator"] != watcher.operator and "sent by" in event["message"], event
 
         def on_hold(c) -> bool:
             state = c.state()
@@ -189,10 +208,13 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
     _url, endpoint, _lines = teleop
     with client_for(endpoint) as other:
         other.wait_for(lambda c: c.state() is not None, timeout=20)
+        show_tab(page, "Authority")
         click(page, "Take command")
         other.wait_for(lambda c: c.authority()["holder"] is not None, timeout=20)
         console_operator = other.authority()["holder"]
         page.wait_for_selector("text=You hold command authority", timeout=20_000)
+        page.wait_for_selector("#era-banner >> text=Command: you", timeout=20_000)
+        show_tab(page, "Operate")
         try:
             refused = other.wait_for_event(("accepted", "rejected"), ref_seq=other.move_joints([0.0] * 6))
             assert refused["code"] == "rejected" and f"held by '{console_operator}'" in refused["message"]
@@ -214,9 +236,57 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
             wait_enabled(page, "Start autonomous cut")
             press("Start autonomous cut", "cut", ("approach", "cutting"))
             other.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.01, timeout=20)
-            stopped = press("Stop", "stop", ("aborted",))
+            stopped = press("Stop (Esc)", "stop", ("aborted",))
             assert "cancelled by tc/stop" in other.task()["message"], (stopped, other.task())
             other.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-4, timeout=20)
         finally:
+            show_tab(page, "Authority")
             click(page, "Release command")
             other.wait_for(lambda c: c.authority()["holder"] is None, timeout=20)
+
+
+def choose(page, select_id: str, option: str) -> None:
+    """Pick ``option`` in the Mantine select (a viser dropdown) whose input has ``select_id``."""
+    page.locator(f"[id='{select_id}']").click(force=True)
+    page.get_by_role("option", name=option, exact=True).click(force=True)
+
+
+def test_angles_show_in_degrees_and_the_units_toggle_changes_them(page, teleop):
+    show_tab(page, "Joints")
+    assert page.locator("label", has_text="joint1 (°)").count() == 1
+    thumb = slider(page, "joint1 (°)")
+    assert (thumb.get_attribute("aria-valuemin"), thumb.get_attribute("aria-valuemax")) == ("-90", "90")
+    page.wait_for_selector("text=telemetry (°)", timeout=10_000)
+    units = page.locator("label", has_text="Angles").first.get_attribute("for")
+    choose(page, units, "radians")
+    page.wait_for_selector("label:has-text('joint1 (rad)')", timeout=10_000)
+    page.wait_for_selector("text=telemetry (rad)", timeout=10_000)
+    assert slider(page, "joint1 (rad)").get_attribute("aria-valuemax") == "1.570796"
+    choose(page, units, "degrees")
+    page.wait_for_selector("label:has-text('joint1 (°)')", timeout=10_000)
+
+
+#: Installed on the document in the bubble phase, where viser's camera controls listen.
+RECORD_DOCUMENT_KEYS = (
+    "() => { window.keysSeen = []; document.addEventListener('keydown', (e) => keysSeen.push(e.key)); }"
+)
+
+
+def test_arrow_keys_on_a_slider_move_it_by_a_tenth_of_a_degree_and_not_the_3d_view(page, teleop):
+    show_tab(page, "Joints")
+    page.evaluate(RECORD_DOCUMENT_KEYS)
+    thumb = slider(page, "joint6 (°)")
+    before = float(thumb.get_attribute("aria-valuenow"))
+    thumb.focus()
+    for _ in range(3):
+        thumb.press("ArrowRight")
+    page.wait_for_function(
+        "([el, v]) => Math.abs(parseFloat(el.getAttribute('aria-valuenow')) - v) < 1e-6",
+        arg=[thumb.element_handle(), round(before + 0.3, 1)],
+        timeout=10_000,
+    )
+    assert page.evaluate("() => keysSeen") == []  # the view's keyboard controls never saw them
+    page.evaluate("() => document.activeElement.blur()")
+    page.keyboard.press("ArrowRight")  # elsewhere the arrows are the 3D view's, as in viser
+    assert page.evaluate("() => keysSeen") == ["ArrowRight"]
+    page.get_by_role("button", name="Ghost to telemetry").click(force=True)

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import time
+from urllib.error import HTTPError
+from urllib.request import urlopen
 
 import numpy as np
+import pytest
 
 from console.app import ConsoleApp
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, free_port, running_server
+from tests.helpers import client_for, console_frame, free_port, running_server
 
 
 def wait_until(predicate, timeout: float, what: str) -> None:
@@ -27,12 +30,12 @@ def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
         app = ConsoleApp(console_client, port=free_port())
         try:
             wait_until(lambda: console_client.state() is not None, 20, "telemetry")
-            assert app.server.get_host() == "127.0.0.1"
+            assert app.front_door.host == "127.0.0.1" and app.server.get_host() == "127.0.0.1"
             # Another operator moves the arm: the console's ghost and sliders follow the new target.
             goal = np.array([0.3, 0.2, -0.2, 0.1, 0.0, 0.0])
             other_operator.move_joints(goal)
             wait_until(lambda: np.abs(app.scene.ghost_q - goal).max() < 2e-3, 20, "the ghost on the new target")
-            np.testing.assert_allclose([s.value for s in app.sliders], goal, atol=2e-3)
+            np.testing.assert_allclose(app.slider_targets_rad, goal, atol=2e-3)
             wait_until(lambda: "tc/joints accepted" in app.event_log.content, 10, "the event log")
 
             # The default line across the middle of the blanket is feasible and may be started.
@@ -64,40 +67,39 @@ def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
             app.close()
 
 
-def _viser_wire_bytes(message: bytes) -> bytes:
-    """One viser websocket message, its zstd-compressed msgpack part decompressed (viser 1.1's layout:
-    8-byte raw size, 8-byte compressed size, the zstd frame, then raw binary buffers)."""
-    import zstandard
-
-    compressed_size = int.from_bytes(message[8:16], "little")
-    inner = zstandard.ZstdDecompressor().decompress(message[16 : 16 + compressed_size])
-    return inner + message[16 + compressed_size :]
-
-
-def test_jpeg_pass_through_sends_the_camera_bytes_unchanged_to_a_browser_connection():
-    """show_jpeg relies on viser internals: a viser that changes them fails here, not in the field."""
-    import cv2
+def test_one_public_port_relays_viser_and_passes_the_camera_bytes_through_unchanged():
+    """The front door: viser's page and websocket relayed, the frame channel carrying the very JPEG
+    bytes the client received, the latest-frame route, and a page of another origin refused."""
     import viser
+    from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
 
-    from console.image_passthrough import show_jpeg
+    cameras = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
+    with running_server(LinkSettings(0.0, 0.0), **cameras) as (_server, ep), client_for(ep) as client:
+        received: dict[int, bytes] = {}
 
-    port = free_port()
-    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
-    try:
-        pane = server.gui.add_image(np.zeros((8, 8, 3), np.uint8), label="camera", format="jpeg")
-        _ok, encoded = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 255, (48, 64, 3), np.uint8))
-        jpeg = encoded.tobytes()
-        with connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
-            show_jpeg(pane, jpeg)
-            deadline = time.monotonic() + 10
-            while True:
-                assert time.monotonic() < deadline, "the JPEG bytes never reached the websocket"
-                try:
-                    message = ws.recv(timeout=1)
-                except TimeoutError:
-                    continue
-                if isinstance(message, bytes) and jpeg in _viser_wire_bytes(message):
-                    break
-    finally:
-        server.stop()
+        def keep(kind: str, meta: dict) -> None:
+            if kind == "camera/tool":
+                received[meta["seq"]] = client.latest_frame("tool").jpeg
+
+        client.add_listener(keep)
+        app = ConsoleApp(client, port=free_port())
+        try:
+            with urlopen(app.url + "/") as response:
+                assert response.status == 200 and b"<html" in response.read().lower()
+            ws_url = app.url.replace("http://", "ws://")
+            with connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
+                assert isinstance(ws.recv(timeout=20), bytes)  # viser's first messages, through the relay
+            header, jpeg = console_frame(app.url, lambda h: h["camera"] == "tool" and h["seq"] >= 3, timeout_s=30)
+            assert jpeg == received[header["seq"]] and (header["width"], header["height"]) == (64, 48)
+            assert 0 <= header["age_s"] < 5
+            with urlopen(app.url + "/era/camera/tool.jpg") as response:
+                assert response.headers["Content-Type"] == "image/jpeg"
+                assert response.read() in received.values()
+            with pytest.raises(InvalidStatus, match="403"):
+                connect(ws_url + "/era/frames", origin="http://elsewhere.example", open_timeout=10)
+            with pytest.raises(HTTPError, match="404"):
+                urlopen(app.url + "/era/nothing-here")
+        finally:
+            app.close()
+            client.remove_listener(keep)

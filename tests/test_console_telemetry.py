@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from console import telemetry
-from console.app import ConsoleApp
+from console.app import DEGREES, RADIANS, ConsoleApp, joint_table
 from console.client import MAX_BAD_KEYS, MAX_CAMERAS, OTHER_KEYS
 from console.scene import drawable_segments, polylines_to_segments
 from console.telemetry import (
@@ -37,7 +37,7 @@ from console.telemetry import (
 from era_common.link_settings import LinkSettings
 from era_common.protocol import MAX_SEQ
 from era_common.zenoh_session import ZenohOptions
-from tests.helpers import client_for, free_port, running_server
+from tests.helpers import client_for, console_frame, free_port, running_server
 
 STAMP = 1.75e9
 JPEG = cv2.imencode(".jpg", np.full((12, 16, 3), 128, np.uint8))[1].tobytes()
@@ -364,7 +364,8 @@ def test_whatever_a_field_holds_the_sample_is_refused_or_the_console_can_show_it
         return
     # It passed: what the console does with it must work.
     if kind == "joint_states":
-        ConsoleApp._joint_readout(body)
+        joint_table(body, DEGREES)
+        joint_table(body, RADIANS)
         np.clip(np.array(body["position"]), -1.0, 1.0)
     elif kind == "task":
         ConsoleApp._task_markdown(body)
@@ -530,11 +531,12 @@ def test_odd_values_that_pass_the_checks_do_not_break_the_console(caplog):
             pub.put("events", changed(authority_event(), ("authority", "holder"), holder) | {"seq": 4})
             pub.put("camera/tool", JPEG, attachment=attachment(width=MAX_IMAGE_SIDE_PX, stamp=0))
             wait_until(lambda: app.task_progress.value == 100.0, 10, "the task panel")
-            wait_until(lambda: "+1.000e+308" in app.joint_readout.content, 10, "the joint readout")
+            wait_until(lambda: "+inf" in app.joint_readout.content, 10, "the joint readout (1e308 rad in degrees)")
             wait_until(lambda: app.scene.cuts_handle is not None, 10, "the cuts drawn")
             wait_until(lambda: "&lt;img" in app.authority_status.content, 10, "the authority panel")
             wait_until(lambda: "&lt;script&gt;" in app.event_log.content, 10, "the event log")
-            wait_until(lambda: app._camera_seq["tool"] == 7, 10, "the camera pane")
+            header, jpeg = console_frame(app.url, lambda h: h["camera"] == "tool" and h["seq"] == 7)
+            assert jpeg == JPEG and header["width"] == MAX_IMAGE_SIDE_PX
             # Only the sane polyline is drawn: 2 segments, on the blanket.
             points = app.scene.cuts_handle.points
             assert points.shape == (2, 2, 3) and np.all(np.isfinite(points)) and np.abs(points).max() < 10
@@ -613,15 +615,14 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
             goal = [0.3, 0.2, -0.2, 0.1, 0.0, 0.0]
             seq = console_client.move_joints(goal)
             assert console_client.wait_for_event(ref_seq=seq, timeout=10)["code"] == "accepted"
-            target_row = re.compile(r"\| joint1 \| \+0\.\d{4} \| \+0\.3000 \|")
+            target_row = re.compile(r"\| joint1 \| [+-]\d+\.\d{2} \| \+17\.19 \|")  # 0.3 rad, in degrees
             wait_until(lambda: target_row.search(app.joint_readout.content), 30, "the new target shown")
             wait_until(lambda: np.abs(app.scene.arm_q - goal).max() < 2e-3, 30, "the arm drawn where it went")
-            seq_before, frame_before = console_client.state()["seq"], app._camera_seq["tool"]
+            seq_before, frame_before = console_client.state()["seq"], console_client.latest_frame("tool").meta["seq"]
             time.sleep(1.0)
             assert console_client.state()["seq"] > seq_before
             assert "data-state='live'" in app.banner.content
-            wait_until(lambda: app._camera_seq["tool"] != frame_before, 10, "new camera frames shown")
-            shown = app.camera_images["tool"]._data
+            _header, shown = console_frame(app.url, lambda h: h["camera"] == "tool" and h["seq"] > frame_before)
             assert shown.startswith(b"\xff\xd8\xff") and shown.endswith(b"\xff\xd9")
             # One line per key that had bad samples, with its count.
             wait_until(lambda: app.rejected_log.content.count("era-rejected-key") == len(HOSTILE_KEYS), 5, "lines")
@@ -640,7 +641,7 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
     assert stored
     for kind, body in stored:
         if kind.startswith("camera/"):
-            assert set(body) == {"seq", "stamp", "sim_time", "width", "height"} and body["width"] == 160
+            assert {"seq", "stamp", "sim_time", "width", "height"} <= set(body) and body["width"] == 160
         else:
             telemetry.JSON_KINDS[kind].check(body)
             assert body.get("message") != "m" * 20_000 and body.get("position") != ["0"] * 6

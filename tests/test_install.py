@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.browser import chromium_page, require_chromium
+from era_common.cameras import CAMERA_NAMES
+from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab
 from tests.helpers import Program, free_port
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -124,12 +125,12 @@ def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_fil
         teleop.wait_line("era-teleop ready")
         with chromium_page(f"http://127.0.0.1:{web_port}") as page:
             page.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
-            for name in ("Start autonomous cut", "Stop", "Take command", "Apply joint targets"):
+            buttons = {"Operate": "Start autonomous cut", "Joints": "Apply joint targets", "Authority": "Take command"}
+            for tab, name in buttons.items():
+                show_tab(page, tab)
                 assert page.get_by_role("button", name=name, exact=True).count() == 1, name
-            page.wait_for_function(
-                "() => [...document.querySelectorAll('img')].filter(i => i.naturalWidth === 160).length >= 2",
-                timeout=90_000,
-            )
+            assert page.get_by_role("button", name="Stop (Esc)", exact=True).count() == 1
+            page.wait_for_function(PANES_DRAWN, arg=[list(CAMERA_NAMES), 160, 120], timeout=90_000)
             assert teleop.proc.poll() is None, teleop.output()
         assert_clean_exit(teleop)
     assert list(elsewhere.iterdir()) == [], "era-teleop wrote into the folder it was started from"

@@ -281,7 +281,7 @@ class CutTask:
                 self._enter(
                     Phase.DONE,
                     TaskState.DONE,
-                    f"done: {q.completion:.1%} of {q.length_m:.3f} m cut, deviation "
+                    f"{q.completion:.1%} of the {q.length_m:.3f} m line cut, deviation "
                     f"max {q.deviation_max_m * 1000:.2f} mm",
                 )
                 self._motion = None

@@ -1,0 +1,148 @@
+"""Camera frames to the page outside viser's message queue: a websocket per browser tab.
+
+``FrameHub`` learns of each frame the client stores (a ``TeleopClient`` listener, on Zenoh's
+thread: it only bumps a counter) and wakes the senders. Each browser tab opens one websocket on
+``FRAMES_PATH`` (same origin as the page: ``console.front_door``); its sender thread sends, per
+camera, the newest frame it has not sent yet. A slow tab therefore skips frames instead of
+queueing them, and never holds up another tab or the console.
+
+Wire format of one binary message (console → page), documented in ``docs/protocol.md``:
+    4 bytes  big-endian length N of the header
+    N bytes  UTF-8 JSON header: the frame's attachment as the sim sent it (``seq``, ``stamp``,
+             ``width``, ...), plus ``camera`` (its name), ``age_s`` (the frame's telemetry age
+             when the console handed it over, so the page needs no clock of its own) and
+             ``received_s`` (console wall time of its arrival)
+    rest     the JPEG bytes exactly as they came down the link; empty when the attachment says
+             ``unchanged`` (the page keeps the image it has, and refreshes age and rate)
+
+The console never decodes or re-encodes a frame. ``latest_jpeg`` serves a camera's latest JPEG
+at ``/era/camera/<name>.jpg`` for scripts and checks.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import socket
+import struct
+import threading
+
+from websockets.exceptions import ConnectionClosed, InvalidHandshake
+from websockets.server import ServerProtocol
+from websockets.sync.server import ServerConnection
+
+from console.client import TeleopClient
+from console.front_door import Request, drain_request, send_response
+
+log = logging.getLogger("era.console.frames")
+
+FRAMES_PATH = "/era/frames"
+HANDSHAKE_TIMEOUT_S = 5.0
+HEADER_LENGTH = struct.Struct(">I")
+
+
+def encode_frame(camera: str, meta: dict, jpeg: bytes, age_s: float, received_s: float) -> bytes:
+    """One channel message: header length, JSON header, JPEG (see the module docstring)."""
+    header = dict(meta, camera=camera, age_s=round(age_s, 4), received_s=received_s)
+    body = b"" if meta.get("unchanged") else jpeg
+    raw = json.dumps(header, separators=(",", ":")).encode()
+    return HEADER_LENGTH.pack(len(raw)) + raw + body
+
+
+def decode_frame(message: bytes) -> tuple[dict, bytes]:
+    """The header and JPEG of one channel message (``encode_frame``'s inverse; tests and tools)."""
+    (length,) = HEADER_LENGTH.unpack_from(message)
+    header = json.loads(message[HEADER_LENGTH.size : HEADER_LENGTH.size + length])
+    return header, message[HEADER_LENGTH.size + length :]
+
+
+def same_origin(request: Request) -> bool:
+    """Whether a websocket request comes from a page of this console (its Origin names our Host).
+
+    Browsers send ``Origin`` with every websocket; a page from another site could otherwise read
+    the cameras through a browser that also has the console open. Clients without a browser send
+    no Origin and are allowed, as everything on the console's port is.
+    """
+    origin = request.headers.get("origin")
+    if origin is None:
+        return True
+    host = request.headers.get("host", "")
+    return origin.split("://", 1)[-1].rstrip("/") == host
+
+
+class FrameHub:
+    """Wakes frame senders when the client stores a frame; the frames stay in the client."""
+
+    def __init__(self, client: TeleopClient, cameras: tuple[str, ...]):
+        self.client = client
+        self.cameras = cameras
+        self._cond = threading.Condition()
+        self._version = 0
+        self._closed = False
+        client.add_listener(self._on_telemetry)
+
+    def close(self) -> None:
+        self.client.remove_listener(self._on_telemetry)
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def _on_telemetry(self, kind: str, _body: dict) -> None:
+        if kind.startswith("camera/"):
+            with self._cond:
+                self._version += 1
+                self._cond.notify_all()
+
+    def wait(self, seen_version: int, timeout_s: float) -> int | None:
+        """Block until a frame newer than ``seen_version`` came (or timeout); None once closed."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._closed or self._version != seen_version, timeout_s)
+            return None if self._closed else self._version
+
+    def serve_websocket(self, sock: socket.socket, request: Request) -> None:
+        """Route handler for ``FRAMES_PATH``: handshake, then send new frames until the tab leaves."""
+        if not same_origin(request):
+            drain_request(sock, request.head_bytes)
+            send_response(sock, "403 Forbidden", b"camera frames are served to this console's own page only\n")
+            return
+        connection = ServerConnection(sock, ServerProtocol(), close_timeout=1.0)
+        try:
+            connection.handshake(timeout=HANDSHAKE_TIMEOUT_S)
+        except (InvalidHandshake, TimeoutError, OSError, EOFError):
+            connection.close_socket()
+            return
+        try:
+            self._send_frames(connection)
+        except (ConnectionClosed, OSError, TimeoutError):
+            pass
+        finally:
+            connection.close()
+
+    def _send_frames(self, connection: ServerConnection) -> None:
+        sent_seq: dict[str, object] = {}
+        version = -1
+        while True:
+            version = self.wait(version, timeout_s=1.0)
+            if version is None or connection.protocol.state.name != "OPEN":
+                return
+            for camera in self.cameras:
+                frame = self.client.latest_frame(camera)
+                if frame is None or sent_seq.get(camera) == frame.meta.get("seq"):
+                    continue
+                sent_seq[camera] = frame.meta.get("seq")
+                message = encode_frame(camera, frame.meta, frame.jpeg, frame.age_s, frame.received_s)
+                connection.send(message, text=False)
+
+    def serve_latest_jpeg(self, camera: str):
+        """A route handler answering with ``camera``'s latest JPEG (404 before the first)."""
+
+        def handler(sock: socket.socket, request: Request) -> None:
+            drain_request(sock, request.head_bytes)
+            frame = self.client.latest_frame(camera)
+            if frame is None:
+                send_response(sock, "404 Not Found", f"no frame from {camera} yet\n".encode())
+                return
+            send_response(sock, "200 OK", frame.jpeg, "image/jpeg", f"X-Era-Seq: {frame.meta.get('seq')}\r\n")
+
+        return handler
+

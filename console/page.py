@@ -1,0 +1,53 @@
+"""The console's additions to viser's page: its script, its config, and the element that loads them.
+
+viser renders an HTML element's content as markup (React's ``innerHTML``), where ``<script>``
+does not run but an element's event handler does. ``BOOTSTRAP_HTML`` is an invisible image that
+fails to load at once and, in its ``onerror``, adds ``/era/console.js`` to the page once per tab.
+Everything else lives in that file (``console/static/console.js``), served from the console's
+own origin with the routes of ``page_routes``.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from importlib.resources import files
+
+from console.frame_channel import FRAMES_PATH, FrameHub
+from console.front_door import Handler, Request, drain_request, send_response
+from era_common.cameras import CameraSpec
+
+SCRIPT_PATH = "/era/console.js"
+CONFIG_PATH = "/era/config.json"
+
+BOOTSTRAP_HTML = (
+    "<img src='data:,' alt='' style='display:none' onerror=\"if(!window.eraConsoleLoading){"
+    "window.eraConsoleLoading=1;var s=document.createElement('script');"
+    f"s.src='{SCRIPT_PATH}';document.head.appendChild(s)}}\">"
+)
+
+
+def _static(body: bytes, content_type: str) -> Handler:
+    def handler(sock: socket.socket, request: Request) -> None:
+        drain_request(sock, request.head_bytes)
+        send_response(sock, "200 OK", body, content_type)
+
+    return handler
+
+
+def page_config(cameras: tuple[CameraSpec, ...]) -> dict:
+    """What the page script needs to know: the camera panes to build, in order, and the channel."""
+    return {"cameras": [{"name": c.name, "label": c.label} for c in cameras], "frames": FRAMES_PATH}
+
+
+def page_routes(hub: FrameHub, cameras: tuple[CameraSpec, ...]) -> dict[str, Handler]:
+    """The console's routes on its front door: script, config, frame channel, latest JPEGs."""
+    script = files("console").joinpath("static", "console.js").read_bytes()
+    routes = {
+        SCRIPT_PATH: _static(script, "application/javascript; charset=utf-8"),
+        CONFIG_PATH: _static(json.dumps(page_config(cameras)).encode(), "application/json"),
+        FRAMES_PATH: hub.serve_websocket,
+    }
+    for camera in cameras:
+        routes[f"/era/camera/{camera.name}.jpg"] = hub.serve_latest_jpeg(camera.name)
+    return routes
