@@ -86,6 +86,23 @@ class CameraAttachment(Telemetry):
     sim_time_s: float = wire("sim_time", "simulation time of the rendered state (s)")
     width_px: Pixels = wire("width", "image width (px)")
     height_px: Pixels = wire("height", "image height (px)")
+    unchanged: bool = wire(
+        doc="the same JPEG bytes as this camera's previous frame: nothing it shows changed (stamp is fresh)",
+        required=False,
+        default=False,
+    )
+    world_p_camera_m: Vector3 | None = wire(
+        "position", "camera position for the state rendered, world frame (m)", required=False
+    )
+    world_q_camera_wxyz: QuaternionWxyz | None = wire(
+        "wxyz",
+        "camera orientation, world frame: unit quaternion, scalar first; MuJoCo's camera frame "
+        "(it looks along its -z axis, image up is +y, image right +x)",
+        required=False,
+    )
+    fovy_deg: Annotated[float, Bounds(minimum=0.0, maximum=180.0)] | None = wire(
+        "fovy_deg", "vertical field of view (deg); the horizontal one follows from width / height", required=False
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

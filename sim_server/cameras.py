@@ -1,77 +1,113 @@
-"""The end-effector cameras (``era_common.cameras``): offscreen MuJoCo rendering, JPEG encoding, own thread.
+"""The end-effector cameras (``era_common.cameras``): rendered in a process of their own, on change.
 
-The physics loop hands over a snapshot of joint positions (``CameraRig.submit_state``); the
-camera thread, with its own ``MjData`` and its own GL context (``mujoco.Renderer`` made in that
-thread), renders every camera of the scene at ``fps`` from the latest snapshot, draws the blanket's cut
-polylines as extra geoms, encodes JPEGs with OpenCV and hands them to ``on_frame``. Physics never
-waits for rendering: a snapshot is a copy under a short lock.
+``CameraRig`` lives in the physics process but renders nothing there. The physics loop hands it a
+snapshot of the joint positions (``submit_state``: a copy under a short lock). A feeder thread
+(``camera-rig``) looks at the latest snapshot ``fps`` times a second and decides:
+
+* **something shown changed** (a joint moved more than ``min_change_rad`` since the last render,
+  or the blanket's cuts changed: ``cuts_version``): it sends the state to the renderer process
+  (``sim_server.renderer_process``: MuJoCo's offscreen renderer with its own ``MjData``, the cut
+  polylines drawn as extra geoms, OpenCV JPEG encoding) over a pipe, the polylines only when
+  they changed, and hands each camera's JPEG to ``on_frame`` with the camera's world pose;
+* **nothing changed**: it hands the last JPEG of each camera on again, the same bytes, with a
+  fresh ``stamp``/``sim_time``, the pose it was rendered at and ``unchanged=True``: no IPC, no
+  render. Ages, rates and liveness stay honest at the cost of a stamp.
+
+Every frame handed on gets the next ``seq`` of its camera. When the renderer is slower than
+``fps``, periods are skipped, never burst. A renderer that cannot start (no GL) makes ``start``
+return False; one that fails, dies or is killed later calls ``on_failure`` once and the rig
+stops: the physics process runs on without cameras. The renderer process never outlives its
+parent: it ends on EOF of its pipe or when its parent is gone.
 """
 
 from __future__ import annotations
 
-import itertools
+import contextlib
 import logging
+import multiprocessing
+import os
+import signal
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from multiprocessing.connection import wait as wait_ready
 
-import cv2
-import mujoco
 import numpy as np
 
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.model import SceneModel
+from sim_server import renderer_process
+from sim_server.renderer_process import RenderedCamera, RenderRequest
 
 log = logging.getLogger(__name__)
 
-CUT_RGBA = np.array([0.08, 0.05, 0.02, 1.0], dtype=np.float32)
-CUT_WIDTH_M = 0.004
+#: A joint that moved less than this since the last render (rad) changes no pixel worth a render:
+#: the cameras ride 5 m out on link 6, where 1e-5 rad moves them 0.05 mm (about 0.05 px at 640x480).
+DEFAULT_MIN_CHANGE_RAD = 1e-5
+#: How long a render of every camera may take before the renderer counts as hung (s).
+RENDER_TIMEOUT_S = 30.0
+#: How long ``stop`` waits for the renderer process to end by itself, then after SIGTERM (s).
+STOP_JOIN_S = 1.0
+#: The feeder's longest blind wait (s): how soon it notices ``stop`` while the renderer works.
+POLL_S = 0.05
 
 
 @dataclass(frozen=True)
 class CameraFrame:
-    """One encoded camera image and the onboard state it shows."""
+    """One encoded camera image and the onboard state it shows.
+
+    ``position``/``wxyz``: the camera's world pose for the state rendered (m; unit quaternion,
+    scalar first, MuJoCo's camera convention: looking along -z, image up +y); ``fovy_deg``: its
+    vertical field of view. ``unchanged``: the same JPEG as this camera's previous frame, handed
+    on again because nothing it shows changed (``stamp``/``sim_time`` are still those of now).
+    """
 
     camera: str
     seq: int
-    stamp: float  # wall time (s) at which the rendered state was taken onboard
+    stamp: float  # wall time (s) at which the state shown was taken onboard
     sim_time: float
     width: int
     height: int
     jpeg: bytes
+    position: tuple[float, float, float] | None = None
+    wxyz: tuple[float, float, float, float] | None = None
+    fovy_deg: float | None = None
+    unchanged: bool = False
 
 
-def add_polylines(
-    scene: mujoco.MjvScene, polylines, rgba=CUT_RGBA, width_m: float = CUT_WIDTH_M, lift_m: np.ndarray | None = None
-) -> None:
-    """Append capsules along each polyline (world frame) to a renderer's scene, as far as room allows."""
-    for line in polylines:
-        pts = np.asarray(line, dtype=float)
-        if lift_m is not None:
-            pts = pts + lift_m
-        for a, b in itertools.pairwise(pts):
-            if scene.ngeom >= scene.maxgeom:
-                return
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width_m / 2, a, b)
-            scene.ngeom += 1
+class RendererFailedError(RuntimeError):
+    """The renderer process answered a failure, ended, was killed or hung."""
+
+
+def _exit_reason(process) -> str:
+    code = process.exitcode
+    if code is None:
+        return "it stopped answering"
+    if code < 0:
+        return f"it was killed by {signal.Signals(-code).name}"
+    return f"it exited with code {code}"
 
 
 class CameraRig:
-    """Renders the scene's cameras (``SceneModel.cameras``) in a thread of their own.
+    """Renders the scene's cameras (``SceneModel.cameras``) in a renderer process, on change.
 
     Args:
-        scene: the scene model (the rig makes its own ``MjData``).
-        on_frame: called from the camera thread with each ``CameraFrame``.
-        on_failure: called from the camera thread, with the reason, if rendering fails after a
-            successful start (the rig has then stopped; the caller runs on without cameras).
-        fps: frames per second per camera.
+        scene: the scene model (the renderer process gets a copy and makes its own ``MjData``).
+        on_frame: called from the rig's feeder thread with each ``CameraFrame``.
+        fps: frames per second per camera (rendered or handed on unchanged).
         width, height: image size (px).
         jpeg_quality: OpenCV JPEG quality 0..100.
         polylines: callable returning the cut polylines to draw (world frame), or None.
+        on_failure: called from the feeder thread, with the reason, if rendering fails after a
+            successful start (the rig has then stopped; the caller runs on without cameras).
+        cuts_version: callable returning a number that changes whenever ``polylines`` would
+            (``BlanketCuts.version``); without it the polylines are read and compared each period.
+        min_change_rad: the joint motion since the last render (rad, any joint) that makes a new one.
     """
+
+    #: The renderer process's main (a test may point it at a wrapper of its own, importable by name).
+    renderer_main = staticmethod(renderer_process.serve)
 
     def __init__(
         self,
@@ -83,6 +119,8 @@ class CameraRig:
         jpeg_quality: int = 80,
         polylines: Callable[[], list] | None = None,
         on_failure: Callable[[str], None] | None = None,
+        cuts_version: Callable[[], int] | None = None,
+        min_change_rad: float = DEFAULT_MIN_CHANGE_RAD,
     ):
         self.scene = scene
         self.on_frame = on_frame
@@ -91,51 +129,149 @@ class CameraRig:
         self.width, self.height = int(width), int(height)
         self.jpeg_quality = int(jpeg_quality)
         self.polylines = polylines
+        self.cuts_version = cuts_version
+        self.min_change_rad = float(min_change_rad)
         self.names = tuple(scene.camera_ids)
         self._lock = threading.Lock()
         self._snapshot: tuple[np.ndarray, float, float] | None = None
         self._stop = threading.Event()
-        self._ready = threading.Event()
         self._thread: threading.Thread | None = None
+        self._process = None
+        self._conn = None
+        self._end_lock = threading.Lock()
         self.error: str | None = None
+        #: Counters (read by benchmarks): renders of one camera, frames handed on unchanged, and the
+        #: renderer's own render and encode seconds plus the rest of each request's round trip (pipe).
         self.frames_rendered = 0
+        self.frames_unchanged = 0
         self.render_time_s = 0.0
         self.encode_time_s = 0.0
+        self.ipc_time_s = 0.0
+
+    @property
+    def pid(self) -> int | None:
+        """The renderer process's pid (None before ``start``)."""
+        return None if self._process is None else self._process.pid
 
     def submit_state(self, qpos: np.ndarray, stamp: float, sim_time: float) -> None:
-        """Offer the latest state to render (cheap: a copy under a lock)."""
+        """Offer the latest state to show (cheap: a copy under a lock)."""
         with self._lock:
             self._snapshot = (qpos.copy(), stamp, sim_time)
 
-    def start(self, timeout_s: float = 20.0) -> bool:
-        """Start the thread; return False (with ``error`` set) if rendering is unavailable."""
+    # -- lifecycle ---------------------------------------------------------------------------
+    def start(self, timeout_s: float = 60.0) -> bool:
+        """Start the renderer process and wait until it can render; False (``error`` set) if it cannot."""
+        ctx = multiprocessing.get_context("spawn")
+        conn, child_conn = ctx.Pipe(duplex=True)
+        # The arguments stay small: spawn writes them to the child before it starts (and blocks on a
+        # child that dies before reading). The scene (about 2 MB pickled) follows on the pipe.
+        args = (child_conn, self.width, self.height, self.jpeg_quality, os.getpid())
+        self._process = ctx.Process(target=self.renderer_main, args=args, name="camera-renderer", daemon=True)
+        try:
+            self._process.start()
+        except Exception as exc:
+            self.error = f"cannot start the renderer process: {type(exc).__name__}: {exc}"
+            return False
+        finally:
+            child_conn.close()  # only the child holds its end now: its death is an EOF here
+        self._conn = conn
+        # Sent from a thread of its own, so a child that never reads cannot block start past its timeout.
+        threading.Thread(target=self._send_scene, args=(conn,), name="camera-rig-setup", daemon=True).start()
+        try:
+            kind, detail = self._receive(timeout_s)
+        except RendererFailedError as exc:
+            kind, detail = "error", f"the renderer process did not start: {exc}"
+        if kind != "ready":
+            self.error = str(detail)
+            self._end_process()
+            return False
         self._thread = threading.Thread(target=self._run, name="camera-rig", daemon=True)
         self._thread.start()
-        self._ready.wait(timeout_s)
-        return self.error is None and self._ready.is_set()
+        return True
+
+    def _send_scene(self, conn) -> None:
+        with contextlib.suppress(OSError):  # the child ended (or start gave up): start reports why
+            conn.send(self.scene)
 
     def stop(self) -> None:
-        """End the camera thread; it finishes the render in progress first (waited for up to 2 s)."""
+        """End the feeder thread and the renderer process (it finishes the render in progress first)."""
         self._stop.set()
-        if self._thread is not None:
+        if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+        self._end_process()
 
-    def _make_renderer(self) -> mujoco.Renderer:
-        # The GL backend is MUJOCO_GL, chosen at import (EGL by default: see sim_server/__init__.py).
-        return mujoco.Renderer(self.scene.model, height=self.height, width=self.width)
+    def _end_process(self) -> None:
+        """Close the pipe (the renderer ends on its EOF), wait for it, then SIGTERM, then SIGKILL."""
+        with self._end_lock:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None
+            process = self._process
+            if process is None or process.pid is None:
+                return
+            process.join(STOP_JOIN_S)
+            if process.exitcode is None:
+                log.warning("the camera renderer process did not end by itself: terminating it")
+                process.terminate()
+                process.join(STOP_JOIN_S)
+            if process.exitcode is None:
+                process.kill()
+                process.join(STOP_JOIN_S)
 
+    # -- talking to the renderer -------------------------------------------------------------
+    def _receive(self, timeout_s: float):
+        """The renderer's next message; raises ``RendererFailedError`` if it ended, was killed or hung."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            ready = wait_ready([self._conn, self._process.sentinel], timeout=POLL_S)
+            if self._conn in ready:
+                try:
+                    return self._conn.recv()
+                except (EOFError, OSError):
+                    self._process.join(STOP_JOIN_S)
+                    raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}") from None
+            if ready:  # the process ended and left nothing to read
+                self._process.join(STOP_JOIN_S)
+                raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
+            if time.monotonic() > deadline:
+                raise RendererFailedError(f"the renderer process gave no answer in {timeout_s:g} s")
+            if self._stop.is_set() and self._thread is threading.current_thread():
+                raise _StoppingError
+
+    def _render(self, qpos: np.ndarray, polylines) -> list[tuple[RenderedCamera, bytes]]:
+        t0 = time.perf_counter()
+        self._conn.send(RenderRequest(qpos, polylines))
+        kind, detail = self._receive(RENDER_TIMEOUT_S)
+        if kind != "frames":
+            raise RendererFailedError(f"rendering failed in the renderer process: {detail}")
+        jpegs = [self._conn.recv_bytes() for _ in detail]
+        self.ipc_time_s += time.perf_counter() - t0 - sum(c.render_s + c.encode_s for c in detail)
+        self.frames_rendered += len(detail)
+        self.render_time_s += sum(c.render_s for c in detail)
+        self.encode_time_s += sum(c.encode_s for c in detail)
+        return list(zip(detail, jpegs, strict=True))
+
+    def _changed_polylines(self, last_version, last_polylines):
+        """(version, polylines) now, and whether they differ from the last ones rendered."""
+        if self.polylines is None:
+            return None, None, False
+        if self.cuts_version is not None:
+            version = self.cuts_version()
+            if version == last_version:
+                return version, None, False
+            return version, self.polylines(), True
+        lines = self.polylines()
+        same = last_polylines is not None and len(lines) == len(last_polylines)
+        same = same and all(np.array_equal(a, b) for a, b in zip(lines, last_polylines, strict=True))
+        return None, lines, not same
+
+    # -- the feeder thread ---------------------------------------------------------------------
     def _run(self) -> None:
-        try:
-            renderer = self._make_renderer()
-        except Exception as exc:  # any GL/EGL failure means: no cameras, server runs on
-            self.error = f"{type(exc).__name__}: {exc}"
-            self._ready.set()
-            return
-        self._ready.set()
-        data = mujoco.MjData(self.scene.model)
         seqs = dict.fromkeys(self.names, 0)
+        last: dict[str, tuple[RenderedCamera, bytes]] = {}
+        rendered_qpos: np.ndarray | None = None
+        cuts_version, cuts = None, None
         period = 1.0 / self.fps
-        lift = self.scene.blanket.normal * (self.scene.blanket.thickness / 2 + 0.0015)
         next_t = time.monotonic()
         try:
             while not self._stop.is_set():
@@ -149,35 +285,45 @@ class CameraRig:
                 if snapshot is None:
                     continue
                 qpos, stamp, sim_time = snapshot
-                data.qpos[:] = qpos
-                mujoco.mj_kinematics(self.scene.model, data)
-                mujoco.mj_camlight(self.scene.model, data)
-                cuts = self.polylines() if self.polylines is not None else []
+                version, lines, cuts_changed = self._changed_polylines(cuts_version, cuts)
+                moved = rendered_qpos is None or np.max(np.abs(qpos - rendered_qpos)) > self.min_change_rad
+                unchanged = not (moved or cuts_changed)
+                if not unchanged:
+                    for camera, jpeg in self._render(qpos, lines if cuts_changed else None):
+                        last[camera.camera] = (camera, jpeg)
+                    rendered_qpos = qpos
+                    if cuts_changed:
+                        cuts_version, cuts = version, lines
+                else:
+                    self.frames_unchanged += len(last)
                 for name in self.names:
                     if self._stop.is_set():
-                        break  # stopping: the next camera's render would only delay it
-                    t0 = time.perf_counter()
-                    renderer.update_scene(data, camera=self.scene.camera_ids[name])
-                    if cuts:
-                        add_polylines(renderer.scene, cuts, lift_m=lift)
-                    rgb = renderer.render()
-                    t1 = time.perf_counter()
-                    ok, jpeg = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-                    t2 = time.perf_counter()
-                    if not ok:
-                        log.error("JPEG encoding failed for camera %s", name)
-                        continue
-                    self.render_time_s += t1 - t0
-                    self.encode_time_s += t2 - t1
-                    self.frames_rendered += 1
-                    self.on_frame(
-                        CameraFrame(name, seqs[name], stamp, sim_time, self.width, self.height, jpeg.tobytes())
+                        break
+                    camera, jpeg = last[name]
+                    frame = CameraFrame(
+                        name,
+                        seqs[name],
+                        stamp,
+                        sim_time,
+                        self.width,
+                        self.height,
+                        jpeg,
+                        camera.world_p_camera_m,
+                        camera.world_q_camera_wxyz,
+                        camera.fovy_deg,
+                        unchanged,
                     )
+                    self.on_frame(frame)
                     seqs[name] += 1
+        except _StoppingError:
+            return
         except Exception as exc:  # a renderer that dies takes only the cameras down, never the sim
-            self.error = f"{type(exc).__name__}: {exc}"
-            log.exception("camera rendering failed; cameras stopped")
+            self.error = str(exc) if isinstance(exc, RendererFailedError) else f"{type(exc).__name__}: {exc}"
+            log.error("camera rendering failed; cameras stopped: %s", self.error)
             if self.on_failure is not None:
                 self.on_failure(self.error)
-        finally:
-            renderer.close()
+            self._end_process()
+
+
+class _StoppingError(Exception):
+    """``stop`` was called while the feeder waited for the renderer."""

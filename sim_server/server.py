@@ -5,7 +5,8 @@ Threads:
       telecommands as the uplink releases them, runs the cut task, checks safety (``safety``), and queues
       telemetry samples on the downlink;
     * two downlink publishers (telemetry, camera frames): publish what the link releases;
-    * the camera rig: renders and encodes frames (``sim_server.cameras``);
+    * the camera rig's feeder (``sim_server.cameras``): hands camera frames to the downlink, rendered
+      and JPEG-encoded in a renderer process of its own only when something shown changed;
     * Zenoh's own threads run the subscriber and queryable callbacks, which only queue.
 
 Every telecommand is answered by exactly one ``accepted``/``rejected`` event once it reaches the
@@ -215,6 +216,7 @@ class SimServer:
             c.camera_height,
             polylines=self.cuts.polylines,
             on_failure=self._on_camera_failure,
+            cuts_version=lambda: self.cuts.version,
         )
         if rig.start():
             self._camera_rig = rig
@@ -702,6 +704,10 @@ class SimServer:
                 sim_time_s=frame.sim_time,
                 width_px=frame.width,
                 height_px=frame.height,
+                unchanged=frame.unchanged,
+                world_p_camera_m=frame.position,
+                world_q_camera_wxyz=frame.wxyz,
+                fovy_deg=frame.fovy_deg,
             ).to_json()
         )
         self.link.send_down(

@@ -73,34 +73,35 @@ def test_a_dead_publisher_thread_stops_the_server(monkeypatch):
         assert "the downlink thread ended" in server.fatal_error and "InjectedFaultError" in server.fatal_error
 
 
+def failing_renderer(*args) -> None:
+    """The real renderer process (``renderer_process.serve``), whose renders raise from the 3rd on.
+
+    Runs in the spawned renderer process (``CameraRig.renderer_main``), so it is imported there by name.
+    """
+    from sim_server import renderer_process
+
+    render, renders = renderer_process.Renderer.render, []
+
+    def failing_render(self, request):
+        renders.append(1)
+        if len(renders) > 2:
+            raise InjectedFaultError("injected fault in the renderer")
+        return render(self, request)
+
+    renderer_process.Renderer.render = failing_render
+    renderer_process.serve(*args)
+
+
 def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypatch):
-    make_renderer = CameraRig._make_renderer
-    frames = 0
-    armed = threading.Event()
-
-    class FailingRenderer:
-        """The real renderer, failing from its 6th frame on."""
-
-        def __init__(self, renderer):
-            self._renderer = renderer
-
-        def render(self):
-            nonlocal frames
-            frames += 1
-            if armed.is_set() and frames > 5:
-                raise InjectedFaultError("injected fault in the renderer")
-            return self._renderer.render()
-
-        def __getattr__(self, name):
-            return getattr(self._renderer, name)
-
-    monkeypatch.setattr(CameraRig, "_make_renderer", lambda rig: FailingRenderer(make_renderer(rig)))
+    monkeypatch.setattr(CameraRig, "renderer_main", staticmethod(failing_renderer))
     config = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
     with running_server(LinkSettings(0.0, 0.0), **config) as (server, ep), client_for(ep) as client:
         # (the rig is kept only when it started, i.e. when this machine renders at all)
         skip_unless(server._camera_rig is not None, "camera rendering unavailable on this machine")
         client.wait_for(lambda c: c.state() is not None, timeout=20)
-        armed.set()  # fail only once the client listens, so it sees the event
+        # The arm stands still: one render at the start, then the same frames again. Moving it makes
+        # new renders, the third of which fails, now that the client listens and sees the event.
+        client.move_joints([0, 0, 0, 0, 0, 0.3])
         event = client.wait_for_event("camera_unavailable", timeout=30)
         assert "injected fault in the renderer" in event["message"]
         assert client.info()["cameras"] == []

@@ -1,0 +1,169 @@
+"""The camera renderer as a process of its own: MuJoCo's offscreen renderer and the JPEG encoder.
+
+``sim_server.cameras.CameraRig`` starts ``serve`` with multiprocessing's ``spawn`` context (a fresh
+interpreter, so it imports MuJoCo with the parent's ``MUJOCO_GL``, inherited through the
+environment) and talks to it over one duplex pipe. The child gets the parent's compiled scene
+first, on the pipe (``SceneModel``, pickled: the same model, not a reload of a file), makes its own
+``MjData`` and ``mujoco.Renderer``, and then answers requests, one at a time:
+
+* child -> parent, once: ``("ready", None)``, or ``("error", reason)`` when it cannot render (no GL)
+  and ends;
+* parent -> child: a ``RenderRequest`` (the joint positions and, only when they changed, the cut
+  polylines);
+* child -> parent: ``("frames", [RenderedCamera, ...])`` followed by one ``send_bytes`` per camera,
+  the JPEGs in the same order; or ``("failed", reason)`` when rendering raised, and it ends.
+
+It ends by itself when the pipe reaches EOF (the parent closed it or died) or when its parent
+process is gone, and it ignores SIGINT (a Ctrl-C in a terminal reaches the whole process group;
+the parent decides when its renderer stops).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import time
+from dataclasses import dataclass
+
+import cv2
+import mujoco
+import numpy as np
+
+from era_common.model import SceneModel
+
+CUT_RGBA = np.array([0.08, 0.05, 0.02, 1.0], dtype=np.float32)
+CUT_WIDTH_M = 0.004
+#: How often (s) an idle renderer checks that its parent process is still there.
+PARENT_CHECK_PERIOD_S = 1.0
+
+
+@dataclass(frozen=True)
+class RenderRequest:
+    """What the parent asks for: render every camera at ``qpos`` (the model's full ``qpos``).
+
+    ``polylines``: the cuts to draw (world frame, m), or None to draw the same as last time.
+    """
+
+    qpos: np.ndarray
+    polylines: list[np.ndarray] | None
+
+
+@dataclass(frozen=True)
+class RenderedCamera:
+    """One rendered camera: its pose in the state rendered (world frame) and what it cost.
+
+    ``world_p_camera_m``: camera position (m); ``world_q_camera_wxyz``: its orientation, unit
+    quaternion scalar first, in MuJoCo's camera convention (the camera looks along its -z axis,
+    image up is +y, image right +x); ``fovy_deg``: vertical field of view (deg).
+    """
+
+    camera: str
+    world_p_camera_m: tuple[float, float, float]
+    world_q_camera_wxyz: tuple[float, float, float, float]
+    fovy_deg: float
+    render_s: float
+    encode_s: float
+
+
+def add_polylines(
+    scene: mujoco.MjvScene, polylines, rgba=CUT_RGBA, width_m: float = CUT_WIDTH_M, lift_m: np.ndarray | None = None
+) -> None:
+    """Append capsules along each polyline (world frame) to a renderer's scene, as far as room allows."""
+    for line in polylines:
+        pts = np.asarray(line, dtype=float)
+        if lift_m is not None:
+            pts = pts + lift_m
+        for a, b in itertools.pairwise(pts):
+            if scene.ngeom >= scene.maxgeom:
+                return
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width_m / 2, a, b)
+            scene.ngeom += 1
+
+
+def camera_pose(model: mujoco.MjModel, data: mujoco.MjData, camera_id: int) -> tuple[tuple, tuple, float]:
+    """(position m, wxyz, fovy deg) of a camera in the world frame, from ``data`` after ``mj_camlight``."""
+    wxyz = np.empty(4)
+    mujoco.mju_mat2Quat(wxyz, data.cam_xmat[camera_id])
+    return tuple(data.cam_xpos[camera_id].tolist()), tuple(wxyz.tolist()), float(model.cam_fovy[camera_id])
+
+
+class Renderer:
+    """Renders and encodes every camera of ``scene`` from a ``RenderRequest`` (in the child)."""
+
+    def __init__(self, scene: SceneModel, width: int, height: int, jpeg_quality: int):
+        self.scene = scene
+        self.model = scene.model
+        self.data = mujoco.MjData(self.model)
+        self.jpeg_quality = int(jpeg_quality)
+        self.renderer = mujoco.Renderer(self.model, height=height, width=width)  # GL failures raise here
+        self.polylines: list = []
+        self.lift_m = scene.blanket.normal * (scene.blanket.thickness / 2 + 0.0015)
+
+    def render(self, request: RenderRequest) -> tuple[list[RenderedCamera], list[bytes]]:
+        if request.polylines is not None:
+            self.polylines = request.polylines
+        self.data.qpos[:] = request.qpos
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        cameras, jpegs = [], []
+        for name, cam_id in self.scene.camera_ids.items():
+            t0 = time.perf_counter()
+            self.renderer.update_scene(self.data, camera=cam_id)
+            if self.polylines:
+                add_polylines(self.renderer.scene, self.polylines, lift_m=self.lift_m)
+            rgb = self.renderer.render()
+            t1 = time.perf_counter()
+            ok, jpeg = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+            t2 = time.perf_counter()
+            if not ok:
+                raise RuntimeError(f"JPEG encoding failed for camera {name}")
+            position, wxyz, fovy = camera_pose(self.model, self.data, cam_id)
+            cameras.append(RenderedCamera(name, position, wxyz, fovy, t1 - t0, t2 - t1))
+            jpegs.append(jpeg.tobytes())
+        return cameras, jpegs
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def serve(conn, width: int, height: int, jpeg_quality: int, parent_pid: int) -> None:
+    """The renderer process's main: read the scene (a ``SceneModel``) from ``conn``, then answer
+    ``RenderRequest``s on it until EOF or the parent is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        scene = conn.recv()
+    except EOFError:
+        return
+    try:
+        renderer = Renderer(scene, width, height, jpeg_quality)
+    except Exception as exc:  # no GL (MUJOCO_GL=disable, a failing EGL): the parent runs without cameras
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        conn.close()
+        return
+    try:
+        conn.send(("ready", None))
+        while True:
+            if not conn.poll(PARENT_CHECK_PERIOD_S):
+                if os.getppid() != parent_pid:
+                    return  # orphaned: the parent died without closing the pipe
+                continue
+            try:
+                request = conn.recv()
+            except EOFError:
+                return  # the parent closed the pipe (stopping) or died
+            try:
+                cameras, jpegs = renderer.render(request)
+            except Exception as exc:
+                conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+                return
+            conn.send(("frames", cameras))
+            for jpeg in jpegs:
+                conn.send_bytes(jpeg)
+    except (BrokenPipeError, ConnectionResetError, EOFError):
+        return  # the parent went away mid-answer
+    finally:
+        renderer.close()
+        conn.close()
