@@ -15,7 +15,7 @@ ground for Foxglove's panels live under ``P/foxglove/``:
 | ``P/foxglove/tf`` | protobuf | ``foxglove.FrameTransforms``: the D-H frames and the cameras, by forward kinematics |
 | ``P/foxglove/scene`` | protobuf | ``foxglove.SceneUpdate``: the blanket and its cuts |
 | ``P/foxglove/log`` | protobuf | ``foxglove.Log``: the events |
-| any other key, or a sample that is not what its key promises | json | ``era.raw_sample``: the bytes (base64) and why |
+| ``P/recorder/raw`` | json | ``era.raw_sample``: a sample on another key, or not what its key says: key, bytes, why |
 
 Times: log time = when the ground received the sample (Unix ns); publish time = its onboard ``stamp``
 (telemetry) or its sent ``stamp`` (telecommands), the receive time where it has none; ``sequence`` =
@@ -131,7 +131,7 @@ RAW_SCHEMA = {
         "reason": {"type": "string", "description": "why it is recorded raw"},
         "encoding": {"type": "string", "description": "its Zenoh encoding"},
         "payload_base64": {"type": "string"},
-        "attachment_base64": {"type": ["string", "null"]},
+        "attachment_base64": {"anyOf": [{"type": "string"}, {"type": "null"}]},
     },
     "required": ["key", "reason", "encoding", "payload_base64", "attachment_base64"],
 }
@@ -195,13 +195,7 @@ class ChannelLayout:
         topic = f"{self.keys.prefix}/foxglove/{view}"
         return self._spec(topic, lambda: foxglove_channel(topic, message_type))
 
-    def raw(self, key: str) -> ChannelSpec:
-        """The raw channel of a key (``era.raw_sample``)."""
-        return self._spec("raw:" + key, lambda: json_channel(key, RAW_SCHEMA))
-
-    def has_raw(self, key: str) -> bool:
-        """Whether the raw channel of ``key`` is open."""
-        return "raw:" + key in self._cache
-
-    def raw_channel_count(self) -> int:
-        return sum(1 for topic in self._cache if topic.startswith("raw:"))
+    def raw(self) -> ChannelSpec:
+        """``P/recorder/raw``: the samples recorded as bytes, whatever their key (``era.raw_sample``)."""
+        topic = f"{self.keys.prefix}/recorder/raw"
+        return self._spec(topic, lambda: json_channel(topic, RAW_SCHEMA))

@@ -33,7 +33,7 @@ LOG_EVERY_S = 30.0
 
 @dataclass(frozen=True)
 class TapStats:
-    """Samples received, written (as one or more records), dropped (queue full or too many raw keys),
+    """Samples received, written (as one or more records), dropped (the queue full),
     failed (an error writing), and ``P/sim/info`` replies recorded."""
 
     received: int
@@ -103,7 +103,7 @@ class SessionTap:
             return TapStats(
                 self._received,
                 self._written,
-                self._dropped + self.translator.dropped,
+                self._dropped,
                 self._failed,
                 self._info_replies,
                 self._last_error,

@@ -21,9 +21,6 @@ from era_common.protocol import TELECOMMANDS, dumps
 from recorder.channels import ChannelLayout, Record
 from recorder.views import FoxgloveViews
 
-#: Raw channels opened at most (one per key: anyone on the network may invent keys); samples beyond are
-#: dropped and counted.
-MAX_RAW_CHANNELS = 64
 #: Events after which the sim's info is queried again (and puts on P/sim/link, P/sim/reset).
 INFO_EVENTS = ("reset", "authority")
 
@@ -77,7 +74,6 @@ class SampleTranslator:
         self.keys = self.layout.keys
         self.views = views or FoxgloveViews()
         self.blanket: Blanket | None = None  # from the latest P/sim/info
-        self.dropped = 0  # samples on keys beyond MAX_RAW_CHANNELS raw channels
 
     # -- entry points ------------------------------------------------------------------------
     def sample(
@@ -170,10 +166,6 @@ class SampleTranslator:
         received_ns: int,
         out: Translation,
     ) -> None:
-        layout = self.layout
-        if not layout.has_raw(key) and layout.raw_channel_count() >= MAX_RAW_CHANNELS:
-            self.dropped += 1
-            return
         body = {
             "key": key,
             "reason": reason,
@@ -181,4 +173,4 @@ class SampleTranslator:
             "payload_base64": base64.b64encode(payload).decode("ascii"),
             "attachment_base64": None if attachment is None else base64.b64encode(attachment).decode("ascii"),
         }
-        out.records.append(Record(layout.raw(key), dumps(body), received_ns, received_ns))
+        out.records.append(Record(self.layout.raw(), dumps(body), received_ns, received_ns))

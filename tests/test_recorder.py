@@ -10,6 +10,7 @@ import base64
 import functools
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -103,6 +104,7 @@ def session(tmp_path_factory):
                 frames_seen[frame.meta["seq"]] = frame.jpeg
                 time.sleep(0.05)
             done_s = time.time()
+            client._session.put("era/tm/joint_states", b"not json")  # what a receiver drops: recorded raw
             client.wait_for(lambda c: c.state()["stamp"] > done_s, timeout=10)  # the end is recorded too
             exit_s, code, output = recorder.terminate()
         yield {
@@ -179,7 +181,9 @@ def test_every_channel_has_a_schema_and_the_json_ones_validate(session):
         else:
             assert (channel.message_encoding, schema.encoding) == ("protobuf", "protobuf"), channel.topic
             assert schema.name in FOXGLOVE_REQUIRED, schema.name
-    assert all(schema.name != "era.raw_sample" for schema in summary.schemas.values())  # nothing malformed
+    raw = [body for _s, _m, body in messages["era/recorder/raw"]]
+    assert [(r["key"], base64.b64decode(r["payload_base64"])) for r in raw] == [("era/tm/joint_states", b"not json")]
+    assert raw[0]["reason"].startswith("payload is not valid JSON")
 
 
 def test_joint_states_have_no_gaps_and_the_times_are_receive_and_onboard(session):
@@ -306,12 +310,15 @@ def test_replay_plays_the_cut_to_done_with_ages_as_live_and_never_executes_a_tel
             # Pause and resume through the control key.
             client._session.put("replay/replay/control", b'{"action": "pause"}')
             wait_status(client, "paused")
+            time.sleep(0.3)  # what was on its way when it paused lands
             held = client.state()["seq"]
             time.sleep(0.5)
-            assert client.state()["seq"] in (held, held + 1)  # at most one in flight when it paused
+            assert client.state()["seq"] == held
             client._session.put("replay/replay/control", b'{"action": "resume"}')
             wait_status(client, "playing")
             client.wait_for(lambda c: c.task() is not None and c.task()["state"] == "done", timeout=60)
+            client.wait_for(lambda c: "replay/tm/joint_states" in c.bad_samples(), timeout=30)
+            assert client.bad_samples()["replay/tm/joint_states"].count == 1  # the malformed one, as live
             replay.proc.wait(timeout=60)
     assert replay.proc.returncode == 0, replay.output()
     assert "era-replay: finished" in replay.output()
@@ -349,6 +356,23 @@ def test_era_record_names_the_flag_of_a_file_it_cannot_create(tmp_path, capsys):
     )
     assert record_main(["-o", str(tmp_path / "no" / "such" / "dir.mcap")]) == 2
     assert capsys.readouterr().err.startswith(f"era-record: -o {tmp_path / 'no'}")
+
+
+def test_era_record_stops_on_ctrl_c_and_after_its_duration_with_whole_files(session, tmp_path):
+    interrupted, timed = tmp_path / "interrupted.mcap", tmp_path / "timed.mcap"
+    with (
+        program("record", "-o", str(interrupted), "--connect", session["endpoint"]) as by_signal,
+        program("record", "-o", str(timed), "--connect", session["endpoint"], "--duration", "2") as by_duration,
+    ):
+        by_signal.wait_line("era-record: recording")
+        by_duration.proc.wait(timeout=60)
+        by_signal.proc.send_signal(signal.SIGINT)
+        assert by_signal.proc.wait(timeout=30) == 0, by_signal.output()
+    assert by_duration.proc.returncode == 0, by_duration.output()
+    for path in (interrupted, timed):
+        summary, _metadata, messages = read_all(path)
+        assert summary.statistics.message_count == sum(len(v) for v in messages.values())
+        assert len(messages["era/tm/joint_states"]) > 10 and messages["era/sim/info"]
 
 
 def test_era_foxglove_advertises_the_channels_and_sends_joint_states(session):
