@@ -277,7 +277,11 @@ class CameraRig:
             while not self._stop.is_set():
                 now = time.monotonic()
                 if now < next_t:
-                    self._stop.wait(next_t - now)
+                    # Between periods, watch the renderer too: one that dies while nothing changes
+                    # (no request in flight) is noticed within POLL_S all the same.
+                    if wait_ready([self._process.sentinel], timeout=min(next_t - now, POLL_S)):
+                        self._process.join(STOP_JOIN_S)
+                        raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
                     continue
                 next_t = max(next_t + period, now)  # skip, never burst, when late
                 with self._lock:

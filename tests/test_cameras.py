@@ -1,9 +1,19 @@
-"""The camera registry is the one place: a camera added to it is built, rendered, published and shown."""
+"""The camera registry is the one place: a camera added to it is built, rendered, published and shown.
+
+And the cameras' renderer: a process of its own that starts, stops and dies without the sim, renders
+only what changed, and tells each frame's camera pose.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import json
+import os
 import shutil
+import signal
+import threading
+import time
 from urllib.request import urlopen
 
 import mujoco
@@ -13,10 +23,19 @@ import pytest
 from console.app import ConsoleApp
 from era_common.assets import ASSETS_DIR, SCENE_XML
 from era_common.assets import build as builder
-from era_common.cameras import CAMERAS, CameraSpec
+from era_common.cameras import CAMERA_NAMES, CAMERAS, CameraSpec
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel, load_model
-from tests.helpers import client_for, console_frame, free_port, running_server
+from era_common.zenoh_session import ZenohOptions
+from tests.helpers import (
+    Program,
+    client_for,
+    console_frame,
+    free_port,
+    running_server,
+    skip_unless,
+    start_sim_process,
+)
 
 #: A third camera, on the end-effector's side, looking at the blade.
 SIDE = CameraSpec("side", "side_cam", "side camera", 50.0, (-0.5, 0.2, 0.0), (0.8, 0.0, 0.0), (0, 0, 1))
@@ -85,3 +104,198 @@ def test_a_third_camera_is_rendered_published_listed_and_shown(three_camera_scen
             assert (header["width"], header["height"]) == (64, 48)
         finally:
             app.close()
+
+
+# -- the renderer process, render on change, the pose in the attachment ----------------------------
+
+SMALL = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
+
+
+def _ppid_and_state(pid: int) -> tuple[int, str] | None:
+    """(parent pid, state letter) of a process from ``/proc``, None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return int(fields[1]), fields[0]
+
+
+def _gone(pid: int) -> bool:
+    st = _ppid_and_state(pid)
+    return st is None or st[1] == "Z"  # a zombie has exited (whoever adopted it reaps it)
+
+
+def _wait(predicate, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, f"{what}: not within {timeout_s} s"
+        time.sleep(0.05)
+
+
+def _renderer_children(pid: int) -> list[int]:
+    """The spawned renderer processes below ``pid`` (multiprocessing's resource tracker is not one)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit() and (st := _ppid_and_state(int(entry))) is not None and st[0] == pid:
+            with contextlib.suppress(OSError), open(f"/proc/{entry}/cmdline", "rb") as f:
+                if b"spawn_main" in f.read():
+                    out.append(int(entry))
+    return out
+
+
+def test_the_renderer_process_starts_and_stops_with_the_server():
+    with running_server(LinkSettings(0.0, 0.0), **SMALL) as (server, ep), client_for(ep) as client:
+        rig = server._camera_rig
+        skip_unless(rig is not None, "camera rendering unavailable on this machine")
+        pid = rig.pid
+        assert pid != os.getpid() and _ppid_and_state(pid)[0] == os.getpid()
+        assert _renderer_children(os.getpid()) == [pid]
+        client.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=20)
+    assert _gone(pid) and _renderer_children(os.getpid()) == []
+
+
+def test_the_renderer_of_era_sim_ends_when_era_sim_is_killed():
+    """The child never outlives its parent: SIGKILL of era-sim (no shutdown at all) ends the renderer."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with Program(start_sim_process(endpoint, "--camera-size", "64x48"), "era-sim") as sim:
+        sim.wait_line("cameras tool, base")
+        [renderer] = _renderer_children(sim.proc.pid)
+        sim.kill()
+        _wait(lambda: _gone(renderer), 15, "the renderer process ending after its parent was killed")
+
+
+def test_a_killed_renderer_is_an_event_and_joint_states_keep_coming():
+    with running_server(LinkSettings(0.0, 0.0), **SMALL) as (server, ep), client_for(ep) as client:
+        rig = server._camera_rig
+        skip_unless(rig is not None, "camera rendering unavailable on this machine")
+        client.wait_for(lambda c: c.state() is not None and c.latest_frame("tool") is not None, timeout=20)
+        os.kill(rig.pid, signal.SIGKILL)
+        event = client.wait_for_event("camera_unavailable", timeout=20)
+        assert event["level"] == "warning" and "killed by SIGKILL" in event["message"], event
+        assert client.info()["cameras"] == [] and not server.cameras_active
+        # The sim runs on: joint states keep coming, and the arm still answers.
+        client.wait_for(lambda c: c.state()["stamp"] > event["stamp"] + 0.5, timeout=10)
+        seq = client.move_joints([0.1, 0, 0, 0, 0, 0])
+        assert client.wait_for_event(ref_seq=seq, timeout=10)["code"] == "accepted"
+        client.wait_for(lambda c: abs(c.state()["position"][0] - 0.1) < 1e-3, timeout=20)
+        assert server.fatal_error is None
+
+
+class Frames:
+    """Every camera frame on the wire (its attachment and JPEG bytes) and every joint state, in order."""
+
+    def __init__(self, session, client):
+        self.lock = threading.Lock()
+        self.frames: dict[str, list[tuple[dict, bytes]]] = {name: [] for name in CAMERA_NAMES}
+        self.q_at: dict[float, list[float]] = {}  # sim_time -> joint positions
+        self._sub = session.declare_subscriber("era/tm/camera/*", self._on_frame)
+        client.add_listener(self._on_state)
+
+    def _on_frame(self, sample) -> None:
+        meta = json.loads(sample.attachment.to_bytes())
+        with self.lock:
+            self.frames[str(sample.key_expr).rsplit("/", 1)[1]].append((meta, sample.payload.to_bytes()))
+
+    def _on_state(self, kind: str, body: dict) -> None:
+        if kind == "joint_states":
+            with self.lock:
+                self.q_at[body["sim_time"]] = body["position"]
+
+    def of(self, camera: str, since: int = 0) -> list[tuple[dict, bytes]]:
+        with self.lock:
+            return list(self.frames[camera][since:])
+
+
+@pytest.fixture(scope="module")
+def watched():
+    """A server (64x48 cameras at 10 fps), a client, and ``Frames`` recording what it publishes."""
+    with (
+        running_server(LinkSettings(0.0, 0.0), **SMALL) as (server, ep),
+        client_for(ep) as client,
+        ZenohOptions(mode="peer", connect=[ep]).open() as session,
+    ):
+        skip_unless(server._camera_rig is not None, "camera rendering unavailable on this machine")
+        frames = Frames(session, client)
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+        yield server, client, frames
+
+
+def _move_and_settle(client, q) -> None:
+    """Move the arm to ``q`` and wait until it stands still there (1e-6 rad, 1e-6 rad/s)."""
+    seq = client.move_joints(q)
+    assert client.wait_for_event(ref_seq=seq, timeout=10)["code"] == "accepted"
+
+    def still(c) -> bool:
+        state = c.state()
+        return np.abs(np.subtract(state["position"], q)).max() < 1e-6 and np.abs(state["velocity"]).max() < 1e-6
+
+    client.wait_for(still, timeout=30)
+
+
+def test_a_still_arm_gives_unchanged_frames_and_a_moving_one_new_renders(watched):
+    server, client, frames = watched
+    rig = server._camera_rig
+    _move_and_settle(client, [0, 0, 0, 0, 0.1, 0.2])
+    # Still: the same bytes again and again, with fresh stamps and seq numbers, and nothing rendered.
+    start = len(frames.of("tool"))
+    _wait(lambda: len(frames.of("tool", start)) >= 1, 10, "a frame after settling")
+    mark, rendered = len(frames.of("tool")), rig.frames_rendered
+    _wait(lambda: len(frames.of("tool", mark)) >= 6, 10, "frames of the still arm")
+    still = frames.of("tool", mark)
+    assert rig.frames_rendered == rendered, "a still arm was rendered again"
+    assert all(m["unchanged"] for m, _ in still) and len({jpeg for _, jpeg in still}) == 1
+    last_render = next(j for m, j in reversed(frames.of("tool")[:mark]) if not m["unchanged"])
+    assert still[0][1] == last_render  # the bytes of this camera's last render, passed on untouched
+    stamps = [m["stamp"] for m, _ in still]
+    assert all(b > a for a, b in itertools.pairwise(stamps)) and stamps[-1] - stamps[0] > 0.3
+    assert all(b > a for a, b in itertools.pairwise(m["sim_time"] for m, _ in still))
+    # Moving: every frame is a new render, and the seq numbers run on without a gap.
+    moved = len(frames.of("tool"))
+    client.move_joints([0, 0, 0, 0, -0.2, -0.4])
+    _wait(lambda: sum(not m["unchanged"] for m, _ in frames.of("tool", moved)) >= 6, 20, "rendered frames")
+    assert rig.frames_rendered > rendered
+    renders = [j for m, j in frames.of("tool", moved) if not m["unchanged"]][:6]
+    assert len(set(renders)) == 6 and still[0][1] not in renders
+    seqs = [m["seq"] for m, _ in frames.of("tool", mark)]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+
+
+def test_the_attachment_carries_the_cameras_world_pose_in_the_state_rendered(watched):
+    server, client, frames = watched
+    model = server.scene.model
+    mark = {name: len(frames.of(name)) for name in CAMERA_NAMES}
+    client.move_joints([0.2, 0.1, -0.1, 0.2, 0.3, -0.3])
+    data = mujoco.MjData(model)
+    link6 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "link6")
+
+    def exact_matches(name):  # rendered frames whose state is one of the joint states received
+        with frames.lock:
+            q_at = dict(frames.q_at)
+        return [(m, q_at[m["sim_time"]]) for m, _ in frames.of(name, mark[name]) if m["sim_time"] in q_at]
+
+    _wait(lambda: all(len(exact_matches(n)) >= 3 for n in CAMERA_NAMES), 30, "frames with a matching joint state")
+    for spec in CAMERAS:
+        cam = server.scene.camera_ids[spec.name]
+        for meta, q in exact_matches(spec.name):
+            server.scene.set_joint_positions(data, q)
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_camlight(model, data)
+            np.testing.assert_allclose(meta["position"], data.cam_xpos[cam], rtol=0, atol=1e-12)
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, np.array(meta["wxyz"]))
+            np.testing.assert_allclose(R, data.cam_xmat[cam], rtol=0, atol=1e-12)
+            assert np.linalg.norm(meta["wxyz"]) == pytest.approx(1.0, abs=1e-12)
+            assert meta["fovy_deg"] == spec.fovy_deg == model.cam_fovy[cam]
+            # The convention the docs give: the camera looks along its -z, so the point the camera
+            # was aimed at (its registry look-at, on link 6) lies on that axis, in front of it (to
+            # the 7 digits the MJCF keeps of the camera's pose).
+            R = R.reshape(3, 3)
+            target = data.xpos[link6] + data.xmat[link6].reshape(3, 3) @ np.array(spec.look_at_m)
+            p_cam = R.T @ (target - np.array(meta["position"]))
+            assert p_cam[2] < 0 and np.hypot(p_cam[0], p_cam[1]) < 1e-6 * abs(p_cam[2])
+            if spec.name == "tool":  # it sees the blade tip: inside its frustum (horizontal fov from the aspect)
+                p_cam = R.T @ (data.site_xpos[server.scene.tool_site] - np.array(meta["position"]))
+                tan_y = np.tan(np.radians(meta["fovy_deg"]) / 2)
+                u, v = p_cam[0] / -p_cam[2], p_cam[1] / -p_cam[2]
+                assert p_cam[2] < 0 and abs(v) < tan_y and abs(u) < tan_y * meta["width"] / meta["height"]
