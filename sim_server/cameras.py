@@ -18,6 +18,10 @@ Every frame handed on gets the next ``seq`` of its camera. When the renderer is 
 return False; one that fails, dies or is killed later calls ``on_failure`` once and the rig
 stops: the physics process runs on without cameras. The renderer process never outlives its
 parent: it ends on EOF of its pipe or when its parent is gone.
+
+multiprocessing's ``spawn`` imports the parent's main module again in the renderer process (as
+``__mp_main__``): a script that starts a ``SimServer`` with cameras must keep its own start-up
+under ``if __name__ == "__main__":``, as every program of this package does.
 """
 
 from __future__ import annotations
