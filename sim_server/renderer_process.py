@@ -15,7 +15,8 @@ first, on the pipe (``SceneModel``, pickled: the same model, not a reload of a f
 
 It ends by itself when the pipe reaches EOF (the parent closed it or died) or when its parent
 process is gone, and it ignores SIGINT (a Ctrl-C in a terminal reaches the whole process group;
-the parent decides when its renderer stops).
+the parent decides when its renderer stops). It runs at a lower priority than its parent
+(``RENDERER_NICE``): short of cores, the physics goes first.
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ CUT_RGBA = np.array([0.08, 0.05, 0.02, 1.0], dtype=np.float32)
 CUT_WIDTH_M = 0.004
 #: How often (s) an idle renderer checks that its parent process is still there.
 PARENT_CHECK_PERIOD_S = 1.0
+#: The renderer's niceness above its parent's: when the cores run short, the physics process (a
+#: tenth of a core) gets them first, and the cameras give way.
+RENDERER_NICE = 5
 
 
 @dataclass(frozen=True)
@@ -133,6 +137,7 @@ def serve(conn, width: int, height: int, jpeg_quality: int, parent_pid: int) -> 
     """The renderer process's main: read the scene (a ``SceneModel``) from ``conn``, then answer
     ``RenderRequest``s on it until EOF or the parent is gone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.nice(RENDERER_NICE)
     try:
         scene = conn.recv()
     except EOFError:

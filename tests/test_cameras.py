@@ -27,6 +27,7 @@ from era_common.cameras import CAMERA_NAMES, CAMERAS, CameraSpec
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel, load_model
 from era_common.zenoh_session import ZenohOptions
+from sim_server.renderer_process import RENDERER_NICE
 from tests.helpers import (
     Program,
     client_for,
@@ -151,6 +152,8 @@ def test_the_renderer_process_starts_and_stops_with_the_server():
         pid = rig.pid
         assert pid != os.getpid() and _ppid_and_state(pid)[0] == os.getpid()
         assert _renderer_children(os.getpid()) == [pid]
+        with open(f"/proc/{pid}/stat") as f:  # proc(5) field 19: nice; short of cores, the physics goes first
+            assert int(f.read().rsplit(")", 1)[1].split()[16]) == min(19, os.nice(0) + RENDERER_NICE)
         client.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=20)
     assert _gone(pid) and _renderer_children(os.getpid()) == []
 
