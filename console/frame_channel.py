@@ -3,8 +3,10 @@
 ``FrameHub`` learns of each frame the client stores (a ``TeleopClient`` listener, on Zenoh's
 thread: it only bumps a counter) and wakes the senders. Each browser tab opens one websocket on
 ``FRAMES_PATH`` (same origin as the page: ``console.front_door``); its sender thread sends, per
-camera, the newest frame it has not sent yet. A slow tab therefore skips frames instead of
-queueing them, and never holds up another tab or the console.
+camera, the newest frame it has not sent yet, and at most ``WINDOW`` messages the page has not
+acknowledged (the page answers each message with a text ``ack``). A busy tab therefore skips
+frames instead of finding seconds of them queued in socket buffers, and never holds up another
+tab or the console.
 
 Wire format of one binary message (console → page), documented in ``docs/protocol.md``:
     4 bytes  big-endian length N of the header
@@ -13,7 +15,8 @@ Wire format of one binary message (console → page), documented in ``docs/proto
              when the console handed it over, so the page needs no clock of its own) and
              ``received_s`` (console wall time of its arrival)
     rest     the JPEG bytes exactly as they came down the link; empty when the attachment says
-             ``unchanged`` (the page keeps the image it has, and refreshes age and rate)
+             ``unchanged`` and the page has these bytes already (it keeps its image, and refreshes
+             age and rate)
 
 The console never decodes or re-encodes a frame. ``latest_jpeg`` serves a camera's latest JPEG
 at ``/era/camera/<name>.jpg`` for scripts and checks.
@@ -38,13 +41,21 @@ log = logging.getLogger("era.console.frames")
 
 FRAMES_PATH = "/era/frames"
 HANDSHAKE_TIMEOUT_S = 5.0
+WINDOW = 2  # messages sent and not acknowledged yet, per tab: bounds what waits in socket buffers
+ACK = "ack"
 HEADER_LENGTH = struct.Struct(">I")
 
 
-def encode_frame(camera: str, meta: dict, jpeg: bytes, age_s: float, received_s: float) -> bytes:
-    """One channel message: header length, JSON header, JPEG (see the module docstring)."""
+def encode_frame(
+    camera: str, meta: dict, jpeg: bytes, age_s: float, received_s: float, page_has_it: bool = False
+) -> bytes:
+    """One channel message: header length, JSON header, JPEG (see the module docstring).
+
+    ``page_has_it``: the page holds these very bytes already (the last image sent it for this
+    camera), so an ``unchanged`` frame goes without them.
+    """
     header = dict(meta, camera=camera, age_s=round(age_s, 4), received_s=received_s)
-    body = b"" if meta.get("unchanged") else jpeg
+    body = b"" if page_has_it and meta.get("unchanged") else jpeg
     raw = json.dumps(header, separators=(",", ":")).encode()
     return HEADER_LENGTH.pack(len(raw)) + raw + body
 
@@ -120,18 +131,32 @@ class FrameHub:
 
     def _send_frames(self, connection: ServerConnection) -> None:
         sent_seq: dict[str, object] = {}
-        version = -1
+        sent_jpeg: dict[str, bytes] = {}  # the image the page holds, per camera
+        version, in_flight, first = -1, 0, 0
         while True:
             version = self.wait(version, timeout_s=1.0)
-            if version is None or connection.protocol.state.name != "OPEN":
+            if version is None:
                 return
-            for camera in self.cameras:
+            # Cameras in turn, starting after the one that went first last time: fair under a window.
+            order = self.cameras[first:] + self.cameras[:first]
+            first = (first + 1) % len(self.cameras)
+            for camera in order:
                 frame = self.client.latest_frame(camera)
                 if frame is None or sent_seq.get(camera) == frame.meta.get("seq"):
                     continue
+                while in_flight >= WINDOW:
+                    if self._closed:
+                        return
+                    in_flight -= _wait_ack(connection)
+                frame = self.client.latest_frame(camera)  # the newest, after any wait for the page
                 sent_seq[camera] = frame.meta.get("seq")
-                message = encode_frame(camera, frame.meta, frame.jpeg, frame.age_s, frame.received_s)
-                connection.send(message, text=False)
+                has_it = sent_jpeg.get(camera) == frame.jpeg
+                message = encode_frame(camera, frame.meta, frame.jpeg, frame.age_s, frame.received_s, has_it)
+                connection.send(message)
+                sent_jpeg[camera] = frame.jpeg
+                in_flight += 1
+            while in_flight and (acks := _poll_acks(connection)):
+                in_flight -= acks
 
     def serve_latest_jpeg(self, camera: str):
         """A route handler answering with ``camera``'s latest JPEG (404 before the first)."""
@@ -146,3 +171,23 @@ class FrameHub:
 
         return handler
 
+
+def _acks(message) -> int:
+    """1 for the page's acknowledgement, 0 for anything else (ignored)."""
+    return 1 if message == ACK else 0
+
+
+def _wait_ack(connection: ServerConnection, timeout_s: float = 1.0) -> int:
+    """An acknowledgement within ``timeout_s`` (1), or none yet (0); raises once the page left."""
+    try:
+        return _acks(connection.recv(timeout=timeout_s))
+    except TimeoutError:
+        return 0
+
+
+def _poll_acks(connection: ServerConnection) -> int:
+    """Acknowledgements that already came, without waiting."""
+    try:
+        return _acks(connection.recv(timeout=0))
+    except TimeoutError:
+        return 0

@@ -3,8 +3,9 @@
 viser renders an HTML element's content as markup (React's ``innerHTML``), where ``<script>``
 does not run but an element's event handler does. ``BOOTSTRAP_HTML`` is an invisible image that
 fails to load at once and, in its ``onerror``, adds ``/era/console.js`` to the page once per tab.
-Everything else lives in that file (``console/static/console.js``), served from the console's
-own origin with the routes of ``page_routes``.
+Everything else lives in that file (``console/static/console.js``) and the Worker it starts for
+the camera panes (``console/static/frames_worker.js``), served from the console's own origin with
+the routes of ``page_routes``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from console.front_door import Handler, Request, drain_request, send_response
 from era_common.cameras import CameraSpec
 
 SCRIPT_PATH = "/era/console.js"
+WORKER_PATH = "/era/frames_worker.js"  # the panes' Worker, started by console.js
 CONFIG_PATH = "/era/config.json"
 
 BOOTSTRAP_HTML = (
@@ -42,9 +44,11 @@ def page_config(cameras: tuple[CameraSpec, ...]) -> dict:
 
 def page_routes(hub: FrameHub, cameras: tuple[CameraSpec, ...]) -> dict[str, Handler]:
     """The console's routes on its front door: script, config, frame channel, latest JPEGs."""
-    script = files("console").joinpath("static", "console.js").read_bytes()
+    static = files("console").joinpath("static")
+    javascript = "application/javascript; charset=utf-8"
     routes = {
-        SCRIPT_PATH: _static(script, "application/javascript; charset=utf-8"),
+        SCRIPT_PATH: _static(static.joinpath("console.js").read_bytes(), javascript),
+        WORKER_PATH: _static(static.joinpath("frames_worker.js").read_bytes(), javascript),
         CONFIG_PATH: _static(json.dumps(page_config(cameras)).encode(), "application/json"),
         FRAMES_PATH: hub.serve_websocket,
     }

@@ -62,14 +62,13 @@ def slider(page, label: str):
 
 
 #: A page function (arg: [camera names, width, height]): true once every camera pane of the page
-#: script (console/static/console.js) has drawn a frame of that size that is not all black.
-PANES_DRAWN = """([names, w, h]) => names.every((name) => {
-    const c = document.getElementById(`era-cam-${name}`);
-    if (!c || c.dataset.seq === "" || c.width !== w || c.height !== h) return false;
-    const px = c.getContext("2d").getImageData(0, 0, w, h).data;
-    for (let i = 0; i < px.length; i += 4 * 97) if (px[i] + px[i + 1] + px[i + 2] > 30) return true;
-    return false;
-})"""
+#: script (console/static/frames_worker.js draws them) holds a frame of that size, not all black.
+PANES_DRAWN = """async ([names, w, h]) => {
+    if (!window.eraConsole || !window.eraConsole.worker) return false;
+    const px = await window.eraConsole.ask("pixels");
+    const ok = (p) => p && p.seq !== null && p.width === w && p.height === h && p.light > 30;
+    return names.every((n) => ok(px[n]));
+}"""
 
 
 def show_tab(page, name: str) -> None:

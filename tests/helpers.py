@@ -146,14 +146,15 @@ class Program:
         self.kill()
 
 
-def console_frame(url: str, match, timeout_s: float = 15.0) -> tuple[dict, bytes]:
-    """The first frame on a console's frame channel (``/era/frames``) whose header satisfies ``match``.
+def console_frame(url: str, match, timeout_s: float = 15.0, with_image: bool = True) -> tuple[dict, bytes]:
+    """The first frame on a console's frame channel (``/era/frames``) whose header satisfies ``match``
+    (and, with ``with_image``, that carries its JPEG: not an unchanged frame's header alone).
 
     Returns (header, JPEG bytes); fails the test after ``timeout_s``.
     """
     from websockets.sync.client import connect
 
-    from console.frame_channel import FRAMES_PATH, decode_frame
+    from console.frame_channel import ACK, FRAMES_PATH, decode_frame
 
     deadline = time.monotonic() + timeout_s
     with connect(url.replace("http://", "ws://") + FRAMES_PATH, max_size=None, open_timeout=timeout_s) as ws:
@@ -164,5 +165,6 @@ def console_frame(url: str, match, timeout_s: float = 15.0) -> tuple[dict, bytes
                 header, jpeg = decode_frame(ws.recv(timeout=left))
             except TimeoutError:
                 continue
-            if match(header):
+            ws.send(ACK)  # as the page does: the console sends a few messages ahead, no more
+            if match(header) and (jpeg or not with_image):
                 return header, jpeg

@@ -83,6 +83,7 @@ def test_one_public_port_relays_viser_and_passes_the_camera_bytes_through_unchan
                 received[meta["seq"]] = client.latest_frame("tool").jpeg
 
         client.add_listener(keep)
+        wait_until(lambda: received, 30, "a tool camera frame")  # from here on the console's frames are in it
         app = ConsoleApp(client, port=free_port())
         try:
             with urlopen(app.url + "/") as response:
@@ -90,7 +91,7 @@ def test_one_public_port_relays_viser_and_passes_the_camera_bytes_through_unchan
             ws_url = app.url.replace("http://", "ws://")
             with connect(ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
                 assert isinstance(ws.recv(timeout=20), bytes)  # viser's first messages, through the relay
-            header, jpeg = console_frame(app.url, lambda h: h["camera"] == "tool" and h["seq"] >= 3, timeout_s=30)
+            header, jpeg = console_frame(app.url, lambda h: h["camera"] == "tool", timeout_s=30)
             assert jpeg == received[header["seq"]] and (header["width"], header["height"]) == (64, 48)
             assert 0 <= header["age_s"] < 5
             with urlopen(app.url + "/era/camera/tool.jpg") as response:

@@ -2,12 +2,12 @@
 //
 // Loaded once per tab by the bootstrap element of console/page.py, from this console's own
 // origin (console/front_door.py serves /era/). It adds what viser's page cannot do:
-//  * camera panes over the 3D view, fed by the /era/frames websocket (console/frame_channel.py),
-//    decoded off the main thread (createImageBitmap) and drawn into canvases, so they never wait
-//    for viser's message queue or the 3D view's frames;
+//  * camera panes over the 3D view: their canvases are handed to a Worker (frames_worker.js)
+//    that holds the /era/frames websocket (console/frame_channel.py), decodes and draws, so the
+//    panes never wait for viser's message queue or for the 3D view's frames on the main thread;
 //  * arrow, Home and End keys on a focused slider move the slider only: they do not reach
 //    viser's camera controls, which listen on the document.
-// State for tests and benchmarks: window.eraConsole.
+// State for tests and benchmarks: window.eraConsole (stats as the worker last posted them; ask()).
 (function () {
   "use strict";
   if (window.eraConsole) return;
@@ -59,14 +59,9 @@
       canvas.id = `era-cam-${cam.name}`;
       canvas.width = 640;
       canvas.height = 480;
-      canvas.dataset.seq = "";
       pane.append(label, canvas);
       root.appendChild(pane);
-      stats[cam.name] = {
-        label: cam.label, received: 0, drawn: 0, unchanged: 0, seq: null, drawnSeq: null,
-        arrivals: [], lastArrival: null, ageAtArrival: null, decoding: false, pending: null,
-        pane, canvas, text: label.querySelector("span"),
-      };
+      stats[cam.name] = { label: cam.label, pane, canvas, text: label.querySelector("span"), drawn: 0 };
     }
     const toggle = document.createElement("button");
     toggle.textContent = "hide cameras";
@@ -79,81 +74,57 @@
     document.body.appendChild(root);
   }
 
-  function draw(s, bitmap, header) {
-    const seq = header.seq;
-    if (s.drawnSeq === null || seq > s.drawnSeq || seq < s.drawnSeq - 1000) {
-      if (s.canvas.width !== bitmap.width) s.canvas.width = bitmap.width;
-      if (s.canvas.height !== bitmap.height) s.canvas.height = bitmap.height;
-      s.canvas.getContext("2d").drawImage(bitmap, 0, 0);
-      s.drawnSeq = seq;
-      s.drawn += 1;
-      s.canvas.dataset.seq = String(seq);
-    }
-    bitmap.close();
-  }
-
-  function decode(s, header, jpeg) {
-    if (s.decoding) { s.pending = [header, jpeg]; return; } // keep only the newest behind the one in flight
-    s.decoding = true;
-    createImageBitmap(new Blob([jpeg], { type: "image/jpeg" }))
-      .then((bitmap) => draw(s, bitmap, header))
-      .catch(() => {})
-      .finally(() => {
-        s.decoding = false;
-        if (s.pending) { const [h, j] = s.pending; s.pending = null; decode(s, h, j); }
-      });
-  }
-
-  function onMessage(data) {
-    const view = new DataView(data);
-    const length = view.getUint32(0);
-    const header = JSON.parse(new TextDecoder().decode(new Uint8Array(data, 4, length)));
-    const s = stats[header.camera];
-    if (!s) return;
-    const now = performance.now();
-    s.received += 1;
-    s.seq = header.seq;
-    s.lastArrival = now;
-    s.ageAtArrival = header.age_s;
-    s.header = header;
-    s.arrivals.push(now);
-    while (s.arrivals.length && now - s.arrivals[0] > 2000) s.arrivals.shift();
-    const jpeg = new Uint8Array(data, 4 + length);
-    if (header.unchanged || jpeg.length === 0) { s.unchanged += 1; return; }
-    decode(s, header, jpeg);
-  }
-
-  function label(s) {
-    if (s.lastArrival === null) return;
-    const now = performance.now();
-    const since = (now - s.lastArrival) / 1000;
-    const age = s.ageAtArrival + since;
-    const n = s.arrivals.length;
-    const fps = n >= 2 ? (n - 1) / ((s.arrivals[n - 1] - s.arrivals[0]) / 1000) : 0;
-    const stale = since > 2.0;
+  function label(name, f) {
+    const s = stats[name];
+    if (!s || f.sinceS === null) return;
+    const stale = f.sinceS > 2.0;
     s.pane.classList.toggle("era-stale", stale);
-    const h = s.header;
     s.text.textContent = stale
-      ? `no frames for ${since.toFixed(1)} s`
-      : `age ${age.toFixed(2)} s · ${fps.toFixed(1)} fps · ${h.width}×${h.height} · frame ${h.seq}`;
+      ? `no frames for ${f.sinceS.toFixed(1)} s`
+      : `age ${f.age.toFixed(2)} s · ${f.fps.toFixed(1)} fps · ${f.width}×${f.height} · frame ${f.seq}`;
   }
 
-  function connect() {
+  // The worker owns the panes' canvases and the frame channel; it posts figures every 250 ms.
+  let nextId = 0;
+  const replies = new Map();
+  api.ask = (type) => new Promise((resolve) => { // "pixels", "sample", "take": see frames_worker.js
+    const id = nextId++;
+    replies.set(id, resolve);
+    api.worker.postMessage({ type, id });
+  });
+
+  function start(config) {
+    buildPanes(config.cameras);
     const scheme = location.protocol === "https:" ? "wss" : "ws";
-    const ws = new WebSocket(`${scheme}://${location.host}/era/frames`);
-    ws.binaryType = "arraybuffer";
-    ws.onopen = () => { api.connected = true; api.socketsOpened += 1; };
-    ws.onmessage = (event) => onMessage(event.data);
-    ws.onclose = () => { api.connected = false; setTimeout(connect, 1000); };
+    const worker = new Worker("/era/frames_worker.js");
+    api.worker = worker;
+    worker.onmessage = (event) => {
+      const m = event.data;
+      if (m.type === "figures") {
+        for (const [name, f] of Object.entries(m.figures)) {
+          Object.assign(stats[name], f);
+          label(name, f);
+        }
+      } else if (m.type === "link") {
+        api.connected = m.connected;
+        if (m.connected) api.socketsOpened += 1;
+      } else if (m.type === "reply") {
+        replies.get(m.id)(m.value);
+        replies.delete(m.id);
+      }
+    };
+    const panes = config.cameras.map((cam) => ({ name: cam.name, canvas: stats[cam.name].canvas.transferControlToOffscreen() }));
+    worker.postMessage(
+      { type: "start", url: `${scheme}://${location.host}${config.frames}`, panes },
+      panes.map((p) => p.canvas),
+    );
   }
 
   fetch("/era/config.json", { cache: "no-store" })
     .then((response) => response.json())
     .then((config) => {
       api.config = config;
-      buildPanes(config.cameras);
-      connect();
-      setInterval(() => Object.values(stats).forEach(label), 250);
+      start(config);
     })
     .catch((error) => console.error("era console: no config", error));
 })();
