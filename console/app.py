@@ -7,7 +7,8 @@ Layout (one shared GUI: every browser tab shows the same state, units included):
     * tabs: **Operate** (task state and phase, cut line, Start autonomous cut, Abort), **Joints**
       (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
       follows them at once: the predictive display), **Link** (editable delays, telemetry age,
-      commands in flight, telemetry dropped as malformed), **Events**, **Authority**.
+      commands in flight, telemetry dropped as malformed), **Events** (and the flight recorder:
+      ``console.record_panel``), **Authority**.
 
 The page is served through ``console.front_door`` (one public port: viser behind it on a private
 loopback port, the console's own routes under ``/era/``). A refresh thread (``REFRESH_HZ``)
@@ -34,6 +35,7 @@ from console.cut_gizmo import CutGizmo, Feasibility
 from console.frame_channel import FrameHub
 from console.front_door import FrontDoor
 from console.page import BOOTSTRAP_HTML, page_routes
+from console.record_panel import add_record_panel
 from console.scene import ConsoleScene
 from console.telemetry import shown_key
 from era_common.kinematics import JOINT_NAMES
@@ -49,6 +51,7 @@ LIVE_SEND_PERIOD_S = 0.2  # live mode sends at most 5 targets per second
 TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises the banner
 EVENT_ROWS = 12
 VISER_STOP_WAIT_S = 0.5  # how long close() waits for viser's own stop
+GHOST_APART_RAD = np.radians(0.2)  # the ghost is hidden while within this of the telemetered arm
 UNSENT_RAD = 1.5e-3  # sliders this far from what was last sent hold an edit not sent yet
 
 
@@ -140,6 +143,7 @@ class ConsoleApp:
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.gizmo.close()
+        self.recorder.close()  # a recording in progress ends with a whole file
         self.frames.close()
         self.front_door.close()
         _cut_off_browsers(self.server)
@@ -171,16 +175,19 @@ class ConsoleApp:
         )
         self.stop_command.on_trigger(lambda event: self._stop_arm(event))
         self.tabs = gui.add_tab_group(order=3)
-        with self.tabs.add_tab("Operate", viser.Icon.SCISSORS):
+        with self.tabs.add_tab("Operate"):
             self._build_task_panel()
             self._build_cut_panel()
-        with self.tabs.add_tab("Joints", viser.Icon.ADJUSTMENTS_HORIZONTAL):
+        with self.tabs.add_tab("Joints"):
             self._build_joints_panel()
-        with self.tabs.add_tab("Link", viser.Icon.ANTENNA):
+        with self.tabs.add_tab("Link"):
             self._build_link_panel()
-        with self.tabs.add_tab("Events", viser.Icon.LIST):
+        with self.tabs.add_tab("Events"):
             self._build_events_panel()
-        with self.tabs.add_tab("Authority", viser.Icon.STEERING_WHEEL):
+            self.recorder = add_record_panel(
+                gui, self.client, container=gui.add_folder("Flight recorder"), scene_model=self.scene_model
+            )
+        with self.tabs.add_tab("Authority"):
             self._build_authority_panel()
 
     def _build_authority_panel(self) -> None:
@@ -228,8 +235,10 @@ class ConsoleApp:
         )
         self.ghost_to_arm.on_click(lambda _e: self._reset_ghost())
         self.joint_readout = gui.add_markdown(self._joint_readout(None))
-        self.show_ghost = gui.add_checkbox("Show ghost arm", True)
-        self.show_ghost.on_update(lambda _e: self.scene.set_ghost_visible(self.show_ghost.value))
+        self.show_ghost = gui.add_checkbox(
+            "Show ghost arm", True, hint="the commanded pose, in amber: drawn where it differs from the telemetered arm"
+        )
+        self.show_ghost.on_update(lambda _e: self._show_ghost_if_apart())
         self.show_frames = gui.add_checkbox("Show D-H frames", False)
         self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
 
@@ -359,6 +368,15 @@ class ConsoleApp:
         seq = self.client.move_joints(q)
         log.info("sent tc/joints seq %d: %s", seq, np.round(q, 4).tolist())
 
+    def _show_ghost_if_apart(self) -> None:
+        """The ghost is drawn (when asked for) only where it differs from the telemetered arm: on
+        top of it, it would only tint it."""
+        arm = self._drawn_q
+        apart = arm is None or np.abs(self._ghost_q - arm).max() > GHOST_APART_RAD
+        visible = bool(self.show_ghost.value) and apart
+        if visible != self.scene.ghost_visible:
+            self.scene.set_ghost_visible(visible)
+
     def _reset_ghost(self) -> None:
         q = self._telemetered_q()
         if q is not None:
@@ -479,6 +497,7 @@ class ConsoleApp:
                 # Only a visible change costs a scene update (a still arm sends none).
                 self._drawn_q = q
                 self.scene.set_arm(q)
+            self._show_ghost_if_apart()
             self._follow_target(np.array(state["target"]))
             if text:
                 _set_content(self.joint_readout, self._joint_readout(state))

@@ -24,6 +24,8 @@ FEASIBLE_RGB = (40, 200, 80)
 INFEASIBLE_RGB = (230, 50, 40)
 PENDING_RGB = (240, 200, 40)
 EDGE_MARGIN_M = 0.001
+HANDLE_RADIUS_M = 0.03  # the discs marking the line's ends, on the blanket
+HANDLE_THICKNESS_M = 0.006
 
 log = logging.getLogger("era.console.cut_gizmo")
 
@@ -74,18 +76,30 @@ class CutGizmo:
         rotation = np.column_stack([self.blanket.u, self.blanket.v, self.blanket.normal])
         self._wxyz = matrix_to_wxyz(rotation)
         self.handles: dict[str, viser.TransformControlsHandle] = {}
+        self.discs: dict[str, viser.CylinderHandle] = {}
+        lift_m = self.blanket.thickness / 2 + HANDLE_THICKNESS_M
         for name in ("start", "end"):
+            # A plane handle only (no axis arrows: red and green arrows read as a verdict), in the
+            # blanket plane, with a disc on it in the line's colour: what the operator grabs.
             handle = server.scene.add_transform_controls(
                 f"/cut_gizmo/{name}",
-                scale=0.25,
+                scale=0.2,
                 disable_rotations=True,
+                disable_axes=True,
                 active_axes=(True, True, False),
-                disable_sliders=True,
                 wxyz=self._wxyz,
                 position=self.point(name),
             )
             handle.on_update(lambda _event, n=name: self._on_drag(n))
             self.handles[name] = handle
+            self.discs[name] = server.scene.add_cylinder(  # viser's cylinder axis: the node's z, the normal
+                f"/cut_gizmo/{name}/disc",
+                radius=HANDLE_RADIUS_M,
+                height=HANDLE_THICKNESS_M,
+                color=PENDING_RGB,
+                position=(0.0, 0.0, lift_m),
+                cast_shadow=False,
+            )
         self._line = server.scene.add_line_segments(
             "/cut_gizmo/line", points=self._segment(), colors=PENDING_RGB, thickness=0.012
         )
@@ -126,6 +140,8 @@ class CutGizmo:
     # -- feasibility -------------------------------------------------------------------------
     def _colour(self, rgb: tuple[int, int, int]) -> None:
         self._line.colors = np.tile(np.array(rgb, dtype=np.uint8), (1, 2, 1))
+        for disc in self.discs.values():
+            disc.color = rgb
 
     def request_check(self) -> None:
         self._colour(PENDING_RGB)

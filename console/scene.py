@@ -44,8 +44,12 @@ MAX_DRAWN_DISTANCE_M = 1000.0
 class SceneStyle:
     """How the console draws the overlays (colours are RGB 0-255, lengths in metres)."""
 
-    ghost_rgb: tuple[int, int, int] = (70, 160, 255)
-    ghost_opacity: float = 0.35
+    #: The ghost (commanded, predicted) arm: amber and see-through against the telemetered arm's
+    #: white and grey, and inflated along its normals so that where the two coincide (at rest, on
+    #: target) the ghost is a shell around the arm, never coplanar with it (no z-fighting).
+    ghost_rgb: tuple[int, int, int] = (255, 165, 30)
+    ghost_opacity: float = 0.4
+    ghost_inflate_m: float = 0.006
     cut_rgb: tuple[int, int, int] = (25, 20, 15)
     cut_thickness_m: float = 0.008
     #: Cut lines are drawn this far outside the blanket's outer surface, so they are not hidden in it.
@@ -307,7 +311,7 @@ class ConsoleScene:
             arm[name] = self.server.scene.add_mesh_trimesh(f"{ARM_ROOT}/{name}", mesh)
             ghost[name] = self.server.scene.add_mesh_simple(
                 f"{GHOST_ROOT}/{name}",
-                mesh.vertices,
+                mesh.vertices + self.style.ghost_inflate_m * mesh.vertex_normals,
                 mesh.faces,
                 color=self.style.ghost_rgb,
                 opacity=self.style.ghost_opacity,

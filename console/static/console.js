@@ -38,8 +38,8 @@
       max-width: min(31vw, 440px); }
     #era-cameras .era-label b { color: #f3c969; }
     #era-cameras.era-hidden canvas { display: none; }
-    #era-cameras button { background: #2b2f36; color: #e8e8e8; border: 1px solid #555; border-radius: 4px;
-      font: inherit; padding: 2px 6px; cursor: pointer; align-self: flex-start; }
+    #era-cameras button { position: absolute; left: 0; top: -26px; background: #2b2f36; color: #e8e8e8;
+      border: 1px solid #555; border-radius: 4px; font: inherit; padding: 2px 6px; cursor: pointer; }
   `;
   document.head.appendChild(style);
 
