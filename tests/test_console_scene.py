@@ -126,8 +126,10 @@ def test_arm_meshes_are_the_mjcf_visual_geoms(console_scene, scene, body):
     ghost = console_scene.ghost_handles[body]
     assert len(ghost.faces) == expected_faces
     assert len(ghost.vertices) == len(vertices)
-    assert nearest_distances(ghost.vertices, vertices).max() < 1e-6
-    assert nearest_distances(vertices, ghost.vertices).max() < 1e-6
+    # The ghost is the same mesh inflated along its vertex normals (a shell: no z-fighting with the arm).
+    inflate = console_scene.style.ghost_inflate_m
+    offsets = np.linalg.norm(ghost.vertices - vertices, axis=1)
+    np.testing.assert_allclose(offsets, inflate, atol=1e-6)
 
 
 def test_static_bodies_sit_where_mujoco_puts_them(console_scene, scene):
