@@ -1,0 +1,59 @@
+"""Regenerate the console screenshots in docs/: one per tab, at 1366x768, while a cut runs.
+
+Starts ``era-teleop`` on free ports (0.5 s + 0.5 s link), opens the page in headless Chromium
+(``tests/browser.py``), starts an autonomous cut through a ``TeleopClient`` and takes each tab::
+
+    .venv-test/bin/python scripts/screenshots.py            # writes docs/console-<tab>.png
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from era_common.model import Blanket  # noqa: E402
+from tests.browser import PANES_DRAWN, chromium_page, show_tab  # noqa: E402
+from tests.helpers import client_for, free_port  # noqa: E402
+
+TABS = ("Operate", "Joints", "Link", "Events", "Authority")
+
+
+def main() -> None:
+    web, zenoh_port = free_port(), free_port()
+    endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+    cmd = [sys.executable, "-m", "console.launcher", "--port", str(web), "--listen", endpoint]
+    proc = subprocess.Popen([*cmd, "--up-delay", "0.5", "--down-delay", "0.5"], cwd=ROOT, env=os.environ)
+    try:
+        with client_for(endpoint) as client, chromium_page(f"http://127.0.0.1:{web}", 1366, 768) as page:
+            client.wait_for(lambda c: c.state() is not None, 60)
+            page.wait_for_selector("text=Telemetry live", timeout=60_000)
+            page.wait_for_function(PANES_DRAWN, arg=[["tool", "base"], 640, 480], timeout=60_000)
+            notice = page.locator(".mantine-Notification-root button")  # viser's software-WebGL notice
+            if notice.count():
+                notice.first.click(force=True)
+            blanket = Blanket.from_json(client.info()["blanket"])
+            line = [blanket.from_plane(np.array([u, 0.05, 0.0])) for u in (-0.3, 0.3)]
+            client.start_cut(*line, 0.1)
+            client.wait_for(lambda c: (c.task() or {}).get("state") == "cutting", 120)
+            time.sleep(1.0)
+            for tab in TABS:
+                show_tab(page, tab)
+                time.sleep(1.5)
+                page.screenshot(path=str(ROOT / "docs" / f"console-{tab.lower()}.png"))
+                print("wrote", f"docs/console-{tab.lower()}.png")
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)
+
+
+if __name__ == "__main__":
+    main()
