@@ -84,7 +84,13 @@ HIDE_3D_JS = (
 
 
 def run(
-    fps: float, viewport: tuple[int, int], windows: int, window_s: float, warmup_s: float, hide_3d: bool = False
+    fps: float,
+    viewport: tuple[int, int],
+    windows: int,
+    window_s: float,
+    warmup_s: float,
+    hide_3d: bool = False,
+    query: str = "",
 ) -> dict:
     from tests.browser import PANES_DRAWN, chromium_page
 
@@ -97,7 +103,7 @@ def run(
         recorder = FrameRecorder(endpoint)
         driver = Driver(recorder.client)
         try:
-            with chromium_page(f"http://127.0.0.1:{web_port}", *viewport) as page:
+            with chromium_page(f"http://127.0.0.1:{web_port}/{query}", *viewport) as page:
                 page.wait_for_selector("text=Telemetry live", timeout=120_000)
                 page.wait_for_function(PANES_DRAWN, arg=[list(CAMERAS), 640, 480], timeout=120_000)
                 if hide_3d:
@@ -107,12 +113,12 @@ def run(
         finally:
             driver.close()
             recorder.close()
-    return {"fps": fps, "viewport": viewport, "rows": rows, "warnings": teleop.warnings()}
+    return {"fps": fps, "viewport": viewport, "query": query, "rows": rows, "warnings": teleop.warnings()}
 
 
 def report(result: dict) -> None:
     w, h = result["viewport"]
-    print(f"\n== cameras 2 x {result['fps']:g} fps, full page {w}x{h} ==")
+    print(f"\n== cameras 2 x {result['fps']:g} fps, full page {w}x{h} {result['query']} ==")
     raf = statistics.median(r["raf_hz"] for r in result["rows"])
     print(f"page animation frames (3D view): median {raf:.1f} /s")
     for camera in CAMERAS:
@@ -137,12 +143,13 @@ def main(argv=None) -> None:
     parser.add_argument("--window-s", type=float, default=10.0)
     parser.add_argument("--warmup-s", type=float, default=5.0)
     parser.add_argument("--hide-3d", action="store_true", help="also a run with the 3D view hidden (a bound)")
+    parser.add_argument("--query", default="", help="URL query for the page, e.g. '?fixedDpr=0.5' (viser's)")
     args = parser.parse_args(argv)
     for fps in args.fps:
         for viewport in args.viewport:
             size = tuple(int(x) for x in viewport.split("x"))
             with contextlib.suppress(KeyboardInterrupt):
-                report(run(fps, size, args.windows, args.window_s, args.warmup_s))
+                report(run(fps, size, args.windows, args.window_s, args.warmup_s, query=args.query))
                 if args.hide_3d:
                     print("(3D view hidden)")
                     report(run(fps, size, args.windows, args.window_s, args.warmup_s, hide_3d=True))
