@@ -31,12 +31,12 @@ import numpy as np
 import viser
 
 from console.client import TeleopClient
-from console.cut_gizmo import CutGizmo, Feasibility
+from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB, CutGizmo, Feasibility
 from console.frame_channel import FrameHub
 from console.front_door import FrontDoor
 from console.page import BOOTSTRAP_HTML, page_routes
 from console.record_panel import add_record_panel
-from console.scene import ConsoleScene
+from console.scene import MAX_DRAWN_DISTANCE_M, ConsoleScene
 from console.telemetry import shown_key
 from era_common.kinematics import JOINT_NAMES
 from era_common.link_settings import link_field
@@ -124,7 +124,9 @@ class ConsoleApp:
         self._drawn_q: np.ndarray | None = None
         self._lost: bool | None = None
         self._build_gui()
+        self._cuts_m: list[list] = []  # the cuts so far, for the page's overlay (world frame, m)
         self.gizmo = CutGizmo(self.server, self.scene_model, self._on_feasibility, self._telemetered_q)
+        self._send_overlay()
         self._thread = threading.Thread(target=self._refresh_loop, name="console-refresh", daemon=True)
         self._thread.start()
 
@@ -403,6 +405,7 @@ class ConsoleApp:
 
     def _on_feasibility(self, result: Feasibility) -> None:
         self.start_cut_button.disabled = not result.feasible
+        self._send_overlay()
         length = float(np.linalg.norm(np.subtract(result.end_m, result.start_m)))
         if result.feasible:
             self.cut_status.content = (
@@ -411,6 +414,28 @@ class ConsoleApp:
             )
         else:
             self.cut_status.content = f"<span style='color:#e63228'>**Infeasible**</span>: {result.reason}"
+
+    def _send_overlay(self) -> None:
+        """The page's overlay on the camera frames: the planned line (in its feasibility colour), the
+        blanket's outline and the cuts so far, on the blanket's outer face (world frame, m)."""
+        if getattr(self, "gizmo", None) is None:
+            return  # a first check that finished while the gizmo was being made: sent right after
+        blanket = self.scene_model.blanket
+        face = blanket.thickness / 2
+        half_u, half_v = blanket.size[0] / 2, blanket.size[1] / 2
+        corners = [(-half_u, -half_v), (half_u, -half_v), (half_u, half_v), (-half_u, half_v)]
+        outline = [blanket.from_plane(np.array([u, v, face])) for u, v in corners]
+        lift = blanket.normal * face
+        feasible = self.gizmo.result.feasible
+        rgb = FEASIBLE_RGB if feasible else PENDING_RGB if feasible is None else INFEASIBLE_RGB
+        self.frames.set_overlay(
+            {
+                "line": [_rounded(self.gizmo.point(name) + lift) for name in ("start", "end")],
+                "line_rgb": list(rgb),
+                "outline": [_rounded(p) for p in outline],
+                "cuts": [[_rounded(p) for p in line] for line in self._cuts_m],
+            }
+        )
 
     def _start_cut(self) -> None:
         result = self.gizmo.result
@@ -516,6 +541,8 @@ class ConsoleApp:
         if blanket is not None and blanket["seq"] != self._cuts_seq:
             self._cuts_seq = blanket["seq"]
             self.scene.set_cuts([np.array(line) for line in blanket["cuts"] if len(line) >= 2])
+            self._cuts_m = [line for line in drawable_polylines(blanket["cuts"]) if len(line) >= 2]
+            self._send_overlay()
         if text:
             task = self.client.task()
             _set_content(self.task_status, self._task_markdown(task))
@@ -652,6 +679,21 @@ def joint_table(state: dict | None, unit: AngleUnit) -> str:
         shown = (_number(angle * unit.per_rad, unit.digits) for angle in (q, t))
         rows.append(f"| {html.escape(name)} | {' | '.join(shown)} |")
     return "\n".join(rows)
+
+
+def _rounded(point) -> list[float]:
+    """A world point (m) for the page, to 0.1 mm."""
+    return [round(float(x), 4) for x in point]
+
+
+def drawable_polylines(polylines, max_distance_m: float = MAX_DRAWN_DISTANCE_M) -> list[list]:
+    """The points of each polyline that are finite and within ``max_distance_m`` of the origin."""
+    out = []
+    for line in polylines:
+        points = np.asarray(line, dtype=float).reshape(-1, 3)
+        keep = np.all(np.isfinite(points), axis=1) & (np.linalg.norm(points, axis=1) < max_distance_m)
+        out.append(points[keep].tolist())
+    return out
 
 
 def _number(value: float, digits: int = 2) -> str:

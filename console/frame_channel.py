@@ -90,6 +90,7 @@ class FrameHub:
         self._cond = threading.Condition()
         self._version = 0
         self._closed = False
+        self._overlay: tuple[int, str] = (0, "")  # (version, JSON text message), see set_overlay
         client.add_listener(self._on_telemetry)
 
     def close(self) -> None:
@@ -97,6 +98,20 @@ class FrameHub:
         with self._cond:
             self._closed = True
             self._cond.notify_all()
+
+    def set_overlay(self, overlay: dict) -> None:
+        """What the page draws over the frames, world frame (m): ``{"line": [[x, y, z], [x, y, z]],
+        "line_rgb": [r, g, b], "outline": [[x, y, z], ...] (closed), "cuts": [[[x, y, z], ...], ...]}``.
+
+        Sent to every tab as one text message ``{"type": "overlay", ...}`` (before its next frame),
+        only when it changed; the page projects it with each frame's own camera pose.
+        """
+        text = json.dumps({"type": "overlay", **overlay}, separators=(",", ":"))
+        with self._cond:
+            if text != self._overlay[1]:
+                self._overlay = (self._overlay[0] + 1, text)
+                self._version += 1
+                self._cond.notify_all()
 
     def _on_telemetry(self, kind: str, _body: dict) -> None:
         if kind.startswith("camera/"):
@@ -132,7 +147,7 @@ class FrameHub:
     def _send_frames(self, connection: ServerConnection) -> None:
         sent_seq: dict[str, object] = {}
         sent_jpeg: dict[str, bytes] = {}  # the image the page holds, per camera
-        version, in_flight, first = -1, 0, 0
+        version, in_flight, first, overlay_sent = -1, 0, 0, 0
         while True:
             version = self.wait(version, timeout_s=1.0)
             if version is None:
@@ -140,6 +155,15 @@ class FrameHub:
             # Cameras in turn, starting after the one that went first last time: fair under a window.
             order = self.cameras[first:] + self.cameras[:first]
             first = (first + 1) % len(self.cameras)
+            overlay_version, overlay = self._overlay
+            if overlay_version != overlay_sent:
+                while in_flight >= WINDOW:
+                    if self._closed:
+                        return
+                    in_flight -= _wait_ack(connection)
+                connection.send(overlay)
+                overlay_sent = overlay_version
+                in_flight += 1
             for camera in order:
                 frame = self.client.latest_frame(camera)
                 if frame is None or sent_seq.get(camera) == frame.meta.get("seq"):

@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 
 from era_common.model import Blanket  # noqa: E402
 from tests.browser import PANES_DRAWN, chromium_page, show_tab  # noqa: E402
-from tests.helpers import client_for, free_port  # noqa: E402
+from tests.helpers import client_for, free_port, wait_for_port  # noqa: E402
 
 TABS = ("Operate", "Joints", "Link", "Events", "Authority")
 
@@ -33,6 +33,7 @@ def main() -> None:
     cmd = [sys.executable, "-m", "console.launcher", "--port", str(web), "--listen", endpoint]
     proc = subprocess.Popen([*cmd, "--up-delay", "0.5", "--down-delay", "0.5"], cwd=ROOT, env=os.environ)
     try:
+        wait_for_port(web, 90)
         with client_for(endpoint) as client, chromium_page(f"http://127.0.0.1:{web}", 1366, 768) as page:
             client.wait_for(lambda c: c.state() is not None, 60)
             page.wait_for_selector("text=Telemetry live", timeout=60_000)

@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from console.cut_gizmo import FEASIBLE_RGB
 from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
 from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider
@@ -161,6 +162,47 @@ def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop)
         assert task["completion"] >= 0.99
         assert task["deviation_max_m"] <= 2e-3
         page.wait_for_selector("text=line cut 100.0 %", timeout=10_000)
+
+
+def test_the_planned_line_is_drawn_over_the_camera_frames_with_their_own_pose(page, teleop):
+    """After the cut above the arm holds over the blanket: the planned line, projected with each
+    frame's camera pose (attachment position, wxyz, fovy_deg), lies over the tool camera's image
+    where an independent projection (MuJoCo's quaternion, a pinhole) puts it; the toggle hides it."""
+    import mujoco
+
+    from era_common.model import Blanket
+
+    _url, endpoint, _lines = teleop
+    with client_for(endpoint) as watcher:
+        watcher.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=20)
+        blanket = Blanket.from_json(watcher.info()["blanket"])
+        meta = watcher.latest_frame("tool").meta
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, np.array(meta["wxyz"], dtype=float))
+        f = meta["height"] / 2 / np.tan(np.radians(meta["fovy_deg"]) / 2)
+        for s in np.linspace(0.1, 0.9, 9):  # a point of the line (on the blanket's face) in the image
+            point = blanket.from_plane(np.array([-0.15 + 0.3 * s, 0.05, blanket.thickness / 2]))
+            c = rot.reshape(3, 3).T @ (point - np.array(meta["position"]))
+            x, y = meta["width"] / 2 + f * c[0] / -c[2], meta["height"] / 2 - f * c[1] / -c[2]
+            if c[2] < 0 and 4 <= x < meta["width"] - 4 and 4 <= y < meta["height"] - 4:
+                break
+        else:
+            pytest.fail(f"the line is not in the tool camera's view: {meta}")
+        where = {"name": "tool", "x": int(x), "y": int(y), "point": point.tolist()}
+        probe = f"() => window.eraConsole.ask('probe', {json.dumps(where)})"
+        seen = page.evaluate(probe)
+        np.testing.assert_allclose(seen["projected"], [x, y], atol=0.5)  # the page's projection, same point
+        assert np.abs(np.subtract(seen["rgba"][:3], FEASIBLE_RGB)).max() < 70, seen  # the green line is there
+        button = page.locator("[data-camera=tool] button.era-overlay")
+        button.click(force=True)
+        try:
+            page.wait_for_function(
+                f"async () => {{ const v = await ({probe})(); return Math.abs(v.rgba[1] - {FEASIBLE_RGB[1]}) > 70 "
+                f"|| Math.abs(v.rgba[0] - {FEASIBLE_RGB[0]}) > 70; }}",
+                timeout=10_000,
+            )
+        finally:
+            button.click(force=True)
 
 
 def click(page, name: str) -> None:

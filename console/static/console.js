@@ -38,8 +38,10 @@
       max-width: min(31vw, 440px); }
     #era-cameras .era-label b { color: #f3c969; }
     #era-cameras.era-hidden canvas { display: none; }
-    #era-cameras button { position: absolute; left: 0; top: -26px; background: #2b2f36; color: #e8e8e8;
-      border: 1px solid #555; border-radius: 4px; font: inherit; padding: 2px 6px; cursor: pointer; }
+    #era-cameras button { background: #2b2f36; color: #e8e8e8; border: 1px solid #555; border-radius: 4px;
+      font: inherit; padding: 0 5px; cursor: pointer; }
+    #era-cameras > button { position: absolute; left: 0; top: -26px; padding: 2px 6px; }
+    #era-cameras button.era-overlay[aria-pressed="true"] { background: #3c6fb0; border-color: #6fa0e0; }
   `;
   document.head.appendChild(style);
 
@@ -53,8 +55,15 @@
       pane.dataset.camera = cam.name;
       const label = document.createElement("div");
       label.className = "era-label";
-      label.innerHTML = `<b></b> <span>waiting for frames</span>`;
+      label.innerHTML = `<button class="era-overlay" aria-pressed="true">overlay</button> <b></b> <span>waiting for frames</span>`;
       label.querySelector("b").textContent = cam.label;
+      const overlayButton = label.querySelector("button");
+      overlayButton.title = "draw the planned cut line, the blanket outline and the cuts so far over this camera's frames";
+      overlayButton.addEventListener("click", () => {
+        const on = overlayButton.getAttribute("aria-pressed") !== "true";
+        overlayButton.setAttribute("aria-pressed", String(on));
+        api.worker.postMessage({ type: "overlay-toggle", name: cam.name, on });
+      });
       const canvas = document.createElement("canvas");
       canvas.id = `era-cam-${cam.name}`;
       canvas.width = 640;
@@ -87,10 +96,10 @@
   // The worker owns the panes' canvases and the frame channel; it posts figures every 250 ms.
   let nextId = 0;
   const replies = new Map();
-  api.ask = (type) => new Promise((resolve) => { // "pixels", "sample", "take": see frames_worker.js
+  api.ask = (type, args = {}) => new Promise((resolve) => { // "pixels", "sample", "take", "probe": frames_worker.js
     const id = nextId++;
     replies.set(id, resolve);
-    api.worker.postMessage({ type, id });
+    api.worker.postMessage({ ...args, type, id });
   });
 
   function start(config) {

@@ -11,6 +11,7 @@
 "use strict";
 
 const panes = {}; // camera name -> state
+let overlay = null; // what to draw over the frames (world frame, m): console/frame_channel.py set_overlay
 
 function connect(url) {
   const ws = new WebSocket(url);
@@ -18,12 +19,19 @@ function connect(url) {
   ws.onopen = () => postMessage({ type: "link", connected: true });
   ws.onmessage = (event) => {
     ws.send("ack");
-    onFrame(event.data);
+    if (typeof event.data === "string") onText(JSON.parse(event.data));
+    else onFrame(event.data);
   };
   ws.onclose = () => {
     postMessage({ type: "link", connected: false });
     setTimeout(() => connect(url), 1000);
   };
+}
+
+function onText(message) {
+  if (message.type !== "overlay") return;
+  overlay = message;
+  for (const p of Object.values(panes)) repaint(p);
 }
 
 function onFrame(data) {
@@ -61,13 +69,64 @@ function draw(p, bitmap, header) {
   if (p.drawnSeq === null || seq > p.drawnSeq || seq < p.drawnSeq - 1000) { // (a restarted sim counts from 0)
     if (p.canvas.width !== bitmap.width) p.canvas.width = bitmap.width;
     if (p.canvas.height !== bitmap.height) p.canvas.height = bitmap.height;
-    p.context.drawImage(bitmap, 0, 0);
+    if (p.bitmap) p.bitmap.close();
+    p.bitmap = bitmap;
+    p.bitmapHeader = header;
+    repaint(p);
     p.drawnSeq = seq;
     p.drawn += 1;
     p.timing.push([header.received_s * 1000, header.pageArrival, performance.timeOrigin + performance.now()]);
     if (p.timing.length > 200) p.timing.shift();
+  } else {
+    bitmap.close();
   }
-  bitmap.close();
+}
+
+// -- overlay: the planned line, the blanket outline and the cuts, projected with the frame's own
+// camera pose (attachment position, wxyz: MuJoCo's camera frame, looking along -z, y up; fovy_deg)
+function project(h, point) {
+  const [w, x, y, z] = h.wxyz;
+  const d = [point[0] - h.position[0], point[1] - h.position[1], point[2] - h.position[2]];
+  // camera-frame coordinates: R^T d, R the rotation of the unit quaternion (w, x, y, z)
+  const r = [
+    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+  ];
+  const c = [0, 1, 2].map((i) => r[0][i] * d[0] + r[1][i] * d[1] + r[2][i] * d[2]);
+  if (c[2] > -1e-3) return null; // behind the camera
+  const f = h.height / 2 / Math.tan((h.fovy_deg * Math.PI) / 360);
+  return [h.width / 2 + (f * c[0]) / -c[2], h.height / 2 - (f * c[1]) / -c[2]];
+}
+
+function polyline(ctx, h, points, closed) {
+  ctx.beginPath();
+  let pen = false;
+  for (const point of closed ? [...points, points[0]] : points) {
+    const xy = project(h, point);
+    if (xy === null) { pen = false; continue; }
+    if (pen) ctx.lineTo(xy[0], xy[1]); else ctx.moveTo(xy[0], xy[1]);
+    pen = true;
+  }
+  ctx.stroke();
+}
+
+function repaint(p) {
+  if (!p.bitmap) return;
+  const ctx = p.context;
+  ctx.drawImage(p.bitmap, 0, 0);
+  const h = p.bitmapHeader;
+  if (!p.overlayOn || !overlay || !h.position || !h.wxyz || !h.fovy_deg) return;
+  ctx.lineWidth = 2;
+  ctx.setLineDash([6, 4]);
+  ctx.strokeStyle = "rgba(240, 240, 240, 0.8)";
+  polyline(ctx, h, overlay.outline, true);
+  ctx.setLineDash([]);
+  ctx.strokeStyle = "rgba(60, 160, 255, 0.95)";
+  for (const cut of overlay.cuts) polyline(ctx, h, cut, false);
+  ctx.lineWidth = 3;
+  ctx.strokeStyle = `rgb(${overlay.line_rgb.join(",")})`;
+  polyline(ctx, h, overlay.line, false);
 }
 
 function figures() {
@@ -113,11 +172,20 @@ onmessage = (event) => {
       panes[name] = {
         canvas, context: canvas.getContext("2d", { willReadFrequently: true }),
         received: 0, drawn: 0, unchanged: 0, failed: 0, drawnSeq: null, header: null, arrivalMs: null,
-        arrivals: [], timing: [], decoding: false, pending: null,
+        arrivals: [], timing: [], decoding: false, pending: null, bitmap: null, bitmapHeader: null, overlayOn: true,
       };
     }
     connect(m.url);
     setInterval(() => postMessage({ type: "figures", figures: figures() }), 250);
+  } else if (m.type === "overlay-toggle") {
+    const p = panes[m.name];
+    p.overlayOn = m.on;
+    repaint(p);
+  } else if (m.type === "probe") { // the RGBA of one pixel of a pane, and the projection of a point there
+    const p = panes[m.name];
+    const px = p.context.getImageData(m.x, m.y, 1, 1).data;
+    const xy = m.point && p.bitmapHeader ? project(p.bitmapHeader, m.point) : null;
+    postMessage({ type: "reply", id: m.id, value: { rgba: [...px], projected: xy } });
   } else if (m.type === "pixels") {
     const out = {};
     for (const [name, p] of Object.entries(panes)) {
