@@ -53,6 +53,7 @@ EVENT_ROWS = 12
 VISER_STOP_WAIT_S = 0.5  # how long close() waits for viser's own stop
 GHOST_APART_RAD = np.radians(0.2)  # the ghost is hidden while within this of the telemetered arm
 UNSENT_RAD = 1.5e-3  # sliders this far from what was last sent hold an edit not sent yet
+PREVIEW_SPEEDUP = 5.0  # the preview plays the plan this much faster than planned, unless changed
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,9 @@ class ConsoleApp:
         self._lost: bool | None = None
         self._build_gui()
         self._cuts_m: list[list] = []  # the cuts so far, for the page's overlay (world frame, m)
+        self._preview: threading.Thread | None = None
+        self._preview_stop = threading.Event()
+        self.previewing = False
         self.gizmo = CutGizmo(self.server, self.scene_model, self._on_feasibility, self._telemetered_q)
         self._send_overlay()
         self._thread = threading.Thread(target=self._refresh_loop, name="console-refresh", daemon=True)
@@ -143,6 +147,7 @@ class ConsoleApp:
     def close(self) -> None:
         """Stop the refresh thread, the gizmo's checker and viser: well under a second, browsers open."""
         self._stop.set()
+        self._preview_stop.set()
         self._thread.join(timeout=2.0)
         self.gizmo.close()
         self.recorder.close()  # a recording in progress ends with a whole file
@@ -255,6 +260,19 @@ class ConsoleApp:
             "Abort cut", icon=viser.Icon.PLAYER_STOP, color="orange", hint="retract the blade and end the cut"
         )
         self.abort_button.on_click(lambda _e: self.client.abort_cut())
+        with gui.add_folder("Preview", expand_by_default=False):
+            self.preview_speedup = gui.add_slider(
+                "Speed-up", min=1.0, max=20.0, step=1.0, initial_value=PREVIEW_SPEEDUP,
+                hint="how much faster than planned the preview plays",
+            )
+            self.preview_button = gui.add_button(
+                "Preview cut",
+                icon=viser.Icon.PLAYER_PLAY,
+                disabled=True,
+                hint="play the onboard plan (approach, plunge, cut, retract) on the ghost arm; sends nothing",
+            )
+            self.preview_button.on_click(lambda _e: self._toggle_preview())
+            self.preview_status = gui.add_markdown("")
         with gui.add_folder("Cut line"):
             self.cut_start_uv = gui.add_vector2("Start (u, v) m", (-0.2, 0.0), step=0.01)
             self.cut_end_uv = gui.add_vector2("End (u, v) m", (0.2, 0.0), step=0.01)
@@ -376,7 +394,7 @@ class ConsoleApp:
         arm = self._drawn_q
         apart = arm is None or np.abs(self._ghost_q - arm).max() > GHOST_APART_RAD
         visible = bool(self.show_ghost.value) and apart
-        if visible != self.scene.ghost_visible:
+        if not self.previewing and visible != self.scene.ghost_visible:
             self.scene.set_ghost_visible(visible)
 
     def _reset_ghost(self) -> None:
@@ -405,6 +423,7 @@ class ConsoleApp:
 
     def _on_feasibility(self, result: Feasibility) -> None:
         self.start_cut_button.disabled = not result.feasible
+        self.preview_button.disabled = not result.feasible
         self._send_overlay()
         length = float(np.linalg.norm(np.subtract(result.end_m, result.start_m)))
         if result.feasible:
@@ -436,6 +455,50 @@ class ConsoleApp:
                 "cuts": [[_rounded(p) for p in line] for line in self._cuts_m],
             }
         )
+
+    # -- preview of the onboard plan on the ghost ----------------------------------------------
+    def _toggle_preview(self) -> None:
+        if self._preview is not None and self._preview.is_alive():
+            self._preview_stop.set()
+            return
+        plan = self.gizmo.result.plan
+        if plan is None:
+            return
+        self._preview_stop.clear()
+        speedup = float(self.preview_speedup.value)
+        self._preview = threading.Thread(target=self._play_preview, args=(plan, speedup), daemon=True)
+        self._preview.start()
+
+    def _play_preview(self, plan, speedup: float) -> None:
+        """Step the ghost along the plan's keyframes (joint interpolation) at ``speedup``; then put
+        it back on the sliders. Nothing is sent: Start sends this plan's line."""
+        frames = plan.keyframes()
+        times = np.array([t for t, _phase, _q in frames])
+        qs = np.array([q for _t, _phase, q in frames])
+        self.preview_button.label = "Stop preview"
+        was_visible = self.show_ghost.value
+        self.previewing = True
+        t0 = time.monotonic()
+        try:
+            while not self._preview_stop.wait(1.0 / REFRESH_HZ) and not self._stop.is_set():
+                t = (time.monotonic() - t0) * speedup
+                if t > times[-1]:
+                    break
+                k = int(np.clip(np.searchsorted(times, t, side="right"), 1, len(times) - 1))
+                span = max(times[k] - times[k - 1], 1e-9)
+                q = qs[k - 1] + (qs[k] - qs[k - 1]) * float(np.clip((t - times[k - 1]) / span, 0.0, 1.0))
+                self.scene.set_ghost(q)
+                self.scene.set_ghost_visible(True)
+                _set_content(
+                    self.preview_status,
+                    f"Preview: **{frames[k][1]}** · {t:.1f} of {times[-1]:.1f} s planned ({speedup:g}×)",
+                )
+        finally:
+            self.previewing = False
+            self.preview_button.label = "Preview cut"
+            _set_content(self.preview_status, "")
+            self.scene.set_ghost(self._ghost_q)
+            self.scene.set_ghost_visible(was_visible)
 
     def _start_cut(self) -> None:
         result = self.gizmo.result

@@ -17,7 +17,7 @@ import numpy as np
 import viser
 
 from console.scene import matrix_to_wxyz
-from era_common.cut import CutInfeasible, plan_cut
+from era_common.cut import CutInfeasible, CutPlan, plan_cut
 from era_common.model import Blanket, SceneModel
 
 FEASIBLE_RGB = (40, 200, 80)
@@ -39,6 +39,7 @@ class Feasibility:
     feasible: bool | None  # None: not checked yet
     reason: str = ""
     duration_s: float = 0.0
+    plan: CutPlan | None = None  # the onboard plan, when feasible (for the preview)
 
 
 class CutGizmo:
@@ -160,7 +161,7 @@ class CutGizmo:
                 self._request = None
             try:
                 plan = plan_cut(start, end, speed, scene=self.scene_model, q_current=self.q_current())
-                result = Feasibility(tuple(start), tuple(end), True, "", plan.duration_s)
+                result = Feasibility(tuple(start), tuple(end), True, "", plan.duration_s, plan)
             except CutInfeasible as exc:
                 result = Feasibility(tuple(start), tuple(end), False, str(exc))
             except Exception as exc:  # the worker must outlive any input (odd telemetry included)

@@ -67,6 +67,34 @@ def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
             app.close()
 
 
+def test_the_preview_plays_the_plan_on_the_ghost_and_sends_nothing():
+    with (
+        running_server(LinkSettings(0.0, 0.0), cameras=False) as (_server, ep),
+        client_for(ep) as console_client,
+    ):
+        app = ConsoleApp(console_client, port=free_port())
+        try:
+            wait_until(lambda: app.gizmo.result.feasible, 60, "a feasible line")
+            plan = app.gizmo.result.plan
+            rest = app.scene.ghost_q.copy()
+            sent = len(console_client.sent_commands())
+            seen: list[np.ndarray] = []
+            app.preview_speedup.value = 20.0
+            app._toggle_preview()
+            wait_until(lambda: app.previewing, 5, "the preview")
+            while app.previewing:
+                seen.append(app.scene.ghost_q.copy())
+                time.sleep(0.02)
+            # It went through the cut's start and end (within a step of joint interpolation)...
+            for q in (plan.q_cut_start, plan.q_cut_end):
+                assert min(np.abs(s - q).max() for s in seen) < 0.05
+            # ...back on the sliders' pose afterwards, and not one telecommand was sent.
+            np.testing.assert_allclose(app.scene.ghost_q, rest)
+            assert len(console_client.sent_commands()) == sent
+        finally:
+            app.close()
+
+
 def test_one_public_port_relays_viser_and_passes_the_camera_bytes_through_unchanged():
     """The front door: viser's page and websocket relayed, the frame channel carrying the very JPEG
     bytes the client received, the latest-frame route, and a page of another origin refused."""

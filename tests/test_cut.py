@@ -13,7 +13,7 @@ import pytest
 
 from era_common.assets import SCENE_XML
 from era_common.collision import ClearanceChecker
-from era_common.cut import CutInfeasible, plan_cut
+from era_common.cut import CutInfeasible, Phase, plan_cut
 from era_common.model import SceneModel
 from sim_server.arm import ArmSimulation
 from sim_server.blanket import BlanketCuts
@@ -471,3 +471,20 @@ def test_blanket_cuts_polylines_and_reset(scene):
     assert not cuts.cutting and cuts.version > version
     cuts.reset()
     assert cuts.polylines() == [] and cuts.version > version
+
+
+def test_a_plans_keyframes_run_from_where_it_starts_through_the_cut_in_its_planned_time(scene, home_lines):
+    """``CutPlan.keyframes`` (the ground's preview): in time order, from ``q_from`` through the cut's
+    ends to the retract, the last at the planned duration, each phase's configuration at its end."""
+    start, end = home_lines[0]
+    plan = plan_cut(start, end, 0.1, scene)
+    frames = plan.keyframes()
+    times = [t for t, _phase, _q in frames]
+    assert times[0] == 0.0 and times == sorted(times)
+    assert times[-1] == pytest.approx(plan.duration_s)
+    np.testing.assert_array_equal(frames[0][2], plan.q_from)
+    by_phase = {phase: q for _t, phase, q in frames}
+    np.testing.assert_array_equal(by_phase[Phase.PLUNGE], plan.q_cut_start)
+    np.testing.assert_array_equal(by_phase[Phase.CUTTING], plan.q_cut_end)
+    np.testing.assert_array_equal(frames[-1][2], plan.q_standoff_end)
+    assert frames[-1][1] == Phase.RETRACT

@@ -6,6 +6,7 @@ described in ``sim_server.cut``. World frame (= the arm-base D-H frame 0), m, m/
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -118,6 +119,33 @@ class CutPlan:
     def duration_s(self) -> float:
         """Planned total duration (s)."""
         return float(sum(self.durations_s.values()))
+
+    def keyframes(self) -> list[tuple[float, Phase, np.ndarray]]:
+        """The plan's joint configurations in order, each with the planned time (s from the start)
+        at which the arm reaches it and the phase that ends there; for a preview on the ground.
+
+        Between two keyframes the onboard motion is a straight tool line (depart, descend, plunge,
+        cut, retract) or a joint-space path (the approach waypoints, timed here in proportion to
+        their joint distance): joint interpolation between them shows the route, not the exact path.
+        """
+        frames = [(0.0, Phase.DEPART, self.q_from)]
+        t = self.durations_s.get(Phase.DEPART, 0.0)
+        waypoints = list(self.approach_waypoints)
+        frames.append((t, Phase.DEPART, waypoints[0]))
+        steps = [float(np.abs(b - a).max()) for a, b in itertools.pairwise(waypoints)]
+        approach = self.durations_s.get(Phase.APPROACH, 0.0)
+        for q, step in zip(waypoints[1:], steps, strict=True):
+            t += approach * step / max(sum(steps), 1e-12)
+            frames.append((t, Phase.APPROACH, q))
+        for phase, q in (
+            (Phase.DESCEND, self.q_standoff_start),
+            (Phase.PLUNGE, self.q_cut_start),
+            (Phase.CUTTING, self.q_cut_end),
+            (Phase.RETRACT, self.q_standoff_end),
+        ):
+            t += self.durations_s.get(phase, 0.0)
+            frames.append((t, phase, q))
+        return [(time_s, phase, np.asarray(q, float).copy()) for time_s, phase, q in frames]
 
     def to_json(self) -> dict:
         return {
