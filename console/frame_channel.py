@@ -29,12 +29,13 @@ import logging
 import socket
 import struct
 import threading
+import time
 
 from websockets.exceptions import ConnectionClosed, InvalidHandshake
 from websockets.server import ServerProtocol
 from websockets.sync.server import ServerConnection
 
-from console.client import TeleopClient
+from console.client import Frame, TeleopClient
 from console.front_door import Request, drain_request, send_response
 
 log = logging.getLogger("era.console.frames")
@@ -82,11 +83,17 @@ def same_origin(request: Request) -> bool:
 
 
 class FrameHub:
-    """Wakes frame senders when the client stores a frame; the frames stay in the client."""
+    """Wakes frame senders when the client stores a frame; the frames stay in the client.
 
-    def __init__(self, client: TeleopClient, cameras: tuple[str, ...]):
+    The console's own images (``put_frame``: the predicted tool view, rendered on the ground) travel
+    the same channel under names of their own, listed in ``local`` at construction.
+    """
+
+    def __init__(self, client: TeleopClient, cameras: tuple[str, ...], local: tuple[str, ...] = ()):
         self.client = client
-        self.cameras = cameras
+        self.cameras = cameras + local
+        self.local = local
+        self._local_frames: dict[str, Frame] = {}
         self._cond = threading.Condition()
         self._version = 0
         self._closed = False
@@ -112,6 +119,23 @@ class FrameHub:
                 self._overlay = (self._overlay[0] + 1, text)
                 self._version += 1
                 self._cond.notify_all()
+
+    def put_frame(self, name: str, meta: dict, jpeg: bytes) -> None:
+        """Send ``jpeg`` (with ``meta``: at least ``seq``, ``stamp``, ``width``, ``height``) to every
+        tab as camera ``name``, one of ``local``; the newest per name wins, as for the sim's."""
+        if name not in self.local:
+            raise ValueError(f"{name!r} is not one of this hub's local images {self.local}")
+        with self._cond:
+            self._local_frames[name] = Frame(name, jpeg, dict(meta), time.time())
+            self._version += 1
+            self._cond.notify_all()
+
+    def latest(self, name: str) -> Frame | None:
+        """The newest frame of a sim camera (from the client) or of a local image."""
+        if name in self.local:
+            with self._cond:
+                return self._local_frames.get(name)
+        return self.client.latest_frame(name)
 
     def _on_telemetry(self, kind: str, _body: dict) -> None:
         if kind.startswith("camera/"):
@@ -165,17 +189,18 @@ class FrameHub:
                 overlay_sent = overlay_version
                 in_flight += 1
             for camera in order:
-                frame = self.client.latest_frame(camera)
+                frame = self.latest(camera)
                 if frame is None or sent_seq.get(camera) == frame.meta.get("seq"):
                     continue
                 while in_flight >= WINDOW:
                     if self._closed:
                         return
                     in_flight -= _wait_ack(connection)
-                frame = self.client.latest_frame(camera)  # the newest, after any wait for the page
+                frame = self.latest(camera)  # the newest, after any wait for the page
                 sent_seq[camera] = frame.meta.get("seq")
                 has_it = sent_jpeg.get(camera) == frame.jpeg
-                message = encode_frame(camera, frame.meta, frame.jpeg, frame.age_s, frame.received_s, has_it)
+                age_s = time.time() - float(frame.meta["stamp"])  # (a checked attachment, or our own image's)
+                message = encode_frame(camera, frame.meta, frame.jpeg, age_s, frame.received_s, has_it)
                 connection.send(message)
                 sent_jpeg[camera] = frame.jpeg
                 in_flight += 1
