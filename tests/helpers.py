@@ -162,9 +162,12 @@ def console_frame(url: str, match, timeout_s: float = 15.0, with_image: bool = T
             left = deadline - time.monotonic()
             assert left > 0, f"no matching frame on {url}{FRAMES_PATH} in {timeout_s} s"
             try:
-                header, jpeg = decode_frame(ws.recv(timeout=left))
+                message = ws.recv(timeout=left)
             except TimeoutError:
                 continue
             ws.send(ACK)  # as the page does: the console sends a few messages ahead, no more
+            if isinstance(message, str):
+                continue  # the overlay (text)
+            header, jpeg = decode_frame(message)
             if match(header) and (jpeg or not with_image):
                 return header, jpeg
