@@ -1,0 +1,540 @@
+"""Strip charts in the console (viser uPlot): joint targets and telemetry, telemetry age, the running cut.
+
+Each builder adds its plots to the GUI context it is built in (the caller's tab or folder), keeps a
+bounded history (``StripHistory``: deques with ``maxlen``) and has ``update(now_s)``, which the
+console's refresh thread calls (at most ``UPDATE_PERIOD_S`` apart: more often is skipped, so calling
+it on every refresh is safe): a plot's data is sent only when it differs from what was sent last.
+``close()`` removes the listener and the plots. Joint and cut samples come from a ``TeleopClient``
+listener (Zenoh's thread; a lock guards the histories), decimated, so ``update`` only reads them.
+
+Time axes:
+    * ``JointPlots``: the onboard ``stamp`` of each joint-state sample (Unix s, shown as clock time),
+      over the ``window_s`` before the latest sample; so while no telemetry arrives nothing changes
+      and nothing is sent.
+    * ``AgePlot``: ground wall time (Unix s) of each ``update``, over the ``window_s`` before it.
+    * ``CutPlots``: simulated seconds since the running cut started (the task's ``duration_s``).
+
+Units: angles are stored in radians and shown in the console's unit (an ``AngleUnit``-like object
+with ``per_rad`` and ``symbol``, or a callable returning one, read at every update); deviations in
+mm; completion and progress in %.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Protocol
+
+import numpy as np
+import viser
+import viser.uplot
+
+from console.client import TeleopClient
+from era_common.kinematics import JOINT_NAMES
+from era_common.model import Blanket
+
+log = logging.getLogger("era.console.plots")
+
+#: ``update`` calls closer together than this do nothing (the plots change at most 2 Hz).
+UPDATE_PERIOD_S = 0.5
+#: What the plots show (s).
+WINDOW_S = 60.0
+#: One joint-state sample is kept per this many seconds of onboard time (the 50 Hz telemetry is decimated).
+JOINT_SAMPLE_PERIOD_S = 0.25
+#: A sample within this of the two before it (rad) extends a hold instead of adding a point.
+JOINT_HOLD_TOL_RAD = 1e-5
+#: One cut sample per this many simulated seconds (task telemetry is 10 Hz while a task runs).
+CUT_SAMPLE_PERIOD_S = 0.1
+#: Samples kept per cut: 6.8 min at 10 Hz (the slowest allowed cut crosses the blanket in 4 min).
+CUT_HISTORY = 4096
+#: At most this many points per series are sent per cut plot (longer histories are thinned evenly).
+CUT_MAX_SENT_POINTS = 600
+#: Task states in which no task is running.
+FINISHED_STATES = frozenset({"idle", "done", "aborted", "failed"})
+
+#: Line colours (CSS): the target in the ghost's amber, dashed; telemetry light.
+TARGET_STROKE = "rgb(255, 165, 30)"
+TELEMETRY_STROKE = "rgb(200, 215, 235)"
+AGE_STROKE = "rgb(120, 200, 140)"
+LATERAL_STROKE = "rgb(230, 90, 70)"
+RMS_STROKE = "rgb(120, 170, 255)"
+MAX_STROKE = "rgb(255, 165, 30)"
+COMPLETION_STROKE = "rgb(40, 200, 80)"
+PROGRESS_STROKE = "rgb(200, 215, 235)"
+AXIS_STROKE = "rgb(170, 170, 170)"
+GRID = {"stroke": "rgba(170, 170, 170, 0.15)", "width": 1}
+
+
+class AngleUnitLike(Protocol):
+    """What the plots read of an angle unit (``console.app.AngleUnit`` is one)."""
+
+    symbol: str
+    per_rad: float
+
+
+class StripHistory:
+    """A bounded strip-chart history: samples ``(t, values)``, at most one per ``period_s``.
+
+    A sample within ``hold_tol`` of the two points before it moves the last point's time instead
+    of adding one (a still arm costs two points per window, not one per period). Consecutive points
+    are therefore at least ``period_s`` apart, so ``maxlen = window_s / period_s + 3`` holds a whole
+    window and the point before it. Not thread safe: its owner locks.
+
+    Args:
+        width: values per sample.
+        period_s: least time between two samples taken (s); closer ones are dropped.
+        maxlen: points kept at most (the oldest go first).
+        hold_tol: see above (0: only exactly repeated values are merged).
+    """
+
+    def __init__(self, width: int, period_s: float, maxlen: int, hold_tol: float = 0.0):
+        self.width, self.period_s, self.hold_tol = int(width), float(period_s), float(hold_tol)
+        self._t: deque[float] = deque(maxlen=maxlen)
+        self._v: deque[np.ndarray] = deque(maxlen=maxlen)
+        self._taken_t = -math.inf
+        self.version = 0  # counts changes: the owner compares it to skip unchanged updates
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def clear(self) -> None:
+        self._t.clear()
+        self._v.clear()
+        self._taken_t = -math.inf
+        self.version += 1
+
+    def add(self, t: float, values, force: bool = False) -> bool:
+        """Take a sample at ``t`` (s, not before the last one); True when the history changed.
+
+        ``force``: take it even within ``period_s`` of the last (a final value). A sample more than
+        ``period_s`` *before* the last one (a clock or replay jump back) clears the history.
+        """
+        t = float(t)
+        if t < self._taken_t - self.period_s:
+            self.clear()
+        if t - self._taken_t < self.period_s and not (force and t > self._taken_t):
+            return False
+        self._taken_t = t
+        v = np.asarray(values, dtype=float).reshape(self.width)
+        if len(self._v) >= 2:
+            anchor = self._v[-2]
+            if np.abs(v - anchor).max() <= self.hold_tol and np.abs(self._v[-1] - anchor).max() <= self.hold_tol:
+                self._t[-1] = t
+                self.version += 1
+                return True
+        self._t.append(t)
+        self._v.append(v)
+        self.version += 1
+        return True
+
+    def latest_t(self) -> float | None:
+        return self._t[-1] if self._t else None
+
+    def window(self, start_t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(t (n,), values (n, width))`` from ``start_t`` on (all when None).
+
+        The line drawn is kept exact at the left edge: the point before ``start_t`` is replaced by
+        the line's value at ``start_t`` (linear between the two points around it).
+        """
+        t = np.fromiter(self._t, dtype=float, count=len(self._t))
+        v = np.array(self._v, dtype=float).reshape(len(t), self.width)
+        if start_t is None or len(t) == 0 or t[0] >= start_t:
+            return t, v
+        i = int(np.searchsorted(t, start_t, side="right")) - 1  # the last point at or before start_t
+        if i == len(t) - 1:
+            return t[:0], v[:0]
+        f = (start_t - t[i]) / (t[i + 1] - t[i])
+        first = v[i] + f * (v[i + 1] - v[i])
+        return np.concatenate([[start_t], t[i + 1 :]]), np.vstack([first, v[i + 1 :]])
+
+
+def _thinned(arrays: Sequence[np.ndarray], max_points: int) -> tuple[np.ndarray, ...]:
+    """The arrays with at most ``max_points`` evenly spaced entries each, the last one always kept."""
+    n = len(arrays[0])
+    if n <= max_points:
+        return tuple(arrays)
+    keep = np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
+    return tuple(a[keep] for a in arrays)
+
+
+class _Plot:
+    """One uPlot panel whose data is sent only when it changed."""
+
+    def __init__(self, gui: viser.GuiApi, n_series: int, **kwargs):
+        self._sent: tuple[np.ndarray, ...] = tuple(np.zeros(0) for _ in range(n_series))
+        self.handle = gui.add_uplot(self._sent, **kwargs)
+
+    def show(self, data: Sequence[np.ndarray]) -> bool:
+        """Send ``data`` (x first) unless it equals what was sent; True when sent."""
+        data = tuple(np.asarray(a, dtype=np.float64) for a in data)
+        if len(data) == len(self._sent) and all(np.array_equal(a, b) for a, b in zip(data, self._sent, strict=True)):
+            return False
+        self._sent = data
+        self.handle.data = data
+        return True
+
+    @property
+    def sent(self) -> tuple[np.ndarray, ...]:
+        """The data last sent (x first)."""
+        return self._sent
+
+    def remove(self) -> None:
+        self.handle.remove()
+
+
+def _axes(y_label: str, time_x: bool) -> tuple[viser.uplot.Axis, viser.uplot.Axis]:
+    x: viser.uplot.Axis = {"stroke": AXIS_STROKE, "grid": GRID}
+    if not time_x:
+        x["label"] = "s since the cut started"
+    return x, {"label": y_label, "stroke": AXIS_STROKE, "grid": GRID, "size": 56}
+
+
+class _RateLimited:
+    """``update(now_s)`` at most once per ``UPDATE_PERIOD_S`` of ``now_s``."""
+
+    def __init__(self) -> None:
+        self._last_update_s = -math.inf
+
+    def _due(self, now_s: float) -> bool:
+        if abs(now_s - self._last_update_s) < UPDATE_PERIOD_S * 0.95:  # 5 %: a 2 Hz caller's jitter
+            return False
+        self._last_update_s = now_s
+        return True
+
+
+class JointPlots(_RateLimited):
+    """Per joint, its target and its telemetered position over the last ``window_s`` of telemetry.
+
+    Both come from ``P/tm/joint_states`` (``target``: where the arm is going, onboard; ``position``),
+    on the onboard time axis, in the console's unit.
+
+    Args:
+        gui: where the plots go (``server.gui``; built inside a tab or folder, they go there).
+        client: the ground client (a listener is added; ``close()`` removes it).
+        unit: the unit to show angles in, or a callable returning it (read at every update: a change
+            re-sends the plots in the new unit).
+        window_s: span shown (s).
+    """
+
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        client: TeleopClient,
+        unit: AngleUnitLike | Callable[[], AngleUnitLike],
+        window_s: float = WINDOW_S,
+    ):
+        super().__init__()
+        self.client = client
+        self.window_s = float(window_s)
+        self._unit_source = unit if callable(unit) else (lambda: unit)
+        self._lock = threading.Lock()
+        maxlen = math.ceil(window_s / JOINT_SAMPLE_PERIOD_S) + 3
+        self._history = StripHistory(2 * len(JOINT_NAMES), JOINT_SAMPLE_PERIOD_S, maxlen, JOINT_HOLD_TOL_RAD)
+        self._shown: tuple[int, str, float] | None = None  # (history version, unit symbol, per_rad) sent
+        unit_now = self._unit_source()
+        self.plots = [
+            _Plot(
+                gui,
+                3,
+                series=(
+                    {"label": "onboard time"},
+                    {"label": "target", "stroke": TARGET_STROKE, "width": 1.5, "dash": (6.0, 4.0)},
+                    {"label": "telemetry", "stroke": TELEMETRY_STROKE, "width": 1.5},
+                ),
+                axes=_axes(self._y_label(name, unit_now), time_x=True),
+                title=f"{name}: target and telemetry",
+                aspect=2.5,
+            )
+            for name in JOINT_NAMES
+        ]
+        client.add_listener(self._on_telemetry)
+
+    @staticmethod
+    def _y_label(name: str, unit: AngleUnitLike) -> str:
+        return f"{name} ({unit.symbol.strip()})"
+
+    def _on_telemetry(self, kind: str, body: dict) -> None:
+        if kind != "joint_states":
+            return
+        values = np.concatenate([np.asarray(body["target"], float), np.asarray(body["position"], float)])
+        if not np.all(np.isfinite(values)) or np.abs(values).max() > 1e6:
+            return  # odd telemetry (the client lets absurd angles through): not plotted
+        with self._lock:
+            self._history.add(float(body["stamp"]), values)
+
+    def update(self, now_s: float | None = None) -> int:
+        """Send the plots whose data changed since the last update; returns how many were sent.
+
+        ``now_s``: Unix wall-clock seconds (default ``time.time()``), only for the rate limit.
+        """
+        if not self._due(time.time() if now_s is None else now_s):
+            return 0
+        unit = self._unit_source()
+        with self._lock:
+            shown = (self._history.version, unit.symbol, float(unit.per_rad))
+            if shown == self._shown:
+                return 0
+            latest = self._history.latest_t()
+            t, v = self._history.window(None if latest is None else latest - self.window_s)
+        unit_changed = self._shown is None or self._shown[1:] != shown[1:]
+        self._shown = shown
+        n = len(JOINT_NAMES)
+        sent = 0
+        for j, (name, plot) in enumerate(zip(JOINT_NAMES, self.plots, strict=True)):
+            if unit_changed:
+                plot.handle.axes = _axes(self._y_label(name, unit), time_x=True)
+            sent += plot.show((t, v[:, j] * unit.per_rad, v[:, n + j] * unit.per_rad))
+        return sent
+
+    def close(self) -> None:
+        self.client.remove_listener(self._on_telemetry)
+        for plot in self.plots:
+            plot.remove()
+
+
+class AgePlot(_RateLimited):
+    """The telemetry age (``now - stamp`` of the latest sample, s) over the last ``window_s``.
+
+    Sampled at each update, at its ``now_s``; it rises steadily while no telemetry arrives.
+
+    Args:
+        gui: where the plot goes.
+        client: the ground client.
+        kind: whose age (``joint_states``, ``task``, ``camera/tool``…).
+        window_s: span shown (s).
+    """
+
+    def __init__(self, gui: viser.GuiApi, client: TeleopClient, kind: str = "joint_states", window_s: float = WINDOW_S):
+        super().__init__()
+        self.client, self.kind, self.window_s = client, kind, float(window_s)
+        maxlen = math.ceil(window_s / (0.95 * UPDATE_PERIOD_S)) + 3
+        self._history = StripHistory(1, 0.95 * UPDATE_PERIOD_S, maxlen)
+        self.plot = _Plot(
+            gui,
+            2,
+            series=({"label": "ground time"}, {"label": "age (s)", "stroke": AGE_STROKE, "width": 1.5}),
+            axes=_axes("telemetry age (s)", time_x=True),
+            title=f"Telemetry age ({kind})",
+            aspect=2.5,
+        )
+
+    def update(self, now_s: float | None = None) -> int:
+        """Sample the age at ``now_s`` (Unix wall-clock seconds, default ``time.time()``) and send the plot."""
+        now_s = time.time() if now_s is None else float(now_s)
+        if not self._due(now_s):
+            return 0
+        age = self.client.telemetry_age(self.kind)  # at time.time(): moved to now_s, where it is plotted
+        if age is not None and math.isfinite(age):
+            self._history.add(now_s, [age + (now_s - time.time())])
+        t, v = self._history.window(now_s - self.window_s)
+        return int(self.plot.show((t, v[:, 0])))
+
+    def close(self) -> None:
+        self.plot.remove()
+
+
+def lateral_deviation_m(tip_world_m, start_m, end_m, normal) -> np.ndarray:
+    """Lateral deviation (m) of blade-tip points from the cut line start -> end: the distance in the
+    blanket plane, across the line (along-line and normal components removed).
+
+    The onboard definition (``sim_server/cut/quality.py``, ``CutQuality.add``), vectorised: points
+    ``(n, 3)``, world frame, m; ``normal`` the blanket's unit normal.
+    """
+    p = np.asarray(tip_world_m, dtype=float).reshape(-1, 3)
+    start = np.asarray(start_m, dtype=float)
+    direction = np.asarray(end_m, dtype=float) - start
+    direction = direction / np.linalg.norm(direction)
+    normal = np.asarray(normal, dtype=float)
+    d = p - start
+    lateral = d - np.outer(d @ direction, direction) - np.outer(d @ normal, normal)
+    return np.sqrt(np.einsum("ij,ij->i", lateral, lateral))
+
+
+class CutPlots(_RateLimited):
+    """During a cut, its lateral deviation (mm) and completion (%) against the time since it started.
+
+    * Deviation: the onboard RMS and maximum so far (``P/tm/task``), and, per sample, the lateral
+      deviation of the telemetered blade tip (``P/tm/joint_states`` ``tool.position``) from the
+      line, computed on the ground as onboard (``lateral_deviation_m``), over the cutting phase. The
+      task telemetry has no per-sample deviation and no line: the line is the one this client sent
+      (its accepted ``P/tc/cut`` start) or, for a cut sent by someone else, the one the cut's end
+      event reports; until then only RMS and maximum are shown.
+    * Completion: the fraction of the line cut, and the planned time of the task passed (progress).
+
+    Everything is cleared when a new cut starts; after a cut ends its plots stay until the next.
+
+    Args:
+        gui: where the two plots go.
+        client: the ground client (a listener is added; ``close()`` removes it).
+        blanket: the blanket (its normal defines "lateral").
+    """
+
+    def __init__(self, gui: viser.GuiApi, client: TeleopClient, blanket: Blanket):
+        super().__init__()
+        self.client, self.blanket = client, blanket
+        self._lock = threading.Lock()
+        # Deviation samples (cutting phase): x, tip position (3), RMS, max (m).
+        self._deviation = StripHistory(5, CUT_SAMPLE_PERIOD_S, CUT_HISTORY)
+        # Completion samples (the whole task): x, completion, progress (0..1).
+        self._completion = StripHistory(2, CUT_SAMPLE_PERIOD_S, CUT_HISTORY)
+        self._running = False
+        self._task: dict | None = None  # the latest task sample of the current cut
+        self._last_joint: tuple[float, float] | None = None  # (stamp, sim_time) of the latest joint sample
+        self._t0_sim: float | None = None  # sim time at which the current cut started
+        self._cut_stamp: float | None = None  # onboard stamp of the first task sample of the cut seen
+        self._cut_count = 0
+        self._line: tuple[np.ndarray, np.ndarray] | None = None
+        self._shown: tuple | None = None
+        self._lateral_shown = True
+        self.deviation_plot = _Plot(
+            gui,
+            4,
+            series=(
+                {"label": "since start (s)"},
+                {"label": "lateral (mm)", "stroke": LATERAL_STROKE, "width": 1.5},
+                {"label": "RMS onboard (mm)", "stroke": RMS_STROKE, "width": 1.5},
+                {"label": "max onboard (mm)", "stroke": MAX_STROKE, "width": 1.5, "dash": (6.0, 4.0)},
+            ),
+            axes=_axes("deviation (mm)", time_x=False),
+            scales={"x": {"time": False}},
+            title="Cut: lateral deviation",
+            aspect=2.0,
+        )
+        self.completion_plot = _Plot(
+            gui,
+            3,
+            series=(
+                {"label": "since start (s)"},
+                {"label": "line cut (%)", "stroke": COMPLETION_STROKE, "width": 1.5},
+                {"label": "time through plan (%)", "stroke": PROGRESS_STROKE, "width": 1.0, "dash": (4.0, 4.0)},
+            ),
+            axes=_axes("%", time_x=False),
+            scales={"x": {"time": False}, "y": {"auto": False, "range": (0.0, 100.0)}},
+            title="Cut: completion",
+            aspect=2.0,
+        )
+        client.add_listener(self._on_telemetry)
+
+    # -- samples (Zenoh's thread) ----------------------------------------------------------------
+    def _on_telemetry(self, kind: str, body: dict) -> None:
+        if kind == "task":
+            self._on_task(body)
+        elif kind == "joint_states":
+            self._on_joints(body)
+
+    def _on_task(self, body: dict) -> None:
+        state, duration = str(body["state"]), body.get("duration_s")
+        running = state not in FINISHED_STATES
+        with self._lock:
+            previous = self._task
+            restarted = (
+                previous is not None
+                and duration is not None
+                and previous.get("duration_s") is not None
+                and duration < previous["duration_s"] - 1e-6
+            )
+            if running and (not self._running or restarted):
+                self._start_cut(body)
+            was_running, self._running = self._running, running
+            if self._cut_stamp is None or duration is None or not (running or was_running):
+                return  # no cut yet, or the 1 Hz repeats after it ended
+            self._task = body
+            if self._t0_sim is None and self._last_joint is not None:
+                self._t0_sim = self._last_joint[1] - float(duration)
+            values = [body.get("completion") or 0.0, body.get("progress", 0.0)]
+            self._completion.add(float(duration), values, force=not running)  # the final sample is kept
+
+    def _start_cut(self, body: dict) -> None:
+        """A new cut: forget the last one (lock held)."""
+        self._deviation.clear()
+        self._completion.clear()
+        self._cut_count += 1
+        self._cut_stamp = float(body["stamp"])
+        self._line = None
+        self._task = body
+        duration = float(body["duration_s"])
+        self._t0_sim = None if self._last_joint is None else self._last_joint[1] - duration
+
+    def _on_joints(self, body: dict) -> None:
+        with self._lock:
+            self._last_joint = (float(body["stamp"]), float(body["sim_time"]))
+            task = self._task
+            if not self._running or task is None or task.get("phase") != "cutting" or self._t0_sim is None:
+                return
+            x = float(body["sim_time"]) - self._t0_sim
+            tip = body["tool"]["position"]
+            self._deviation.add(x, [*tip, task["deviation_rms_m"], task["deviation_max_m"]])
+
+    # -- the line ------------------------------------------------------------------------------
+    def _find_line(self, cut_stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The current cut's line (world, m): from its end event's result, else from this client's
+        accepted cut start whose answer came within 2 s of the cut's first task sample."""
+        for event in reversed(self.client.events(50)):
+            result = event.get("result")
+            if (
+                event.get("code") in ("cut_done", "cut_aborted", "cut_failed")
+                and isinstance(result, dict)
+                and float(event.get("stamp", 0.0)) >= cut_stamp - 2.0
+                and "start" in result
+                and "end" in result
+            ):
+                return np.array(result["start"], float), np.array(result["end"], float)
+        for sent in reversed(self.client.sent_commands()):
+            answer = sent.answer or {}
+            if (
+                sent.key.endswith("/tc/cut")
+                and sent.payload.get("action") == "start"
+                and answer.get("code") == "accepted"
+                and abs(float(answer.get("stamp", -1e9)) - cut_stamp) <= 2.0
+            ):
+                return np.array(sent.payload["start"], float), np.array(sent.payload["end"], float)
+        return None
+
+    # -- update (refresh thread) ---------------------------------------------------------------
+    def update(self, now_s: float | None = None) -> int:
+        """Send the two plots if their data changed; returns how many were sent.
+
+        ``now_s``: Unix wall-clock seconds (default ``time.time()``), only for the rate limit.
+        """
+        if not self._due(time.time() if now_s is None else now_s):
+            return 0
+        with self._lock:
+            cut_stamp, count, line = self._cut_stamp, self._cut_count, self._line
+        if cut_stamp is not None and line is None:
+            line = self._find_line(cut_stamp)
+        with self._lock:
+            if count == self._cut_count and line is not None:
+                self._line = line
+            shown = (self._cut_count, self._deviation.version, self._completion.version, line is not None)
+            if shown == self._shown:
+                return 0
+            self._shown = shown
+            xd, dev = self._deviation.window()
+            xc, comp = self._completion.window()
+        if line is not None and len(dev):
+            lateral_mm = 1000.0 * lateral_deviation_m(dev[:, :3], line[0], line[1], self.blanket.normal)
+        else:
+            lateral_mm = 1000.0 * dev[:, 4]  # a placeholder, hidden (uPlot needs a value per x)
+        if self._lateral_shown != (line is not None):
+            self._lateral_shown = line is not None
+            series = list(self.deviation_plot.handle.series)
+            series[1] = {**series[1], "show": self._lateral_shown}
+            self.deviation_plot.handle.series = tuple(series)
+        deviation = _thinned((xd, lateral_mm, 1000.0 * dev[:, 3], 1000.0 * dev[:, 4]), CUT_MAX_SENT_POINTS)
+        completion = _thinned((xc, 100.0 * comp[:, 0], 100.0 * comp[:, 1]), CUT_MAX_SENT_POINTS)
+        return int(self.deviation_plot.show(deviation)) + int(self.completion_plot.show(completion))
+
+    @property
+    def line_known(self) -> bool:
+        """Whether the current cut's line is known (so the per-sample lateral deviation is shown)."""
+        with self._lock:
+            return self._line is not None
+
+    def close(self) -> None:
+        self.client.remove_listener(self._on_telemetry)
+        self.deviation_plot.remove()
+        self.completion_plot.remove()
