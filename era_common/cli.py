@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import logging
 import signal
@@ -16,9 +17,11 @@ def freeze_heap_for_exit() -> None:
 
 
 def install_signal_handlers(stop: threading.Event) -> None:
-    """SIGINT and SIGTERM set ``stop`` (the main thread then shuts down cleanly)."""
+    """SIGINT and SIGTERM set ``stop`` (the main thread then shuts down cleanly); SIGUSR1 prints
+    every thread's stack to stderr (``kill -USR1 <pid>``: what a process that seems stuck is doing)."""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
 class StartupError(Exception):

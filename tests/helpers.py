@@ -129,7 +129,14 @@ class Program:
         mark = len(self.lines)
         signalled_s = time.monotonic()
         self.proc.send_signal(signal.SIGTERM)
-        code = self.proc.wait(timeout=30)
+        try:
+            code = self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # stuck: have it print its threads' stacks (era_common.cli), then fail
+            self.proc.send_signal(signal.SIGUSR1)
+            time.sleep(2)
+            self.proc.kill()
+            self._reader.join(timeout=5)
+            pytest.fail(f"{self.name} still running 30 s after SIGTERM:\n{self.output(mark)}")
         exit_s = time.monotonic() - signalled_s
         self._reader.join(timeout=5)
         return exit_s, code, self.output(mark)

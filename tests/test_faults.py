@@ -28,7 +28,7 @@ import zenoh
 from console.app import TELEMETRY_LOST_S
 from console.client import TeleopClient
 from era_common.model import Blanket
-from tests.browser import chromium_page
+from tests.browser import chromium_page, show_tab
 from tests.helpers import START_TIMEOUT_S, Program, client_for, free_port, start_sim_process
 from tests.test_router import DOCKER, client_options, config_copy
 
@@ -111,7 +111,9 @@ def banner_turns(tab, state: str, after_s: float, timeout_s: float = START_TIMEO
 
 
 def wait_readout(tab, joint: str, position: str, timeout_s: float = 30.0) -> None:
-    """Wait until the page's joint table shows ``position`` (as printed, e.g. ``+0.1000``) for ``joint``."""
+    """Wait until the page's joint table (Joints tab, degrees) shows ``position`` (as printed, e.g.
+    ``+5.73``) for ``joint``."""
+    show_tab(tab, "Joints")
     tab.wait_for_function(
         "([joint, position]) => [...document.querySelectorAll('tr')].some(r => r.cells.length >= 3"
         " && r.cells[0].textContent.trim() === joint && r.cells[1].textContent.trim() === position)",
@@ -140,7 +142,7 @@ def test_console_turns_red_when_the_sim_dies_and_live_again_when_it_comes_back(b
         banner_turns(tab, "live", 0.0)
         with client_for(endpoint) as arm:
             move_away(arm)
-        wait_readout(tab, "joint1", "+0.1000")
+        wait_readout(tab, "joint1", "+5.73")  # Q_AWAY's 0.1 rad
 
         killed_s = time.time()
         sim.proc.kill()
@@ -149,7 +151,7 @@ def test_console_turns_red_when_the_sim_dies_and_live_again_when_it_comes_back(b
         sim = stack.enter_context(start_sim(endpoint))
         up_s = sim.wait_line("sim server up")
         live_s = banner_turns(tab, "live", up_s, timeout_s=60) - up_s
-        wait_readout(tab, "joint1", "+0.0000")
+        wait_readout(tab, "joint1", "+0.00")
         print(f"\nsim killed: banner lost after {red_s:.2f} s; new sim up: live after {live_s:.2f} s")
         assert red_s <= LOST_BOUND_S, f"banner lost {red_s:.2f} s after the kill (bound {LOST_BOUND_S} s)"
         assert live_s <= LIVE_BOUND_S, f"live {live_s:.2f} s after the sim was up (target {LIVE_TARGET_S} s)"
