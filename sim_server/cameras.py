@@ -1,22 +1,25 @@
 """The end-effector cameras (``era_common.cameras``): rendered in a process of their own, on change.
 
-``CameraRig`` lives in the physics process but renders nothing there. The physics loop hands it a
-snapshot of the joint positions (``submit_state``: a copy under a short lock). A feeder thread
-(``camera-rig``) looks at the latest snapshot ``fps`` times a second and decides:
+``CameraRig`` lives in the physics process but renders nothing there. The physics loop offers it
+the joint positions every few milliseconds (``submit_state``); once per camera period (``fps``)
+that call decides, on the caller's thread:
 
-* **something shown changed** (a joint moved more than ``min_change_rad`` since the last render,
-  or the blanket's cuts changed: ``cuts_version``): it sends the state to the renderer process
-  (``sim_server.renderer_process``: MuJoCo's offscreen renderer with its own ``MjData``, the cut
-  polylines drawn as extra geoms, OpenCV JPEG encoding) over a pipe, the polylines only when
-  they changed, and hands each camera's JPEG to ``on_frame`` with the camera's world pose;
-* **nothing changed**: it hands the last JPEG of each camera on again, the same bytes, with a
-  fresh ``stamp``/``sim_time``, the pose it was rendered at and ``unchanged=True``: no IPC, no
-  render. Ages, rates and liveness stay honest at the cost of a stamp.
+* **nothing shown changed** (no joint moved more than ``min_change_rad`` since the last render,
+  the blanket's ``cuts_version`` is the same): it hands the last JPEG of each camera on again
+  (``on_frame``), the same bytes, with a fresh ``stamp``/``sim_time``, the pose it was rendered at
+  and ``unchanged=True``: no IPC, no render, no thread woken. Ages, rates and liveness stay
+  honest at the cost of a stamp;
+* **something changed**: it wakes the rig's feeder thread (``camera-rig``), which sends the state to
+  the renderer process (``sim_server.renderer_process``: MuJoCo's offscreen renderer with its own
+  ``MjData``, the cut polylines drawn as extra geoms, OpenCV JPEG encoding) over a pipe, the
+  polylines only when they changed, and hands each camera's new JPEG to ``on_frame`` with the
+  camera's world pose.
 
-Every frame handed on gets the next ``seq`` of its camera. When the renderer is slower than
-``fps``, periods are skipped, never burst. A renderer that cannot start (no GL) makes ``start``
-return False; one that fails, dies or is killed later calls ``on_failure`` once and the rig
-stops: the physics process runs on without cameras. The renderer process never outlives its
+Every frame handed on gets the next ``seq`` of its camera. A period that comes while a render is
+in flight is skipped (never burst): the render hands its frames on when it is done. A renderer
+that cannot start (no GL) makes ``start`` return False; one that fails, dies or is killed later
+calls ``on_failure`` once and the rig stops (the feeder sleeps on the renderer's sentinel too, so
+a death is seen at once): the physics process runs on without cameras. The renderer process never outlives its
 parent: it ends on EOF of its pipe or when its parent is gone.
 
 multiprocessing's ``spawn`` imports the parent's main module again in the renderer process (as
@@ -53,8 +56,6 @@ DEFAULT_MIN_CHANGE_RAD = 1e-5
 RENDER_TIMEOUT_S = 30.0
 #: How long ``stop`` waits for the renderer process to end by itself, then after SIGTERM (s).
 STOP_JOIN_S = 1.0
-#: The feeder's longest blind wait (s): how soon it notices ``stop`` while the renderer works.
-POLL_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,8 @@ class CameraRig:
 
     Args:
         scene: the scene model (the renderer process gets a copy and makes its own ``MjData``).
-        on_frame: called from the rig's feeder thread with each ``CameraFrame``.
+        on_frame: called with each ``CameraFrame``: from the feeder thread (renders) or from the
+            thread of ``submit_state`` (unchanged frames), never from both at once; it must not block.
         fps: frames per second per camera (rendered or handed on unchanged).
         width, height: image size (px).
         jpeg_quality: OpenCV JPEG quality 0..100.
@@ -106,7 +108,7 @@ class CameraRig:
         on_failure: called from the feeder thread, with the reason, if rendering fails after a
             successful start (the rig has then stopped; the caller runs on without cameras).
         cuts_version: callable returning a number that changes whenever ``polylines`` would
-            (``BlanketCuts.version``); without it the polylines are read and compared each period.
+            (``BlanketCuts.version``); required with ``polylines``.
         min_change_rad: the joint motion since the last render (rad, any joint) that makes a new one.
     """
 
@@ -135,14 +137,26 @@ class CameraRig:
         self.polylines = polylines
         self.cuts_version = cuts_version
         self.min_change_rad = float(min_change_rad)
+        if polylines is not None and cuts_version is None:
+            raise ValueError("CameraRig: polylines need cuts_version (a number that changes with them)")
         self.names = tuple(scene.camera_ids)
+        self._period_s = 1.0 / self.fps
+        self._next_t = 0.0
+        self._seqs = dict.fromkeys(self.names, 0)
+        # Shared by submit_state and the feeder, under _lock: the request in flight (qpos, stamp,
+        # sim_time, cuts version or None) and what the last render showed.
         self._lock = threading.Lock()
-        self._snapshot: tuple[np.ndarray, float, float] | None = None
+        self._request: tuple | None = None
+        self._last: dict[str, tuple[RenderedCamera, bytes]] = {}
+        self._rendered_qpos: np.ndarray | None = None
+        self._rendered_version: int | None = None
+        self._failed = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._process = None
         self._conn = None
         self._end_lock = threading.Lock()
+        self._wake_r = self._wake_w = None  # a pipe that wakes the feeder: a render is due, or stop
         self.error: str | None = None
         #: Counters (read by benchmarks): renders of one camera, frames handed on unchanged, and the
         #: renderer's own render and encode seconds plus the rest of each request's round trip (pipe).
@@ -158,14 +172,64 @@ class CameraRig:
         return None if self._process is None else self._process.pid
 
     def submit_state(self, qpos: np.ndarray, stamp: float, sim_time: float) -> None:
-        """Offer the latest state to show (cheap: a copy under a lock)."""
+        """Offer the latest state (the model's ``qpos``, its wall ``stamp`` and ``sim_time``).
+
+        Cheap, and never blocks: between camera periods a clock read; at a period, either the
+        unchanged frames handed on (``on_frame`` on this thread) or a render asked of the feeder.
+        """
+        now = time.monotonic()
+        if self._thread is None or self._failed or self._stop.is_set() or now < self._next_t:
+            return
+        self._next_t = max(self._next_t + self._period_s, now)  # skip, never burst, when late
+        version = self.cuts_version() if self.cuts_version is not None else None
         with self._lock:
-            self._snapshot = (qpos.copy(), stamp, sim_time)
+            if self._request is not None:
+                return  # a render is in flight: it hands its frames on when done
+            rendered_qpos, last = self._rendered_qpos, self._last
+            cuts_changed = version != self._rendered_version
+            changed = rendered_qpos is None or cuts_changed
+            changed = changed or float(np.max(np.abs(qpos - rendered_qpos))) > self.min_change_rad
+            if changed:
+                self._request = (np.array(qpos, dtype=float), stamp, sim_time, version, cuts_changed)
+        if changed:
+            with contextlib.suppress(BlockingIOError):  # already woken: the byte waiting says the same
+                os.write(self._wake_w, b"r")
+            return
+        try:
+            self.frames_unchanged += len(last)
+            self._hand_on(last, stamp, sim_time, unchanged=True)
+        except Exception as exc:  # on_frame failing takes the cameras down, never its caller
+            log.exception("handing a camera frame on failed")
+            self._fail(f"handing a camera frame on failed: {type(exc).__name__}: {exc}")
+
+    def _hand_on(self, frames: dict, stamp: float, sim_time: float, unchanged: bool) -> None:
+        for name in self.names:
+            camera, jpeg = frames[name]
+            pose = (camera.world_p_camera_m, camera.world_q_camera_wxyz, camera.fovy_deg)
+            self.on_frame(
+                CameraFrame(name, self._seqs[name], stamp, sim_time, self.width, self.height, jpeg, *pose, unchanged)
+            )
+            self._seqs[name] += 1
+
+    def _fail(self, reason: str) -> None:
+        """Cameras off, once: ``error``, a log line, ``on_failure``; the feeder then ends the renderer."""
+        with self._lock:
+            if self._failed:
+                return
+            self._failed = True
+        self.error = reason
+        log.error("camera rendering failed; cameras stopped: %s", reason)
+        with contextlib.suppress(BlockingIOError, OSError):
+            os.write(self._wake_w, b"f")
+        if self.on_failure is not None:
+            self.on_failure(reason)
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self, timeout_s: float = 60.0) -> bool:
         """Start the renderer process and wait until it can render; False (``error`` set) if it cannot."""
         ctx = multiprocessing.get_context("spawn")
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_w, False)  # submit_state never blocks on it
         conn, child_conn = ctx.Pipe(duplex=True)
         # The arguments stay small: spawn writes them to the child before it starts (and blocks on a
         # child that dies before reading). The scene (about 2 MB pickled) follows on the pipe.
@@ -175,6 +239,7 @@ class CameraRig:
             self._process.start()
         except Exception as exc:
             self.error = f"cannot start the renderer process: {type(exc).__name__}: {exc}"
+            self._close_wake()
             return False
         finally:
             child_conn.close()  # only the child holds its end now: its death is an EOF here
@@ -185,9 +250,12 @@ class CameraRig:
             kind, detail = self._receive(timeout_s)
         except RendererFailedError as exc:
             kind, detail = "error", f"the renderer process did not start: {exc}"
+        except _StoppingError:
+            kind, detail = "error", "stopped while the renderer process started"
         if kind != "ready":
             self.error = str(detail)
             self._end_process()
+            self._close_wake()
             return False
         self._thread = threading.Thread(target=self._run, name="camera-rig", daemon=True)
         self._thread.start()
@@ -200,9 +268,20 @@ class CameraRig:
     def stop(self) -> None:
         """End the feeder thread and the renderer process (it finishes the render in progress first)."""
         self._stop.set()
+        if self._wake_w is not None:
+            with contextlib.suppress(OSError):
+                os.write(self._wake_w, b"x")
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
         self._end_process()
+        if not (self._thread is not None and self._thread.is_alive()):
+            self._close_wake()
+
+    def _close_wake(self) -> None:
+        if self._wake_r is not None:
+            os.close(self._wake_r)
+            os.close(self._wake_w)
+            self._wake_r = self._wake_w = None
 
     def _end_process(self) -> None:
         """Close the pipe (the renderer ends on its EOF), wait for it, then SIGTERM, then SIGKILL."""
@@ -227,20 +306,23 @@ class CameraRig:
         """The renderer's next message; raises ``RendererFailedError`` if it ended, was killed or hung."""
         deadline = time.monotonic() + timeout_s
         while True:
-            ready = wait_ready([self._conn, self._process.sentinel], timeout=POLL_S)
+            left_s = max(0.0, deadline - time.monotonic())
+            ready = wait_ready([self._conn, self._process.sentinel, self._wake_r], timeout=left_s)
             if self._conn in ready:
                 try:
                     return self._conn.recv()
                 except (EOFError, OSError):
                     self._process.join(STOP_JOIN_S)
                     raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}") from None
-            if ready:  # the process ended and left nothing to read
+            if self._process.sentinel in ready:  # the process ended and left nothing to read
                 self._process.join(STOP_JOIN_S)
                 raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
-            if time.monotonic() > deadline:
-                raise RendererFailedError(f"the renderer process gave no answer in {timeout_s:g} s")
-            if self._stop.is_set() and self._thread is threading.current_thread():
+            if self._stop.is_set():
                 raise _StoppingError
+            if self._wake_r in ready:
+                os.read(self._wake_r, 4096)  # no request comes while one is in flight: a late byte
+            if time.monotonic() >= deadline:
+                raise RendererFailedError(f"the renderer process gave no answer in {timeout_s:g} s")
 
     def _render(self, qpos: np.ndarray, polylines) -> list[tuple[RenderedCamera, bytes]]:
         t0 = time.perf_counter()
@@ -255,81 +337,32 @@ class CameraRig:
         self.encode_time_s += sum(c.encode_s for c in detail)
         return list(zip(detail, jpegs, strict=True))
 
-    def _changed_polylines(self, last_version, last_polylines):
-        """(version, polylines) now, and whether they differ from the last ones rendered."""
-        if self.polylines is None:
-            return None, None, False
-        if self.cuts_version is not None:
-            version = self.cuts_version()
-            if version == last_version:
-                return version, None, False
-            return version, self.polylines(), True
-        lines = self.polylines()
-        same = last_polylines is not None and len(lines) == len(last_polylines)
-        same = same and all(np.array_equal(a, b) for a, b in zip(lines, last_polylines, strict=True))
-        return None, lines, not same
-
     # -- the feeder thread ---------------------------------------------------------------------
     def _run(self) -> None:
-        seqs = dict.fromkeys(self.names, 0)
-        last: dict[str, tuple[RenderedCamera, bytes]] = {}
-        rendered_qpos: np.ndarray | None = None
-        cuts_version, cuts = None, None
-        period = 1.0 / self.fps
-        next_t = time.monotonic()
+        """Sleep until a render is asked for (or ``stop``, or the renderer ends); render; hand it on."""
         try:
-            while not self._stop.is_set():
-                now = time.monotonic()
-                if now < next_t:
-                    # Between periods, watch the renderer too: one that dies while nothing changes
-                    # (no request in flight) is noticed within POLL_S all the same.
-                    if wait_ready([self._process.sentinel], timeout=min(next_t - now, POLL_S)):
-                        self._process.join(STOP_JOIN_S)
-                        raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
-                    continue
-                next_t = max(next_t + period, now)  # skip, never burst, when late
+            while not (self._stop.is_set() or self._failed):
+                ready = wait_ready([self._process.sentinel, self._wake_r])
+                if self._process.sentinel in ready:  # it ended while nothing was asked of it
+                    self._process.join(STOP_JOIN_S)
+                    raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
+                os.read(self._wake_r, 4096)
                 with self._lock:
-                    snapshot = self._snapshot
-                if snapshot is None:
+                    request = self._request
+                if request is None or self._stop.is_set() or self._failed:
                     continue
-                qpos, stamp, sim_time = snapshot
-                version, lines, cuts_changed = self._changed_polylines(cuts_version, cuts)
-                moved = rendered_qpos is None or np.max(np.abs(qpos - rendered_qpos)) > self.min_change_rad
-                unchanged = not (moved or cuts_changed)
-                if not unchanged:
-                    for camera, jpeg in self._render(qpos, lines if cuts_changed else None):
-                        last[camera.camera] = (camera, jpeg)
-                    rendered_qpos = qpos
-                    if cuts_changed:
-                        cuts_version, cuts = version, lines
-                else:
-                    self.frames_unchanged += len(last)
-                for name in self.names:
-                    if self._stop.is_set():
-                        break
-                    camera, jpeg = last[name]
-                    frame = CameraFrame(
-                        name,
-                        seqs[name],
-                        stamp,
-                        sim_time,
-                        self.width,
-                        self.height,
-                        jpeg,
-                        camera.world_p_camera_m,
-                        camera.world_q_camera_wxyz,
-                        camera.fovy_deg,
-                        unchanged,
-                    )
-                    self.on_frame(frame)
-                    seqs[name] += 1
+                qpos, stamp, sim_time, version, cuts_changed = request
+                rendered = self._render(qpos, self.polylines() if cuts_changed else None)
+                frames = {camera.camera: (camera, jpeg) for camera, jpeg in rendered}
+                self._hand_on(frames, stamp, sim_time, unchanged=False)
+                with self._lock:
+                    self._last, self._rendered_qpos, self._rendered_version = frames, qpos, version
+                    self._request = None
         except _StoppingError:
             return
         except Exception as exc:  # a renderer that dies takes only the cameras down, never the sim
-            self.error = str(exc) if isinstance(exc, RendererFailedError) else f"{type(exc).__name__}: {exc}"
-            log.error("camera rendering failed; cameras stopped: %s", self.error)
-            if self.on_failure is not None:
-                self.on_failure(self.error)
+            self._fail(str(exc) if isinstance(exc, RendererFailedError) else f"{type(exc).__name__}: {exc}")
+        if self._failed:
             self._end_process()
 
 
