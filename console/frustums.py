@@ -94,6 +94,7 @@ class _Camera:
         self.handle = handle
         self.posed = False  # a pose has been received (else the node stays hidden)
         self.seq: int | None = None
+        self.seen: tuple | None = None  # the pose fields of the last frame followed, as they came
         self.position: np.ndarray | None = None
         self.wxyz: np.ndarray | None = None
         self.thumb_jpeg: bytes | None = None
@@ -190,25 +191,32 @@ class CameraFrustums:
         position, wxyz_mj = meta.get("position"), meta.get("wxyz")
         if position is None or wxyz_mj is None:
             return  # a sim that does not say where its camera was: no frustum rather than a guess
+        seen = (position, wxyz_mj, meta["width"], meta["height"], meta.get("fovy_deg"))
+        if seen == camera.seen:
+            return  # the same pose as the last frame (a still arm): nothing to convert or compare
+        camera.seen = seen
         position = np.asarray(position, dtype=float)
         wxyz = opencv_wxyz_from_mujoco_camera(wxyz_mj)
+        aspect = int(meta["width"]) / int(meta["height"])
+        fov = None if meta.get("fovy_deg") is None else math.radians(float(meta["fovy_deg"]))
         handle = camera.handle
+        changes = {}
+        if camera.position is None or not np.array_equal(position, camera.position):
+            changes["position"] = camera.position = position
+        if camera.wxyz is None or not np.array_equal(wxyz, camera.wxyz):
+            changes["wxyz"] = camera.wxyz = wxyz
+        if not math.isclose(handle.aspect, aspect):
+            changes["aspect"] = aspect
+        if fov is not None and not math.isclose(handle.fov, fov):
+            changes["fov"] = fov
+        if not camera.posed:
+            camera.posed = True
+            changes["visible"] = self._visible
+        if not changes:
+            return  # an unchanged frame of a still arm: nothing sent (not even an empty atomic batch)
         with self.server.atomic():
-            if camera.position is None or not np.array_equal(position, camera.position):
-                handle.position = position
-                camera.position = position
-            if camera.wxyz is None or not np.array_equal(wxyz, camera.wxyz):
-                handle.wxyz = wxyz
-                camera.wxyz = wxyz
-            aspect = int(meta["width"]) / int(meta["height"])
-            if not math.isclose(handle.aspect, aspect):
-                handle.aspect = aspect
-            fov = None if meta.get("fovy_deg") is None else math.radians(float(meta["fovy_deg"]))
-            if fov is not None and not math.isclose(handle.fov, fov):
-                handle.fov = fov
-            if not camera.posed:
-                camera.posed = True
-                handle.visible = self._visible
+            for name, value in changes.items():
+                setattr(handle, name, value)
 
     def _thumbnail(self, camera: _Camera, frame, now_s: float) -> None:
         """Put the frame on the frustum, unless it is the picture already there."""

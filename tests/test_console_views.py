@@ -21,6 +21,7 @@ import viser
 from console.app import DEGREES, RADIANS
 from console.frustums import CameraFrustums, opencv_wxyz_from_mujoco_camera, thumbnail_rgb
 from console.plots import (
+    JOINT_HOLD_TOL_RAD,
     AgePlot,
     CutPlots,
     JointPlots,
@@ -95,15 +96,15 @@ def rig():
             server.stop()
 
 
-def move_and_settle(client, q, timeout=30.0) -> dict:
-    """Send joint targets and wait until the arm is at rest there; the joint state then."""
+def move_and_settle(client, q, tol_rad=2e-4, timeout=30.0) -> dict:
+    """Send joint targets and wait until the arm is at rest within ``tol_rad`` of them; the joint state then."""
     q = np.asarray(q, dtype=float)
     client.move_joints(q)
     client.wait_for(
         lambda c: (
             np.allclose(c.state()["target"], q, atol=1e-12)
-            and np.abs(np.asarray(c.state()["position"]) - q).max() < 2e-4
-            and np.abs(c.state()["velocity"]).max() < 1e-3
+            and np.abs(np.asarray(c.state()["position"]) - q).max() < tol_rad
+            and np.abs(c.state()["velocity"]).max() < 5 * tol_rad
         ),
         timeout=timeout,
     )
@@ -216,21 +217,30 @@ def test_thumbnails_fit_160x120_keep_the_aspect_and_never_upscale():
 def test_joint_plots_show_target_and_telemetry_in_the_console_unit(rig):
     client = rig.client
     unit = [DEGREES]
+    received: dict[float, dict] = {}  # every joint state, by onboard stamp
+
+    def keep(kind, body):
+        if kind == "joint_states":
+            received[body["stamp"]] = body
+
+    client.add_listener(keep)
     plots = JointPlots(rig.server.gui, client, lambda: unit[0])
     try:
         start = np.asarray(client.state()["position"])
         goal = start + np.array([0.3, -0.2, 0.25, 0.0, -0.3, 0.35])
-        state = move_and_settle(client, goal)
+        move_and_settle(client, goal)
         time.sleep(0.6)  # a few more samples at rest (a hold: the last point moves)
         now = time.time()
         assert plots.update(now) == 6
-        state = client.state()
         for j, plot in enumerate(plots.plots):
             x, target, telemetry = plot.sent
             assert np.all(np.diff(x) > 0) and x[-1] - x[0] <= 60.0 + 1e-9
-            assert x[-1] == pytest.approx(state["stamp"], abs=0.3)  # onboard time, up to the latest sample
+            assert x[-1] == pytest.approx(client.state()["stamp"], abs=0.3)  # onboard time, to the latest sample
             assert target[-1] == pytest.approx(math.degrees(goal[j]), abs=1e-9)
-            assert telemetry[-1] == pytest.approx(math.degrees(state["position"][j]), abs=math.degrees(2e-5))
+            # Each point is the sample of its stamp (a hold's end: within twice the hold tolerance).
+            hold_deg = math.degrees(2 * JOINT_HOLD_TOL_RAD)
+            for t_k, q_k in zip(x, telemetry, strict=True):
+                assert q_k == pytest.approx(math.degrees(received[t_k]["position"][j]), abs=hold_deg)
             if goal[j] != start[j]:  # the move is in the plot: from the start to the goal
                 assert min(telemetry) <= math.degrees(min(start[j], goal[j])) + 0.05
                 assert max(telemetry) >= math.degrees(max(start[j], goal[j])) - 0.05
@@ -248,6 +258,7 @@ def test_joint_plots_show_target_and_telemetry_in_the_console_unit(rig):
         # An update within 0.5 s of the last does nothing.
         assert plots.update(now + 1.2) == 0
     finally:
+        client.remove_listener(keep)
         plots.close()
 
 
@@ -390,7 +401,7 @@ def test_frustums_sit_at_each_camera_pose_and_look_where_mujoco_looks(rig, scene
     frustums = CameraFrustums(rig.server, client, scene)
     try:
         assert not any(c.handle.visible for c in frustums.cameras.values())  # no pose known yet
-        state = move_and_settle(client, [-1.2, 0.3, -0.5, 0.6, 0.7, -0.8])
+        state = move_and_settle(client, [-1.2, 0.3, -0.5, 0.6, 0.7, -0.8], tol_rad=1e-5)  # 0.05 mm at the tip
         for name in frustums.cameras:
             client.wait_for(
                 lambda c, name=name: (f := c.latest_frame(name)) is not None and f.meta["stamp"] > state["stamp"],
