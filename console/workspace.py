@@ -19,11 +19,11 @@ import logging
 import math
 import threading
 from collections.abc import Sequence
-from typing import Protocol
 
 import numpy as np
 import viser
 
+from console.plots import AngleUnitLike
 from console.scene import ArmPoser
 from era_common.kinematics import JOINT_NAMES, sample_workspace
 from era_common.model import SceneModel
@@ -139,14 +139,12 @@ class WorkspaceCloud:
                 self.handle = None
 
 
-class AngleUnitLike(Protocol):
-    symbol: str
-    per_rad: float
-
-
 class _Degrees:
+    """The default unit of the warnings (``console.app.DEGREES`` would be an import cycle)."""
+
     symbol = "°"
     per_rad = 180.0 / math.pi
+    precision = 1
 
 
 def limit_warnings(
@@ -161,7 +159,8 @@ def limit_warnings(
 
     E.g. ``"joint2 at its upper limit (+90.0°)"``, ``"joint5 1.5° from its lower limit (-90.0°)"``,
     ``"joint1 beyond its upper limit (+90.0°): the arm rejects it"``; empty when none is. Angles are
-    shown in ``unit`` (default degrees).
+    shown in ``unit`` (an ``AngleUnit``-like object: ``per_rad``, ``symbol`` and, optionally, ``precision``
+    (decimals); default degrees, one decimal).
 
     Raises:
         ValueError: arrays of different lengths, a non-finite value or a negative margin.
@@ -177,12 +176,13 @@ def limit_warnings(
     if not margin_rad >= 0:
         raise ValueError(f"margin_rad must be >= 0, got {margin_rad}")
     unit = unit or _Degrees()
+    digits = int(getattr(unit, "precision", 1))
 
     def shown(rad: float) -> str:
-        return f"{rad * unit.per_rad:+.1f}{unit.symbol}"
+        return f"{rad * unit.per_rad:+.{digits}f}{unit.symbol}"
 
     def distance(rad: float) -> str:
-        return f"{rad * unit.per_rad:.1f}{unit.symbol}"
+        return f"{rad * unit.per_rad:.{digits}f}{unit.symbol}"
 
     warnings = []
     for name, qi, lo, hi in zip(names, q, lower, upper, strict=True):

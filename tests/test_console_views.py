@@ -178,7 +178,8 @@ def test_limit_warnings_name_the_joints_at_beyond_or_near_a_limit(scene):
         "joint4 1.5° from its lower limit (-90.0°)",
         "joint6 at its upper limit (+90.0°)",
     ]
-    assert limit_warnings(q, lower, upper, margin, unit=RADIANS)[1] == "joint2 at its upper limit (+1.6 rad)"
+    assert limit_warnings(q, lower, upper, margin, unit=RADIANS)[1] == "joint2 at its upper limit (+1.571 rad)"
+    assert limit_warnings(q, lower, upper, margin, unit=DEGREES) == warnings
     with pytest.raises(ValueError, match="one entry per joint"):
         limit_warnings(q[:5], lower, upper, margin)
     with pytest.raises(ValueError, match="margin_rad"):
@@ -444,8 +445,10 @@ def test_frustum_thumbnails_are_rate_limited_and_stop_while_hidden(rig, scene):
     names = {c.handle.name for c in frustums.cameras.values()}
     try:
         q = np.asarray(client.state()["position"])
+        q[0] = -1.5
+        move_and_settle(client, q, tol_rad=1e-3)
         goal = q.copy()
-        goal[0] = 1.5 if q[0] < 0 else -1.5  # joint1 turns >2.5 rad: the pictures change for seconds
+        goal[0] = 1.5  # joint1 turns 3 rad at 0.2 rad/s: the pictures change for 15 s (sim), 3.7 s here
         client.move_joints(goal)
         client.wait_for(lambda c: np.abs(np.asarray(c.state()["velocity"])).max() > 0.1, timeout=10)
         with queued(server) as messages:
