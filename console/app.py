@@ -34,10 +34,13 @@ from console.client import TeleopClient
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB, CutGizmo, Feasibility
 from console.frame_channel import FrameHub
 from console.front_door import FrontDoor
+from console.frustums import CameraFrustums
 from console.page import BOOTSTRAP_HTML, page_routes
+from console.plots import AgePlot, CutPlots, JointPlots
 from console.record_panel import add_record_panel
 from console.scene import MAX_DRAWN_DISTANCE_M, ConsoleScene
 from console.telemetry import shown_key
+from console.workspace import WorkspaceCloud, limit_warnings
 from era_common.kinematics import JOINT_NAMES
 from era_common.link_settings import link_field
 from era_common.model import SceneModel
@@ -52,6 +55,7 @@ TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises
 EVENT_ROWS = 12
 VISER_STOP_WAIT_S = 0.5  # how long close() waits for viser's own stop
 GHOST_APART_RAD = np.radians(0.2)  # the ghost is hidden while within this of the telemetered arm
+LIMIT_WARNING_RAD = np.radians(2.0)  # a ghost joint this close to a limit is named in the Joints tab
 UNSENT_RAD = 1.5e-3  # sliders this far from what was last sent hold an edit not sent yet
 PREVIEW_SPEEDUP = 5.0  # the preview plays the plan this much faster than planned, unless changed
 
@@ -108,6 +112,8 @@ class ConsoleApp:
             show_share_button=False, control_width="large", dark_mode=True, brand_color=(212, 160, 50)
         )
         self.scene = ConsoleScene(self.server, self.scene_model)
+        self.frustums = CameraFrustums(self.server, self.client, self.scene_model)
+        self.workspace = WorkspaceCloud(self.server, self.scene_model)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._ghost_q = self.scene_model.home_qpos.copy()
@@ -151,6 +157,8 @@ class ConsoleApp:
         self._thread.join(timeout=2.0)
         self.gizmo.close()
         self.recorder.close()  # a recording in progress ends with a whole file
+        for view in (self.joint_plots, self.age_plot, self.cut_plots, self.frustums, self.workspace):
+            view.close()
         self.frames.close()
         self.front_door.close()
         _cut_off_browsers(self.server)
@@ -233,6 +241,7 @@ class ConsoleApp:
         self._lower_rad = self.scene_model.joint_lower_rad.copy()
         self._upper_rad = self.scene_model.joint_upper_rad.copy()
         self._show_sliders(self._ghost_q)
+        self.limit_warning = gui.add_markdown("")
         self.apply_button = gui.add_button("Apply joint targets", icon=viser.Icon.SEND)
         self.apply_button.on_click(lambda _e: self._send_joint_targets())
         self.ghost_to_arm = gui.add_button(
@@ -248,6 +257,16 @@ class ConsoleApp:
         self.show_ghost.on_update(lambda _e: self._show_ghost_if_apart())
         self.show_frames = gui.add_checkbox("Show D-H frames", False)
         self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
+        self.show_frustums = gui.add_checkbox(
+            "Show camera frustums", True, hint="each camera's field of view at its telemetered pose, with a thumbnail"
+        )
+        self.show_frustums.on_update(lambda _e: self.frustums.set_visible(self.show_frustums.value))
+        self.show_workspace = gui.add_checkbox(
+            "Show workspace", False, hint="where the blade tip can reach within the joint limits (sampled once)"
+        )
+        self.show_workspace.on_update(lambda _e: self.workspace.set_visible(self.show_workspace.value))
+        with gui.add_folder("Joint plots (last 60 s)", expand_by_default=False):
+            self.joint_plots = JointPlots(gui, self.client, lambda: self._unit)
 
     def _build_cut_panel(self) -> None:
         gui = self.server.gui
@@ -273,6 +292,8 @@ class ConsoleApp:
             )
             self.preview_button.on_click(lambda _e: self._toggle_preview())
             self.preview_status = gui.add_markdown("")
+        with gui.add_folder("Cut plots", expand_by_default=False):
+            self.cut_plots = CutPlots(gui, self.client, self.scene_model.blanket)
         with gui.add_folder("Cut line"):
             self.cut_start_uv = gui.add_vector2("Start (u, v) m", (-0.2, 0.0), step=0.01)
             self.cut_end_uv = gui.add_vector2("End (u, v) m", (0.2, 0.0), step=0.01)
@@ -294,6 +315,7 @@ class ConsoleApp:
         self.link_apply = gui.add_button("Apply link delays", icon=viser.Icon.CLOCK)
         self.link_apply.on_click(lambda _e: self._apply_link())
         self.link_status = gui.add_markdown("")
+        self.age_plot = AgePlot(gui, self.client)
         # Telemetry the client dropped as malformed: one line per key, hidden while there is none.
         self.rejected_log = gui.add_html("", visible=False)
 
@@ -339,6 +361,13 @@ class ConsoleApp:
                 "(limits from P/sim/info)"
             )
 
+    def _warn_limits(self) -> None:
+        """Name the ghost's joints at or near a limit (a target there leaves no room to move)."""
+        if getattr(self, "limit_warning", None) is None:
+            return  # the sliders being built (their callbacks run as they are set)
+        warnings = limit_warnings(self._ghost_q, self._lower_rad, self._upper_rad, LIMIT_WARNING_RAD, unit=self._unit)
+        _set_content(self.limit_warning, "".join(f"⚠ {w}  \n" for w in warnings))
+
     def _set_unit(self, unit: AngleUnit) -> None:
         if unit == self._unit:
             return
@@ -353,6 +382,8 @@ class ConsoleApp:
     def _on_slider(self, i: int, event: viser.GuiEvent) -> None:
         with self._lock:
             self._ghost_q = self._slider_q()
+        self._warn_limits()
+        with self._lock:
             if event.client is not None:
                 self._last_edit_s = time.monotonic()
             if event.client is not None and self.mode.value == "live":
@@ -586,6 +617,9 @@ class ConsoleApp:
                 self._drawn_q = q
                 self.scene.set_arm(q)
             self._show_ghost_if_apart()
+        now = time.time()
+        for view in (self.joint_plots, self.age_plot, self.cut_plots, self.frustums):
+            view.update(now)  # each sends at most 2 updates a second, and only what changed
             self._follow_target(np.array(state["target"]))
             if text:
                 _set_content(self.joint_readout, self._joint_readout(state))
