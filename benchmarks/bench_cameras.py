@@ -5,12 +5,15 @@ ports, zero link delay: per camera configuration (``--no-cameras``, both cameras
 at 30 fps; 640x480 by default) an ``era-sim`` (``python -m sim_server``), an ``era-console``
 (``python -m console``) pointed at it with one headless Chromium tab open on it (``tests/browser.py``,
 1500x950, waited for until it shows "Telemetry live"), and one measuring ``TeleopClient`` (a peer, in
-this process: ``bench_load.Recorder``). Then, for that configuration, three windows in a row:
+this process: ``bench_load.Recorder``). ``era-sim`` runs in a session of its own, as a service or a
+container would (``SessionProc``: with Linux's autogroup scheduling the cores are shared between
+sessions first, and the renderer's niceness acts against its own physics only). Then, for that
+configuration, three windows in a row (``--window`` s each, the still one ``--still-window`` s):
 
 * **moving, quiet**: the wrist kept moving by telecommands, a slow sine on joint 6 (``SineDriver``:
   0.3 rad amplitude, 10 s period, a target every 0.2 s), so every camera period renders;
 * **moving, loaded**: the same, plus a bounded synthetic load: two busy-loop processes
-  (``python -c "while True: pass"``) for the length of that window only;
+  (``python -c "while True: pass"``, each in a session of its own) for the length of that window only;
 * **still, quiet**: the driver stopped and the arm settled (every joint rate below 1e-6 rad/s):
   with cameras, every frame is then an unchanged frame (no render, no JPEG encoding).
 
@@ -56,7 +59,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from bench_console import link_args, started
+from bench_console import Proc, link_args
 from bench_load import (
     OURS,
     Recorder,
@@ -83,6 +86,41 @@ SINE_AMPLITUDE_RAD = 0.3
 SINE_PERIOD_S = 10.0
 SINE_COMMAND_PERIOD_S = 0.2
 STILL_RAD_S = 1e-6
+
+# -- processes in sessions of their own -----------------------------------------------------------
+
+
+class SessionProc(Proc):
+    """``bench_console.Proc`` started in a session of its own (``start_new_session``), as a service,
+    a container or another user's job runs: with Linux's autogroup scheduling (``/proc/sys/kernel/
+    sched_autogroup_enabled``) the cores are shared between sessions first, and niceness acts only
+    within a session (the renderer's ``RENDERER_NICE`` against its own physics process)."""
+
+    def __init__(self, args: list[str], name: str):  # Proc's, plus start_new_session
+        self.name = name
+        self.lines: list[str] = []
+        self.popen = subprocess.Popen(
+            [sys.executable, *args],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=os.environ | {"PYTHONUNBUFFERED": "1"},
+            start_new_session=True,
+        )
+        self.pid = self.popen.pid
+        threading.Thread(target=lambda: self.lines.extend(self.popen.stdout), daemon=True).start()
+
+
+@contextlib.contextmanager
+def started(args: list[str], name: str, own_session: bool = False):
+    """``bench_console.started``, optionally in a session of its own."""
+    proc = SessionProc(args, name) if own_session else Proc(args, name)
+    try:
+        yield proc
+    finally:
+        proc.stop()
+
 
 # -- driving the arm -------------------------------------------------------------------------------
 
@@ -211,8 +249,9 @@ def cores_between(a: CpuSample, b: CpuSample) -> dict[str, float]:
 
 @contextlib.contextmanager
 def busy_loops(n: int, sampler: CpuSampler):
-    """``n`` busy-loop processes for the length of the block, then SIGKILLed by their PIDs."""
-    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    """``n`` busy-loop processes (each in a session of its own, like other users' jobs) for the length
+    of the block, then SIGKILLed by their PIDs."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True) for _ in range(n)]
     for p in procs:
         remember(p.pid)
         sampler.busy_pids.add(p.pid)
@@ -228,12 +267,12 @@ def busy_loops(n: int, sampler: CpuSampler):
 # -- one configuration ----------------------------------------------------------------------------
 
 
-def measure_window(recorder: Recorder, unchanged: Unchanged, sampler: CpuSampler, args) -> dict:
+def measure_window(recorder: Recorder, unchanged: Unchanged, sampler: CpuSampler, args, window_s: float) -> dict:
     samples = [sampler.sample()]
     t0 = samples[0].t
     k = 1
-    while samples[-1].t < t0 + args.window - 1e-3:
-        due = min(t0 + k * args.sample_every, t0 + args.window)
+    while samples[-1].t < t0 + window_s - 1e-3:
+        due = min(t0 + k * args.sample_every, t0 + window_s)
         time.sleep(max(0.0, due - time.time()))
         samples.append(sampler.sample())
         k += 1
@@ -259,7 +298,8 @@ def run_config(name: str, fps: float | None, args, browser_ctx) -> dict:
     cams = ["--no-cameras"] if fps is None else ["--camera-fps", str(fps), "--camera-size", size]
     res: dict = {"fps": fps}
     with contextlib.ExitStack() as stack:
-        sim = stack.enter_context(started(["-m", "sim_server", *link_args("--listen", endpoint), *cams], "era-sim"))
+        sim_args = ["-m", "sim_server", *link_args("--listen", endpoint), *cams]
+        sim = stack.enter_context(started(sim_args, "era-sim", own_session=True))
         remember(sim.pid)
         sim.wait_line("sim server up")
         console_args = ["-m", "console", "--port", str(web_port), "--connect", endpoint, "--log-level", "INFO"]
@@ -282,14 +322,14 @@ def run_config(name: str, fps: float | None, args, browser_ctx) -> dict:
         stack.callback(driver.close)
         print(f"  up; warm-up {args.warmup:g} s", flush=True)
         time.sleep(args.warmup)  # a fixed warm-up is the point here, not a wait for a condition
-        res["moving, quiet"] = measure_window(recorder, unchanged, sampler, args)
+        res["moving, quiet"] = measure_window(recorder, unchanged, sampler, args, args.window)
         with busy_loops(BUSY_LOOPS, sampler):
             time.sleep(2.0)  # let the scheduler share the cores out before measuring
-            res["moving, loaded"] = measure_window(recorder, unchanged, sampler, args)
+            res["moving, loaded"] = measure_window(recorder, unchanged, sampler, args, args.window)
         driver.close()
         res["settle_s"] = settle(client)
         time.sleep(1.0)
-        res["still, quiet"] = measure_window(recorder, unchanged, sampler, args)
+        res["still, quiet"] = measure_window(recorder, unchanged, sampler, args, args.still_window)
         res["driver_commands"] = driver.commands
     res["warnings"] = sim.warnings() + console.warnings()
     print(f"  done ({len(res['warnings'])} warning lines)", flush=True)
@@ -346,16 +386,17 @@ def report(runs: dict[str, dict], pipe: dict | None, args) -> None:
     base = runs.get("cameras off")
     print()
     print(
-        f"## Cameras: windows of {args.window:g} s (intervals of {args.sample_every:g} s: median (min..max)), "
+        f"## Cameras: windows of {args.window:g} s, still {args.still_window:g} s "
+        f"(intervals of {args.sample_every:g} s: median (min..max)), "
         f"cameras {args.camera_size[0]}x{args.camera_size[1]}, joint states 50 Hz, zero link delay, "
         f"{'one Chromium tab per configuration' if not args.no_browser else 'no browser'}; "
         f"loaded = + {BUSY_LOOPS} busy-loop processes"
     )
     print()
     print("| configuration | window | RTF telemetry, window | RTF per interval | RTF − cameras off | "
-          "tool / base fps | delivered / configured | renders / frames | sim CPU (cores) | "
-          "of it renderer | sim CPU / cameras off | console | browser | busy loops | rest |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "tool / base fps | delivered / configured | renders / frames | sim CPU (cores) | of it renderer | "
+          "sim process alone | sim CPU / cameras off | console | browser | busy loops | rest |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in names:
         r = runs[name]
         for win in WINDOWS:
@@ -371,7 +412,8 @@ def report(runs: dict[str, dict], pipe: dict | None, args) -> None:
             rtfs = [i["rtf"] for i in w["intervals"]]
             print(
                 f"| {name} | {win} | {rtf:.4f} | {spread(rtfs, '.4f')} | {d_rtf} | {fps_txt} | {delivered} | "
-                f"{share} | {cpu['sim']:.3f} | {cpu['renderer']:.3f} | {ratio} | {cpu['console']:.3f} | "
+                f"{share} | {cpu['sim']:.3f} | {cpu['renderer']:.3f} | {cpu['sim'] - cpu['renderer']:.3f} | "
+                f"{ratio} | {cpu['console']:.3f} | "
                 f"{cpu['browser']:.3f} | {cpu['busy']:.2f} | {cpu['rest']:.2f} |"
             )
     print()
@@ -389,6 +431,13 @@ def report(runs: dict[str, dict], pipe: dict | None, args) -> None:
             loss = r["moving, loaded"]["window"]["rtf"] - base["moving, loaded"]["window"]["rtf"]
             quiet = r["moving, quiet"]["window"]["rtf"]
             fps = med(r["moving, quiet"]["window"]["fps"].values()) / r["fps"]
+            moving = r["moving, quiet"]
+            renders_hz = sum(moving["window"]["fps"].values()) * med(moving["rendered_share"].values())
+            per_frame_ms = moving["cpu"]["renderer"] / renders_hz * 1e3 if renders_hz else float("nan")
+            print(
+                f"{name}: renderer {moving['cpu']['renderer']:.2f} cores for {renders_hz:.1f} renders/s, "
+                f"{per_frame_ms:.0f} ms of CPU per rendered frame (moving, quiet)"
+            )
             print(
                 f"{name}: RTF quiet {quiet:.4f} (target >= 0.995), loaded minus cameras off {loss:+.4f} "
                 f"(target >= -0.005), delivered/configured {fps:.3f} (target >= 0.95 at 15 fps), "
@@ -410,6 +459,7 @@ def report(runs: dict[str, dict], pipe: dict | None, args) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--window", type=float, default=20.0, help="measured seconds per window (default 20)")
+    parser.add_argument("--still-window", type=float, default=30.0, help="seconds of the still window (default 30)")
     parser.add_argument("--warmup", type=float, default=5.0, help="seconds after everything is up (default 5)")
     parser.add_argument("--sample-every", type=float, default=5.0, help="interval of the per-interval figures, s")
     parser.add_argument("--fps", type=float, nargs="+", default=[15.0, 30.0], help="camera rates (default 15 30)")
@@ -419,7 +469,7 @@ def main(argv=None) -> int:
     parser.add_argument("--json", metavar="PATH", help="also write every number to PATH as JSON")
     parser.add_argument("--timeout", type=float, help="watchdog, s (default: 900 + 150 per configuration)")
     args = parser.parse_args(argv)
-    if args.window <= 0 or args.warmup < 0 or args.sample_every <= 0 or args.pipe_frames < 0:
+    if args.window <= 0 or args.still_window <= 0 or args.warmup < 0 or args.sample_every <= 0 or args.pipe_frames < 0:
         parser.error("--window and --sample-every must be positive; --warmup and --pipe-frames >= 0")
     if any(not 0 < f <= 60 for f in args.fps):
         parser.error("--fps: every rate must be within (0, 60]")

@@ -315,7 +315,9 @@ class SimServer:
         dt = self.sim.dt_s
         speed = self.config.speed
         state_every = max(1, round(1.0 / (self.config.state_rate_hz * dt)))
-        # Offer the cameras a fresh state every 10 ms (a 6-float copy), so a frame shows at most 10 ms old state.
+        # Offer the cameras the state every 10 ms: at each camera period the rig hands the last frames on
+        # unchanged from here (about 0.1 ms) or wakes its feeder to have them rendered in the renderer
+        # process, so a frame shows at most 10 ms old state.
         camera_every = max(1, round(CAMERA_SNAPSHOT_PERIOD_S / dt))
         task_every = round(1.0 / (TASK_RATE_HZ * dt))
         idle_every = round(1.0 / (IDLE_RATE_HZ * dt))
