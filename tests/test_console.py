@@ -332,3 +332,22 @@ def test_arrow_keys_on_a_slider_move_it_by_a_tenth_of_a_degree_and_not_the_3d_vi
     page.keyboard.press("ArrowRight")  # elsewhere the arrows are the 3D view's, as in viser
     assert page.evaluate("() => keysSeen") == ["ArrowRight"]
     page.get_by_role("button", name="Ghost to telemetry").click(force=True)
+
+
+def test_the_floating_stop_stays_in_view_and_stops_when_the_panel_is_scrolled(page, teleop):
+    _url, endpoint, _lines = teleop
+    page.set_viewport_size({"width": 1366, "height": 768})
+    try:
+        show_tab(page, "Joints")
+        page.get_by_text("Show workspace").scroll_into_view_if_needed()  # the panel scrolled down
+        stop = page.locator("#era-stop")
+        box = stop.bounding_box()
+        assert box and box["y"] >= 0 and box["y"] + box["height"] <= 768, box
+        with client_for(endpoint) as watcher:
+            watcher.wait_for(lambda c: c.state() is not None, timeout=20)
+            count = watcher.event_count
+            stop.click(force=True)
+            event = watcher.wait_for_event(("accepted", "rejected"), timeout=10, after=count)
+            assert event["ref"]["key"] == "era/tc/stop" and event["code"] == "accepted", event
+    finally:
+        page.set_viewport_size({"width": 1500, "height": 950})

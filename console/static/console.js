@@ -41,6 +41,7 @@
     #era-cameras button { background: #2b2f36; color: #e8e8e8; border: 1px solid #555; border-radius: 4px;
       font: inherit; padding: 0 5px; cursor: pointer; }
     #era-cameras > button { position: absolute; left: 0; top: -26px; padding: 2px 6px; }
+    #era-cameras > button#era-stop { left: 110px; background: #c62828; border-color: #ff8a80; font-weight: 700; }
     #era-cameras button.era-overlay[aria-pressed="true"] { background: #3c6fb0; border-color: #6fa0e0; }
   `;
   document.head.appendChild(style);
@@ -72,6 +73,18 @@
       root.appendChild(pane);
       stats[cam.name] = { label: cam.label, pane, canvas, text: label.querySelector("span"), drawn: 0 };
     }
+    // A Stop that stays on screen however the control panel is scrolled: it presses the panel's own
+    // Stop button (the same server callback), or, with the panel folded away, the Esc hotkey.
+    const stop = document.createElement("button");
+    stop.id = "era-stop";
+    stop.textContent = "STOP the arm";
+    stop.title = "hold the arm where it is and cancel any task (the control panel's Stop)";
+    stop.addEventListener("click", () => {
+      const own = [...document.querySelectorAll("button")].find((b) => b.textContent.trim() === "Stop (Esc)");
+      if (own) own.click();
+      else document.documentElement.dispatchEvent(new KeyboardEvent("keydown", { key: "Escape", code: "Escape", bubbles: true }));
+    });
+    root.appendChild(stop);
     const toggle = document.createElement("button");
     toggle.textContent = "hide cameras";
     toggle.title = "hide or show the camera panes over the 3D view";
