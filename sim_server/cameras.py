@@ -16,10 +16,11 @@ that call decides, on the caller's thread:
   camera's world pose.
 
 Every frame handed on gets the next ``seq`` of its camera. A period that comes while a render is
-in flight is skipped (never burst): the render hands its frames on when it is done. A renderer
-that cannot start (no GL) makes ``start`` return False; one that fails, dies or is killed later
-calls ``on_failure`` once and the rig stops (the feeder sleeps on the renderer's sentinel too, so
-a death is seen at once): the physics process runs on without cameras. The renderer process never outlives its
+in flight is owed: the next offer after the render is done serves it at once (one period owed at
+most: late, never a burst). A renderer that cannot start (no GL) makes ``start`` return False; one
+that fails, dies or is killed later calls ``on_failure`` once and the rig stops (the feeder sleeps
+on the renderer's sentinel too, so a death is seen at once): the physics process runs on without
+cameras. The renderer process never outlives its
 parent: it ends on EOF of its pipe or when its parent is gone.
 
 multiprocessing's ``spawn`` imports the parent's main module again in the renderer process (as
@@ -142,6 +143,7 @@ class CameraRig:
         self.names = tuple(scene.camera_ids)
         self._period_s = 1.0 / self.fps
         self._next_t = 0.0
+        self._owed = False  # a period came while a render was in flight
         self._seqs = dict.fromkeys(self.names, 0)
         # Shared by submit_state and the feeder, under _lock: the request in flight (qpos, stamp,
         # sim_time, cuts version or None) and what the last render showed.
@@ -178,13 +180,19 @@ class CameraRig:
         unchanged frames handed on (``on_frame`` on this thread) or a render asked of the feeder.
         """
         now = time.monotonic()
-        if self._thread is None or self._failed or self._stop.is_set() or now < self._next_t:
+        due = now >= self._next_t
+        if self._thread is None or self._failed or self._stop.is_set() or not (due or self._owed):
             return
-        self._next_t = max(self._next_t + self._period_s, now)  # skip, never burst, when late
+        if due:
+            self._next_t = max(self._next_t + self._period_s, now)  # skip, never burst, when late
         version = self.cuts_version() if self.cuts_version is not None else None
         with self._lock:
             if self._request is not None:
-                return  # a render is in flight: it hands its frames on when done
+                # A render is in flight: this period's frame follows it at once (one, not a burst), so a
+                # render a little slower than the period costs a little of the rate, not half of it.
+                self._owed = True
+                return
+            self._owed = False
             rendered_qpos, last = self._rendered_qpos, self._last
             cuts_changed = version != self._rendered_version
             changed = rendered_qpos is None or cuts_changed
