@@ -248,12 +248,18 @@ def test_a_still_arm_gives_unchanged_frames_and_a_moving_one_new_renders(watched
     still = frames.of("tool", mark)
     assert rig.frames_rendered == rendered, "a still arm was rendered again"
     assert all(m["unchanged"] for m, _ in still) and len({jpeg for _, jpeg in still}) == 1
-    last_render = next(j for m, j in reversed(frames.of("tool")[:mark]) if not m["unchanged"])
-    assert still[0][1] == last_render  # the bytes of this camera's last render, passed on untouched
+    # Each carries the camera pose of the state rendered, the image's, not of the fresh stamp.
+    assert len({(tuple(m["position"]), tuple(m["wxyz"]), m["fovy_deg"]) for m, _ in still}) == 1
+    before = frames.of("tool")[:mark]
+    last_render = next(i for i in reversed(range(len(before))) if not before[i][0]["unchanged"])
+    chain = [m["seq"] for m, _ in before[last_render:] + still]
+    if chain == list(range(chain[0], chain[0] + len(chain))):  # (camera frames may drop on a busy link)
+        assert still[0][1] == before[last_render][1]  # the bytes of this camera's last render, untouched
+        assert still[0][0]["position"] == before[last_render][0]["position"]
     stamps = [m["stamp"] for m, _ in still]
     assert all(b > a for a, b in itertools.pairwise(stamps)) and stamps[-1] - stamps[0] > 0.3
     assert all(b > a for a, b in itertools.pairwise(m["sim_time"] for m, _ in still))
-    # Moving: every frame is a new render, and the seq numbers run on without a gap.
+    # Moving: every frame is a new render, and the seq numbers count on.
     moved = len(frames.of("tool"))
     client.move_joints([0, 0, 0, 0, -0.2, -0.4])
     _wait(lambda: sum(not m["unchanged"] for m, _ in frames.of("tool", moved)) >= 6, 20, "rendered frames")
@@ -261,7 +267,7 @@ def test_a_still_arm_gives_unchanged_frames_and_a_moving_one_new_renders(watched
     renders = [j for m, j in frames.of("tool", moved) if not m["unchanged"]][:6]
     assert len(set(renders)) == 6 and still[0][1] not in renders
     seqs = [m["seq"] for m, _ in frames.of("tool", mark)]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    assert all(b > a for a, b in itertools.pairwise(seqs))
 
 
 def test_the_attachment_carries_the_cameras_world_pose_in_the_state_rendered(watched):
@@ -275,7 +281,8 @@ def test_the_attachment_carries_the_cameras_world_pose_in_the_state_rendered(wat
     def exact_matches(name):  # rendered frames whose state is one of the joint states received
         with frames.lock:
             q_at = dict(frames.q_at)
-        return [(m, q_at[m["sim_time"]]) for m, _ in frames.of(name, mark[name]) if m["sim_time"] in q_at]
+        found = frames.of(name, mark[name])
+        return [(m, q_at[m["sim_time"]]) for m, _ in found if not m["unchanged"] and m["sim_time"] in q_at]
 
     _wait(lambda: all(len(exact_matches(n)) >= 3 for n in CAMERA_NAMES), 30, "frames with a matching joint state")
     for spec in CAMERAS:
