@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import gc
 import logging
+import os
 import signal
+import sys
 import threading
 
 
@@ -18,10 +21,32 @@ def freeze_heap_for_exit() -> None:
 
 def install_signal_handlers(stop: threading.Event) -> None:
     """SIGINT and SIGTERM set ``stop`` (the main thread then shuts down cleanly); SIGUSR1 prints
-    every thread's stack to stderr (``kill -USR1 <pid>``: what a process that seems stuck is doing)."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    every thread's stack to stderr (``kill -USR1 <pid>``: what a process that seems stuck is doing).
+
+    Call it from the main thread. ``stop`` is set by a thread of its own, woken through
+    ``signal.set_wakeup_fd``, never by the Python handler: a handler runs in the main thread between
+    two bytecodes, possibly inside ``stop.wait()`` while that holds the event's lock, and
+    ``stop.set()`` there would wait for that lock forever (seen: a console that never stopped).
+    """
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    stopping = {signal.SIGINT, signal.SIGTERM}
+    for sig in stopping:
+        signal.signal(sig, lambda *_: None)  # the C-level handler writes its number to write_fd
+
+    def wait_for_signals() -> None:
+        while True:
+            received = os.read(read_fd, 64)
+            if not received:
+                return
+            if stopping & set(received):
+                stop.set()
+
+    threading.Thread(target=wait_for_signals, name="signals", daemon=True).start()
+    # To the process's own stderr (file descriptor 2), whatever sys.stderr is now (a test captures it).
+    with contextlib.suppress(AttributeError, OSError, ValueError):
+        faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)
 
 
 class StartupError(Exception):
