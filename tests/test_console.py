@@ -13,13 +13,14 @@ import time
 import numpy as np
 import pytest
 
-from console.cut_gizmo import FEASIBLE_RGB
+from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB
 from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
 from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider
 from tests.helpers import client_for, free_port
 
 DELAY_S = 0.2
+LINE_RGBS = [list(FEASIBLE_RGB), list(INFEASIBLE_RGB), list(PENDING_RGB)]  # the planned line's colours
 
 
 @pytest.fixture(scope="module")
@@ -176,12 +177,14 @@ def test_the_planned_line_is_drawn_over_the_camera_frames_with_their_own_pose(pa
     with client_for(endpoint) as watcher:
         watcher.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=20)
         blanket = Blanket.from_json(watcher.info()["blanket"])
+        watcher.wait_for(lambda c: c.blanket() is not None and c.blanket()["cuts"], timeout=20)
+        cut = np.array(watcher.blanket()["cuts"][-1])  # the cut just made: along the planned line
         meta = watcher.latest_frame("tool").meta
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, np.array(meta["wxyz"], dtype=float))
         f = meta["height"] / 2 / np.tan(np.radians(meta["fovy_deg"]) / 2)
         for s in np.linspace(0.1, 0.9, 9):  # a point of the line (on the blanket's face) in the image
-            point = blanket.from_plane(np.array([-0.15 + 0.3 * s, 0.05, blanket.thickness / 2]))
+            point = cut[0] + s * (cut[-1] - cut[0]) + blanket.normal * blanket.thickness / 2
             c = rot.reshape(3, 3).T @ (point - np.array(meta["position"]))
             x, y = meta["width"] / 2 + f * c[0] / -c[2], meta["height"] / 2 - f * c[1] / -c[2]
             if c[2] < 0 and 4 <= x < meta["width"] - 4 and 4 <= y < meta["height"] - 4:
@@ -192,13 +195,14 @@ def test_the_planned_line_is_drawn_over_the_camera_frames_with_their_own_pose(pa
         probe = f"() => window.eraConsole.ask('probe', {json.dumps(where)})"
         seen = page.evaluate(probe)
         np.testing.assert_allclose(seen["projected"], [x, y], atol=0.5)  # the page's projection, same point
-        assert np.abs(np.subtract(seen["rgba"][:3], FEASIBLE_RGB)).max() < 70, seen  # the green line is there
+        # The line is there, in its feasibility colour (planned again from where the arm is now).
+        assert min(np.abs(np.subtract(seen["rgba"][:3], rgb)).max() for rgb in LINE_RGBS) < 70, seen
         button = page.locator("[data-camera=tool] button.era-overlay")
         button.click(force=True)
         try:
             page.wait_for_function(
-                f"async () => {{ const v = await ({probe})(); return Math.abs(v.rgba[1] - {FEASIBLE_RGB[1]}) > 70 "
-                f"|| Math.abs(v.rgba[0] - {FEASIBLE_RGB[0]}) > 70; }}",
+                f"async () => {{ const v = await ({probe})(); return {json.dumps(LINE_RGBS)}.every("
+                "(c) => c.some((x, i) => Math.abs(v.rgba[i] - x) > 70)); }",
                 timeout=10_000,
             )
         finally:
