@@ -14,5 +14,7 @@ it imports neither, and nothing here runs the onboard loop:
 * ``model`` and ``assets``: the MJCF scene and the facts read from it;
 * ``collision``: clearance checks of joint paths against the spacecraft;
 * ``trajectory``: timing of the arm's setpoint motions;
-* ``cut``: planning the autonomous cut (the console previews with the very planner the arm runs).
+* ``cut``: planning the autonomous cut (the console previews with the very planner the arm runs);
+* ``gl`` and ``render_process``: MuJoCo's offscreen rendering in a process of its own (the sim's
+  cameras, the console's predicted view).
 """

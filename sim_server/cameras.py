@@ -10,7 +10,7 @@ that call decides, on the caller's thread:
   and ``unchanged=True``: no IPC, no render, no thread woken. Ages, rates and liveness stay
   honest at the cost of a stamp;
 * **something changed**: it wakes the rig's feeder thread (``camera-rig``), which sends the state to
-  the renderer process (``sim_server.renderer_process``: MuJoCo's offscreen renderer with its own
+  the renderer process (``era_common.render_process``: MuJoCo's offscreen renderer with its own
   ``MjData``, the cut polylines drawn as extra geoms, OpenCV JPEG encoding) over a pipe, the
   polylines only when they changed, and hands each camera's new JPEG to ``on_frame`` with the
   camera's world pose.
@@ -43,10 +43,10 @@ from multiprocessing.connection import wait as wait_ready
 
 import numpy as np
 
+from era_common import render_process
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.model import SceneModel
-from sim_server import renderer_process
-from sim_server.renderer_process import RenderedCamera, RenderRequest
+from era_common.render_process import RenderedCamera, RenderRequest
 
 log = logging.getLogger(__name__)
 
@@ -114,7 +114,7 @@ class CameraRig:
     """
 
     #: The renderer process's main (a test may point it at a wrapper of its own, importable by name).
-    renderer_main = staticmethod(renderer_process.serve)
+    renderer_main = staticmethod(render_process.serve)
 
     def __init__(
         self,

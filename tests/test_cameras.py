@@ -26,8 +26,8 @@ from era_common.assets import build as builder
 from era_common.cameras import CAMERA_NAMES, CAMERAS, CameraSpec
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel, load_model
+from era_common.render_process import RENDERER_NICE
 from era_common.zenoh_session import ZenohOptions
-from sim_server.renderer_process import RENDERER_NICE
 from tests.helpers import (
     Program,
     client_for,
@@ -97,7 +97,8 @@ def test_a_third_camera_is_rendered_published_listed_and_shown(three_camera_scen
         try:
             with urlopen(app.url + "/era/config.json") as response:  # what the page builds its panes from
                 panes = json.load(response)["cameras"]
-            assert panes[2] == {"name": "side", "label": "side camera"} and len(panes) == 3
+            assert panes[2] == {"name": "side", "label": "side camera"}
+            assert [p["name"] for p in panes[3:]] == ["predicted"]  # the console's own, after the sim's
             client.wait_for(lambda c: all(c.latest_frame(n) is not None for n in ("tool", "base", "side")), 30)
             frame = client.latest_frame("side")
             assert (frame.meta["width"], frame.meta["height"]) == (64, 48) and frame.jpeg[:2] == b"\xff\xd8"

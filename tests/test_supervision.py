@@ -74,13 +74,13 @@ def test_a_dead_publisher_thread_stops_the_server(monkeypatch):
 
 
 def failing_renderer(*args) -> None:
-    """The real renderer process (``renderer_process.serve``), whose renders raise from the 3rd on.
+    """The real renderer process (``era_common.render_process.serve``), whose renders raise from the 3rd on.
 
     Runs in the spawned renderer process (``CameraRig.renderer_main``), so it is imported there by name.
     """
-    from sim_server import renderer_process
+    from era_common import render_process
 
-    render, renders = renderer_process.Renderer.render, []
+    render, renders = render_process.Renderer.render, []
 
     def failing_render(self, request):
         renders.append(1)
@@ -88,8 +88,8 @@ def failing_renderer(*args) -> None:
             raise InjectedFaultError("injected fault in the renderer")
         return render(self, request)
 
-    renderer_process.Renderer.render = failing_render
-    renderer_process.serve(*args)
+    render_process.Renderer.render = failing_render
+    render_process.serve(*args)
 
 
 def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypatch):
