@@ -1,22 +1,24 @@
-"""The camera renderer as a process of its own: MuJoCo's offscreen renderer and the JPEG encoder.
+"""A MuJoCo renderer as a process of its own: the offscreen renderer and the JPEG encoder.
 
-``sim_server.cameras.CameraRig`` starts ``serve`` with multiprocessing's ``spawn`` context (a fresh
-interpreter, so it imports MuJoCo with the parent's ``MUJOCO_GL``, inherited through the
-environment) and talks to it over one duplex pipe. The child gets the parent's compiled scene
-first, on the pipe (``SceneModel``, pickled: the same model, not a reload of a file), makes its own
+Two segments run one each: the sim's cameras (``sim_server.cameras.CameraRig``) and the console's
+predicted tool view (``console.prediction.PredictedView``). The parent starts ``serve`` with
+multiprocessing's ``spawn`` context (a fresh interpreter, so it imports MuJoCo with the parent's
+``MUJOCO_GL``, inherited through the environment: ``era_common.gl``) and talks to it over one duplex
+pipe. The child gets the parent's compiled scene first, on the pipe (``SceneModel``, pickled: the
+same model, not a reload of a file; its ``cameras`` are the ones rendered), makes its own
 ``MjData`` and ``mujoco.Renderer``, and then answers requests, one at a time:
 
 * child -> parent, once: ``("ready", None)``, or ``("error", reason)`` when it cannot render (no GL)
   and ends;
 * parent -> child: a ``RenderRequest`` (the joint positions and, only when they changed, the cut
-  polylines);
+  polylines and the markings);
 * child -> parent: ``("frames", [RenderedCamera, ...])`` followed by one ``send_bytes`` per camera,
   the JPEGs in the same order; or ``("failed", reason)`` when rendering raised, and it ends.
 
 It ends by itself when the pipe reaches EOF (the parent closed it or died) or when its parent
 process is gone, and it ignores SIGINT (a Ctrl-C in a terminal reaches the whole process group;
 the parent decides when its renderer stops). It runs at a lower priority than its parent
-(``RENDERER_NICE``): short of cores, the physics goes first.
+(``RENDERER_NICE``): short of cores, the physics (or the console) goes first.
 """
 
 from __future__ import annotations
@@ -43,14 +45,27 @@ RENDERER_NICE = 5
 
 
 @dataclass(frozen=True)
+class Marking:
+    """A polyline drawn in a colour of its own, as capsules through its points (world frame, m, as
+    drawn: not lifted off the blanket like the cuts). ``rgba`` 0..1; ``width_m`` the capsules' diameter."""
+
+    points_m: np.ndarray
+    rgba: tuple[float, float, float, float]
+    width_m: float
+
+
+@dataclass(frozen=True)
 class RenderRequest:
     """What the parent asks for: render every camera at ``qpos`` (the model's full ``qpos``).
 
-    ``polylines``: the cuts to draw (world frame, m), or None to draw the same as last time.
+    ``polylines``: the cuts to draw (world frame, m, on the blanket's mid-plane: drawn lifted to
+    its outer face), or None to draw the same as last time. ``markings``: further lines to draw,
+    each in its own colour (the predicted view's planned cut line), or None for the same as last time.
     """
 
     qpos: np.ndarray
     polylines: list[np.ndarray] | None
+    markings: tuple[Marking, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -104,11 +119,14 @@ class Renderer:
         self.jpeg_quality = int(jpeg_quality)
         self.renderer = mujoco.Renderer(self.model, height=height, width=width)  # GL failures raise here
         self.polylines: list = []
+        self.markings: tuple[Marking, ...] = ()
         self.lift_m = scene.blanket.normal * (scene.blanket.thickness / 2 + 0.0015)
 
     def render(self, request: RenderRequest) -> tuple[list[RenderedCamera], list[bytes]]:
         if request.polylines is not None:
             self.polylines = request.polylines
+        if request.markings is not None:
+            self.markings = request.markings
         self.data.qpos[:] = request.qpos
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
@@ -118,6 +136,9 @@ class Renderer:
             self.renderer.update_scene(self.data, camera=cam_id)
             if self.polylines:
                 add_polylines(self.renderer.scene, self.polylines, lift_m=self.lift_m)
+            for marking in self.markings:
+                rgba = np.asarray(marking.rgba, np.float32)
+                add_polylines(self.renderer.scene, [marking.points_m], rgba, marking.width_m)
             rgb = self.renderer.render()
             t1 = time.perf_counter()
             ok, jpeg = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])

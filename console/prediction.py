@@ -1,0 +1,503 @@
+"""The predicted tool-camera view: the tool camera as it will see the scene at the commanded pose.
+
+Under a 5 s round trip every real picture of the blade is a downlink delay old and shows where the
+arm *was*; this one shows, on the ground, where it *will be* (the predictive display). It renders
+the same MJCF the sim renders (``era_common.model``: the camera mounts on the last link), at the
+ghost's joint angles, with the cuts made so far and the planned cut line drawn on the blanket, in a
+renderer process of its own (``era_common.render_process``, the sim cameras' renderer: never in the
+process that runs the physics, which ``era-teleop`` shares with the console).
+
+``PredictedView.update(q_rad, cuts_m, line_m)`` is cheap (a comparison and, when something changed
+beyond ``min_change_rad`` / ``min_line_change_m``, a copy under a lock and a byte on a pipe); the
+view's thread renders the newest wanted state whenever the renderer is free (the latest request
+wins, nothing queues) and hands the JPEG to ``on_frame(meta, jpeg)``. While nothing changes it costs
+nothing: no render, no wake-up. Where MuJoCo cannot render (``MUJOCO_GL=disable``, no EGL, a renderer
+that dies), ``error`` says why and the console runs on without the prediction.
+
+``meta`` (what ``console.frame_channel.FrameHub.put_frame`` needs, and what the page's overlay
+projects with): ``seq`` (counting renders from 0), ``stamp`` (wall time, s, of the ``update`` that
+asked for this picture), ``width``, ``height`` (px), ``position`` (m), ``wxyz`` (unit quaternion,
+scalar first): the camera's world pose in MuJoCo's camera frame (looking along -z, image up +y),
+``fovy_deg``, ``predicted`` (true), ``q`` (the joint angles rendered, rad), ``render_s`` (the
+renderer's render + encode time).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import logging
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from multiprocessing.connection import wait as wait_ready
+
+import numpy as np
+
+from era_common import gl, render_process
+from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
+from era_common.kinematics import as_joint_angles
+from era_common.model import SceneModel
+
+log = logging.getLogger("era.console.prediction")
+
+#: The name the console's frame channel carries the predicted view under (``FrameHub(local=...)``).
+PREDICTED_NAME = "predicted"
+#: The planned line's colour (0..1): cyan, apart from the gold blanket, the dark cuts and the grey arm.
+DEFAULT_LINE_RGB = (0.10, 0.85, 0.95)
+#: The planned line's width (m): 5 mm is two pixels or more at 640x480 from a metre away.
+LINE_WIDTH_M = 0.005
+#: How far above the blanket's outer face the planned line's axis runs (m). The cuts' capsules (4 mm,
+#: axis 1.5 mm above the face) reach higher, so a cut along the line shows over it, edged with it.
+LINE_LIFT_M = 0.0005
+#: A joint that moved less than this (rad) since the last picture asked for changes no pixel worth a
+#: render: the camera rides 5 m out, where 1e-5 rad is 0.05 mm (the sim's cameras use the same).
+MIN_CHANGE_RAD = 1e-5
+#: A planned line end that moved less than this (m) is not redrawn (a tenth of a millimetre).
+MIN_LINE_CHANGE_M = 1e-4
+START_TIMEOUT_S = 60.0  # the renderer process's start-up (a fresh interpreter importing MuJoCo)
+RENDER_TIMEOUT_S = 30.0  # one render before the renderer counts as hung
+STOP_JOIN_S = 1.0  # how long close waits for the process to end by itself, then after SIGTERM
+
+
+@dataclass(frozen=True)
+class _Wanted:
+    """The newest state asked for (world frame, m; rad)."""
+
+    q_rad: np.ndarray
+    cuts_m: tuple[np.ndarray, ...]
+    line_m: np.ndarray | None
+    line_rgb: tuple[float, float, float]
+    stamp: float  # wall time of the update that asked for it
+    asked_s: float  # monotonic time of that update
+    cuts_version: int
+    line_version: int
+
+
+class _StoppingError(Exception):
+    """``close`` was called while the view's thread waited."""
+
+
+class _RendererFailedError(RuntimeError):
+    """The renderer process answered a failure, ended, was killed or hung."""
+
+
+def _exit_reason(process) -> str:
+    code = process.exitcode
+    if code is None:
+        return "it stopped answering"
+    if code < 0:
+        return f"it was killed by {signal.Signals(-code).name}"
+    return f"it exited with code {code}"
+
+
+def _as_points(points, what: str) -> np.ndarray:
+    """A polyline as an (n, 3) float array of finite points (world, m); ValueError otherwise."""
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 3 or not np.isfinite(arr).all():
+        raise ValueError(f"{what} must be a list of finite [x, y, z] points (m), got shape {arr.shape}")
+    return arr
+
+
+def camera_settings(info: dict, camera: str = "tool") -> dict:
+    """The ``width``, ``height`` and ``fovy_deg`` of ``camera`` in a ``P/sim/info`` reply (the keys it
+    gives; empty when the sim lists no such camera: cameras off), for ``PredictedView(**settings)``
+    or ``PredictedView.configure(**settings)``."""
+    for entry in info.get("cameras", []):
+        if entry.get("name") == camera:
+            keys = (("width", "width"), ("height", "height"), ("fovy", "fovy_deg"))
+            return {ours: entry[theirs] for theirs, ours in keys if entry.get(theirs) is not None}
+    return {}
+
+
+class PredictedView:
+    """The tool camera rendered on the ground at a given arm pose, in a renderer process of its own.
+
+    Args:
+        scene_model: the scene (the same MJCF the sim loads); its camera ``camera`` is rendered.
+        on_frame: called from the view's thread with ``(meta, jpeg)`` for every picture (module docstring).
+        width, height: image size (px): the sim's camera size (``P/sim/info``, ``camera_settings``).
+        fovy_deg: vertical field of view (deg); None: the model's (the sim's, unless it says otherwise).
+        camera: the wire name of the camera to predict (default ``tool``).
+        jpeg_quality: OpenCV JPEG quality 0..100 (the sim's is 80).
+        min_change_rad, min_line_change_m: changes below these draw no new picture.
+        line_rgb: the planned line's default colour (0..1), unless ``update`` gives one.
+        on_error: called once, from the view's thread, with ``error`` when there is no prediction.
+
+    The renderer process starts in the view's thread: the constructor returns at once, ``update``
+    may be called before the renderer is ready (its picture comes when it is), ``wait_ready`` waits.
+    """
+
+    def __init__(
+        self,
+        scene_model: SceneModel,
+        on_frame: Callable[[dict, bytes], None],
+        width: int = DEFAULT_WIDTH_PX,
+        height: int = DEFAULT_HEIGHT_PX,
+        fovy_deg: float | None = None,
+        camera: str = "tool",
+        jpeg_quality: int = 80,
+        min_change_rad: float = MIN_CHANGE_RAD,
+        min_line_change_m: float = MIN_LINE_CHANGE_M,
+        line_rgb: Sequence[float] = DEFAULT_LINE_RGB,
+        on_error: Callable[[str], None] | None = None,
+    ):
+        specs = {c.name: c for c in scene_model.cameras}
+        if camera not in specs:
+            raise ValueError(f"camera {camera!r} is not one of the scene's cameras {tuple(specs)}")
+        self.scene_model = scene_model
+        self.camera = camera
+        self.on_frame = on_frame
+        self.on_error = on_error
+        self.jpeg_quality = int(jpeg_quality)
+        self.min_change_rad = float(min_change_rad)
+        self.min_line_change_m = float(min_line_change_m)
+        self.line_rgb = _rgb(line_rgb)
+        self._settings = self._checked_settings(width, height, fovy_deg)
+        self._restart = False
+        blanket = scene_model.blanket
+        self._line_lift_m = blanket.normal * (blanket.thickness / 2 + LINE_LIFT_M)
+        self._qpos0 = scene_model.model.qpos0.copy()
+        self._lock = threading.Lock()
+        self._wanted: _Wanted | None = None
+        self._pending = False
+        self._cuts_given: object = None  # the cuts object last given (the same object: not compared again)
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._done = threading.Event()  # ready, or no prediction (error set)
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        self._process = None
+        self._conn = None
+        self._end_lock = threading.Lock()
+        self.error: str | None = None
+        #: Counters (read by benchmarks and tests): pictures rendered; the renderer's own render and
+        #: encode seconds; per picture, update() to on_frame (s), the newest last.
+        self.renders = 0
+        self.render_time_s = 0.0
+        self.encode_time_s = 0.0
+        self.latencies_s: deque[float] = deque(maxlen=1000)
+        self._seq = 0
+        self._thread = threading.Thread(target=self._run, name="predicted-view", daemon=True)
+        self._thread.start()
+
+    # -- the operator's side -------------------------------------------------------------------
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the pictures (px)."""
+        width, height, _fovy = self._settings
+        return width, height
+
+    @property
+    def ready(self) -> bool:
+        """True once the renderer answered that it can render (and until it fails)."""
+        return self._ready.is_set() and self.error is None
+
+    @property
+    def pid(self) -> int | None:
+        """The renderer process's pid (None before it started)."""
+        process = self._process
+        return None if process is None else process.pid
+
+    def wait_ready(self, timeout_s: float = START_TIMEOUT_S) -> bool:
+        """Wait until the renderer is ready (True) or there is no prediction (False: ``error`` says why)."""
+        self._done.wait(timeout_s)
+        return self.ready
+
+    def update(
+        self, q_rad, cuts_m=(), line_m=None, line_rgb: Sequence[float] | None = None, stamp: float | None = None
+    ) -> bool:
+        """Ask for the picture at joint angles ``q_rad`` (6, rad) with the cuts ``cuts_m`` (polylines,
+        world frame, m, as ``P/tm/blanket`` gives them: on the blanket's mid-plane) and the planned line
+        ``line_m`` (its points, world frame, m, on the mid-plane as the cut handles are; None: no line),
+        drawn in ``line_rgb`` (0..1; default the view's). Cheap; True when it asked for a new picture
+        (something changed beyond the thresholds), False when the last one still shows it.
+        ``stamp``: wall time to put in the picture's meta (default: now)."""
+        q = as_joint_angles(q_rad)
+        line = None if line_m is None else _as_points(line_m, "line_m")
+        rgb = self.line_rgb if line_rgb is None else _rgb(line_rgb)
+        with self._lock:
+            last = self._wanted
+            if cuts_m is self._cuts_given and last is not None:
+                cuts, cuts_changed = last.cuts_m, False
+            else:
+                cuts = tuple(_as_points(c, "each cut") for c in cuts_m)
+                cuts_changed = last is None or not _same_polylines(cuts, last.cuts_m)
+                self._cuts_given = cuts_m
+            line_changed = last is None or self._line_moved(line, rgb, last)
+            moved = last is None or float(np.max(np.abs(q - last.q_rad))) > self.min_change_rad
+            if not (moved or cuts_changed or line_changed) or self._stop.is_set() or self.error is not None:
+                return False
+            self._wanted = _Wanted(
+                q.copy(),
+                cuts if cuts_changed or last is None else last.cuts_m,
+                line if line_changed or last is None else last.line_m,
+                rgb if line_changed or last is None else last.line_rgb,
+                time.time() if stamp is None else float(stamp),
+                time.monotonic(),
+                (0 if last is None else last.cuts_version) + (1 if cuts_changed else 0),
+                (0 if last is None else last.line_version) + (1 if line_changed else 0),
+            )
+            wake = not self._pending
+            self._pending = True
+        if wake:
+            self._wake()
+        return True
+
+    def _line_moved(self, line: np.ndarray | None, rgb: tuple, last: _Wanted) -> bool:
+        if (line is None) != (last.line_m is None) or rgb != last.line_rgb:
+            return True
+        if line is None:
+            return False
+        return line.shape != last.line_m.shape or float(np.max(np.abs(line - last.line_m))) > self.min_line_change_m
+
+    def configure(self, width: int | None = None, height: int | None = None, fovy_deg: float | None = None) -> bool:
+        """Take the sim's camera size and field of view (``camera_settings(info)``) once known; when they
+        differ from the view's, the renderer restarts with them and renders the newest state again.
+        True when it restarts."""
+        cur_w, cur_h, cur_fovy = self._settings
+        settings = self._checked_settings(
+            cur_w if width is None else width,
+            cur_h if height is None else height,
+            cur_fovy if fovy_deg is None else fovy_deg,
+        )
+        if settings == self._settings:
+            return False
+        with self._lock:
+            self._settings = settings
+            self._restart = True
+        self._wake()
+        return True
+
+    def close(self) -> None:
+        """End the view's thread and its renderer process (the render in progress finishes first)."""
+        self._stop.set()
+        self._wake()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=RENDER_TIMEOUT_S)
+        self._end_process()
+        if not self._thread.is_alive() and self._wake_r is not None:
+            os.close(self._wake_r)
+            os.close(self._wake_w)
+            self._wake_r = self._wake_w = None
+
+    def __enter__(self) -> PredictedView:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- internals -----------------------------------------------------------------------------
+    def _checked_settings(self, width, height, fovy_deg) -> tuple[int, int, float]:
+        width, height = int(width), int(height)
+        if not (16 <= width <= 4096 and 16 <= height <= 4096):
+            raise ValueError(f"predicted view size {width}x{height} out of range 16..4096")
+        cam_id = self.scene_model.camera_ids[self.camera]
+        fovy = float(self.scene_model.model.cam_fovy[cam_id] if fovy_deg is None else fovy_deg)
+        if not 1.0 <= fovy <= 179.0:
+            raise ValueError(f"predicted view fovy_deg {fovy} out of range 1..179")
+        return width, height, fovy
+
+    def _wake(self) -> None:
+        with contextlib.suppress(OSError, TypeError):  # closed already
+            os.write(self._wake_w, b"x")
+
+    def _drain_wake(self) -> None:
+        with contextlib.suppress(BlockingIOError, OSError):
+            while os.read(self._wake_r, 4096):
+                pass
+
+    def _render_scene(self) -> SceneModel:
+        """The scene the renderer gets: only this camera, at the view's field of view and size."""
+        width, height, fovy = self._settings
+        model = copy.copy(self.scene_model.model)
+        model.cam_fovy[self.scene_model.camera_ids[self.camera]] = fovy
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        spec = next(c for c in self.scene_model.cameras if c.name == self.camera)
+        return SceneModel(model, cameras=(spec,))
+
+    def _fail(self, reason: str) -> None:
+        self.error = f"no predicted view: {reason}"
+        log.warning("%s; the console runs on without it", self.error)
+        self._done.set()
+        if self.on_error is not None:
+            self.on_error(self.error)
+
+    def _run(self) -> None:
+        try:
+            disabled = gl.rendering_disabled_reason()
+            if disabled is not None:
+                self._fail(disabled)
+                return
+            gl.choose_mujoco_gl()  # the renderer process inherits it (era-console imports no sim_server)
+            while not self._stop.is_set():
+                self._serve_one_renderer()
+        except _StoppingError:
+            return
+        except _RendererFailedError as exc:
+            self._fail(str(exc))
+        except Exception as exc:  # the console runs on without the prediction, whatever broke it
+            log.exception("the predicted view failed")
+            self._fail(f"{type(exc).__name__}: {exc}")
+        finally:
+            self._end_process()
+            self._done.set()
+
+    def _serve_one_renderer(self) -> None:
+        """Start a renderer with the current settings, then render wanted states until a restart."""
+        with self._lock:
+            self._restart = False
+            width, height, _fovy = self._settings
+        self._start_process(width, height)
+        self._ready.set()
+        self._done.set()
+        sent_cuts = sent_line = -1  # versions the renderer has (a new renderer has none)
+        with self._lock:
+            self._pending = self._wanted is not None
+        while True:
+            with self._lock:
+                idle = not (self._pending or self._restart)
+            if idle and not self._stop.is_set():
+                # Blocks until an update, configure or close writes to the wake pipe, or the renderer
+                # ends: no polling, nothing runs while nothing changes.
+                wait_ready([self._process.sentinel, self._wake_r])
+            self._drain_wake()
+            if self._stop.is_set():
+                raise _StoppingError
+            if self._process.exitcode is not None:
+                raise _RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
+            with self._lock:
+                if self._restart:
+                    self._ready.clear()
+                    self._end_process()
+                    return
+                wanted, self._pending = (self._wanted if self._pending else None), False
+            if wanted is not None:
+                self._render(wanted, sent_cuts != wanted.cuts_version, sent_line != wanted.line_version)
+                sent_cuts, sent_line = wanted.cuts_version, wanted.line_version
+
+    def _start_process(self, width: int, height: int) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        conn, child_conn = ctx.Pipe(duplex=True)
+        args = (child_conn, width, height, self.jpeg_quality, os.getpid())
+        process = ctx.Process(target=render_process.serve, args=args, name="predicted-view-renderer", daemon=True)
+        try:
+            process.start()
+        except Exception as exc:
+            raise _RendererFailedError(f"cannot start the renderer process: {type(exc).__name__}: {exc}") from None
+        finally:
+            child_conn.close()  # only the child holds its end now: its death is an EOF here
+        with self._end_lock:
+            self._process, self._conn = process, conn
+        scene = self._render_scene()
+        # Sent from a thread of its own: a child that never reads cannot block past the timeout.
+        threading.Thread(
+            target=self._send_quietly, args=(conn, scene), name="predicted-view-setup", daemon=True
+        ).start()
+        try:
+            kind, detail = self._receive(START_TIMEOUT_S)
+        except _RendererFailedError as exc:
+            raise _RendererFailedError(f"the renderer process did not start: {exc}") from None
+        if kind != "ready":
+            raise _RendererFailedError(f"cannot render offscreen: {detail} (MUJOCO_GL={os.environ.get('MUJOCO_GL')})")
+        log.info("predicted %s view: renderer pid %d, %dx%d", self.camera, process.pid, width, height)
+
+    @staticmethod
+    def _send_quietly(conn, obj) -> None:
+        with contextlib.suppress(OSError):  # the child ended (or start gave up): the start reports why
+            conn.send(obj)
+
+    def _receive(self, timeout_s: float):
+        """The renderer's next message; raises ``_RendererFailedError`` if it ended or hung."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left_s = max(0.0, deadline - time.monotonic())
+            ready = wait_ready([self._conn, self._process.sentinel, self._wake_r], timeout=left_s)
+            if self._conn in ready:
+                try:
+                    return self._conn.recv()
+                except (EOFError, OSError):
+                    self._process.join(STOP_JOIN_S)
+                    raise _RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}") from None
+            if self._process.sentinel in ready:
+                self._process.join(STOP_JOIN_S)
+                raise _RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
+            if self._stop.is_set():
+                raise _StoppingError
+            if self._wake_r in ready:
+                self._drain_wake()  # an update while the renderer works: its flag waits under the lock
+                continue
+            if time.monotonic() >= deadline:
+                raise _RendererFailedError(f"the renderer process gave no answer in {timeout_s:g} s")
+
+    def _render(self, wanted: _Wanted, send_cuts: bool, send_line: bool) -> None:
+        qpos = self._qpos0.copy()
+        qpos[self.scene_model.qpos_adr] = wanted.q_rad
+        markings = None
+        if send_line:
+            markings = ()
+            if wanted.line_m is not None:
+                markings = (
+                    render_process.Marking(wanted.line_m + self._line_lift_m, (*wanted.line_rgb, 1.0), LINE_WIDTH_M),
+                )
+        request = render_process.RenderRequest(qpos, list(wanted.cuts_m) if send_cuts else None, markings)
+        self._conn.send(request)
+        kind, detail = self._receive(RENDER_TIMEOUT_S)
+        if kind != "frames":
+            raise _RendererFailedError(f"rendering failed in the renderer process: {detail}")
+        jpeg = self._conn.recv_bytes()
+        (camera,) = detail
+        width, height, _fovy = self._settings
+        self.renders += 1
+        self.render_time_s += camera.render_s
+        self.encode_time_s += camera.encode_s
+        meta = {
+            "seq": self._seq,
+            "stamp": wanted.stamp,
+            "width": width,
+            "height": height,
+            "position": list(camera.world_p_camera_m),
+            "wxyz": list(camera.world_q_camera_wxyz),
+            "fovy_deg": camera.fovy_deg,
+            "predicted": True,
+            "q": wanted.q_rad.tolist(),
+            "render_s": round(camera.render_s + camera.encode_s, 6),
+        }
+        self._seq += 1
+        self.latencies_s.append(time.monotonic() - wanted.asked_s)
+        self.on_frame(meta, jpeg)
+
+    def _end_process(self) -> None:
+        """Close the pipe (the renderer ends on its EOF), wait for it, then SIGTERM, then SIGKILL."""
+        with self._end_lock:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None
+            process = self._process
+            if process is None or process.pid is None or process.exitcode is not None:
+                return
+            process.join(STOP_JOIN_S)
+            if process.exitcode is None:
+                log.warning("the predicted view's renderer did not end by itself: terminating it")
+                process.terminate()
+                process.join(STOP_JOIN_S)
+            if process.exitcode is None:
+                process.kill()
+                process.join(STOP_JOIN_S)
+
+
+def _rgb(values: Sequence[float]) -> tuple[float, float, float]:
+    rgb = tuple(float(v) for v in values)
+    if len(rgb) != 3 or not all(0.0 <= v <= 1.0 for v in rgb):
+        raise ValueError(f"a colour must be three numbers within 0..1, got {values!r}")
+    return rgb
+
+
+def _same_polylines(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> bool:
+    return len(a) == len(b) and all(x.shape == y.shape and np.array_equal(x, y) for x, y in zip(a, b, strict=True))

@@ -1,0 +1,313 @@
+"""The predicted tool view (``console.prediction``) and the onboard model error (``era-sim --joint-offset``).
+
+Real renderer processes, a real sim server on loopback Zenoh: the predicted picture at a pose is the
+sim's own tool frame at that pose; it draws the cuts and the planned line; it renders only on change
+and costs nothing while nothing changes; without GL it says why; it closes its process. With a joint
+offset onboard, the telemetered blade tip leaves the ground model's by what that offset turns it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+
+from console.prediction import PredictedView, camera_settings
+from console.prediction_error import mean_abs_error, model_error, ssim
+from era_common.link_settings import LinkSettings
+from era_common.render_process import camera_pose
+from tests.helpers import client_for, running_server, skip_unless
+
+#: A pose with the blade 10 cm above the blanket (u -0.16 m, v -0.02 m), reached from home without a clash.
+Q_NEAR = np.array([-1.40240531, 0.60209293, -0.74085034, -1.4545498, 0.72059109, 0.13856788])
+Q_NEAR_2 = Q_NEAR + np.array([0.05, -0.03, 0.04, 0.0, 0.05, 0.1])
+SIZE = (320, 240)
+TIMEOUT_S = 60.0
+
+
+class Pictures:
+    """What a view hands on: every (meta, jpeg), with a condition to wait on."""
+
+    def __init__(self):
+        self.got: list[tuple[dict, bytes]] = []
+        self.cond = threading.Condition()
+
+    def __call__(self, meta: dict, jpeg: bytes) -> None:
+        with self.cond:
+            self.got.append((meta, jpeg))
+            self.cond.notify_all()
+
+    def wait(self, n: int, timeout_s: float = TIMEOUT_S) -> list[tuple[dict, bytes]]:
+        with self.cond:
+            if not self.cond.wait_for(lambda: len(self.got) >= n, timeout_s):
+                raise TimeoutError(f"{len(self.got)} pictures in {timeout_s} s, wanted {n}")
+            return list(self.got)
+
+
+@pytest.fixture(scope="module")
+def view(scene):
+    pictures = Pictures()
+    with PredictedView(scene, pictures, *SIZE) as v:
+        ready = v.wait_ready(TIMEOUT_S)
+        skip_unless(ready, f"offscreen rendering unavailable on this machine: {v.error}")
+        yield v, pictures
+
+
+def _blanket_line(scene, uv0, uv1) -> np.ndarray:
+    """A line on the blanket's mid-plane (world, m) between two (u, v) points."""
+    return scene.blanket.from_plane(np.array([[*uv0, 0.0], [*uv1, 0.0]]))
+
+
+def _cyan_pixels(jpeg: bytes) -> int:
+    """Pixels of the planned line's colour (cyan: blue and green high, red low; shaded by the light)."""
+    bgr = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR).astype(int)
+    b, g, r = bgr[..., 0], bgr[..., 1], bgr[..., 2]
+    return int(np.count_nonzero((b > 120) & (g > 100) & (r < 90) & (b - r > 80)))
+
+
+def _render_one(
+    v: PredictedView, pictures: Pictures, *args, stamp: float | None = None, **kwargs
+) -> tuple[dict, bytes]:
+    """Ask for a picture and return it (the one stamped with this update's ``stamp``, not an earlier one)."""
+    stamp = next(STAMPS) if stamp is None else stamp
+    assert v.update(*args, stamp=stamp, **kwargs)
+    with pictures.cond:
+        assert pictures.cond.wait_for(lambda: any(m["stamp"] == stamp for m, _ in pictures.got), TIMEOUT_S)
+        return next((m, j) for m, j in pictures.got if m["stamp"] == stamp)
+
+
+STAMPS = itertools.count(2000.0)
+
+
+def test_a_new_pose_is_a_new_picture_with_the_cameras_pose_at_it(view, scene):
+    v, pictures = view
+    m = scene.model
+    data = mujoco.MjData(m)
+    metas = []
+    for q, stamp in ((Q_NEAR, 1000.0), (Q_NEAR_2, 1001.0)):
+        meta, jpeg = _render_one(v, pictures, q, stamp=stamp)
+        metas.append((meta, jpeg))
+        scene.set_joint_positions(data, q)
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_camlight(m, data)
+        position, wxyz, fovy = camera_pose(m, data, scene.camera_ids["tool"])
+        np.testing.assert_allclose(meta["position"], position, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(meta["wxyz"], wxyz, rtol=0, atol=1e-12)
+        assert meta["fovy_deg"] == fovy == 60.0
+        assert (meta["width"], meta["height"], meta["predicted"], meta["stamp"]) == (*SIZE, True, stamp)
+        assert meta["q"] == q.tolist()
+        assert cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR).shape == (SIZE[1], SIZE[0], 3)
+    (a, ja), (b, jb) = metas
+    assert b["seq"] == a["seq"] + 1
+    assert ssim(ja, jb) < 0.95 and mean_abs_error(ja, jb) > 5  # the blanket moved in the picture
+
+
+def test_nothing_changed_renders_nothing_and_costs_nothing(view, scene):
+    v, pictures = view
+    cuts = [_blanket_line(scene, (-0.2, 0.0), (-0.1, 0.02))]
+    line = _blanket_line(scene, (-0.25, -0.05), (0.0, 0.05))
+    _render_one(v, pictures, Q_NEAR, cuts, line)
+    renders, n = v.renders, len(pictures.got)
+    thread_ticks, child_ticks = _ticks(os.getpid(), v._thread.native_id), _ticks(v.pid)
+    for _ in range(200):
+        assert not v.update(Q_NEAR, cuts, line)  # the very same
+        assert not v.update(Q_NEAR + 0.5 * v.min_change_rad, [c.copy() for c in cuts], line + 0.5e-4)  # below it
+    time.sleep(1.5)  # would let a poll loop show up in the CPU counters
+    assert (v.renders, len(pictures.got)) == (renders, n)
+    assert _ticks(os.getpid(), v._thread.native_id) - thread_ticks == 0  # the view's thread slept throughout
+    assert _ticks(v.pid) - child_ticks <= 2  # the renderer: a parent check once a second (µs), nothing else
+    # Each of the three inputs, changed just beyond its threshold, asks for one picture.
+    assert v.update(Q_NEAR + 2 * v.min_change_rad, cuts, line)
+    assert v.update(Q_NEAR + 2 * v.min_change_rad, [*cuts, cuts[0] + 0.01], line)
+    assert v.update(Q_NEAR + 2 * v.min_change_rad, [*cuts, cuts[0] + 0.01], line + 2e-4)
+    pictures.wait(n + 1)
+    _wait(lambda: v.renders >= renders + 1 and not v._pending, "the renders asked for")
+    assert renders + 1 <= v.renders <= renders + 3
+
+
+def _ticks(pid: int, tid: int | None = None) -> int:
+    """utime + stime (clock ticks) of a process, or of one of its threads."""
+    path = f"/proc/{pid}/stat" if tid is None else f"/proc/{pid}/task/{tid}/stat"
+    with open(path) as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def _wait(predicate, what: str, timeout_s: float = TIMEOUT_S) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no {what} in {timeout_s} s")
+        time.sleep(0.02)
+
+
+def test_the_planned_line_is_drawn_in_its_colour_and_the_cuts_dark(view, scene):
+    v, pictures = view
+    line = _blanket_line(scene, (-0.3, -0.1), (0.0, 0.05))
+    _meta, bare = _render_one(v, pictures, Q_NEAR + 1e-3, [], None)
+    _meta, with_line = _render_one(v, pictures, Q_NEAR + 1e-3, [], line)
+    assert _cyan_pixels(bare) == 0 and _cyan_pixels(with_line) > 100
+    _meta, other_colour = _render_one(v, pictures, Q_NEAR + 1e-3, [], line, line_rgb=(0.9, 0.1, 0.1))
+    assert _cyan_pixels(other_colour) == 0
+    # A cut along the same line: dark where the planned line was (the cut's capsules cover the line's).
+    _meta, cut = _render_one(v, pictures, Q_NEAR + 1e-3, [line], line)
+    grey_line, grey_cut = (cv2.imdecode(np.frombuffer(j, np.uint8), cv2.IMREAD_GRAYSCALE) for j in (with_line, cut))
+    on_line = np.abs(grey_line.astype(int) - cv2.imdecode(np.frombuffer(bare, np.uint8), 0).astype(int)) > 40
+    assert np.mean(grey_cut[on_line]) < np.mean(grey_line[on_line]) - 40
+    assert _cyan_pixels(cut) < _cyan_pixels(with_line) / 10
+
+
+def test_the_latest_request_wins_and_nothing_queues(view):
+    v, pictures = view
+    n, renders = len(pictures.got), v.renders
+    qs = [Q_NEAR + 1e-3 * k for k in range(40)]
+    for q in qs:
+        v.update(q)
+    _wait(lambda: not v._pending and len(pictures.got) > n and pictures.got[-1][0]["q"] == qs[-1].tolist(), "the last")
+    assert v.renders - renders < len(qs) / 2  # skipped, not queued
+
+
+def test_the_sims_camera_size_and_fovy_restart_the_renderer(scene):
+    info = {"cameras": [{"name": "base", "width": 9, "height": 9, "fovy": 70.0}, {"name": "tool", "width": 96,
+            "height": 64, "fps": 15.0, "fovy": 45.0}]}  # fmt: skip
+    assert camera_settings(info) == {"width": 96, "height": 64, "fovy_deg": 45.0}
+    assert camera_settings({"cameras": []}) == {}
+    pictures = Pictures()
+    with PredictedView(scene, pictures, 64, 48) as v:
+        skip_unless(v.wait_ready(TIMEOUT_S), f"offscreen rendering unavailable: {v.error}")
+        meta, _ = _render_one(v, pictures, Q_NEAR)
+        assert (meta["width"], meta["height"], meta["fovy_deg"]) == (64, 48, 60.0)
+        first_pid = v.pid
+        assert v.configure(**camera_settings(info)) and not v.configure(**camera_settings(info))
+        meta, jpeg = pictures.wait(2)[1]  # the same pose again, at the new size, without a new update
+        assert (meta["width"], meta["height"], meta["fovy_deg"], meta["q"]) == (96, 64, 45.0, Q_NEAR.tolist())
+        assert cv2.imdecode(np.frombuffer(jpeg, np.uint8), 0).shape == (64, 96)
+        assert v.pid != first_pid and not _alive(first_pid)
+    with pytest.raises(ValueError, match="out of range"):
+        PredictedView(scene, pictures, 8, 8)
+    with pytest.raises(ValueError, match="not one of the scene's cameras"):
+        PredictedView(scene, pictures, camera="side")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_close_ends_the_renderer_process_and_a_killed_one_is_a_clear_error(scene):
+    errors: list[str] = []
+    v = PredictedView(scene, Pictures(), 64, 48, on_error=errors.append)
+    skip_unless(v.wait_ready(TIMEOUT_S), f"offscreen rendering unavailable: {v.error}")
+    pid = v.pid
+    os.kill(pid, 9)
+    _wait(lambda: v.error is not None, "error after the renderer was killed")
+    assert v.error == "no predicted view: the renderer process ended: it was killed by SIGKILL"
+    assert errors == [v.error] and not v.ready
+    assert not v.update(Q_NEAR)  # no prediction: nothing asked for, nothing raised
+    v.close()
+    second = PredictedView(scene, Pictures(), 64, 48)
+    assert second.wait_ready(TIMEOUT_S)
+    pid = second.pid
+    second.close()
+    second.close()  # twice is fine
+    assert not _alive(pid) and not second._thread.is_alive() and second.error is None
+
+
+NO_GL_SCRIPT = textwrap.dedent(
+    """
+    from console.prediction import PredictedView
+    from era_common.model import SceneModel
+
+    if __name__ == "__main__":
+        errors = []
+        view = PredictedView(SceneModel(), lambda meta, jpeg: None, on_error=errors.append)
+        print("ready", view.wait_ready(30))
+        print("update", view.update([0.0] * 6))
+        print("error", view.error)
+        print("on_error", errors == [view.error])
+        view.close()
+    """
+)
+
+
+def test_without_gl_there_is_no_prediction_and_a_clear_reason():
+    env = os.environ | {"MUJOCO_GL": "disable"}
+    cwd = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run(
+        [sys.executable, "-c", NO_GL_SCRIPT], env=env, cwd=cwd, capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    lines = dict(line.split(" ", 1) for line in out.stdout.splitlines())
+    assert lines["ready"] == "False" and lines["update"] == "False" and lines["on_error"] == "True"
+    assert lines["error"] == (
+        "no predicted view: MUJOCO_GL=disable turns MuJoCo's rendering off "
+        "(set MUJOCO_GL=egl; EGL needs libegl1 libegl-mesa0 libgl1-mesa-dri)"
+    )
+
+
+def test_ssim_is_one_for_the_same_picture_and_wang_s_formula_for_flat_ones():
+    rng = np.random.default_rng(3)
+    noise = rng.integers(0, 256, (48, 64)).astype(np.uint8)
+    assert ssim(noise, noise) == pytest.approx(1.0, abs=1e-12) and mean_abs_error(noise, noise) == 0
+    a, b = np.full((48, 64), 100.0), np.full((48, 64), 140.0)
+    c1 = (0.01 * 255) ** 2
+    assert ssim(a, b) == pytest.approx((2 * 100 * 140 + c1) / (100**2 + 140**2 + c1), rel=1e-9)
+    assert mean_abs_error(a, b) == 40
+    assert ssim(noise, rng.integers(0, 256, (48, 64)).astype(np.uint8)) < 0.1
+    with pytest.raises(ValueError, match="different sizes"):
+        ssim(noise, noise[:, :32])
+
+
+def test_the_predicted_view_is_the_sims_own_tool_frame_at_the_same_pose(view, scene):
+    """The real sim, its real tool camera: settled at a pose, its frame and the prediction at the
+    telemetered joint angles are the same picture (the same MJCF), and no model error shows."""
+    v, pictures = view
+    with (
+        running_server(LinkSettings(0.0, 0.0), speed=4.0, camera_width=SIZE[0], camera_height=SIZE[1]) as (srv, ep),
+        client_for(ep) as client,
+    ):
+        skip_unless(srv._camera_rig is not None, "camera rendering unavailable on this machine")
+        q = _settle_at(client, Q_NEAR)
+        frame = _fresh_tool_frame(client)
+        meta, predicted = _render_one(v, pictures, q)
+        assert ssim(predicted, frame.jpeg) > 0.99 and mean_abs_error(predicted, frame.jpeg) < 1.0
+        # The sim renders again only beyond 1e-5 rad of motion: its frame may show the arm up to that
+        # far from the settled pose (tens of µm at the camera, 5 m out).
+        np.testing.assert_allclose(meta["position"], frame.meta["position"], rtol=0, atol=1e-4)
+        error = model_error(client.state())
+        assert error.position_m < 1e-6 and error.angle_rad < 1e-6
+
+
+def _settle_at(client, q_target, timeout_s: float = TIMEOUT_S) -> np.ndarray:
+    """Move to ``q_target`` and wait until the arm stands still there; its telemetered joint angles."""
+    seq = client.move_joints(q_target)
+    assert client.wait_for_event(ref_seq=seq, timeout=10)["code"] == "accepted"
+
+    def still(c) -> bool:
+        state = c.state()
+        if state is None:
+            return False
+        q, qdot = np.array(state["position"]), np.array(state["velocity"])
+        return np.abs(q - q_target).max() < 1e-5 and np.abs(qdot).max() < 1e-6
+
+    client.wait_for(still, timeout=timeout_s)
+    return np.array(client.state()["position"])
+
+
+def _fresh_tool_frame(client):
+    """A tool frame taken onboard after now (the arm stands still: it shows the settled pose)."""
+    now = time.time()
+    client.wait_for(lambda c: (f := c.latest_frame("tool")) is not None and f.meta["stamp"] > now, timeout=20)
+    return client.latest_frame("tool")
