@@ -4,6 +4,12 @@
 benchmarks step it as fast as they like. Its setpoint comes either from the setpoint shaper
 (joint targets) or from an active ``motion`` object that has a ``step(dt) -> (q, qdot)`` method
 (the resolved-rate line motion, the cut executor).
+
+A deliberate model error (``joint_offset_rad``, ``era-sim --joint-offset``): each joint's link
+stands that far from what its encoder reads. ``q`` is the encoder's reading (what the controller
+tracks and the telemetry reports), ``data.qpos`` the links' true angles (what MuJoCo simulates,
+the cameras show and the blade tip, ``world_T_tool``, really is). The ground model knows no such
+offset, so its prediction misses the real arm by what the offset turns it.
 """
 
 from __future__ import annotations
@@ -34,8 +40,13 @@ class ArmSimulation:
         velocity_limit_radps: np.ndarray = DEFAULT_VELOCITY_LIMIT_RADPS,
         accel_limit_radps2: np.ndarray = DEFAULT_ACCEL_LIMIT_RADPS2,
         model_feedforward: bool = True,
+        joint_offset_rad=None,
     ):
         self.scene = scene if scene is not None else SceneModel()
+        #: Link angle minus encoder reading, per joint (rad): zero unless a model error is asked for.
+        self.joint_offset_rad = np.zeros(6) if joint_offset_rad is None else np.asarray(joint_offset_rad, float).copy()
+        if self.joint_offset_rad.shape != (6,) or not np.isfinite(self.joint_offset_rad).all():
+            raise ValueError(f"joint_offset_rad must be 6 finite angles (rad), got {joint_offset_rad!r}")
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self.dt_s = float(self.model.opt.timestep)
@@ -51,10 +62,10 @@ class ArmSimulation:
 
     # -- state -------------------------------------------------------------------------------
     def reset(self, q=None) -> None:
-        """Arm at ``q`` (default: the ``home`` keyframe) at rest, setpoint there, no motion."""
+        """Arm at ``q`` (encoder reading; default: the ``home`` keyframe) at rest, setpoint there, no motion."""
         mujoco.mj_resetData(self.model, self.data)
         q = self.scene.home_qpos if q is None else np.asarray(q, dtype=float)
-        self.scene.set_joint_positions(self.data, q)
+        self.scene.set_joint_positions(self.data, q + self.joint_offset_rad)
         mujoco.mj_forward(self.model, self.data)
         self.pid.reset()
         self.shaper.reset(q)
@@ -63,7 +74,8 @@ class ArmSimulation:
 
     @property
     def q(self) -> np.ndarray:
-        return self.scene.joint_positions(self.data)
+        """The joint angles as the encoders read them (rad): the links' minus ``joint_offset_rad``."""
+        return self.scene.joint_positions(self.data) - self.joint_offset_rad
 
     @property
     def qdot(self) -> np.ndarray:

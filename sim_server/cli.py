@@ -9,10 +9,12 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 
+import numpy as np
 import zenoh
 
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.cli import StartupError, configure_logging, freeze_heap_for_exit, install_signal_handlers
+from era_common.kinematics import JOINT_NAMES
 from era_common.link_settings import add_link_arguments, link_from_args
 from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, options_from_args
 
@@ -37,9 +39,38 @@ def build_parser() -> argparse.ArgumentParser:
     size = (DEFAULT_WIDTH_PX, DEFAULT_HEIGHT_PX)
     sim.add_argument("--camera-size", type=parse_size, default=size, help=f"WIDTHxHEIGHT (default {size[0]}x{size[1]})")
     sim.add_argument("--no-cameras", action="store_true", help="do not render the cameras")
+    sim.add_argument(
+        "--joint-offset",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("JOINT", "DEG"),
+        help="a model error on purpose: joint JOINT's link (1-6) stands DEG degrees from what its encoder reads, "
+        "tracks and telemeters; the ground model does not know (repeatable)",
+    )
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
     return parser
+
+
+def joint_offsets_rad(pairs: list[list[str]]) -> tuple[float, ...]:
+    """The six link-minus-encoder offsets (rad) from ``--joint-offset JOINT DEG`` pairs; ValueError naming the flag."""
+    from sim_server.server import MAX_JOINT_OFFSET_RAD
+
+    limit_deg = float(np.degrees(MAX_JOINT_OFFSET_RAD))
+    offsets = np.zeros(len(JOINT_NAMES))
+    for joint, deg in pairs:
+        name = joint if joint.startswith("joint") else f"joint{joint}"
+        if name not in JOINT_NAMES:
+            raise ValueError(f"--joint-offset: joint must be 1..{len(JOINT_NAMES)} (or joint1..), got {joint!r}")
+        try:
+            value = float(deg)
+        except ValueError:
+            raise ValueError(f"--joint-offset: DEG must be a number of degrees, got {deg!r}") from None
+        if not abs(value) <= limit_deg:
+            raise ValueError(f"--joint-offset: {value:g}° for {name} is not within ±{limit_deg:g}° (a model error)")
+        offsets[JOINT_NAMES.index(name)] = np.radians(value)
+    return tuple(offsets.tolist())
 
 
 def config_from_args(args: argparse.Namespace):
@@ -53,6 +84,7 @@ def config_from_args(args: argparse.Namespace):
         camera_width=args.camera_size[0],
         camera_height=args.camera_size[1],
         cameras=not args.no_cameras,
+        joint_offset_rad=joint_offsets_rad(args.joint_offset),
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )

@@ -69,6 +69,7 @@ TASK_RATE_HZ = 10.0  # task telemetry while a task runs (contract: >= 5 Hz)
 IDLE_RATE_HZ = 1.0  # task and blanket telemetry otherwise
 MAX_CATCHUP_S = 0.25  # beyond this lag the loop drops the backlog instead of racing
 CAMERA_SNAPSHOT_PERIOD_S = 0.01
+MAX_JOINT_OFFSET_RAD = np.radians(10.0)  # a model error to study, not a different arm
 EVENT_LOG_LEVELS = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
 
 
@@ -86,6 +87,9 @@ class ServerConfig:
     prefix: str = "era"
     zenoh: ZenohOptions = field(default_factory=lambda: ZenohOptions(mode="peer", listen=["tcp/127.0.0.1:7447"]))
     seed: int | None = None
+    #: A deliberate onboard model error (``era-sim --joint-offset``): each joint's link angle minus its
+    #: encoder reading (rad), unknown to the ground model (``sim_server.arm``). Zero: none.
+    joint_offset_rad: tuple[float, ...] = (0.0,) * 6
 
     def __post_init__(self):
         if not self.speed > 0:
@@ -94,6 +98,12 @@ class ServerConfig:
             raise ValueError(f"state rate must be within (0, 500] Hz, got {self.state_rate_hz}")
         if not 0 < self.camera_fps <= 60:
             raise ValueError(f"camera fps must be within (0, 60], got {self.camera_fps}")
+        offset = np.asarray(self.joint_offset_rad, dtype=float)
+        if offset.shape != (6,) or not np.all(np.abs(offset) <= MAX_JOINT_OFFSET_RAD):
+            raise ValueError(
+                f"joint offsets must be 6 angles within ±{np.degrees(MAX_JOINT_OFFSET_RAD):g}° (rad), "
+                f"got {self.joint_offset_rad!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -155,7 +165,7 @@ class SimServer:
         self.fatal_error: str | None = None
         self.keys = Keys(self.config.prefix)
         self.scene = scene or SceneModel()
-        self.sim = ArmSimulation(self.scene)
+        self.sim = ArmSimulation(self.scene, joint_offset_rad=self.config.joint_offset_rad)
         self.safety = SafetyMonitor(self.scene, self.sim)
         self.link = LatencyLink(self.config.link, seed=self.config.seed)
         self.cuts = BlanketCuts(self.scene.blanket)
@@ -205,6 +215,10 @@ class SimServer:
             self.config.link.up_delay_s,
             self.config.link.down_delay_s,
         )
+        offsets = [(n, o) for n, o in zip(JOINT_NAMES, self.config.joint_offset_rad, strict=True) if o]
+        if offsets:
+            shown = ", ".join(f"{n} {np.degrees(o):+g}°" for n, o in offsets)
+            log.warning("model error on purpose: link minus encoder %s (the ground model does not know)", shown)
 
     def _start_cameras(self) -> None:
         c = self.config

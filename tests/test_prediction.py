@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 
 from console.prediction import PredictedView, camera_settings
-from console.prediction_error import mean_abs_error, model_error, ssim
+from console.prediction_error import mean_abs_error, model_error, predicted_tip_error, ssim
+from era_common.kinematics import forward_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.render_process import camera_pose
 from tests.helpers import client_for, running_server, skip_unless
@@ -311,3 +312,44 @@ def _fresh_tool_frame(client):
     now = time.time()
     client.wait_for(lambda c: (f := c.latest_frame("tool")) is not None and f.meta["stamp"] > now, timeout=20)
     return client.latest_frame("tool")
+
+
+def test_a_joint_offset_onboard_moves_the_real_tip_off_the_ground_model_by_what_it_turns(view, scene):
+    """``era-sim --joint-offset 3 0.5``: the encoder (tracked and telemetered) reads the target, the
+    link stands 0.5° further: the telemetered tip and the real picture are those of the true pose."""
+    v, pictures = view
+    offset = np.radians([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    config = {"speed": 4.0, "camera_width": SIZE[0], "camera_height": SIZE[1], "joint_offset_rad": tuple(offset)}
+    with running_server(LinkSettings(0.0, 0.0), **config) as (srv, ep), client_for(ep) as client:
+        skip_unless(srv._camera_rig is not None, "camera rendering unavailable on this machine")
+        q = _settle_at(client, Q_NEAR)  # the telemetered joints reach the target: the encoders say so
+        state = client.state()
+        tool = state["tool"]
+        truth = predicted_tip_error(q + offset, tool["position"], tool["wxyz"])
+        assert truth.position_m < 1e-6 and truth.angle_rad < 1e-6  # the telemetered tip is the real one
+        expected_m = np.linalg.norm(forward_kinematics(q + offset)[:3, 3] - forward_kinematics(q)[:3, 3])
+        error = model_error(state)
+        assert expected_m > 0.02  # 0.5° on joint 3 (the shoulder), 3.4 m from the tip here
+        assert error.position_m == pytest.approx(expected_m, abs=1e-6)
+        assert error.angle_rad == pytest.approx(offset[2], abs=1e-6)
+        frame = _fresh_tool_frame(client)
+        _meta, at_truth = _render_one(v, pictures, q + offset)
+        _meta, at_model = _render_one(v, pictures, q)
+        assert ssim(at_truth, frame.jpeg) > 0.99
+        assert mean_abs_error(at_model, frame.jpeg) > 3 * mean_abs_error(at_truth, frame.jpeg)
+
+
+def test_joint_offset_flag_errors_name_the_flag(capsys):
+    from sim_server.cli import build_parser, config_from_args, main
+
+    args = build_parser().parse_args(["--joint-offset", "2", "0.5", "--joint-offset", "joint6", "-1"])
+    assert config_from_args(args).joint_offset_rad == pytest.approx(np.radians([0, 0.5, 0, 0, 0, -1.0]), abs=1e-15)
+    assert config_from_args(build_parser().parse_args([])).joint_offset_rad == (0.0,) * 6
+    for bad, says in (
+        (["7", "0.5"], "--joint-offset: joint must be 1..6 (or joint1..), got '7'"),
+        (["2", "x"], "--joint-offset: DEG must be a number of degrees, got 'x'"),
+        (["2", "12"], "--joint-offset: 12° for joint2 is not within ±10° (a model error)"),
+        (["2", "nan"], "--joint-offset: nan° for joint2 is not within ±10° (a model error)"),
+    ):
+        assert main(["--joint-offset", *bad]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == [f"era-sim: {says}"]
