@@ -37,6 +37,7 @@ from console.front_door import FrontDoor
 from console.frustums import CameraFrustums
 from console.page import BOOTSTRAP_HTML, page_routes
 from console.plots import AgePlot, CutPlots, JointPlots
+from console.prediction import PREDICTED_NAME, PredictedView, camera_settings
 from console.record_panel import add_record_panel
 from console.scene import MAX_DRAWN_DISTANCE_M, ConsoleScene
 from console.telemetry import shown_key
@@ -57,6 +58,7 @@ VISER_STOP_WAIT_S = 0.5  # how long close() waits for viser's own stop
 GHOST_APART_RAD = np.radians(0.2)  # the ghost is hidden while within this of the telemetered arm
 LIMIT_WARNING_RAD = np.radians(2.0)  # a ghost joint this close to a limit is named in the Joints tab
 UNSENT_RAD = 1.5e-3  # sliders this far from what was last sent hold an edit not sent yet
+PREDICT_PERIOD_S = 0.2  # the predicted view is asked for at most 5 times a second (each render ~25 ms of CPU)
 PREVIEW_SPEEDUP = 5.0  # the preview plays the plan this much faster than planned, unless changed
 
 
@@ -99,11 +101,11 @@ class ConsoleApp:
         # viser on a private loopback port; the public one is the front door's (console.front_door).
         with contextlib.redirect_stdout(io.StringIO()):  # viser prints its private address: not the user's
             self.server = viser.ViserServer(host="127.0.0.1", port=0, label="ERA teleop console", verbose=False)
-        self.frames = FrameHub(client, tuple(c.name for c in self.scene_model.cameras))
+        self.frames = FrameHub(client, tuple(c.name for c in self.scene_model.cameras), local=(PREDICTED_NAME,))
+        predicted_pane = {"name": PREDICTED_NAME, "label": "tool camera, predicted", "predicted": True}
+        routes = page_routes(self.frames, self.scene_model.cameras, (predicted_pane,))
         try:
-            self.front_door = FrontDoor(
-                host, port, ("127.0.0.1", self.server.get_port()), page_routes(self.frames, self.scene_model.cameras)
-            )
+            self.front_door = FrontDoor(host, port, ("127.0.0.1", self.server.get_port()), routes)
         except OSError:
             self.frames.close()
             self.server.stop()
@@ -112,7 +114,14 @@ class ConsoleApp:
             show_share_button=False, control_width="large", dark_mode=True, brand_color=(212, 160, 50)
         )
         self.scene = ConsoleScene(self.server, self.scene_model)
-        self.frustums = CameraFrustums(self.server, self.client, self.scene_model)
+        # Off by default: each thumbnail is a scene update, and with software WebGL each costs a 3D frame.
+        # The tool camera as it will see the scene at the ghost pose, rendered in a process of its own.
+        self.prediction = PredictedView(
+            self.scene_model,
+            lambda meta, jpeg: self.frames.put_frame(PREDICTED_NAME, meta, jpeg),
+            on_error=lambda reason: self.frames.set_note(PREDICTED_NAME, f"no prediction: {reason}"),
+        )
+        self.frustums = CameraFrustums(self.server, self.client, self.scene_model, visible=False)
         self.workspace = WorkspaceCloud(self.server, self.scene_model)
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -132,6 +141,7 @@ class ConsoleApp:
         self._lost: bool | None = None
         self._build_gui()
         self._cuts_m: list[list] = []  # the cuts so far, for the page's overlay (world frame, m)
+        self._predicted_s = -np.inf  # when the predicted view was last asked for (monotonic s)
         self._preview: threading.Thread | None = None
         self._preview_stop = threading.Event()
         self.previewing = False
@@ -157,6 +167,7 @@ class ConsoleApp:
         self._thread.join(timeout=2.0)
         self.gizmo.close()
         self.recorder.close()  # a recording in progress ends with a whole file
+        self.prediction.close()
         for view in (self.joint_plots, self.age_plot, self.cut_plots, self.frustums, self.workspace):
             view.close()
         self.frames.close()
@@ -258,7 +269,7 @@ class ConsoleApp:
         self.show_frames = gui.add_checkbox("Show D-H frames", False)
         self.show_frames.on_update(lambda _e: self.scene.set_dh_frames_visible(self.show_frames.value))
         self.show_frustums = gui.add_checkbox(
-            "Show camera frustums", True, hint="each camera's field of view at its telemetered pose, with a thumbnail"
+            "Show camera frustums", False, hint="each camera's field of view at its telemetered pose, with a thumbnail"
         )
         self.show_frustums.on_update(lambda _e: self.frustums.set_visible(self.show_frustums.value))
         self.show_workspace = gui.add_checkbox(
@@ -418,6 +429,19 @@ class ConsoleApp:
         self._synced_q = q
         seq = self.client.move_joints(q)
         log.info("sent tc/joints seq %d: %s", seq, np.round(q, 4).tolist())
+
+    def _predict(self) -> None:
+        """Ask for the predicted tool view at the ghost as drawn (the preview's pose while it plays),
+        with the cuts so far and the planned line in its feasibility colour; renders only on change."""
+        now = time.monotonic()
+        if now - self._predicted_s < PREDICT_PERIOD_S:
+            return
+        self._predicted_s = now
+        gizmo = self.gizmo
+        feasible = gizmo.result.feasible
+        rgb = FEASIBLE_RGB if feasible else PENDING_RGB if feasible is None else INFEASIBLE_RGB
+        line = [gizmo.point("start"), gizmo.point("end")]
+        self.prediction.update(self.scene.ghost_q, self._cuts_m, line, tuple(c / 255 for c in rgb))
 
     def _show_ghost_if_apart(self) -> None:
         """The ghost is drawn (when asked for) only where it differs from the telemetered arm: on
@@ -596,6 +620,9 @@ class ConsoleApp:
         if unshown:  # a sim with cameras this console's model lacks: say so once, not drop them silently
             self._unshown_cameras |= unshown
             log.warning("the sim has cameras %s that this console has no pane for", sorted(unshown, key=str))
+        settings = camera_settings(info, self.prediction.camera)
+        if settings:
+            self.prediction.configure(**settings)  # the sim's camera size and field of view
         if not self._link_loaded:
             self.up_delay.value = info["link"]["up_delay_s"]
             self.down_delay.value = info["link"]["down_delay_s"]
@@ -617,12 +644,13 @@ class ConsoleApp:
                 self._drawn_q = q
                 self.scene.set_arm(q)
             self._show_ghost_if_apart()
-        now = time.time()
-        for view in (self.joint_plots, self.age_plot, self.cut_plots, self.frustums):
-            view.update(now)  # each sends at most 2 updates a second, and only what changed
             self._follow_target(np.array(state["target"]))
             if text:
                 _set_content(self.joint_readout, self._joint_readout(state))
+        self._predict()
+        now = time.time()
+        for view in (self.joint_plots, self.age_plot, self.cut_plots, self.frustums):
+            view.update(now)  # each sends at most 2 updates a second, and only what changed
         with self._lock:
             send = self._live_pending and time.monotonic() - self._last_live_send >= LIVE_SEND_PERIOD_S
             if send:

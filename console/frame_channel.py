@@ -98,6 +98,8 @@ class FrameHub:
         self._version = 0
         self._closed = False
         self._overlay: tuple[int, str] = (0, "")  # (version, JSON text message), see set_overlay
+        self._notes: dict[str, str] = {}
+        self._notes_message: tuple[int, str] = (0, "")  # (version, JSON text message), see set_note
         client.add_listener(self._on_telemetry)
 
     def close(self) -> None:
@@ -137,6 +139,20 @@ class FrameHub:
                 return self._local_frames.get(name)
         return self.client.latest_frame(name)
 
+    def set_note(self, name: str, text: str) -> None:
+        """A line for pane ``name`` in place of its figures (e.g. why there is no prediction); "" clears it.
+
+        Sent to every tab as one text message ``{"type": "notes", "notes": {name: text, ...}}``.
+        """
+        with self._cond:
+            if self._notes.get(name, "") == text:
+                return
+            self._notes[name] = text
+            message = json.dumps({"type": "notes", "notes": self._notes}, separators=(",", ":"))
+            self._notes_message = (self._notes_message[0] + 1, message)
+            self._version += 1
+            self._cond.notify_all()
+
     def _on_telemetry(self, kind: str, _body: dict) -> None:
         if kind.startswith("camera/"):
             with self._cond:
@@ -171,7 +187,7 @@ class FrameHub:
     def _send_frames(self, connection: ServerConnection) -> None:
         sent_seq: dict[str, object] = {}
         sent_jpeg: dict[str, bytes] = {}  # the image the page holds, per camera
-        version, in_flight, first, overlay_sent = -1, 0, 0, 0
+        version, in_flight, first, overlay_sent, notes_sent = -1, 0, 0, 0, 0
         while True:
             version = self.wait(version, timeout_s=1.0)
             if version is None:
@@ -179,15 +195,20 @@ class FrameHub:
             # Cameras in turn, starting after the one that went first last time: fair under a window.
             order = self.cameras[first:] + self.cameras[:first]
             first = (first + 1) % len(self.cameras)
-            overlay_version, overlay = self._overlay
-            if overlay_version != overlay_sent:
+            for source, sent in ((self._overlay, overlay_sent), (self._notes_message, notes_sent)):
+                text_version, text = source
+                if text_version == sent:
+                    continue
                 while in_flight >= WINDOW:
                     if self._closed:
                         return
                     in_flight -= _wait_ack(connection)
-                connection.send(overlay)
-                overlay_sent = overlay_version
+                connection.send(text)
                 in_flight += 1
+                if source is self._overlay:
+                    overlay_sent = text_version
+                else:
+                    notes_sent = text_version
             for camera in order:
                 frame = self.latest(camera)
                 if frame is None or sent_seq.get(camera) == frame.meta.get("seq"):

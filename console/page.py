@@ -37,19 +37,21 @@ def _static(body: bytes, content_type: str) -> Handler:
     return handler
 
 
-def page_config(cameras: tuple[CameraSpec, ...]) -> dict:
-    """What the page script needs to know: the camera panes to build, in order, and the channel."""
-    return {"cameras": [{"name": c.name, "label": c.label} for c in cameras], "frames": FRAMES_PATH}
+def page_config(cameras: tuple[CameraSpec, ...], local: tuple[dict, ...] = ()) -> dict:
+    """What the page script needs to know: the panes to build, in order (the sim's cameras, then the
+    console's own images: ``{"name", "label", "predicted": true}``), and the channel."""
+    panes = [{"name": c.name, "label": c.label} for c in cameras] + [dict(pane) for pane in local]
+    return {"cameras": panes, "frames": FRAMES_PATH}
 
 
-def page_routes(hub: FrameHub, cameras: tuple[CameraSpec, ...]) -> dict[str, Handler]:
+def page_routes(hub: FrameHub, cameras: tuple[CameraSpec, ...], local: tuple[dict, ...] = ()) -> dict[str, Handler]:
     """The console's routes on its front door: script, config, frame channel, latest JPEGs."""
     static = files("console").joinpath("static")
     javascript = "application/javascript; charset=utf-8"
     routes = {
         SCRIPT_PATH: _static(static.joinpath("console.js").read_bytes(), javascript),
         WORKER_PATH: _static(static.joinpath("frames_worker.js").read_bytes(), javascript),
-        CONFIG_PATH: _static(json.dumps(page_config(cameras)).encode(), "application/json"),
+        CONFIG_PATH: _static(json.dumps(page_config(cameras, local)).encode(), "application/json"),
         FRAMES_PATH: hub.serve_websocket,
     }
     for camera in cameras:

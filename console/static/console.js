@@ -32,11 +32,14 @@
     #era-cameras .era-pane { background: rgba(20, 22, 26, 0.88); border: 2px solid #3a3f47; border-radius: 6px;
       padding: 4px; }
     #era-cameras .era-pane.era-stale { border-color: #b3261e; }
-    #era-cameras canvas { display: block; width: min(31vw, 440px); aspect-ratio: 4 / 3; background: #000;
-      border-radius: 3px; }
+    #era-cameras canvas { display: block; aspect-ratio: 4 / 3; background: #000; border-radius: 3px;
+      width: min(calc((100vw - 480px) / var(--era-panes, 2) - 14px), 440px); }
+    #era-cameras .era-pane.era-predicted { border-color: #b07cd8; }
+    #era-cameras .era-pane.era-predicted .era-label b { color: #d7b3f5; }
     #era-cameras .era-label { padding: 2px 2px 4px; white-space: nowrap; overflow: hidden; text-overflow: ellipsis;
-      max-width: min(31vw, 440px); }
+      max-width: min(calc((100vw - 480px) / var(--era-panes, 2) - 14px), 440px); }
     #era-cameras .era-label b { color: #f3c969; }
+    #era-cameras .era-label span { display: block; overflow: hidden; text-overflow: ellipsis; }
     #era-cameras.era-hidden canvas { display: none; }
     #era-cameras button { background: #2b2f36; color: #e8e8e8; border: 1px solid #555; border-radius: 4px;
       font: inherit; padding: 0 5px; cursor: pointer; }
@@ -50,9 +53,10 @@
     const root = document.createElement("div");
     root.id = "era-cameras";
     root.setAttribute("aria-label", "camera panes");
+    root.style.setProperty("--era-panes", String(cameras.length));
     for (const cam of cameras) {
       const pane = document.createElement("div");
-      pane.className = "era-pane era-stale";
+      pane.className = cam.predicted ? "era-pane era-predicted" : "era-pane era-stale";
       pane.dataset.camera = cam.name;
       const label = document.createElement("div");
       label.className = "era-label";
@@ -71,7 +75,9 @@
       canvas.height = 480;
       pane.append(label, canvas);
       root.appendChild(pane);
-      stats[cam.name] = { label: cam.label, pane, canvas, text: label.querySelector("span"), drawn: 0 };
+      stats[cam.name] = {
+        label: cam.label, predicted: Boolean(cam.predicted), pane, canvas, text: label.querySelector("span"), drawn: 0,
+      };
     }
     // A Stop that stays on screen however the control panel is scrolled: it presses the panel's own
     // Stop button (the same server callback), or, with the panel folded away, the Esc hotkey.
@@ -98,12 +104,19 @@
 
   function label(name, f) {
     const s = stats[name];
-    if (!s || f.sinceS === null) return;
+    if (!s) return;
+    if (s.note) { s.text.textContent = s.note; return; }
+    if (f.sinceS === null) return;
+    if (s.predicted) { // rendered on the ground when the ghost, the line or the cuts change: never stale
+      const ms = f.renderS ? ` · rendered in ${(1000 * f.renderS).toFixed(0)} ms` : "";
+      s.text.textContent = `PREDICTED at the ghost pose · ${f.width}×${f.height}${ms}`;
+      return;
+    }
     const stale = f.sinceS > 2.0;
     s.pane.classList.toggle("era-stale", stale);
     s.text.textContent = stale
       ? `no frames for ${f.sinceS.toFixed(1)} s`
-      : `age ${f.age.toFixed(2)} s · ${f.fps.toFixed(1)} fps · ${f.width}×${f.height} · frame ${f.seq}`;
+      : `telemetry, age ${f.age.toFixed(2)} s · ${f.fps.toFixed(1)} fps · ${f.width}×${f.height} · frame ${f.seq}`;
   }
 
   // The worker owns the panes' canvases and the frame channel; it posts figures every 250 ms.
@@ -126,6 +139,12 @@
         for (const [name, f] of Object.entries(m.figures)) {
           Object.assign(stats[name], f);
           label(name, f);
+        }
+      } else if (m.type === "notes") {
+        for (const [name, text] of Object.entries(m.notes)) {
+          if (!stats[name]) continue;
+          stats[name].note = text;
+          if (text) stats[name].text.textContent = text;
         }
       } else if (m.type === "link") {
         api.connected = m.connected;

@@ -29,6 +29,10 @@ function connect(url) {
 }
 
 function onText(message) {
+  if (message.type === "notes") {
+    postMessage({ type: "notes", notes: message.notes });
+    return;
+  }
   if (message.type !== "overlay") return;
   overlay = message;
   for (const p of Object.values(panes)) repaint(p);
@@ -142,6 +146,7 @@ function figures() {
       age: p.header ? p.header.age_s + (now - p.arrivalMs) / 1000 : null,
       seq: p.header ? p.header.seq : null,
       timing: p.timing.slice(-50),
+      renderS: p.header ? p.header.render_s : null,
     };
   }
   return out;
