@@ -4,7 +4,13 @@
   (``era_common.kinematics`` forward kinematics) against the blade-tip pose the same
   ``P/tm/joint_states`` sample reports (``tool``). Zero, to rounding, while the ground model is the
   onboard arm; an onboard model error (``era-sim --joint-offset``) shows here at once, settled or not.
-* ``ssim`` and ``mean_abs_error``: a predicted picture against the real one (grey levels 0..255).
+* ``ssim`` and ``mean_abs_error``: a predicted picture against the real one (grey levels 0..255);
+  ``pixel_of`` and ``offset_px``: where a world point shows in a picture, from the picture's own
+  camera pose (its meta or attachment: ``position``, ``wxyz``, ``fovy_deg``, ``width``, ``height``),
+  and how far apart it shows in two pictures. On this scene (a flat, evenly coloured blanket, the
+  blade fixed in the tool camera's view) SSIM stays high for a picture whose blanket is a few
+  pixels off: the offset of the blanket spot under the blade says what an operator aligning the
+  blade would see.
 
 Conventions: world frame (= the arm-base D-H frame 0), metres, radians; quaternions unit, scalar first.
 """
@@ -104,3 +110,23 @@ def mean_abs_error(a, b) -> float:
     if x.shape != y.shape:
         raise ValueError(f"pictures of different sizes: {x.shape} and {y.shape}")
     return float(np.mean(np.abs(x - y)))
+
+
+def pixel_of(meta: dict, point_m) -> tuple[float, float] | None:
+    """(column, row) in pixels (0, 0 the top-left corner) where the world point ``point_m`` shows in a
+    picture with this ``meta`` (MuJoCo's camera frame: looking along -z, image up +y, right +x;
+    a pinhole with ``fovy_deg`` over ``height``, square pixels); None when it lies behind the camera."""
+    R = quat_to_matrix(meta["wxyz"])
+    x, y, z = R.T @ (np.asarray(point_m, dtype=float) - np.asarray(meta["position"], dtype=float))
+    if z >= 0:
+        return None
+    focal_px = meta["height"] / 2 / np.tan(np.radians(meta["fovy_deg"]) / 2)
+    return float(meta["width"] / 2 + focal_px * x / -z), float(meta["height"] / 2 - focal_px * y / -z)
+
+
+def offset_px(meta_a: dict, meta_b: dict, point_m) -> float:
+    """How far apart (px) the world point ``point_m`` shows in two pictures (nan when behind either camera)."""
+    a, b = pixel_of(meta_a, point_m), pixel_of(meta_b, point_m)
+    if a is None or b is None:
+        return float("nan")
+    return float(np.hypot(a[0] - b[0], a[1] - b[1]))

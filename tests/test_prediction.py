@@ -21,8 +21,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from console.prediction import PredictedView, camera_settings
-from console.prediction_error import mean_abs_error, model_error, predicted_tip_error, ssim
+from console.prediction import LINE_LIFT_M, PredictedView, camera_settings
+from console.prediction_error import (
+    mean_abs_error,
+    model_error,
+    offset_px,
+    pixel_of,
+    predicted_tip_error,
+    quat_to_matrix,
+    ssim,
+)
 from era_common.kinematics import forward_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.render_process import camera_pose
@@ -271,6 +279,38 @@ def test_ssim_is_one_for_the_same_picture_and_wang_s_formula_for_flat_ones():
         ssim(noise, noise[:, :32])
 
 
+def test_a_point_shows_where_the_pictures_camera_pose_projects_it(view, scene):
+    """``pixel_of`` against the renderer itself: a short planned line drawn on the blanket around the
+    spot a ray through pixel (160, 200) meets shows, in its colour, centred where ``pixel_of`` says."""
+    v, pictures = view
+    meta, _jpeg = _render_one(v, pictures, Q_NEAR + 3e-3)
+    width, height = SIZE
+    focal_px = height / 2 / np.tan(np.radians(meta["fovy_deg"]) / 2)
+    ray = quat_to_matrix(meta["wxyz"]) @ np.array([(160 - width / 2) / focal_px, -(200 - height / 2) / focal_px, -1.0])
+    blanket = scene.blanket
+    face = blanket.center + blanket.normal * (blanket.thickness / 2 + LINE_LIFT_M)
+    origin = np.array(meta["position"])
+    spot = origin + ray * ((face - origin) @ blanket.normal) / (ray @ blanket.normal)
+    half = 0.02 * blanket.u
+    line = np.array([spot - half, spot + half]) - blanket.normal * (blanket.thickness / 2 + LINE_LIFT_M)
+    meta, jpeg = _render_one(v, pictures, Q_NEAR + 3e-3, [], line)
+    bgr = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR).astype(int)
+    rows, cols = np.nonzero((bgr[..., 0] > 120) & (bgr[..., 1] > 100) & (bgr[..., 2] < 90))
+    assert len(rows) > 10
+    col, row = pixel_of(meta, spot)
+    assert (col, row) == pytest.approx((160.0, 200.0), abs=1e-6)
+    # Every pixel of the line's colour lies on the segment between its ends' projections, and the
+    # pixels reach both ends: within 2 px (pixel centres at +0.5, half a pixel's diagonal, the capsule's
+    # radius of 0.75 px here, and JPEG); a wrong convention (a flipped axis, the fov) is tens of px off.
+    a, b = (np.array(pixel_of(meta, p + blanket.normal * (blanket.thickness / 2 + LINE_LIFT_M))) for p in line)
+    centres = np.column_stack([cols, rows]) + 0.5
+    along = np.clip((centres - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    assert np.linalg.norm(centres - (a + along[:, None] * (b - a)), axis=1).max() < 2.0
+    assert min(np.linalg.norm(centres - a, axis=1)) < 2.0 and min(np.linalg.norm(centres - b, axis=1)) < 2.0
+    assert offset_px(meta, meta, spot) == 0.0
+    assert pixel_of(meta, 2 * origin - spot) is None  # behind the camera
+
+
 def test_the_predicted_view_is_the_sims_own_tool_frame_at_the_same_pose(view, scene):
     """The real sim, its real tool camera: settled at a pose, its frame and the prediction at the
     telemetered joint angles are the same picture (the same MJCF), and no model error shows."""
@@ -333,10 +373,13 @@ def test_a_joint_offset_onboard_moves_the_real_tip_off_the_ground_model_by_what_
         assert error.position_m == pytest.approx(expected_m, abs=1e-6)
         assert error.angle_rad == pytest.approx(offset[2], abs=1e-6)
         frame = _fresh_tool_frame(client)
-        _meta, at_truth = _render_one(v, pictures, q + offset)
-        _meta, at_model = _render_one(v, pictures, q)
+        truth_meta, at_truth = _render_one(v, pictures, q + offset)
+        model_meta, at_model = _render_one(v, pictures, q)
         assert ssim(at_truth, frame.jpeg) > 0.99
         assert mean_abs_error(at_model, frame.jpeg) > 3 * mean_abs_error(at_truth, frame.jpeg)
+        # The blanket spot under the blade: where the real frame shows it, and the prediction.
+        spot = scene.blanket.from_plane(scene.blanket.to_plane(tool["position"]) * [1, 1, 0])
+        assert offset_px(truth_meta, frame.meta, spot) < 0.05 < 2 < offset_px(model_meta, frame.meta, spot)
 
 
 def test_joint_offset_flag_errors_name_the_flag(capsys):
