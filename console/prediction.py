@@ -48,8 +48,9 @@ log = logging.getLogger("era.console.prediction")
 
 #: The name the console's frame channel carries the predicted view under (``FrameHub(local=...)``).
 PREDICTED_NAME = "predicted"
-#: The planned line's colour (0..1): cyan, apart from the gold blanket, the dark cuts and the grey arm.
-DEFAULT_LINE_RGB = (0.10, 0.85, 0.95)
+#: The planned line's colour (0..255, as the console's colours): cyan, apart from the gold blanket, the
+#: dark cuts and the grey arm.
+DEFAULT_LINE_RGB = (25, 215, 240)
 #: The planned line's width (m): 5 mm is two pixels or more at 640x480 from a metre away.
 LINE_WIDTH_M = 0.005
 #: How far above the blanket's outer face the planned line's axis runs (m). The cuts' capsules (4 mm,
@@ -72,7 +73,7 @@ class _Wanted:
     q_rad: np.ndarray
     cuts_m: tuple[np.ndarray, ...]
     line_m: np.ndarray | None
-    line_rgb: tuple[float, float, float]
+    line_rgb: tuple[int, int, int]
     stamp: float  # wall time of the update that asked for it
     asked_s: float  # monotonic time of that update
     cuts_version: int
@@ -126,7 +127,7 @@ class PredictedView:
         camera: the wire name of the camera to predict (default ``tool``).
         jpeg_quality: OpenCV JPEG quality 0..100 (the sim's is 80).
         min_change_rad, min_line_change_m: changes below these draw no new picture.
-        line_rgb: the planned line's default colour (0..1), unless ``update`` gives one.
+        line_rgb: the planned line's default colour (0..255), unless ``update`` gives one.
         on_error: called once, from the view's thread, with ``error`` when there is no prediction.
 
     The renderer process starts in the view's thread: the constructor returns at once, ``update``
@@ -144,7 +145,7 @@ class PredictedView:
         jpeg_quality: int = 80,
         min_change_rad: float = MIN_CHANGE_RAD,
         min_line_change_m: float = MIN_LINE_CHANGE_M,
-        line_rgb: Sequence[float] = DEFAULT_LINE_RGB,
+        line_rgb: Sequence[int] = DEFAULT_LINE_RGB,
         on_error: Callable[[str], None] | None = None,
     ):
         specs = {c.name: c for c in scene_model.cameras}
@@ -210,14 +211,14 @@ class PredictedView:
         return self.ready
 
     def update(
-        self, q_rad, cuts_m=(), line_m=None, line_rgb: Sequence[float] | None = None, stamp: float | None = None
+        self, q_rad, cuts_m=(), line_m=None, line_rgb: Sequence[int] | None = None, stamp: float | None = None
     ) -> bool:
         """Ask for the picture at joint angles ``q_rad`` (6, rad) with the cuts ``cuts_m`` (polylines,
         world frame, m, as ``P/tm/blanket`` gives them: on the blanket's mid-plane) and the planned line
         ``line_m`` (its points, world frame, m, on the mid-plane as the cut handles are; None: no line),
-        drawn in ``line_rgb`` (0..1; default the view's). Cheap; True when it asked for a new picture
-        (something changed beyond the thresholds), False when the last one still shows it.
-        ``stamp``: wall time to put in the picture's meta (default: now)."""
+        drawn in ``line_rgb`` (0..255, as ``console.cut_gizmo``'s colours; default the view's).
+        Cheap; True when it asked for a new picture (something changed beyond the thresholds), False
+        when the last one still shows it. ``stamp``: wall time to put in the picture's meta (default: now)."""
         q = as_joint_angles(q_rad)
         line = None if line_m is None else _as_points(line_m, "line_m")
         rgb = self.line_rgb if line_rgb is None else _rgb(line_rgb)
@@ -444,7 +445,9 @@ class PredictedView:
             markings = ()
             if wanted.line_m is not None:
                 markings = (
-                    render_process.Marking(wanted.line_m + self._line_lift_m, (*wanted.line_rgb, 1.0), LINE_WIDTH_M),
+                    render_process.Marking(
+                        wanted.line_m + self._line_lift_m, (*np.divide(wanted.line_rgb, 255), 1.0), LINE_WIDTH_M
+                    ),
                 )
         request = render_process.RenderRequest(qpos, list(wanted.cuts_m) if send_cuts else None, markings)
         self._conn.send(request)
@@ -492,10 +495,10 @@ class PredictedView:
                 process.join(STOP_JOIN_S)
 
 
-def _rgb(values: Sequence[float]) -> tuple[float, float, float]:
-    rgb = tuple(float(v) for v in values)
-    if len(rgb) != 3 or not all(0.0 <= v <= 1.0 for v in rgb):
-        raise ValueError(f"a colour must be three numbers within 0..1, got {values!r}")
+def _rgb(values: Sequence[int]) -> tuple[int, int, int]:
+    rgb = tuple(int(v) for v in values)
+    if len(rgb) != 3 or not all(0 <= v <= 255 and v == w for v, w in zip(rgb, values, strict=True)):
+        raise ValueError(f"a colour must be three integers within 0..255, got {values!r}")
     return rgb
 
 

@@ -165,7 +165,7 @@ def test_the_planned_line_is_drawn_in_its_colour_and_the_cuts_dark(view, scene):
     _meta, bare = _render_one(v, pictures, Q_NEAR + 1e-3, [], None)
     _meta, with_line = _render_one(v, pictures, Q_NEAR + 1e-3, [], line)
     assert _cyan_pixels(bare) == 0 and _cyan_pixels(with_line) > 100
-    _meta, other_colour = _render_one(v, pictures, Q_NEAR + 1e-3, [], line, line_rgb=(0.9, 0.1, 0.1))
+    _meta, other_colour = _render_one(v, pictures, Q_NEAR + 1e-3, [], line, line_rgb=(230, 50, 40))
     assert _cyan_pixels(other_colour) == 0
     # A cut along the same line: dark where the planned line was (the cut's capsules cover the line's).
     _meta, cut = _render_one(v, pictures, Q_NEAR + 1e-3, [line], line)
