@@ -441,7 +441,7 @@ class ConsoleApp:
         feasible = gizmo.result.feasible
         rgb = FEASIBLE_RGB if feasible else PENDING_RGB if feasible is None else INFEASIBLE_RGB
         line = [gizmo.point("start"), gizmo.point("end")]
-        self.prediction.update(self.scene.ghost_q, self._cuts_m, line, tuple(c / 255 for c in rgb))
+        self.prediction.update(self.scene.ghost_q, self._cuts_m, line, rgb)
 
     def _show_ghost_if_apart(self) -> None:
         """The ghost is drawn (when asked for) only where it differs from the telemetered arm: on

@@ -125,6 +125,9 @@ def test_one_public_port_relays_viser_and_passes_the_camera_bytes_through_unchan
             with urlopen(app.url + "/era/camera/tool.jpg") as response:
                 assert response.headers["Content-Type"] == "image/jpeg"
                 assert response.read() in received.values()
+            # The console's own predicted tool view travels the same channel (rendered at the ghost pose).
+            predicted, picture = console_frame(app.url, lambda h: h["camera"] == "predicted", timeout_s=60)
+            assert predicted["predicted"] is True and picture[:2] == b"\xff\xd8"
             with pytest.raises(InvalidStatus, match="403"):
                 connect(ws_url + "/era/frames", origin="http://elsewhere.example", open_timeout=10)
             with pytest.raises(HTTPError, match="404"):
