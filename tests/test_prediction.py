@@ -8,6 +8,7 @@ offset onboard, the telemetered blade tip leaves the ground model's by what that
 
 from __future__ import annotations
 
+import ctypes.util
 import itertools
 import os
 import subprocess
@@ -396,3 +397,33 @@ def test_joint_offset_flag_errors_name_the_flag(capsys):
     ):
         assert main(["--joint-offset", *bad]) == 2
         assert capsys.readouterr().err.strip().splitlines() == [f"era-sim: {says}"]
+
+
+UNSET_GL_SCRIPT = textwrap.dedent(
+    """
+    import os, sys, threading
+    from console.prediction import PredictedView
+    from era_common.model import SceneModel
+
+    if __name__ == "__main__":
+        got = threading.Event()
+        view = PredictedView(SceneModel(), lambda meta, jpeg: got.set(), 64, 48)
+        print("ready", view.wait_ready(60))
+        print("picture", view.update([0.1] * 6) and got.wait(30))
+        print("gl", os.environ.get("MUJOCO_GL"))
+        print("sim_server", "sim_server" in sys.modules)
+        view.close()
+    """
+)
+
+
+def test_a_console_that_never_set_mujoco_gl_renders_with_egl_and_no_sim_server():
+    """era-console imports no sim_server (which chooses MUJOCO_GL for the sim): the view chooses it."""
+    skip_unless(ctypes.util.find_library("EGL") is not None, "no EGL library on this machine")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    cwd = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run(
+        [sys.executable, "-c", UNSET_GL_SCRIPT], env=env, cwd=cwd, capture_output=True, text=True, timeout=90
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["ready", "True", "picture", "True", "gl", "egl", "sim_server", "False"]
