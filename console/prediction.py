@@ -127,6 +127,9 @@ class PredictedView:
         camera: the wire name of the camera to predict (default ``tool``).
         jpeg_quality: OpenCV JPEG quality 0..100 (the sim's is 80).
         min_change_rad, min_line_change_m: changes below these draw no new picture.
+        min_interval_s: the least time between the starts of two renders (s; a CPU cap): a change after
+            a quiet spell renders at once, changes that follow within it wait, and the newest of them
+            renders when it has passed. 0: as fast as the renderer goes.
         line_rgb: the planned line's default colour (0..255), unless ``update`` gives one.
         on_error: called once, from the view's thread, with ``error`` when there is no prediction.
 
@@ -145,6 +148,7 @@ class PredictedView:
         jpeg_quality: int = 80,
         min_change_rad: float = MIN_CHANGE_RAD,
         min_line_change_m: float = MIN_LINE_CHANGE_M,
+        min_interval_s: float = 0.0,
         line_rgb: Sequence[int] = DEFAULT_LINE_RGB,
         on_error: Callable[[str], None] | None = None,
     ):
@@ -158,6 +162,8 @@ class PredictedView:
         self.jpeg_quality = int(jpeg_quality)
         self.min_change_rad = float(min_change_rad)
         self.min_line_change_m = float(min_line_change_m)
+        self.min_interval_s = float(min_interval_s)
+        self._render_started_s = -np.inf  # monotonic
         self.line_rgb = _rgb(line_rgb)
         self._settings = self._checked_settings(width, height, fovy_deg)
         self._restart = False
@@ -363,11 +369,15 @@ class PredictedView:
             self._pending = self._wanted is not None
         while True:
             with self._lock:
-                idle = not (self._pending or self._restart)
-            if idle and not self._stop.is_set():
-                # Blocks until an update, configure or close writes to the wake pipe, or the renderer
-                # ends: no polling, nothing runs while nothing changes.
-                wait_ready([self._process.sentinel, self._wake_r])
+                pending, restart = self._pending, self._restart
+            hold_s = self._render_started_s + self.min_interval_s - time.monotonic()
+            if not self._stop.is_set():
+                if not (pending or restart):
+                    # Blocks until an update, configure or close writes to the wake pipe, or the
+                    # renderer ends: no polling, nothing runs while nothing changes.
+                    wait_ready([self._process.sentinel, self._wake_r])
+                elif pending and not restart and hold_s > 0:
+                    wait_ready([self._process.sentinel, self._wake_r], timeout=hold_s)  # the CPU cap
             self._drain_wake()
             if self._stop.is_set():
                 raise _StoppingError
@@ -378,8 +388,11 @@ class PredictedView:
                     self._ready.clear()
                     self._end_process()
                     return
+                if time.monotonic() < self._render_started_s + self.min_interval_s:
+                    continue  # woken within the interval (a newer update): it waits its turn
                 wanted, self._pending = (self._wanted if self._pending else None), False
             if wanted is not None:
+                self._render_started_s = time.monotonic()
                 self._render(wanted, sent_cuts != wanted.cuts_version, sent_line != wanted.line_version)
                 sent_cuts, sent_line = wanted.cuts_version, wanted.line_version
 

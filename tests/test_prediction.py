@@ -186,6 +186,24 @@ def test_the_latest_request_wins_and_nothing_queues(view):
     assert v.renders - renders < len(qs) / 2  # skipped, not queued
 
 
+def test_a_minimum_interval_renders_the_first_change_at_once_and_the_newest_after_it(scene):
+    pictures = Pictures()
+    with PredictedView(scene, pictures, 64, 48, min_interval_s=0.5) as v:
+        skip_unless(v.wait_ready(TIMEOUT_S), f"offscreen rendering unavailable: {v.error}")
+        _render_one(v, pictures, Q_NEAR)
+        time.sleep(0.6)  # a quiet spell longer than the interval
+        t0 = time.monotonic()
+        first = _render_one(v, pictures, Q_NEAR + 0.01)  # leading edge: not held back
+        t_first = time.monotonic()
+        for k in range(2, 6):  # within the interval: held, the newest wins
+            assert v.update(Q_NEAR + 0.01 * k, stamp=3000.0 + k)
+        newest = pictures.wait(len(pictures.got) + 1)[-1]
+        t_newest = time.monotonic()
+        assert newest[0]["stamp"] == 3005.0 and newest[0]["q"] == (Q_NEAR + 0.05).tolist()
+        assert first[0]["seq"] + 1 == newest[0]["seq"]  # 3002..3004 were never rendered
+        assert t_newest - t0 >= 0.5 and t_first - t0 < t_newest - t0  # held until the interval passed
+
+
 def test_the_sims_camera_size_and_fovy_restart_the_renderer(scene):
     info = {"cameras": [{"name": "base", "width": 9, "height": 9, "fovy": 70.0}, {"name": "tool", "width": 96,
             "height": 64, "fps": 15.0, "fovy": 45.0}]}  # fmt: skip
