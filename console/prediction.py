@@ -179,6 +179,8 @@ class PredictedView:
         self._done = threading.Event()  # ready, or no prediction (error set)
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+        self._wake_lock = threading.Lock()  # no write to the pipe's fd once close has closed it (reused)
         self._process = None
         self._conn = None
         self._end_lock = threading.Lock()
@@ -288,10 +290,11 @@ class PredictedView:
         if self._thread is not threading.current_thread():
             self._thread.join(timeout=RENDER_TIMEOUT_S)
         self._end_process()
-        if not self._thread.is_alive() and self._wake_r is not None:
-            os.close(self._wake_r)
-            os.close(self._wake_w)
-            self._wake_r = self._wake_w = None
+        with self._wake_lock:
+            if not self._thread.is_alive() and self._wake_r is not None:
+                os.close(self._wake_r)
+                os.close(self._wake_w)
+                self._wake_r = self._wake_w = None
 
     def __enter__(self) -> PredictedView:
         return self
@@ -311,8 +314,9 @@ class PredictedView:
         return width, height, fovy
 
     def _wake(self) -> None:
-        with contextlib.suppress(OSError, TypeError):  # closed already
-            os.write(self._wake_w, b"x")
+        with self._wake_lock, contextlib.suppress(OSError):  # a full pipe wakes the thread all the same
+            if self._wake_w is not None:
+                os.write(self._wake_w, b"x")
 
     def _drain_wake(self) -> None:
         with contextlib.suppress(BlockingIOError, OSError):
