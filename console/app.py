@@ -58,7 +58,7 @@ VISER_STOP_WAIT_S = 0.5  # how long close() waits for viser's own stop
 GHOST_APART_RAD = np.radians(0.2)  # the ghost is hidden while within this of the telemetered arm
 LIMIT_WARNING_RAD = np.radians(2.0)  # a ghost joint this close to a limit is named in the Joints tab
 UNSENT_RAD = 1.5e-3  # sliders this far from what was last sent hold an edit not sent yet
-PREDICT_PERIOD_S = 0.2  # the predicted view is asked for at most 5 times a second (each render ~25 ms of CPU)
+PREDICT_PERIOD_S = 0.2  # the predicted view renders at most 5 times a second (each render ~25 ms of CPU)
 PREVIEW_SPEEDUP = 5.0  # the preview plays the plan this much faster than planned, unless changed
 
 
@@ -120,6 +120,7 @@ class ConsoleApp:
             self.scene_model,
             lambda meta, jpeg: self.frames.put_frame(PREDICTED_NAME, meta, jpeg),
             on_error=lambda reason: self.frames.set_note(PREDICTED_NAME, f"no prediction: {reason}"),
+            min_interval_s=PREDICT_PERIOD_S,  # the first change after a quiet spell renders at once
         )
         self.frustums = CameraFrustums(self.server, self.client, self.scene_model, visible=False)
         self.workspace = WorkspaceCloud(self.server, self.scene_model)
@@ -141,7 +142,6 @@ class ConsoleApp:
         self._lost: bool | None = None
         self._build_gui()
         self._cuts_m: list[list] = []  # the cuts so far, for the page's overlay (world frame, m)
-        self._predicted_s = -np.inf  # when the predicted view was last asked for (monotonic s)
         self._preview: threading.Thread | None = None
         self._preview_stop = threading.Event()
         self.previewing = False
@@ -433,10 +433,6 @@ class ConsoleApp:
     def _predict(self) -> None:
         """Ask for the predicted tool view at the ghost as drawn (the preview's pose while it plays),
         with the cuts so far and the planned line in its feasibility colour; renders only on change."""
-        now = time.monotonic()
-        if now - self._predicted_s < PREDICT_PERIOD_S:
-            return
-        self._predicted_s = now
         gizmo = self.gizmo
         feasible = gizmo.result.feasible
         rgb = FEASIBLE_RGB if feasible else PENDING_RGB if feasible is None else INFEASIBLE_RGB
