@@ -6,7 +6,7 @@ at 30 fps; 640x480 by default) an ``era-sim`` (``python -m sim_server``), an ``e
 (``python -m console``) pointed at it with one headless Chromium tab open on it (``tests/browser.py``,
 1500x950, waited for until it shows "Telemetry live"), and one measuring ``TeleopClient`` (a peer, in
 this process: ``bench_load.Recorder``). ``era-sim`` runs in a session of its own, as a service or a
-container would (``SessionProc``: with Linux's autogroup scheduling the cores are shared between
+container would (``Proc(new_session=True)``: with Linux's autogroup scheduling the cores are shared between
 sessions first, and the renderer's niceness acts against its own physics only). Then, for that
 configuration, three windows in a row (``--window`` s each, the still one ``--still-window`` s):
 
@@ -90,32 +90,13 @@ STILL_RAD_S = 1e-6
 # -- processes in sessions of their own -----------------------------------------------------------
 
 
-class SessionProc(Proc):
-    """``bench_console.Proc`` started in a session of its own (``start_new_session``), as a service,
-    a container or another user's job runs: with Linux's autogroup scheduling (``/proc/sys/kernel/
-    sched_autogroup_enabled``) the cores are shared between sessions first, and niceness acts only
-    within a session (the renderer's ``RENDERER_NICE`` against its own physics process)."""
-
-    def __init__(self, args: list[str], name: str):  # Proc's, plus start_new_session
-        self.name = name
-        self.lines: list[str] = []
-        self.popen = subprocess.Popen(
-            [sys.executable, *args],
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            env=os.environ | {"PYTHONUNBUFFERED": "1"},
-            start_new_session=True,
-        )
-        self.pid = self.popen.pid
-        threading.Thread(target=lambda: self.lines.extend(self.popen.stdout), daemon=True).start()
-
-
 @contextlib.contextmanager
 def started(args: list[str], name: str, own_session: bool = False):
-    """``bench_console.started``, optionally in a session of its own."""
-    proc = SessionProc(args, name) if own_session else Proc(args, name)
+    """``bench_console.started``, optionally in a session of its own (``start_new_session``), as a
+    service, a container or another user's job runs: with Linux's autogroup scheduling
+    (``/proc/sys/kernel/sched_autogroup_enabled``) the cores are shared between sessions first, and
+    niceness acts only within a session (the renderer's ``RENDERER_NICE`` against its own physics)."""
+    proc = Proc(args, name, new_session=own_session)
     try:
         yield proc
     finally:

@@ -73,7 +73,8 @@ def free_port() -> int:
 class Proc:
     """A subprocess of ours, its output collected; stopped by SIGINT to its own PID (then SIGKILL)."""
 
-    def __init__(self, args: list[str], name: str):
+    def __init__(self, args: list[str], name: str, new_session: bool = False):
+        """``new_session``: start it in a session of its own (``start_new_session``; see bench_cameras)."""
         self.name = name
         self.lines: list[str] = []
         self.popen = subprocess.Popen(
@@ -83,6 +84,7 @@ class Proc:
             stderr=subprocess.STDOUT,
             text=True,
             env=os.environ | {"PYTHONUNBUFFERED": "1"},
+            start_new_session=new_session,
         )
         self.pid = self.popen.pid
         threading.Thread(target=lambda: self.lines.extend(self.popen.stdout), daemon=True).start()
