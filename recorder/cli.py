@@ -194,6 +194,9 @@ def build_replay_parser() -> argparse.ArgumentParser:
     parser.add_argument("--start", type=float, default=0.0, metavar="S", help="from S s after the first message")
     parser.add_argument("--end", type=float, default=None, metavar="S", help="up to S s after the first message")
     parser.add_argument("--loop", action="store_true", help="start again at the end, until stopped")
+    parser.add_argument(
+        "--paused", action="store_true", help='hold at --start until {"action": "resume"} is put on P/replay/control'
+    )
     _log_level(parser)
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
     _set_prefix_default(parser, "replay")
@@ -214,7 +217,9 @@ def replay_main(argv: list[str] | None = None) -> int:
     configure_logging(args.log_level)
     try:
         recording = Recording(args.file)
-        options = ReplayOptions(speed=args.speed, start_s=args.start, end_s=args.end, loop=args.loop)
+        options = ReplayOptions(
+            speed=args.speed, start_s=args.start, end_s=args.end, loop=args.loop, paused=args.paused
+        )
         replayer = Replayer(recording, args.prefix, options)
     except ReplayError as exc:
         print(f"era-replay: {exc}", file=sys.stderr)
@@ -226,11 +231,14 @@ def replay_main(argv: list[str] | None = None) -> int:
     def body(stop: threading.Event) -> int:
         with _open_session(options_from_args(args)) as session:
             status = replayer.status()
+            control = f"{args.prefix}/replay/control"
+            action = "resume" if args.paused else "pause"
+            how = f'{action}: put {{"action": "{action}"}} on {control}'
             print(
-                f"era-replay: playing {recording.path} ({recording.keys.prefix}/**, {recording.duration_s:.1f} s) "
+                f"era-replay: {status['state']} {recording.path} "
+                f"({recording.keys.prefix}/**, {recording.duration_s:.1f} s) "
                 f"as {args.prefix}/** at x{args.speed:g}, {status['start_s']:.1f}..{status['end_s']:.1f} s"
-                f'{", looping" if args.loop else ""}; pause: put {{"action": "pause"}} on '
-                f"{args.prefix}/replay/control",
+                f"{', looping' if args.loop else ''}; {how}",
                 flush=True,
             )
             progress = Progress()

@@ -53,12 +53,14 @@ class ReplayError(ValueError):
 @dataclass(frozen=True)
 class ReplayOptions:
     """How to play: ``speed`` (×), ``start_s``/``end_s`` (from the recording's first message; None =
-    its ends), ``loop``."""
+    its ends), ``loop``, and ``paused``: hold at ``start_s`` until resumed (so a console or a script can
+    attach before the first message goes out)."""
 
     speed: float = 1.0
     start_s: float = 0.0
     end_s: float | None = None
     loop: bool = False
+    paused: bool = False
 
     def __post_init__(self):
         if not 0 < self.speed <= MAX_SPEED:
@@ -144,7 +146,7 @@ class Replayer:
         self.options = options
         self.window_ns = recording.window_ns(options)
         self._cond = threading.Condition()
-        self._state: ReplayState = "playing"
+        self._state: ReplayState = "paused" if options.paused else "playing"
         self._position_ns = self.window_ns[0]
         self._published = 0
         self._info = self._replay_info(recording.info_before(self.window_ns[0]))

@@ -287,16 +287,23 @@ def test_the_commands_the_cut_and_the_sim_info_on_each_change_are_recorded(sessi
 
 def test_replay_plays_the_cut_to_done_with_ages_as_live_and_never_executes_a_telecommand(session):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with program("replay", str(session["path"]), "--listen", endpoint, "--speed", "2") as replay:
-        replay.wait_line("era-replay: playing")
+    args = ("--listen", endpoint, "--speed", "2", "--paused")
+    with program("replay", str(session["path"]), *args) as replay:
+        replay.wait_line("era-replay: paused")
         with client_for(endpoint, prefix="replay") as client:
             shown_commands = []
             client._session.declare_subscriber(
                 "replay/replay/tc/**", lambda s: shown_commands.append((str(s.key_expr), s.payload.to_bytes()))
             )
+            # --paused: sim/info answers from the recording, and nothing goes out before the resume
+            # (so the subscriber above sees the recorded command however slowly this client connected).
+            assert wait_status(client, "paused")["messages"] == 0
             info = client.info()
             assert info["prefix"] == "replay" and info["replay"]["original_prefix"] == "era"
             assert {c["name"] for c in info["cameras"]} == {"tool", "base"}
+            assert client.state() is None
+            client._session.put("replay/replay/control", b'{"action": "resume"}')
+            wait_status(client, "playing")
             client.wait_for(lambda c: c.state() is not None and c.latest_frame("tool") is not None, timeout=20)
             state = client.state()
             assert state["stamp"] - state["original_stamp"] > 1.0  # shifted to replay time
