@@ -34,6 +34,7 @@ import viser
 import viser.uplot
 
 from console.client import TeleopClient
+from era_common.cut.geometry import lateral_deviation_m
 from era_common.kinematics import JOINT_NAMES
 from era_common.model import Blanket
 
@@ -335,23 +336,6 @@ class AgePlot(_RateLimited):
 
     def close(self) -> None:
         self.plot.remove()
-
-
-def lateral_deviation_m(tip_world_m, start_m, end_m, normal) -> np.ndarray:
-    """Lateral deviation (m) of blade-tip points from the cut line start -> end: the distance in the
-    blanket plane, across the line (along-line and normal components removed).
-
-    The onboard definition (``sim_server/cut/quality.py``, ``CutQuality.add``), vectorised: points
-    ``(n, 3)``, world frame, m; ``normal`` the blanket's unit normal.
-    """
-    p = np.asarray(tip_world_m, dtype=float).reshape(-1, 3)
-    start = np.asarray(start_m, dtype=float)
-    direction = np.asarray(end_m, dtype=float) - start
-    direction = direction / np.linalg.norm(direction)
-    normal = np.asarray(normal, dtype=float)
-    d = p - start
-    lateral = d - np.outer(d @ direction, direction) - np.outer(d @ normal, normal)
-    return np.sqrt(np.einsum("ij,ij->i", lateral, lateral))
 
 
 class CutPlots(_RateLimited):

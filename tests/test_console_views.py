@@ -26,10 +26,10 @@ from console.plots import (
     CutPlots,
     JointPlots,
     StripHistory,
-    lateral_deviation_m,
 )
 from console.scene import ArmPoser
 from console.workspace import WorkspaceCloud, limit_warnings
+from era_common.cut.geometry import lateral_deviation_m
 from era_common.kinematics import JOINT_NAMES, MAX_REACH_M, inverse_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
@@ -147,7 +147,11 @@ def test_strip_history_is_bounded_merges_holds_and_cuts_the_window_exactly():
     assert history.add(1.0, [1.0]) and len(history) == 1
 
 
-def test_lateral_deviation_is_the_onboard_definition(rig):
+def test_lateral_deviation_is_across_the_line_in_the_plane_and_the_onboard_quality_sums_it(rig):
+    # By hand: a line along x in the z = 0 plane; along-line and normal offsets do not count.
+    x_line = ([0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(lateral_deviation_m([[5.0, 0.03, 0.4], [-1.0, -0.2, -3.0]], *x_line), [0.03, 0.2])
+    assert lateral_deviation_m([0.5, 0.0, 0.7], *x_line).shape == ()
     blanket = rig.blanket
     rng = np.random.default_rng(3)
     start, end = blanket.from_plane([-0.2, -0.1, 0.0]), blanket.from_plane([0.25, 0.1, 0.0])

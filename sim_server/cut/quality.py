@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from era_common.cut.geometry import lateral_deviation_m
 from era_common.cut.params import CUT_DEPTH_N_M, CUT_LATERAL_TOL_M
 from era_common.model import Blanket
 
@@ -18,7 +19,7 @@ class CutQuality:
       within ``CUT_LATERAL_TOL_M`` of the line, its projection onto the line (clipped to [0, length])
       extends the current run; runs end when the tip leaves; ``cut_length_m`` is the length of the
       union of the runs.
-    * deviation (lateral, in the blanket plane, from the line) and depth error (n-coordinate minus
+    * deviation (``lateral_deviation_m``: in the blanket plane, across the line) and depth error (n-coordinate minus
       the cut depth): over the samples flagged ``cutting``.
     """
 
@@ -41,8 +42,7 @@ class CutQuality:
         d = p - self.start_m
         s = float(d @ self.direction)
         depth = float(d @ self.normal) - CUT_DEPTH_N_M
-        lateral_vec = d - s * self.direction - (depth + CUT_DEPTH_N_M) * self.normal
-        lateral = float(np.sqrt(lateral_vec @ lateral_vec))
+        lateral = float(lateral_deviation_m(p, self.start_m, self.start_m + self.direction, self.normal))
         if cutting:
             self.n_samples += 1
             self._dev_sq_sum += lateral * lateral

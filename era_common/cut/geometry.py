@@ -1,0 +1,33 @@
+"""Where a blade tip is relative to a cut line: the one definition the onboard cut quality
+(``sim_server.cut.quality.CutQuality``) and the console's deviation plot (``console.plots.CutPlots``)
+share.
+
+World frame, metres. A cut line runs ``start_m`` -> ``end_m`` in the blanket plane, whose unit normal
+is ``normal``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def lateral_deviation_m(tip_world_m, start_m, end_m, normal) -> np.ndarray:
+    """Lateral deviation (m) of blade-tip points from the cut line: the distance in the blanket plane,
+    across the line (the along-line and normal components removed).
+
+    Args:
+        tip_world_m: points ``(n, 3)`` or one point ``(3,)``, world frame, m.
+        start_m, end_m: the line's ends (world, m); distinct.
+        normal: the blanket's unit normal (world).
+
+    Returns:
+        ``(n,)`` deviations (m), or a 0-d array for one point.
+    """
+    p = np.asarray(tip_world_m, dtype=float)
+    start = np.asarray(start_m, dtype=float)
+    direction = np.asarray(end_m, dtype=float) - start
+    direction = direction / np.linalg.norm(direction)
+    normal = np.asarray(normal, dtype=float)
+    d = p - start
+    lateral = d - (d @ direction)[..., None] * direction - (d @ normal)[..., None] * normal
+    return np.sqrt(np.einsum("...i,...i->...", lateral, lateral))
