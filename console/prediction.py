@@ -27,9 +27,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import logging
-import multiprocessing
 import os
-import signal
 import threading
 import time
 from collections import deque
@@ -43,6 +41,7 @@ from era_common import gl, render_process
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.kinematics import as_joint_angles
 from era_common.model import SceneModel
+from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError
 
 log = logging.getLogger("era.console.prediction")
 
@@ -63,7 +62,6 @@ MIN_CHANGE_RAD = 1e-5
 MIN_LINE_CHANGE_M = 1e-4
 START_TIMEOUT_S = 60.0  # the renderer process's start-up (a fresh interpreter importing MuJoCo)
 RENDER_TIMEOUT_S = 30.0  # one render before the renderer counts as hung
-STOP_JOIN_S = 1.0  # how long close waits for the process to end by itself, then after SIGTERM
 
 
 @dataclass(frozen=True)
@@ -78,23 +76,6 @@ class _Wanted:
     asked_s: float  # monotonic time of that update
     cuts_version: int
     line_version: int
-
-
-class _StoppingError(Exception):
-    """``close`` was called while the view's thread waited."""
-
-
-class _RendererFailedError(RuntimeError):
-    """The renderer process answered a failure, ended, was killed or hung."""
-
-
-def _exit_reason(process) -> str:
-    code = process.exitcode
-    if code is None:
-        return "it stopped answering"
-    if code < 0:
-        return f"it was killed by {signal.Signals(-code).name}"
-    return f"it exited with code {code}"
 
 
 def _as_points(points, what: str) -> np.ndarray:
@@ -181,9 +162,7 @@ class PredictedView:
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
         self._wake_lock = threading.Lock()  # no write to the pipe's fd once close has closed it (reused)
-        self._process = None
-        self._conn = None
-        self._end_lock = threading.Lock()
+        self._renderer: RendererClient | None = None
         self.error: str | None = None
         #: Counters (read by benchmarks and tests): pictures rendered; the renderer's own render and
         #: encode seconds; per picture, update() to on_frame (s), the newest last.
@@ -210,8 +189,8 @@ class PredictedView:
     @property
     def pid(self) -> int | None:
         """The renderer process's pid (None before it started)."""
-        process = self._process
-        return None if process is None else process.pid
+        renderer = self._renderer
+        return None if renderer is None else renderer.pid
 
     def wait_ready(self, timeout_s: float = START_TIMEOUT_S) -> bool:
         """Wait until the renderer is ready (True) or there is no prediction (False: ``error`` says why)."""
@@ -289,7 +268,7 @@ class PredictedView:
         self._wake()
         if self._thread is not threading.current_thread():
             self._thread.join(timeout=RENDER_TIMEOUT_S)
-        self._end_process()
+        self._end_renderer()
         with self._wake_lock:
             if not self._thread.is_alive() and self._wake_r is not None:
                 os.close(self._wake_r)
@@ -349,15 +328,15 @@ class PredictedView:
             gl.choose_mujoco_gl()  # the renderer process inherits it (era-console imports no sim_server)
             while not self._stop.is_set():
                 self._serve_one_renderer()
-        except _StoppingError:
+        except RendererStoppingError:
             return
-        except _RendererFailedError as exc:
+        except RendererFailedError as exc:
             self._fail(str(exc))
         except Exception as exc:  # the console runs on without the prediction, whatever broke it
             log.exception("the predicted view failed")
             self._fail(f"{type(exc).__name__}: {exc}")
         finally:
-            self._end_process()
+            self._end_renderer()
             self._done.set()
 
     def _serve_one_renderer(self) -> None:
@@ -365,7 +344,7 @@ class PredictedView:
         with self._lock:
             self._restart = False
             width, height, _fovy = self._settings
-        self._start_process(width, height)
+        self._start_renderer(width, height)
         self._ready.set()
         self._done.set()
         sent_cuts = sent_line = -1  # versions the renderer has (a new renderer has none)
@@ -379,18 +358,17 @@ class PredictedView:
                 if not (pending or restart):
                     # Blocks until an update, configure or close writes to the wake pipe, or the
                     # renderer ends: no polling, nothing runs while nothing changes.
-                    wait_ready([self._process.sentinel, self._wake_r])
+                    wait_ready([self._renderer.sentinel, self._wake_r])
                 elif pending and not restart and hold_s > 0:
-                    wait_ready([self._process.sentinel, self._wake_r], timeout=hold_s)  # the CPU cap
+                    wait_ready([self._renderer.sentinel, self._wake_r], timeout=hold_s)  # the CPU cap
             self._drain_wake()
             if self._stop.is_set():
-                raise _StoppingError
-            if self._process.exitcode is not None:
-                raise _RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
+                raise RendererStoppingError
+            self._renderer.raise_if_ended()
             with self._lock:
                 if self._restart:
                     self._ready.clear()
-                    self._end_process()
+                    self._end_renderer()
                     return
                 if time.monotonic() < self._render_started_s + self.min_interval_s:
                     continue  # woken within the interval (a newer update): it waits its turn
@@ -400,59 +378,20 @@ class PredictedView:
                 self._render(wanted, sent_cuts != wanted.cuts_version, sent_line != wanted.line_version)
                 sent_cuts, sent_line = wanted.cuts_version, wanted.line_version
 
-    def _start_process(self, width: int, height: int) -> None:
-        ctx = multiprocessing.get_context("spawn")
-        conn, child_conn = ctx.Pipe(duplex=True)
-        args = (child_conn, width, height, self.jpeg_quality, os.getpid())
-        process = ctx.Process(target=render_process.serve, args=args, name="predicted-view-renderer", daemon=True)
+    def _start_renderer(self, width: int, height: int) -> None:
+        renderer = RendererClient("predicted-view-renderer", self._stop, self._wake_r, self._drain_wake)
+        with self._lock:
+            self._renderer = renderer
         try:
-            process.start()
-        except Exception as exc:
-            raise _RendererFailedError(f"cannot start the renderer process: {type(exc).__name__}: {exc}") from None
-        finally:
-            child_conn.close()  # only the child holds its end now: its death is an EOF here
-        with self._end_lock:
-            self._process, self._conn = process, conn
-        scene = self._render_scene()
-        # Sent from a thread of its own: a child that never reads cannot block past the timeout.
-        threading.Thread(
-            target=self._send_quietly, args=(conn, scene), name="predicted-view-setup", daemon=True
-        ).start()
-        try:
-            kind, detail = self._receive(START_TIMEOUT_S)
-        except _RendererFailedError as exc:
-            raise _RendererFailedError(f"the renderer process did not start: {exc}") from None
-        if kind != "ready":
-            raise _RendererFailedError(f"cannot render offscreen: {detail} (MUJOCO_GL={os.environ.get('MUJOCO_GL')})")
-        log.info("predicted %s view: renderer pid %d, %dx%d", self.camera, process.pid, width, height)
+            renderer.start(self._render_scene(), width, height, self.jpeg_quality, START_TIMEOUT_S)
+        except RendererFailedError as exc:
+            raise RendererFailedError(f"{exc} (MUJOCO_GL={os.environ.get('MUJOCO_GL')})") from None
+        log.info("predicted %s view: renderer pid %d, %dx%d", self.camera, renderer.pid, width, height)
 
-    @staticmethod
-    def _send_quietly(conn, obj) -> None:
-        with contextlib.suppress(OSError):  # the child ended (or start gave up): the start reports why
-            conn.send(obj)
-
-    def _receive(self, timeout_s: float):
-        """The renderer's next message; raises ``_RendererFailedError`` if it ended or hung."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            left_s = max(0.0, deadline - time.monotonic())
-            ready = wait_ready([self._conn, self._process.sentinel, self._wake_r], timeout=left_s)
-            if self._conn in ready:
-                try:
-                    return self._conn.recv()
-                except (EOFError, OSError):
-                    self._process.join(STOP_JOIN_S)
-                    raise _RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}") from None
-            if self._process.sentinel in ready:
-                self._process.join(STOP_JOIN_S)
-                raise _RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
-            if self._stop.is_set():
-                raise _StoppingError
-            if self._wake_r in ready:
-                self._drain_wake()  # an update while the renderer works: its flag waits under the lock
-                continue
-            if time.monotonic() >= deadline:
-                raise _RendererFailedError(f"the renderer process gave no answer in {timeout_s:g} s")
+    def _end_renderer(self) -> None:
+        renderer = self._renderer
+        if renderer is not None:
+            renderer.end()
 
     def _render(self, wanted: _Wanted, send_cuts: bool, send_line: bool) -> None:
         qpos = self._qpos0.copy()
@@ -467,12 +406,7 @@ class PredictedView:
                     ),
                 )
         request = render_process.RenderRequest(qpos, list(wanted.cuts_m) if send_cuts else None, markings)
-        self._conn.send(request)
-        kind, detail = self._receive(RENDER_TIMEOUT_S)
-        if kind != "frames":
-            raise _RendererFailedError(f"rendering failed in the renderer process: {detail}")
-        jpeg = self._conn.recv_bytes()
-        (camera,) = detail
+        ((camera, jpeg),) = self._renderer.render(request, RENDER_TIMEOUT_S)
         width, height, _fovy = self._settings
         self.renders += 1
         self.render_time_s += camera.render_s
@@ -492,24 +426,6 @@ class PredictedView:
         self._seq += 1
         self.latencies_s.append(time.monotonic() - wanted.asked_s)
         self.on_frame(meta, jpeg)
-
-    def _end_process(self) -> None:
-        """Close the pipe (the renderer ends on its EOF), wait for it, then SIGTERM, then SIGKILL."""
-        with self._end_lock:
-            if self._conn is not None:
-                self._conn.close()
-                self._conn = None
-            process = self._process
-            if process is None or process.pid is None or process.exitcode is not None:
-                return
-            process.join(STOP_JOIN_S)
-            if process.exitcode is None:
-                log.warning("the predicted view's renderer did not end by itself: terminating it")
-                process.terminate()
-                process.join(STOP_JOIN_S)
-            if process.exitcode is None:
-                process.kill()
-                process.join(STOP_JOIN_S)
 
 
 def _rgb(values: Sequence[int]) -> tuple[int, int, int]:

@@ -1,7 +1,8 @@
 """A MuJoCo renderer as a process of its own: the offscreen renderer and the JPEG encoder.
 
 Two segments run one each: the sim's cameras (``sim_server.cameras.CameraRig``) and the console's
-predicted tool view (``console.prediction.PredictedView``). The parent starts ``serve`` with
+predicted tool view (``console.prediction.PredictedView``), each through
+``era_common.render_client.RendererClient``. The parent starts ``serve`` with
 multiprocessing's ``spawn`` context (a fresh interpreter, so it imports MuJoCo with the parent's
 ``MUJOCO_GL``, inherited through the environment: ``era_common.gl``) and talks to it over one duplex
 pipe. The child gets the parent's compiled scene first, on the pipe (``SceneModel``, pickled: the

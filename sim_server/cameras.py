@@ -32,9 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
-import signal
 import threading
 import time
 from collections.abc import Callable
@@ -46,6 +44,7 @@ import numpy as np
 from era_common import render_process
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.model import SceneModel
+from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError
 from era_common.render_process import RenderedCamera, RenderRequest
 
 log = logging.getLogger(__name__)
@@ -55,8 +54,6 @@ log = logging.getLogger(__name__)
 DEFAULT_MIN_CHANGE_RAD = 1e-5
 #: How long a render of every camera may take before the renderer counts as hung (s).
 RENDER_TIMEOUT_S = 30.0
-#: How long ``stop`` waits for the renderer process to end by itself, then after SIGTERM (s).
-STOP_JOIN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -80,19 +77,6 @@ class CameraFrame:
     wxyz: tuple[float, float, float, float] | None = None
     fovy_deg: float | None = None
     unchanged: bool = False
-
-
-class RendererFailedError(RuntimeError):
-    """The renderer process answered a failure, ended, was killed or hung."""
-
-
-def _exit_reason(process) -> str:
-    code = process.exitcode
-    if code is None:
-        return "it stopped answering"
-    if code < 0:
-        return f"it was killed by {signal.Signals(-code).name}"
-    return f"it exited with code {code}"
 
 
 class CameraRig:
@@ -155,9 +139,7 @@ class CameraRig:
         self._failed = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._process = None
-        self._conn = None
-        self._end_lock = threading.Lock()
+        self._renderer: RendererClient | None = None
         self._wake_r = self._wake_w = None  # a pipe that wakes the feeder: a render is due, or stop
         self.error: str | None = None
         #: Counters (read by benchmarks): renders of one camera, frames handed on unchanged, and the
@@ -171,7 +153,7 @@ class CameraRig:
     @property
     def pid(self) -> int | None:
         """The renderer process's pid (None before ``start``)."""
-        return None if self._process is None else self._process.pid
+        return None if self._renderer is None else self._renderer.pid
 
     def submit_state(self, qpos: np.ndarray, stamp: float, sim_time: float) -> None:
         """Offer the latest state (the model's ``qpos``, its wall ``stamp`` and ``sim_time``).
@@ -235,43 +217,22 @@ class CameraRig:
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self, timeout_s: float = 60.0) -> bool:
         """Start the renderer process and wait until it can render; False (``error`` set) if it cannot."""
-        ctx = multiprocessing.get_context("spawn")
         self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)  # submit_state never blocks on it
-        conn, child_conn = ctx.Pipe(duplex=True)
-        # The arguments stay small: spawn writes them to the child before it starts (and blocks on a
-        # child that dies before reading). The scene (about 2 MB pickled) follows on the pipe.
-        args = (child_conn, self.width, self.height, self.jpeg_quality, os.getpid())
-        self._process = ctx.Process(target=self.renderer_main, args=args, name="camera-renderer", daemon=True)
+        # No request comes while one is in flight: a byte during a render is a late one (or stop).
+        self._renderer = RendererClient(
+            "camera-renderer", self._stop, self._wake_r, self._drain_wake, self.renderer_main
+        )
         try:
-            self._process.start()
-        except Exception as exc:
-            self.error = f"cannot start the renderer process: {type(exc).__name__}: {exc}"
-            self._close_wake()
-            return False
-        finally:
-            child_conn.close()  # only the child holds its end now: its death is an EOF here
-        self._conn = conn
-        # Sent from a thread of its own, so a child that never reads cannot block start past its timeout.
-        threading.Thread(target=self._send_scene, args=(conn,), name="camera-rig-setup", daemon=True).start()
-        try:
-            kind, detail = self._receive(timeout_s)
-        except RendererFailedError as exc:
-            kind, detail = "error", f"the renderer process did not start: {exc}"
-        except _StoppingError:
-            kind, detail = "error", "stopped while the renderer process started"
-        if kind != "ready":
-            self.error = str(detail)
-            self._end_process()
+            self._renderer.start(self.scene, self.width, self.height, self.jpeg_quality, timeout_s)
+        except (RendererFailedError, RendererStoppingError) as exc:
+            self.error = str(exc) or "stopped while the renderer process started"
             self._close_wake()
             return False
         self._thread = threading.Thread(target=self._run, name="camera-rig", daemon=True)
         self._thread.start()
         return True
-
-    def _send_scene(self, conn) -> None:
-        with contextlib.suppress(OSError):  # the child ended (or start gave up): start reports why
-            conn.send(self.scene)
 
     def stop(self) -> None:
         """End the feeder thread and the renderer process (it finishes the render in progress first)."""
@@ -281,9 +242,14 @@ class CameraRig:
                 os.write(self._wake_w, b"x")
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
-        self._end_process()
+        if self._renderer is not None:
+            self._renderer.end()
         if not (self._thread is not None and self._thread.is_alive()):
             self._close_wake()
+
+    def _drain_wake(self) -> None:
+        with contextlib.suppress(BlockingIOError):
+            os.read(self._wake_r, 4096)
 
     def _close_wake(self) -> None:
         if self._wake_r is not None:
@@ -291,70 +257,24 @@ class CameraRig:
             os.close(self._wake_w)
             self._wake_r = self._wake_w = None
 
-    def _end_process(self) -> None:
-        """Close the pipe (the renderer ends on its EOF), wait for it, then SIGTERM, then SIGKILL."""
-        with self._end_lock:
-            if self._conn is not None:
-                self._conn.close()
-                self._conn = None
-            process = self._process
-            if process is None or process.pid is None:
-                return
-            process.join(STOP_JOIN_S)
-            if process.exitcode is None:
-                log.warning("the camera renderer process did not end by itself: terminating it")
-                process.terminate()
-                process.join(STOP_JOIN_S)
-            if process.exitcode is None:
-                process.kill()
-                process.join(STOP_JOIN_S)
-
-    # -- talking to the renderer -------------------------------------------------------------
-    def _receive(self, timeout_s: float):
-        """The renderer's next message; raises ``RendererFailedError`` if it ended, was killed or hung."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            left_s = max(0.0, deadline - time.monotonic())
-            ready = wait_ready([self._conn, self._process.sentinel, self._wake_r], timeout=left_s)
-            if self._conn in ready:
-                try:
-                    return self._conn.recv()
-                except (EOFError, OSError):
-                    self._process.join(STOP_JOIN_S)
-                    raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}") from None
-            if self._process.sentinel in ready:  # the process ended and left nothing to read
-                self._process.join(STOP_JOIN_S)
-                raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
-            if self._stop.is_set():
-                raise _StoppingError
-            if self._wake_r in ready:
-                os.read(self._wake_r, 4096)  # no request comes while one is in flight: a late byte
-            if time.monotonic() >= deadline:
-                raise RendererFailedError(f"the renderer process gave no answer in {timeout_s:g} s")
-
     def _render(self, qpos: np.ndarray, polylines) -> list[tuple[RenderedCamera, bytes]]:
         t0 = time.perf_counter()
-        self._conn.send(RenderRequest(qpos, polylines))
-        kind, detail = self._receive(RENDER_TIMEOUT_S)
-        if kind != "frames":
-            raise RendererFailedError(f"rendering failed in the renderer process: {detail}")
-        jpegs = [self._conn.recv_bytes() for _ in detail]
-        self.ipc_time_s += time.perf_counter() - t0 - sum(c.render_s + c.encode_s for c in detail)
-        self.frames_rendered += len(detail)
-        self.render_time_s += sum(c.render_s for c in detail)
-        self.encode_time_s += sum(c.encode_s for c in detail)
-        return list(zip(detail, jpegs, strict=True))
+        rendered = self._renderer.render(RenderRequest(qpos, polylines), RENDER_TIMEOUT_S)
+        cameras = [camera for camera, _jpeg in rendered]
+        self.ipc_time_s += time.perf_counter() - t0 - sum(c.render_s + c.encode_s for c in cameras)
+        self.frames_rendered += len(cameras)
+        self.render_time_s += sum(c.render_s for c in cameras)
+        self.encode_time_s += sum(c.encode_s for c in cameras)
+        return rendered
 
     # -- the feeder thread ---------------------------------------------------------------------
     def _run(self) -> None:
         """Sleep until a render is asked for (or ``stop``, or the renderer ends); render; hand it on."""
         try:
             while not (self._stop.is_set() or self._failed):
-                ready = wait_ready([self._process.sentinel, self._wake_r])
-                if self._process.sentinel in ready:  # it ended while nothing was asked of it
-                    self._process.join(STOP_JOIN_S)
-                    raise RendererFailedError(f"the renderer process ended: {_exit_reason(self._process)}")
-                os.read(self._wake_r, 4096)
+                ready = wait_ready([self._renderer.sentinel, self._wake_r])
+                self._renderer.raise_if_ended(ready)  # it may have ended while nothing was asked of it
+                self._drain_wake()
                 with self._lock:
                     request = self._request
                 if request is None or self._stop.is_set() or self._failed:
@@ -366,13 +286,9 @@ class CameraRig:
                 with self._lock:
                     self._last, self._rendered_qpos, self._rendered_version = frames, qpos, version
                     self._request = None
-        except _StoppingError:
+        except RendererStoppingError:
             return
         except Exception as exc:  # a renderer that dies takes only the cameras down, never the sim
             self._fail(str(exc) if isinstance(exc, RendererFailedError) else f"{type(exc).__name__}: {exc}")
         if self._failed:
-            self._end_process()
-
-
-class _StoppingError(Exception):
-    """``stop`` was called while the feeder waited for the renderer."""
+            self._renderer.end()
