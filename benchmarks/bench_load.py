@@ -30,7 +30,7 @@ Measured over ``--duration`` s after ``--warmup`` s, in intervals of ``--sample-
   ``/proc/<pid>/stat``; the rest of the machine from ``/proc/stat``;
 * RSS (``VmRSS`` in ``/proc/<pid>/status``) of the sim and the console at every sample, with the
   change first -> last and a least-squares slope in MB/min;
-* per tab: ``document.visibilityState``, animation frames and camera-pane image changes per second;
+* per tab: ``document.visibilityState``, animation frames and camera-pane draws (the pane worker's) per second;
 * from the sim's log: how often, and by how much sim time, the physics loop dropped its backlog
   (``physics fell X s behind``) within the window, and the warning lines of each process.
 
@@ -342,18 +342,22 @@ def helper_main(endpoint: str, n: int, mode: str) -> int:
 
 # -- browser tabs ----------------------------------------------------------------------------------
 
-#: Installed in every tab: counts animation frames and camera-pane image changes (a new blob: src).
+#: Installed in every tab: counts animation frames. Camera-pane draws are the pane worker's own
+#: count (``window.eraConsole.stats[name].drawn``, as it last posted it), over the sim's cameras.
 COUNTER_JS = """
 () => {
-  const c = (window.__load = { raf: 0, panes: 0 });
+  const c = (window.__load = { raf: 0 });
   const tick = () => { c.raf++; requestAnimationFrame(tick); };
   requestAnimationFrame(tick);
-  new MutationObserver((ms) => {
-    for (const m of ms) if ((m.target.getAttribute('src') || '').startsWith('blob:')) c.panes++;
-  }).observe(document.body, { subtree: true, attributes: true, attributeFilter: ['src'] });
 }
 """
-COUNTS_JS = "() => [window.__load.raf, window.__load.panes, performance.now(), document.visibilityState]"
+COUNTS_JS = """
+() => {
+  const sim = Object.values(window.eraConsole.stats).filter((s) => !s.predicted);
+  const drawn = sim.reduce((n, s) => n + (s.drawn || 0), 0);
+  return [window.__load.raf, drawn, performance.now(), document.visibilityState];
+}
+"""
 
 
 @contextlib.contextmanager
@@ -614,7 +618,7 @@ def report(runs: dict[str, dict], args) -> None:
             print(f"| {label} | {cells} | {sum(values) if total else '–'} |")
         print()
     if load["tabs_measured"]:
-        print("| tab | visibility | animation frames/s | camera-pane changes/s (both panes) |")
+        print("| tab | visibility | animation frames/s | camera-pane draws/s (both panes) |")
         print("|---|---|---|---|")
         for i, t in enumerate(load["tabs_measured"]):
             print(f"| {i + 1} | {t['visibility']} | {t['raf_hz']:.1f} | {t['panes_hz']:.1f} |")

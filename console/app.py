@@ -292,7 +292,11 @@ class ConsoleApp:
         self.abort_button.on_click(lambda _e: self.client.abort_cut())
         with gui.add_folder("Preview", expand_by_default=False):
             self.preview_speedup = gui.add_slider(
-                "Speed-up", min=1.0, max=20.0, step=1.0, initial_value=PREVIEW_SPEEDUP,
+                "Speed-up",
+                min=1.0,
+                max=20.0,
+                step=1.0,
+                initial_value=PREVIEW_SPEEDUP,
                 hint="how much faster than planned the preview plays",
             )
             self.preview_button = gui.add_button(

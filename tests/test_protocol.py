@@ -37,8 +37,8 @@ MALFORMED = [
     ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, NaN, 0]}', "'end[1]' holds NaN"),
     ("joints", b'{"position": [1e999, 0, 0, 0, 0, 0]}', "NaN or infinity"),
     # An integer no float holds (float() raises OverflowError), and one past Python's digit limit.
-    ("joints", b'{"seq": 7, "position": [1' + b"0" * 400 + b', 0, 0, 0, 0, 0]}', "401 digits: no float holds it"),
-    ("joints", b'{"position": [1' + b"0" * 5000 + b', 0, 0, 0, 0, 0]}', "not valid UTF-8 JSON"),
+    ("joints", b'{"seq": 7, "position": [1' + b"0" * 400 + b", 0, 0, 0, 0, 0]}", "401 digits: no float holds it"),
+    ("joints", b'{"position": [1' + b"0" * 5000 + b", 0, 0, 0, 0, 0]}", "not valid UTF-8 JSON"),
     ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, 0, 0], "speed": 1' + b"0" * 400 + b"}", "no float"),
     ("joints", b'{"stamp": 1' + b"0" * 400 + b', "position": [0, 0, 0, 0, 0, 0]}', "'stamp' holds an integer"),
     ("joints", b'{"position": [1e308, 0, 0, 0, 0, 0]}', "joint1=1e+308 not in [-1.571, 1.571]"),
