@@ -3,8 +3,9 @@
 #   docker build -f docker/Dockerfile --target sim     -t era-teleop-sim .
 #   docker build -f docker/Dockerfile --target console -t era-teleop-console .
 #
-# (docker/compose.yaml builds both.) One base stage holds Python and the installed package, so the
-# two targets share its layers; only the sim adds the EGL libraries its cameras render with.
+# (docker/compose.yaml builds both.) One base stage holds Python and the installed package, and one
+# gl stage adds the EGL libraries MuJoCo renders with offscreen, so the two targets share its layers:
+# the sim renders its cameras, the console its predicted tool view (the camera at the commanded pose).
 
 FROM python:3.11-slim-bookworm AS base
 
@@ -22,7 +23,7 @@ COPY . /opt/era
 RUN pip install /opt/era && rm -rf /opt/era
 
 
-FROM base AS sim
+FROM base AS gl
 # Off-screen rendering with EGL through Mesa (llvmpipe when there is no GPU): the GLVND EGL loader,
 # Mesa's EGL vendor library and its DRI drivers, and libOpenGL, which PyOpenGL loads first on EGL.
 # libglib2.0-0 is cheap insurance for OpenCV's JPEG encoder wheels.
@@ -31,15 +32,17 @@ RUN apt-get update \
     && rm -rf /var/lib/apt/lists/*
 ENV MUJOCO_GL=egl \
     PYOPENGL_PLATFORM=egl
+
+
+FROM gl AS sim
 USER era
 # Zenoh traffic only (no port of its own to publish: it connects out to the router).
 ENTRYPOINT ["era-sim"]
 CMD ["--help"]
 
 
-FROM base AS console
-# The console draws the scene with viser (in the browser) and renders nothing itself: no GL here.
-ENV MUJOCO_GL=disable
+FROM gl AS console
+# The 3D scene is drawn by viser in the browser; MuJoCo renders only the predicted tool view here.
 USER era
 EXPOSE 8080
 ENTRYPOINT ["era-console"]

@@ -41,7 +41,7 @@ from multiprocessing.connection import wait as wait_ready
 
 import numpy as np
 
-from era_common import render_process
+from era_common import gl, render_process
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.model import SceneModel
 from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError
@@ -216,7 +216,12 @@ class CameraRig:
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self, timeout_s: float = 60.0) -> bool:
-        """Start the renderer process and wait until it can render; False (``error`` set) if it cannot."""
+        """Start the renderer process and wait until it can render; False (``error`` set) if it cannot
+        (and none is started where ``MUJOCO_GL`` turns rendering off)."""
+        disabled = gl.rendering_disabled_reason()
+        if disabled is not None:
+            self.error = disabled
+            return False
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)  # submit_state never blocks on it

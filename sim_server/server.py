@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 import zenoh
 
-from era_common import protocol
+from era_common import gl, protocol
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.cut import CutInfeasible, plan_cut
 from era_common.kinematics import DH_TABLE, JOINT_NAMES
@@ -237,9 +237,11 @@ class SimServer:
             self.cameras_active = True
             log.info("cameras %s at %g fps, %dx%d", ", ".join(rig.names), c.camera_fps, c.camera_width, c.camera_height)
         else:
-            hint = f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs libegl1 libegl-mesa0 libgl1-mesa-dri"
-            log.warning("cameras unavailable, running without them: %s (%s)", rig.error, hint)
-            self.event("warning", "camera_unavailable", f"camera rendering unavailable: {rig.error} ({hint})")
+            reason = rig.error
+            if "MUJOCO_GL=" not in reason:
+                reason += f" (MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs {gl.EGL_PACKAGES})"
+            log.warning("cameras unavailable, running without them: %s", reason)
+            self.event("warning", "camera_unavailable", f"camera rendering unavailable: {reason}")
 
     @property
     def session(self) -> zenoh.Session:

@@ -178,3 +178,24 @@ def console_frame(url: str, match, timeout_s: float = 15.0, with_image: bool = T
             header, jpeg = decode_frame(message)
             if match(header) and (jpeg or not with_image):
                 return header, jpeg
+
+
+def ppid_and_state(pid: int) -> tuple[int, str] | None:
+    """(parent pid, state letter) of a process from ``/proc``, None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return int(fields[1]), fields[0]
+
+
+def renderer_children(pid: int) -> list[int]:
+    """The spawned renderer processes below ``pid`` (multiprocessing's resource tracker is not one)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit() and (st := ppid_and_state(int(entry))) is not None and st[0] == pid:
+            with contextlib.suppress(OSError), open(f"/proc/{entry}/cmdline", "rb") as f:
+                if b"spawn_main" in f.read():
+                    out.append(int(entry))
+    return out

@@ -6,7 +6,6 @@ only what changed, and tells each frame's camera pose.
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import json
 import os
@@ -33,6 +32,8 @@ from tests.helpers import (
     client_for,
     console_frame,
     free_port,
+    ppid_and_state,
+    renderer_children,
     running_server,
     skip_unless,
     start_sim_process,
@@ -113,18 +114,8 @@ def test_a_third_camera_is_rendered_published_listed_and_shown(three_camera_scen
 SMALL = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
 
 
-def _ppid_and_state(pid: int) -> tuple[int, str] | None:
-    """(parent pid, state letter) of a process from ``/proc``, None once it is gone."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            fields = f.read().rsplit(")", 1)[1].split()
-    except OSError:
-        return None
-    return int(fields[1]), fields[0]
-
-
 def _gone(pid: int) -> bool:
-    st = _ppid_and_state(pid)
+    st = ppid_and_state(pid)
     return st is None or st[1] == "Z"  # a zombie has exited (whoever adopted it reaps it)
 
 
@@ -135,28 +126,17 @@ def _wait(predicate, timeout_s: float, what: str) -> None:
         time.sleep(0.05)
 
 
-def _renderer_children(pid: int) -> list[int]:
-    """The spawned renderer processes below ``pid`` (multiprocessing's resource tracker is not one)."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit() and (st := _ppid_and_state(int(entry))) is not None and st[0] == pid:
-            with contextlib.suppress(OSError), open(f"/proc/{entry}/cmdline", "rb") as f:
-                if b"spawn_main" in f.read():
-                    out.append(int(entry))
-    return out
-
-
 def test_the_renderer_process_starts_and_stops_with_the_server():
     with running_server(LinkSettings(0.0, 0.0), **SMALL) as (server, ep), client_for(ep) as client:
         rig = server._camera_rig
         skip_unless(rig is not None, "camera rendering unavailable on this machine")
         pid = rig.pid
-        assert pid != os.getpid() and _ppid_and_state(pid)[0] == os.getpid()
-        assert _renderer_children(os.getpid()) == [pid]
+        assert pid != os.getpid() and ppid_and_state(pid)[0] == os.getpid()
+        assert renderer_children(os.getpid()) == [pid]
         with open(f"/proc/{pid}/stat") as f:  # proc(5) field 19: nice; short of cores, the physics goes first
             assert int(f.read().rsplit(")", 1)[1].split()[16]) == min(19, os.nice(0) + RENDERER_NICE)
         client.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=20)
-    assert _gone(pid) and _renderer_children(os.getpid()) == []
+    assert _gone(pid) and renderer_children(os.getpid()) == []
 
 
 def test_the_renderer_of_era_sim_ends_when_era_sim_is_killed():
@@ -164,7 +144,7 @@ def test_the_renderer_of_era_sim_ends_when_era_sim_is_killed():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with Program(start_sim_process(endpoint, "--camera-size", "64x48"), "era-sim") as sim:
         sim.wait_line("cameras tool, base")
-        [renderer] = _renderer_children(sim.proc.pid)
+        [renderer] = renderer_children(sim.proc.pid)
         sim.kill()
         _wait(lambda: _gone(renderer), 15, "the renderer process ending after its parent was killed")
 

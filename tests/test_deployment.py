@@ -22,6 +22,7 @@ import yaml
 import zenoh
 
 from console.cli import build_parser as console_parser
+from era_common.gl import EGL_PACKAGES
 from era_common.zenoh_session import options_from_args
 from sim_server.cli import build_parser as sim_parser
 from tests.helpers import free_port
@@ -170,7 +171,7 @@ def test_the_router_config_opens_with_the_dictionary_and_endpoint_moved(tmp_path
         assert str(router.info.zid())
 
 
-def test_the_images_run_the_programs_as_a_non_root_user_with_egl_for_the_sim():
+def test_the_images_run_the_programs_as_a_non_root_user_with_egl_for_both():
     stages = dockerfile_stages()
     assert stages["base"][0].split()[1] == "python:3.11-slim-bookworm"
     # a plain install (the model ships in the package), the source tree removed after it
@@ -178,10 +179,12 @@ def test_the_images_run_the_programs_as_a_non_root_user_with_egl_for_the_sim():
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     for name, (program, _parser) in PROGRAMS.items():
         stage = stages[name]
-        assert stage[0].split()[1] == "base"
+        assert stage[0].split()[1] == "gl"  # EGL: the sim's cameras, the console's predicted view
+        assert not any("MUJOCO_GL" in line for line in stage)  # the gl stage's, not turned off
         assert f'ENTRYPOINT ["{program}"]' in stage and program in scripts
         users = [line.split()[1] for line in stage if line.startswith("USER ")]
         assert users and users[-1] not in ("root", "0")
-    apt = next(line for line in stages["sim"] if "apt-get install" in line).split()
-    assert {"libegl1", "libegl-mesa0", "libgl1-mesa-dri"} <= set(apt)
-    assert "ENV MUJOCO_GL=egl PYOPENGL_PLATFORM=egl" in " ".join(" ".join(stages["sim"]).split())
+    assert stages["gl"][0].split()[1] == "base"
+    apt = next(line for line in stages["gl"] if "apt-get install" in line).split()
+    assert set(EGL_PACKAGES.split()) <= set(apt)  # what era_common.gl tells a user to install
+    assert "ENV MUJOCO_GL=egl PYOPENGL_PLATFORM=egl" in " ".join(" ".join(stages["gl"]).split())

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, free_port, running_server, start_sim_process
+from tests.helpers import client_for, free_port, renderer_children, running_server, start_sim_process
 
 UP, DOWN = 0.3, 0.3
 
@@ -218,13 +218,14 @@ def test_server_without_gl_runs_with_cameras_off():
         with client_for(f"tcp/127.0.0.1:{port}") as client:
             client.wait_for(lambda c: c.state() is not None, timeout=30)
             assert client.info()["cameras"] == []
+            assert renderer_children(proc.pid) == []  # none started where MUJOCO_GL turns rendering off
             seq = client.move_joints([0.1, 0, 0, 0, 0, 0])
             client.wait_for_event("accepted", ref_seq=seq, timeout=10)
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=5)
     output = proc.stdout.read()
-    assert "cameras unavailable" in output
+    assert "cameras unavailable, running without them: MUJOCO_GL=disable turns MuJoCo's rendering off" in output
     assert json.dumps("camera_unavailable").strip('"') in output
 
 
