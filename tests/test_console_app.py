@@ -79,7 +79,7 @@ def test_the_preview_plays_the_plan_on_the_ghost_and_sends_nothing():
             rest = app.scene.ghost_q.copy()
             sent = len(console_client.sent_commands())
             seen: list[np.ndarray] = []
-            app.preview_speedup.value = 20.0
+            app.preview_speedup.value = 5.0  # fast, yet the cut's ends last a few 20 ms samples
             app._toggle_preview()
             wait_until(lambda: app.previewing, 5, "the preview")
             while app.previewing:

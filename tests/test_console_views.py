@@ -344,7 +344,7 @@ def test_cut_plots_follow_a_cut_and_are_cleared_by_the_next(rig):
                 if task["state"] in ("done", "aborted", "failed") and task["stamp"] > 0:
                     break
                 assert time.monotonic() < deadline, task
-                time.sleep(0.5)
+                time.sleep(0.05)  # the cutting phase lasts about a second here: sample it often
             assert task["state"] == "done", task
             client.wait_for_event("cut_done", timeout=5, after=after)
             watcher.wait_for(lambda c: any(e["code"] == "cut_done" for e in c.events(5)), timeout=5)

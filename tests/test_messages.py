@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -151,6 +152,11 @@ def test_every_message_of_a_real_run_fits_its_schema(scene):
 
             subscriber = session.declare_subscriber(keys.telemetry, record)
             client.wait_for(lambda c: c.state() is not None and c.task() is not None, timeout=20)
+            # The events below are one-shot: send them once this session hears the telemetry itself.
+            deadline = time.monotonic() + 20
+            while "joint_states" not in seen:
+                assert time.monotonic() < deadline, "the subscriber heard no telemetry"
+                time.sleep(0.02)
             reply = client.claim_authority()
             assert schema_errors(reply, load("sim.authority.reply.json")) == []
             assert schema_errors(client.authority(), load("sim.authority.json")) == []

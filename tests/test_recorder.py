@@ -85,8 +85,15 @@ def session(tmp_path_factory):
     with Program(start_sim_process(endpoint, *sim_args), "era-sim") as sim, client_for(endpoint) as client:
         client.wait_for(lambda c: c.state() is not None and c.latest_frame("tool") is not None, timeout=90)
         blanket = Blanket.from_json(client.info()["blanket"])
+        peers_before = len(client._session.info.peers_zid())  # the sim
         with program("record", "-o", str(path), "--connect", endpoint) as recorder:
             recorder.wait_line("era-record: recording")
+            # Peers do not forward for each other: the client's own puts (link, cut) reach the
+            # recorder only once gossip gave the two a transport of their own.
+            deadline = time.monotonic() + 30
+            while len(client._session.info.peers_zid()) <= peers_before:
+                assert time.monotonic() < deadline, "the client never got a transport to the recorder"
+                time.sleep(0.05)
             t_recording = time.time()
             client.wait_for(lambda c: c.state()["stamp"] > t_recording + 0.5, timeout=10)  # telemetry recorded
             assert client.claim_authority()["granted"]
@@ -316,11 +323,9 @@ def test_replay_plays_the_cut_to_done_with_ages_as_live_and_never_executes_a_tel
             assert "not executed" in client.wait_for_event("rejected", ref_seq=seq, timeout=10)["message"]
             # Pause and resume through the control key.
             client._session.put("replay/replay/control", b'{"action": "pause"}')
-            wait_status(client, "paused")
-            time.sleep(0.3)  # what was on its way when it paused lands
-            held = client.state()["seq"]
+            paused = wait_status(client, "paused")
             time.sleep(0.5)
-            assert client.state()["seq"] == held
+            assert wait_status(client, "paused")["messages"] == paused["messages"]  # nothing went out
             client._session.put("replay/replay/control", b'{"action": "resume"}')
             wait_status(client, "playing")
             client.wait_for(lambda c: c.task() is not None and c.task()["state"] == "done", timeout=60)

@@ -272,11 +272,21 @@ def test_a_joint_command_from_ros_moves_the_arm_when_the_bridge_holds_authority_
         listener = lambda kind, body: states.append(body) if kind == "joint_states" else None  # noqa: E731
         watcher.add_listener(listener)
         tfs.messages.clear()
-        wait_until(lambda: len(tfs.messages) >= 5, 10, "/tf messages")
+
+        def matched():
+            """The first /tf since the clear whose stamp is one of the states heard since the listener."""
+            heard = list(states)
+            for tf in list(tfs.messages):
+                stamp = _stamp(tf.transforms[0])
+                for body in heard:
+                    if abs(body["stamp"] - stamp) < 1e-6:
+                        return tf, body
+            return None
+
+        # A /tf already on its way through the bridge when the listener was added has no state here.
+        wait_until(lambda: matched() is not None, 30, "a /tf message matching a joint state")
         watcher.remove_listener(listener)
-        tf = tfs.messages[2]
-        stamp = _stamp(tf.transforms[0])
-        state = next(body for body in states if abs(body["stamp"] - stamp) < 1e-6)
+        tf, state = matched()
     finally:
         publisher.close()
         events_sub.close()

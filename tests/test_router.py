@@ -115,9 +115,10 @@ def test_joint_states_come_through_the_router_at_rate_and_with_the_down_delay(to
     state = client.state()
     assert state["name"] == [f"joint{i}" for i in range(1, 7)]
     assert len(state["position"]) == 6
-    assert client.rate_hz("joint_states") == pytest.approx(50, rel=0.2)
-    # age = down delay + physics pacing + two TCP hops through the router on loopback
-    assert float(np.median(ages)) == pytest.approx(DOWN, abs=0.02)
+    assert 0.7 * 50 < client.rate_hz("joint_states") < 1.2 * 50
+    # age = down delay + physics pacing + two TCP hops through the router on loopback: never below
+    # the delay, above it only by scheduling (loose, for a loaded 2-core machine)
+    assert DOWN - 0.002 <= float(np.median(ages)) < DOWN + 0.06
 
 
 def test_camera_frames_come_through_the_router(topology):

@@ -24,20 +24,21 @@ class InjectedFaultError(RuntimeError):
     pass
 
 
-def test_a_dead_physics_thread_is_reported_and_makes_era_sim_exit_non_zero():
-    """era-sim whose physics step raises 2 s after its first: a server_failed event, a log line, exit code 1."""
+def test_a_dead_physics_thread_is_reported_and_makes_era_sim_exit_non_zero(tmp_path):
+    """era-sim whose physics step raises once the test says so (a file appears, after the client
+    hears telemetry): a server_failed event, a log line, exit code 1."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    trigger = tmp_path / "fail-now"
     script = textwrap.dedent(
         f"""
-        import sys, time
+        import os, sys
         from sim_server import cli
         from sim_server.arm import ArmSimulation
 
-        step, first_step_s = ArmSimulation.step, []
+        step = ArmSimulation.step
 
         def failing_step(self, *args, **kwargs):
-            first_step_s[:] = first_step_s or [time.monotonic()]
-            if time.monotonic() - first_step_s[0] > 2.0:
+            if os.path.exists({str(trigger)!r}):
                 raise RuntimeError("injected fault in the physics step")
             return step(self, *args, **kwargs)
 
@@ -49,6 +50,7 @@ def test_a_dead_physics_thread_is_reported_and_makes_era_sim_exit_non_zero():
     try:
         with client_for(endpoint) as client:
             client.wait_for(lambda c: c.state() is not None, timeout=30)
+            trigger.touch()  # only now: the client is subscribed, so the one-shot event reaches it
             failed = client.wait_for_event("server_failed", timeout=30)
         out, _ = proc.communicate(timeout=20)
     finally:
