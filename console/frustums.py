@@ -137,7 +137,7 @@ class CameraFrustums:
             for i, spec in enumerate(scene_model.cameras):
                 handle = server.scene.add_camera_frustum(
                     f"{FRUSTUMS_ROOT}/{spec.name}",
-                    fov=math.radians(scene_model.camera_info(spec.name)["fovy"]),
+                    fov=math.radians(scene_model.camera_fovy_deg(spec.name)),
                     aspect=DEFAULT_WIDTH_PX / DEFAULT_HEIGHT_PX,
                     scale=scale_m,
                     thickness=FRUSTUM_THICKNESS_M,

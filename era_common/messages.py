@@ -17,6 +17,7 @@ from typing import Annotated, Any, ClassVar, Literal
 
 from era_common.codec import Bounds, Message, wire
 from era_common.kinematics import N_JOINTS
+from era_common.link_settings import LinkSettings
 
 #: Largest ``seq``: what a signed 64-bit counter holds.
 MAX_SEQ = 2**63 - 1
@@ -192,6 +193,62 @@ class Event(Telemetry):
     ref: EventRef | None = wire(doc="the telecommand answered, or null", default=None)
     authority: AuthorityState | None = wire(doc="authority events: the new holder", required=False)
     result: dict[str, Any] | None = wire(doc="cut_done: the cut quality figures", required=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointInfo(Message):
+    """One joint of ``P/sim/info``: its name and the limits the sim enforces (the model's ranges)."""
+
+    name: Name = wire()
+    lower_rad: float = wire("lower", "lower limit (rad)")
+    upper_rad: float = wire("upper", "upper limit (rad)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DHRow(Message):
+    """One row of the arm's standard Denavit-Hartenberg table (``era_common.kinematics.DH_TABLE``)."""
+
+    theta_offset_rad: float = wire("theta_offset", "joint angle offset: theta = q + theta_offset (rad)")
+    d_m: float = wire("d", "offset along the previous z (m)")
+    a_m: float = wire("a", "length along the new x (m)")
+    alpha_rad: float = wire("alpha", "twist about the new x (rad)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CameraInfo(Message):
+    """One camera of ``P/sim/info``: what its frames on ``P/tm/camera/<name>`` are."""
+
+    name: Name = wire(doc="the wire name (P/tm/camera/<name>)")
+    fovy_deg: Annotated[float, Bounds(minimum=0.0, maximum=180.0)] = wire("fovy", "vertical field of view (deg)")
+    width_px: Pixels = wire("width", "image width (px)")
+    height_px: Pixels = wire("height", "image height (px)")
+    fps: float = wire(doc="the most frames per second it sends")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimInfo(Message):
+    """``P/sim/info``: what the sim server runs (a get's reply).
+
+    A replay (``R/sim/info``) adds ``replay``: ``{"file", "original_prefix"}``.
+    """
+
+    version: str = wire(doc="the protocol version (docs/protocol.md)")
+    prefix: Name = wire(doc="the key prefix P of every key")
+    joints: Annotated[tuple[JointInfo, ...], Bounds(length=N_JOINTS)] = wire(doc="joint1..joint6, D-H order")
+    dh: Annotated[tuple[DHRow, ...], Bounds(length=N_JOINTS)] = wire(doc="the D-H table, joint1..joint6")
+    cameras: tuple[CameraInfo, ...] = wire(doc="the cameras it publishes; empty when they are off")
+    blanket: dict[str, Any] = wire(
+        doc="the MLI blanket: center, normal, u, v (world frame; m, unit vectors), size [u, v] (m), thickness (m)"
+    )
+    link: LinkSettings = wire(doc="the link settings (as P/sim/link)")
+    authority: AuthorityState = wire(doc="who holds command authority (as P/sim/authority)")
+    state_rate_hz: float = wire("state_rate", "joint states per second it sends (Hz)")
+    speed: float = wire(doc="sim time per wall time it is asked to keep (1: real time)")
+    real_time_factor: float = wire(doc="sim time per wall time it kept, measured (0 until measured)")
+    link_stats: dict[str, Any] = wire(
+        doc="per queue (uplink, downlink, camera_downlink): queued, queued_bytes, pushed, dropped_loss, "
+        "dropped_overflow"
+    )
 
 
 #: Every telemetry message, by its key after ``P/tm/``.

@@ -170,9 +170,9 @@ class SceneModel:
     def _mjcf_camera_names(self) -> list[str]:
         return [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
 
-    def camera_info(self, name: str) -> dict:
-        """``{"name", "fovy"}`` of a wire camera (fovy in degrees, as MJCF)."""
-        return {"name": name, "fovy": float(self.model.cam_fovy[self.camera_ids[name]])}
+    def camera_fovy_deg(self, name: str) -> float:
+        """The vertical field of view of a wire camera (deg, as MJCF)."""
+        return float(self.model.cam_fovy[self.camera_ids[name]])
 
     def forbidden_contacts(self, data: mujoco.MjData) -> list[tuple[str, str]]:
         """Active contacts between an arm body and a spacecraft body, as (arm geom, other geom) names.

@@ -43,6 +43,7 @@ def schemas() -> dict[str, dict[str, Any]]:
     )
     for prop in out["sim.link.json"]["properties"].values():
         prop.setdefault("minimum", 0.0)  # every link range starts at 0 (LinkSettings checks it)
+    out["sim.info.json"] = json_schema(messages.SimInfo, title="P/sim/info")
     out["sim.authority.json"] = json_schema(messages.AuthorityState, title="P/sim/authority")
     out["sim.authority.request.json"] = json_schema(messages.AuthorityRequest, title="P/sim/authority request")
     out["sim.authority.reply.json"] = json_schema(messages.AuthorityReply, title="P/sim/authority reply")

@@ -90,26 +90,10 @@ def telecommand_schema(name: str) -> dict[str, Any]:
 
 
 def sim_info_schema() -> dict[str, Any]:
-    """The ``P/sim/info`` reply (docs/protocol.md): its link and authority parts are the contract's schemas."""
-    return {
-        "$schema": SCHEMA_DIALECT,
-        "title": "P/sim/info",
-        "description": "The P/sim/info reply (docs/protocol.md), recorded at start and after every reset, "
-        "authority or link change.",
-        "type": "object",
-        "properties": {
-            "version": {"type": "string"},
-            "prefix": {"type": "string"},
-            "joints": {"type": "array", "items": {"type": "object"}},
-            "dh": {"type": "array", "items": {"type": "object"}},
-            "cameras": {"type": "array", "items": {"type": "object"}},
-            "blanket": {"type": "object"},
-            "link": _without_dialect(wire_schemas()["P/sim/link"]),
-            "authority": _without_dialect(wire_schemas()["P/sim/authority"]),
-        },
-        "required": ["version", "prefix", "joints", "dh", "cameras", "blanket", "link", "authority"],
-        "additionalProperties": True,
-    }
+    """The ``P/sim/info`` reply's schema (the contract's, ``SimInfo``), saying when the recorder records it."""
+    schema = wire_schemas()["P/sim/info"]
+    when = "Recorded at start and after every reset, authority or link change."
+    return schema | {"description": f"{schema['description']} {when}"}
 
 
 SIM_RESET_SCHEMA = {

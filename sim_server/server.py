@@ -45,9 +45,13 @@ from era_common.messages import (
     AuthorityState,
     BlanketState,
     CameraAttachment,
+    CameraInfo,
+    DHRow,
     Event,
     EventRef,
+    JointInfo,
     JointStates,
+    SimInfo,
     TaskStatus,
     Telemetry,
     ToolPose,
@@ -68,7 +72,10 @@ log = logging.getLogger("era.sim")
 TASK_RATE_HZ = 10.0  # task telemetry while a task runs (contract: >= 5 Hz)
 IDLE_RATE_HZ = 1.0  # task and blanket telemetry otherwise
 MAX_CATCHUP_S = 0.25  # beyond this lag the loop drops the backlog instead of racing
-CAMERA_SNAPSHOT_PERIOD_S = 0.01
+#: The longest time between two offers of the state to the cameras (s): a frame shows state at most
+#: this old. Offers fall on joint-state ticks whenever those come this often (50 Hz: every 20 ms), so
+#: every rendered frame's ``sim_time`` is that of a joint state sent: a ground tool pairs the two exactly.
+MAX_CAMERA_SNAPSHOT_PERIOD_S = 0.02
 MAX_JOINT_OFFSET_RAD = np.radians(10.0)  # a model error to study, not a different arm
 EVENT_LOG_LEVELS = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
 
@@ -331,10 +338,12 @@ class SimServer:
         dt = self.sim.dt_s
         speed = self.config.speed
         state_every = max(1, round(1.0 / (self.config.state_rate_hz * dt)))
-        # Offer the cameras the state every 10 ms: at each camera period the rig hands the last frames on
-        # unchanged from here (about 0.1 ms) or wakes its feeder to have them rendered in the renderer
-        # process, so a frame shows at most 10 ms old state.
-        camera_every = max(1, round(CAMERA_SNAPSHOT_PERIOD_S / dt))
+        # Offer the cameras the state on joint-state ticks (or, with joint states rarer than
+        # MAX_CAMERA_SNAPSHOT_PERIOD_S, that often): at each camera period the rig hands the last
+        # frames on unchanged from here (about 0.1 ms) or wakes its feeder to have them rendered in
+        # the renderer process.
+        snapshot_every = max(1, round(MAX_CAMERA_SNAPSHOT_PERIOD_S / dt))
+        camera_every = state_every if state_every <= snapshot_every else snapshot_every
         task_every = round(1.0 / (TASK_RATE_HZ * dt))
         idle_every = round(1.0 / (IDLE_RATE_HZ * dt))
         tick = 0
@@ -645,32 +654,36 @@ class SimServer:
         return self.link.settings.to_json()
 
     def info(self) -> dict:
-        """The ``P/sim/info`` reply."""
+        """The ``P/sim/info`` reply (``SimInfo``)."""
         c = self.config
-        return {
-            "version": protocol.PROTOCOL_VERSION,
-            "prefix": self.keys.prefix,
-            "joints": [
-                {"name": n, "lower": float(lo), "upper": float(hi)}
-                for n, lo, hi in zip(JOINT_NAMES, self.scene.joint_lower_rad, self.scene.joint_upper_rad, strict=True)
-            ],
-            "dh": [
-                {"theta_offset": r.theta_offset_rad, "d": r.d_m, "a": r.a_m, "alpha": r.alpha_rad} for r in DH_TABLE
-            ],
-            "cameras": [
-                self.scene.camera_info(name) | {"width": c.camera_width, "height": c.camera_height, "fps": c.camera_fps}
-                for name in self.scene.camera_ids
-            ]
-            if self.cameras_active
-            else [],
-            "blanket": self.scene.blanket.to_json(),
-            "link": self.link_json(),
-            "authority": self.authority.to_json(),
-            "state_rate": c.state_rate_hz,
-            "speed": c.speed,
-            "real_time_factor": self.real_time_factor,
-            "link_stats": self.link.stats(),
-        }
+        cameras = [
+            CameraInfo(
+                name=name,
+                fovy_deg=self.scene.camera_fovy_deg(name),
+                width_px=c.camera_width,
+                height_px=c.camera_height,
+                fps=c.camera_fps,
+            )
+            for name in self.scene.camera_ids
+        ]
+        joints = zip(JOINT_NAMES, self.scene.joint_lower_rad, self.scene.joint_upper_rad, strict=True)
+        return SimInfo(
+            version=protocol.PROTOCOL_VERSION,
+            prefix=self.keys.prefix,
+            joints=tuple(JointInfo(name=n, lower_rad=float(lo), upper_rad=float(hi)) for n, lo, hi in joints),
+            dh=tuple(
+                DHRow(theta_offset_rad=r.theta_offset_rad, d_m=r.d_m, a_m=r.a_m, alpha_rad=r.alpha_rad)
+                for r in DH_TABLE
+            ),
+            cameras=tuple(cameras) if self.cameras_active else (),
+            blanket=self.scene.blanket.to_json(),
+            link=self.link.settings,
+            authority=self._authority_state(),
+            state_rate_hz=c.state_rate_hz,
+            speed=c.speed,
+            real_time_factor=self.real_time_factor,
+            link_stats=self.link.stats(),
+        ).to_json()
 
     # -- telemetry ---------------------------------------------------------------------------
     def _next_seq(self, key: str) -> int:

@@ -65,7 +65,7 @@ def test_the_builder_places_a_third_camera_and_leaves_the_two_where_they_were(th
         assert m.cam_fovy[mine] == packaged.cam_fovy[theirs]
     side = three_camera_scene.camera_ids["side"]
     np.testing.assert_allclose(m.cam_pos[side], SIDE.position_m, atol=1e-9)
-    assert three_camera_scene.camera_info("side") == {"name": "side", "fovy": 50.0}
+    assert three_camera_scene.camera_fovy_deg("side") == 50.0
     # The side camera looks along -z of its frame, at the point it was given.
     data = mujoco.MjData(m)
     mujoco.mj_forward(m, data)
@@ -266,6 +266,12 @@ def test_the_attachment_carries_the_cameras_world_pose_in_the_state_rendered(wat
         return [(m, q_at[m["sim_time"]]) for m, _ in found if not m["unchanged"] and m["sim_time"] in q_at]
 
     _wait(lambda: all(len(exact_matches(n)) >= 3 for n in CAMERA_NAMES), 30, "frames with a matching joint state")
+    # Cameras are offered the state on joint-state ticks: every render's state is one telemetered.
+    with frames.lock:
+        q_at = dict(frames.q_at)
+    for name in CAMERA_NAMES:
+        renders = [m for m, _ in frames.of(name, mark[name]) if not m["unchanged"] and m["sim_time"] <= max(q_at)]
+        assert renders and all(m["sim_time"] in q_at for m in renders), name
     for spec in CAMERAS:
         cam = server.scene.camera_ids[spec.name]
         for meta, q in exact_matches(spec.name):

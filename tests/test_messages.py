@@ -161,6 +161,9 @@ def test_every_message_of_a_real_run_fits_its_schema(scene):
             assert schema_errors(reply, load("sim.authority.reply.json")) == []
             assert schema_errors(client.authority(), load("sim.authority.json")) == []
             assert schema_errors(client.link(), load("sim.link.json")) == []
+            info = client.info()
+            assert schema_errors(info, load("sim.info.json")) == []
+            assert messages.SimInfo.from_json(info).to_json() == info  # typed both ways, nothing lost
             accepted = client.move_joints([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
             rejected = client.abort_cut()  # no cut runs
             b = scene.blanket
