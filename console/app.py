@@ -165,6 +165,8 @@ class ConsoleApp:
         self._stop.set()
         self._preview_stop.set()
         self._thread.join(timeout=2.0)
+        if self._preview is not None:
+            self._preview.join(timeout=2.0)  # it puts the ghost back: before viser stops
         self.gizmo.close()
         self.recorder.close()  # a recording in progress ends with a whole file
         self.prediction.close()
@@ -549,11 +551,11 @@ class ConsoleApp:
                     f"Preview: **{frames[k][1]}** · {t:.1f} of {times[-1]:.1f} s planned ({speedup:g}×)",
                 )
         finally:
-            self.previewing = False
             self.preview_button.label = "Preview cut"
             _set_content(self.preview_status, "")
             self.scene.set_ghost(self._ghost_q)
             self.scene.set_ghost_visible(was_visible)
+            self.previewing = False  # last: whoever reads it false sees the ghost back on the sliders
 
     def _start_cut(self) -> None:
         result = self.gizmo.result
