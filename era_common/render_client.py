@@ -26,7 +26,11 @@ from era_common.render_process import RenderedCamera, RenderRequest
 
 log = logging.getLogger(__name__)
 
-#: How long ``end`` waits for the process to end by itself, then after SIGTERM (s).
+#: How long ``end`` waits for the process to end by itself on the pipe's EOF before it sends SIGTERM
+#: (s). An idle renderer exits at once on the EOF; one still rendering finishes first, and at nice +5
+#: on busy cores that can take longer than a program's shutdown should. It holds nothing to save.
+STOP_GRACE_S = 0.25
+#: How long ``end`` waits after SIGTERM, then after SIGKILL, and a failure's reaping (s).
 STOP_JOIN_S = 1.0
 
 
@@ -188,9 +192,11 @@ class RendererClient:
             process = self._process
             if process is None or process.pid is None or process.exitcode is not None:
                 return
-            process.join(STOP_JOIN_S)
+            process.join(STOP_GRACE_S)
             if process.exitcode is None:
-                log.warning("the %s process did not end by itself: terminating it", self.name)
+                log.info(
+                    "the %s process did not end within %g s of its pipe's end: terminating it", self.name, STOP_GRACE_S
+                )
                 process.terminate()
                 process.join(STOP_JOIN_S)
             if process.exitcode is None:

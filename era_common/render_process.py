@@ -16,10 +16,10 @@ same model, not a reload of a file; its ``cameras`` are the ones rendered), make
 * child -> parent: ``("frames", [RenderedCamera, ...])`` followed by one ``send_bytes`` per camera,
   the JPEGs in the same order; or ``("failed", reason)`` when rendering raised, and it ends.
 
-It ends by itself when the pipe reaches EOF (the parent closed it or died) or when its parent
-process is gone, and it ignores SIGINT (a Ctrl-C in a terminal reaches the whole process group;
-the parent decides when its renderer stops). It runs at a lower priority than its parent
-(``RENDERER_NICE``): short of cores, the physics (or the console) goes first.
+It ends by itself when the pipe reaches EOF (the parent closed it or died: at once, with
+``os._exit``) or when its parent process is gone, and it ignores SIGINT (a Ctrl-C in a terminal
+reaches the whole process group; the parent decides when its renderer stops). It runs at a lower
+priority than its parent (``RENDERER_NICE``): short of cores, the physics (or the console) goes first.
 """
 
 from __future__ import annotations
@@ -180,7 +180,10 @@ def serve(conn, width: int, height: int, jpeg_quality: int, parent_pid: int) -> 
             try:
                 request = conn.recv()
             except EOFError:
-                return  # the parent closed the pipe (stopping) or died
+                # The parent closed the pipe (stopping) or died. Exit at once: nothing here needs
+                # saving, the kernel frees the GL context with the process, and every step of an
+                # interpreter's teardown at nice +5 on busy cores is time the parent's shutdown waits.
+                os._exit(0)
             try:
                 cameras, jpegs = renderer.render(request)
             except Exception as exc:
@@ -190,7 +193,7 @@ def serve(conn, width: int, height: int, jpeg_quality: int, parent_pid: int) -> 
             for jpeg in jpegs:
                 conn.send_bytes(jpeg)
     except (BrokenPipeError, ConnectionResetError, EOFError):
-        return  # the parent went away mid-answer
+        os._exit(0)  # the parent went away mid-answer (stopping while a render ran): at once, as above
     finally:
         renderer.close()
         conn.close()

@@ -281,8 +281,13 @@ def test_a_wildcard_put_neither_resets_the_sim_nor_changes_the_link():
         after = client.event_count
         for key in ("era/**", "era/sim/*"):
             client._session.put(key, b'{"loss": 1}')
-        rejected = client.wait_for_event("rejected", timeout=10, after=after)
-        assert "link updates are puts on era/sim/link" in rejected["message"], rejected
+        # The wildcard reaches the telecommand subscribers too (each rejects it as malformed), in no
+        # fixed order with the link's own rejection: look for that one among them.
+        said = "link updates are puts on era/sim/link"
+        client.wait_for(
+            lambda c: any(e["code"] == "rejected" and said in e["message"] for e in c.events(c.event_count - after)),
+            timeout=10,
+        )
         time.sleep(0.5)  # a reset, had one been made, would show in the events by now
         assert client.link()["loss"] == 0.0
         assert not [e for e in client.events()[-20:] if e["code"] == "reset"]
