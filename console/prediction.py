@@ -24,10 +24,8 @@ renderer's render + encode time).
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import logging
-import os
 import threading
 import time
 from collections import deque
@@ -41,7 +39,7 @@ from era_common import gl, render_process
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.kinematics import as_joint_angles
 from era_common.model import SceneModel
-from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError
+from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError, WakePipe
 
 log = logging.getLogger("era.console.prediction")
 
@@ -158,10 +156,7 @@ class PredictedView:
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._done = threading.Event()  # ready, or no prediction (error set)
-        self._wake_r, self._wake_w = os.pipe()
-        os.set_blocking(self._wake_r, False)
-        os.set_blocking(self._wake_w, False)
-        self._wake_lock = threading.Lock()  # no write to the pipe's fd once close has closed it (reused)
+        self._wake = WakePipe()  # update, configure and close wake the view's thread
         self._renderer: RendererClient | None = None
         self.error: str | None = None
         #: Counters (read by benchmarks and tests): pictures rendered; the renderer's own render and
@@ -234,7 +229,7 @@ class PredictedView:
             wake = not self._pending
             self._pending = True
         if wake:
-            self._wake()
+            self._wake.wake()
         return True
 
     def _line_moved(self, line: np.ndarray | None, rgb: tuple, last: _Wanted) -> bool:
@@ -259,21 +254,18 @@ class PredictedView:
         with self._lock:
             self._settings = settings
             self._restart = True
-        self._wake()
+        self._wake.wake()
         return True
 
     def close(self) -> None:
         """End the view's thread and its renderer process (the render in progress finishes first)."""
         self._stop.set()
-        self._wake()
+        self._wake.wake()
         if self._thread is not threading.current_thread():
             self._thread.join(timeout=RENDER_TIMEOUT_S)
         self._end_renderer()
-        with self._wake_lock:
-            if not self._thread.is_alive() and self._wake_r is not None:
-                os.close(self._wake_r)
-                os.close(self._wake_w)
-                self._wake_r = self._wake_w = None
+        if not self._thread.is_alive():
+            self._wake.close()
 
     def __enter__(self) -> PredictedView:
         return self
@@ -291,16 +283,6 @@ class PredictedView:
         if not 1.0 <= fovy <= 179.0:
             raise ValueError(f"predicted view fovy_deg {fovy} out of range 1..179")
         return width, height, fovy
-
-    def _wake(self) -> None:
-        with self._wake_lock, contextlib.suppress(OSError):  # a full pipe wakes the thread all the same
-            if self._wake_w is not None:
-                os.write(self._wake_w, b"x")
-
-    def _drain_wake(self) -> None:
-        with contextlib.suppress(BlockingIOError, OSError):
-            while os.read(self._wake_r, 4096):
-                pass
 
     def _render_scene(self) -> SceneModel:
         """The scene the renderer gets: only this camera, at the view's field of view and size."""
@@ -358,10 +340,10 @@ class PredictedView:
                 if not (pending or restart):
                     # Blocks until an update, configure or close writes to the wake pipe, or the
                     # renderer ends: no polling, nothing runs while nothing changes.
-                    wait_ready([self._renderer.sentinel, self._wake_r])
+                    wait_ready([self._renderer.sentinel, self._wake])
                 elif pending and not restart and hold_s > 0:
-                    wait_ready([self._renderer.sentinel, self._wake_r], timeout=hold_s)  # the CPU cap
-            self._drain_wake()
+                    wait_ready([self._renderer.sentinel, self._wake], timeout=hold_s)  # the CPU cap
+            self._wake.drain()
             if self._stop.is_set():
                 raise RendererStoppingError
             self._renderer.raise_if_ended()
@@ -379,13 +361,10 @@ class PredictedView:
                 sent_cuts, sent_line = wanted.cuts_version, wanted.line_version
 
     def _start_renderer(self, width: int, height: int) -> None:
-        renderer = RendererClient("predicted-view-renderer", self._stop, self._wake_r, self._drain_wake)
+        renderer = RendererClient("predicted-view-renderer", self._stop, self._wake)
         with self._lock:
             self._renderer = renderer
-        try:
-            renderer.start(self._render_scene(), width, height, self.jpeg_quality, START_TIMEOUT_S)
-        except RendererFailedError as exc:
-            raise RendererFailedError(f"{exc} (MUJOCO_GL={os.environ.get('MUJOCO_GL')})") from None
+        renderer.start(self._render_scene(), width, height, self.jpeg_quality, START_TIMEOUT_S)
         log.info("predicted %s view: renderer pid %d, %dx%d", self.camera, renderer.pid, width, height)
 
     def _end_renderer(self) -> None:

@@ -25,6 +25,11 @@ def choose_mujoco_gl() -> str:
     return os.environ["MUJOCO_GL"]
 
 
+def setup_hint() -> str:
+    """What to check when a renderer cannot start: the ``MUJOCO_GL`` in force and EGL's packages."""
+    return f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs {EGL_PACKAGES}"
+
+
 def rendering_disabled_reason() -> str | None:
     """Why MuJoCo cannot render in a process spawned now (``MUJOCO_GL`` disables it), or None."""
     value = os.environ.get("MUJOCO_GL", "")

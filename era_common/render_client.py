@@ -2,10 +2,10 @@
 pictures, see it fail, end it.
 
 Both owners (the sim's ``sim_server.cameras.CameraRig`` and the console's
-``console.prediction.PredictedView``) keep a thread that sleeps on a wake pipe of their own and a
-stop event; ``RendererClient`` waits on the renderer's pipe, its process sentinel and that wake
-pipe together, so a render in flight gives way to a stop at once and a renderer that dies, is killed
-or hangs is a ``RendererFailedError`` with the reason, never a hang of its owner.
+``console.prediction.PredictedView``) keep a thread that sleeps on a ``WakePipe`` and a stop event;
+``RendererClient`` waits on the renderer's pipe, its process sentinel and that wake pipe together,
+so a render in flight gives way to a stop at once and a renderer that dies, is killed or hangs is a
+``RendererFailedError`` with the reason, never a hang of its owner.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable
 from multiprocessing.connection import wait as wait_ready
 
-from era_common import render_process
+from era_common import gl, render_process
 from era_common.model import SceneModel
 from era_common.render_process import RenderedCamera, RenderRequest
 
@@ -52,6 +52,42 @@ def exit_reason(process) -> str:
     return f"it exited with code {code}"
 
 
+class WakePipe:
+    """A self-pipe that wakes a thread sleeping in ``multiprocessing.connection.wait`` (pass the pipe
+    itself: it has a ``fileno``).
+
+    ``wake`` is for any thread: it never blocks (a full pipe wakes the sleeper all the same) and never
+    writes once ``close`` has closed the pipe (its fd number may be reused by then). ``drain``
+    empties it; the sleeper calls it once woken.
+    """
+
+    def __init__(self):
+        self._r, self._w = os.pipe()
+        os.set_blocking(self._r, False)
+        os.set_blocking(self._w, False)
+        self._lock = threading.Lock()
+
+    def fileno(self) -> int:
+        return self._r
+
+    def wake(self) -> None:
+        with self._lock, contextlib.suppress(OSError):
+            if self._w is not None:
+                os.write(self._w, b"x")
+
+    def drain(self) -> None:
+        with self._lock, contextlib.suppress(OSError):
+            while self._r is not None and os.read(self._r, 4096):
+                pass
+
+    def close(self) -> None:
+        with self._lock:
+            if self._r is not None:
+                os.close(self._r)
+                os.close(self._w)
+                self._r = self._w = None
+
+
 class RendererClient:
     """One renderer process and the pipe to it.
 
@@ -59,8 +95,7 @@ class RendererClient:
         name: the process's name (``ps``, logs).
         stop: the owner's stop event: a wait raises ``RendererStoppingError`` once it is set (and
             the owner writes to its wake pipe).
-        wake_fd: the read end of the owner's wake pipe, waited on beside the renderer.
-        on_wake: called when ``wake_fd`` is readable during a wait (it drains the pipe).
+        wake: the owner's wake pipe, waited on beside the renderer (and drained when it wakes a wait).
         main: the process's target (``render_process.serve``, or a test's wrapper importable by name).
 
     ``start`` and ``render`` are called from the owner's thread; ``end`` from any thread, any number
@@ -71,14 +106,12 @@ class RendererClient:
         self,
         name: str,
         stop: threading.Event,
-        wake_fd: int,
-        on_wake: Callable[[], None],
+        wake: WakePipe,
         main: Callable = render_process.serve,
     ):
         self.name = name
         self._stop = stop
-        self._wake_fd = wake_fd
-        self._on_wake = on_wake
+        self._wake = wake
         self._main = main
         self._process = None
         self._conn = None
@@ -107,7 +140,8 @@ class RendererClient:
 
         Raises:
             RendererFailedError: it could not start, could not render (no GL: the reason it gave), or
-                gave no answer within ``timeout_s``; the process is ended.
+                gave no answer within ``timeout_s``; the message ends with ``gl.setup_hint()``, and
+                the process is ended.
             RendererStoppingError: the owner stopped meanwhile; the process is ended.
         """
         ctx = multiprocessing.get_context("spawn")
@@ -119,7 +153,8 @@ class RendererClient:
         try:
             process.start()
         except Exception as exc:
-            raise RendererFailedError(f"cannot start the renderer process: {type(exc).__name__}: {exc}") from None
+            reason = f"cannot start the renderer process: {type(exc).__name__}: {exc}"
+            raise RendererFailedError(f"{reason} ({gl.setup_hint()})") from None
         finally:
             child_conn.close()  # only the child holds its end now: its death is an EOF here
         with self._end_lock:
@@ -130,13 +165,13 @@ class RendererClient:
             kind, detail = self._receive(timeout_s)
         except RendererFailedError as exc:
             self.end()
-            raise RendererFailedError(f"the renderer process did not start: {exc}") from None
+            raise RendererFailedError(f"the renderer process did not start: {exc} ({gl.setup_hint()})") from None
         except RendererStoppingError:
             self.end()
             raise
         if kind != "ready":
             self.end()
-            raise RendererFailedError(f"cannot render offscreen: {detail}")
+            raise RendererFailedError(f"cannot render offscreen: {detail} ({gl.setup_hint()})")
 
     @staticmethod
     def _send_quietly(conn, obj) -> None:
@@ -165,7 +200,7 @@ class RendererClient:
         deadline = time.monotonic() + timeout_s
         while True:
             left_s = max(0.0, deadline - time.monotonic())
-            ready = wait_ready([self._conn, self._process.sentinel, self._wake_fd], timeout=left_s)
+            ready = wait_ready([self._conn, self._process.sentinel, self._wake], timeout=left_s)
             if self._conn in ready:
                 try:
                     return self._conn.recv()
@@ -177,8 +212,8 @@ class RendererClient:
                 raise RendererFailedError(f"the renderer process ended: {exit_reason(self._process)}")
             if self._stop.is_set():
                 raise RendererStoppingError
-            if self._wake_fd in ready:
-                self._on_wake()
+            if self._wake in ready:
+                self._wake.drain()
                 continue
             if time.monotonic() >= deadline:
                 raise RendererFailedError(f"the renderer process gave no answer in {timeout_s:g} s")

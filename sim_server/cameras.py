@@ -30,9 +30,7 @@ under ``if __name__ == "__main__":``, as every program of this package does.
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
 import threading
 import time
 from collections.abc import Callable
@@ -44,7 +42,7 @@ import numpy as np
 from era_common import gl, render_process
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.model import SceneModel
-from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError
+from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError, WakePipe
 from era_common.render_process import RenderedCamera, RenderRequest
 
 log = logging.getLogger(__name__)
@@ -140,7 +138,7 @@ class CameraRig:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._renderer: RendererClient | None = None
-        self._wake_r = self._wake_w = None  # a pipe that wakes the feeder: a render is due, or stop
+        self._wake: WakePipe | None = None  # wakes the feeder: a render is due, a failure, or stop
         self.error: str | None = None
         #: Counters (read by benchmarks): renders of one camera, frames handed on unchanged, and the
         #: renderer's own render and encode seconds plus the rest of each request's round trip (pipe).
@@ -182,8 +180,7 @@ class CameraRig:
             if changed:
                 self._request = (np.array(qpos, dtype=float), stamp, sim_time, version, cuts_changed)
         if changed:
-            with contextlib.suppress(BlockingIOError):  # already woken: the byte waiting says the same
-                os.write(self._wake_w, b"r")
+            self._wake.wake()
             return
         try:
             self.frames_unchanged += len(last)
@@ -209,8 +206,7 @@ class CameraRig:
             self._failed = True
         self.error = reason
         log.error("camera rendering failed; cameras stopped: %s", reason)
-        with contextlib.suppress(BlockingIOError, OSError):
-            os.write(self._wake_w, b"f")
+        self._wake.wake()
         if self.on_failure is not None:
             self.on_failure(reason)
 
@@ -222,18 +218,14 @@ class CameraRig:
         if disabled is not None:
             self.error = disabled
             return False
-        self._wake_r, self._wake_w = os.pipe()
-        os.set_blocking(self._wake_r, False)
-        os.set_blocking(self._wake_w, False)  # submit_state never blocks on it
-        # No request comes while one is in flight: a byte during a render is a late one (or stop).
-        self._renderer = RendererClient(
-            "camera-renderer", self._stop, self._wake_r, self._drain_wake, self.renderer_main
-        )
+        self._wake = WakePipe()  # submit_state never blocks on it
+        # No request comes while one is in flight: a wake during a render is a late one (or stop).
+        self._renderer = RendererClient("camera-renderer", self._stop, self._wake, self.renderer_main)
         try:
             self._renderer.start(self.scene, self.width, self.height, self.jpeg_quality, timeout_s)
         except (RendererFailedError, RendererStoppingError) as exc:
             self.error = str(exc) or "stopped while the renderer process started"
-            self._close_wake()
+            self._wake.close()
             return False
         self._thread = threading.Thread(target=self._run, name="camera-rig", daemon=True)
         self._thread.start()
@@ -242,25 +234,14 @@ class CameraRig:
     def stop(self) -> None:
         """End the feeder thread and the renderer process (it finishes the render in progress first)."""
         self._stop.set()
-        if self._wake_w is not None:
-            with contextlib.suppress(OSError):
-                os.write(self._wake_w, b"x")
+        if self._wake is not None:
+            self._wake.wake()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
         if self._renderer is not None:
             self._renderer.end()
-        if not (self._thread is not None and self._thread.is_alive()):
-            self._close_wake()
-
-    def _drain_wake(self) -> None:
-        with contextlib.suppress(BlockingIOError):
-            os.read(self._wake_r, 4096)
-
-    def _close_wake(self) -> None:
-        if self._wake_r is not None:
-            os.close(self._wake_r)
-            os.close(self._wake_w)
-            self._wake_r = self._wake_w = None
+        if self._wake is not None and not (self._thread is not None and self._thread.is_alive()):
+            self._wake.close()
 
     def _render(self, qpos: np.ndarray, polylines) -> list[tuple[RenderedCamera, bytes]]:
         t0 = time.perf_counter()
@@ -277,9 +258,9 @@ class CameraRig:
         """Sleep until a render is asked for (or ``stop``, or the renderer ends); render; hand it on."""
         try:
             while not (self._stop.is_set() or self._failed):
-                ready = wait_ready([self._renderer.sentinel, self._wake_r])
+                ready = wait_ready([self._renderer.sentinel, self._wake])
                 self._renderer.raise_if_ended(ready)  # it may have ended while nothing was asked of it
-                self._drain_wake()
+                self._wake.drain()
                 with self._lock:
                     request = self._request
                 if request is None or self._stop.is_set() or self._failed:

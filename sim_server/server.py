@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import logging
-import os
 import threading
 import time
 from collections.abc import Callable
@@ -35,7 +34,7 @@ import mujoco
 import numpy as np
 import zenoh
 
-from era_common import gl, protocol
+from era_common import protocol
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.cut import CutInfeasible, plan_cut
 from era_common.kinematics import DH_TABLE, JOINT_NAMES
@@ -244,11 +243,9 @@ class SimServer:
             self.cameras_active = True
             log.info("cameras %s at %g fps, %dx%d", ", ".join(rig.names), c.camera_fps, c.camera_width, c.camera_height)
         else:
-            reason = rig.error
-            if "MUJOCO_GL=" not in reason:
-                reason += f" (MUJOCO_GL={os.environ.get('MUJOCO_GL')}; EGL needs {gl.EGL_PACKAGES})"
-            log.warning("cameras unavailable, running without them: %s", reason)
-            self.event("warning", "camera_unavailable", f"camera rendering unavailable: {reason}")
+            # rig.error names MUJOCO_GL and EGL's packages where they could be the cause
+            log.warning("cameras unavailable, running without them: %s", rig.error)
+            self.event("warning", "camera_unavailable", f"camera rendering unavailable: {rig.error}")
 
     @property
     def session(self) -> zenoh.Session:
