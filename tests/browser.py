@@ -6,9 +6,9 @@ import contextlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
-from tests.helpers import skip_unless
+from tests.helpers import NotWithinError, T, eventually, skip_unless
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMIUM_ARGS = [
@@ -71,16 +71,27 @@ PANES_DRAWN = """async ([names, w, h]) => {
 }"""
 
 
+def until_it_takes(
+    act: Callable[[], None], took: Callable[[], T], what: str, attempts: int = 3, each_s: float = 10.0
+) -> T:
+    """Do ``act`` (a click, a typed value) until ``took()`` is truthy within ``each_s``; return that value.
+
+    A page busy drawing its 3D view in software WebGL can drop a click on a panel it is still
+    showing, or apply it seconds late. Only for acts that are harmless to repeat (a tab, a field's
+    value, an idempotent button) or whose first effect ``took`` sees at once (an answer to a command).
+    Fails after ``attempts`` tries, naming ``what`` was awaited.
+    """
+    for _attempt in range(attempts):
+        act()
+        try:
+            return eventually(took, each_s, what)
+        except NotWithinError:
+            continue
+    raise AssertionError(f"{what}: tried {attempts} times, {each_s} s each, it never took")
+
+
 def show_tab(page, name: str) -> None:
     """Open the console's tab ``name`` (Operate, Joints, Link, Events, Authority)."""
-    from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
+    tab = page.get_by_role("tab", name=name)
     selected = page.get_by_role("tab", name=name, selected=True)
-    for _attempt in range(3):  # a page busy with its 3D view can drop a click, or apply it seconds late
-        page.get_by_role("tab", name=name).click(force=True)
-        try:
-            selected.wait_for(timeout=10_000)
-            return
-        except PlaywrightTimeout:
-            continue
-    selected.wait_for(timeout=10_000)
+    until_it_takes(lambda: tab.click(force=True), lambda: selected.count() > 0, f"the {name} tab shown")

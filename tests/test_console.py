@@ -12,13 +12,12 @@ import time
 
 import numpy as np
 import pytest
-from playwright.sync_api import Error as PlaywrightError
 
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB
 from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
-from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider
-from tests.helpers import NotWithinError, client_for, eventually, free_port
+from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider, until_it_takes
+from tests.helpers import client_for, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.process, pytest.mark.realtime]
 
@@ -123,19 +122,15 @@ def set_vector2(page, label: str, values) -> None:
         field = inputs.nth(k + offset)
         # A busy page can redraw the field from the server's value between the fill and the Enter:
         # type again until it holds the value (the page's own echo of what the console took).
-        for _attempt in range(3):
+        def type_value(field=field, value=value) -> None:
             field.fill(str(value))
             field.press("Enter")
-            try:
-                field.evaluate(
-                    "(e, v) => new Promise((ok, no) => { const t0 = Date.now(); const f = () => {"
-                    " if (Math.abs(parseFloat(e.value) - v) < 1e-9) ok(); else if (Date.now() - t0 > 10000) no();"
-                    " else setTimeout(f, 100); }; f(); })",
-                    float(value),
-                )
-                break
-            except PlaywrightError:  # the page's promise refused: not the value within 10 s
-                continue
+
+        until_it_takes(
+            type_value,
+            lambda field=field, value=value: abs(float(field.input_value() or "nan") - float(value)) < 1e-9,
+            f"{label}[{offset}] = {value}",
+        )
 
 
 def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop):
@@ -238,17 +233,9 @@ def click(page, name: str) -> None:
     page.get_by_role("button", name=name, exact=True).click(force=True)
 
 
-def click_until(page, name: str, done, attempts: int = 3, each_s: float = 10.0) -> None:
-    """Click the button ``name`` until ``done()`` (an idempotent button: a page busy drawing in software
-    WebGL can drop a click on a panel it is still showing); fail after ``attempts``."""
-    for _attempt in range(attempts):
-        click(page, name)
-        try:
-            eventually(done, each_s, f"what {name!r} does")
-            return
-        except NotWithinError:
-            continue
-    raise AssertionError(f"{name!r} clicked {attempts} times, nothing came of it")
+def click_until(page, name: str, done) -> None:
+    """Click the idempotent button ``name`` until ``done()``."""
+    until_it_takes(lambda: click(page, name), done, f"what {name!r} does")
 
 
 def test_stop_holds_the_arm(page, teleop):
@@ -306,8 +293,13 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
 
             def press(name: str, key: str, state: tuple[str, ...]) -> dict:
                 count = other.event_count
-                click(page, name)
-                answer = other.wait_for_event(("accepted", "rejected"), timeout=30, after=count)
+
+                def answered() -> list[dict]:
+                    news = other.events(last=other.event_count - count) if other.event_count > count else []
+                    return [e for e in news if (e.get("ref") or {}).get("key") == f"era/tc/{key}"]
+
+                # Clicked again only while no answer came: a dropped click, never a second command.
+                answer = until_it_takes(lambda: click(page, name), answered, f"an answer to {name!r}")[0]
                 assert answer["ref"]["key"] == f"era/tc/{key}", answer
                 assert answer["code"] == "accepted", answer["message"]
                 assert answer["ref"]["operator"] == console_operator
