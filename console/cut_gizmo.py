@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
-from console.scene import matrix_to_wxyz
 from era_common.cut import CutInfeasible, CutPlan, plan_cut
 from era_common.model import Blanket, SceneModel
+from era_common.rotations import matrix_to_wxyz
 
 FEASIBLE_RGB = (40, 200, 80)
 INFEASIBLE_RGB = (230, 50, 40)

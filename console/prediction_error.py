@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from era_common.kinematics import forward_kinematics, rotation_error
+from era_common.rotations import wxyz_to_matrix
 
 #: SSIM's constants (Wang, Bovik, Sheikh, Simoncelli 2004): an 11x11 Gaussian window of sigma 1.5,
 #: K1 = 0.01 and K2 = 0.03 of the 255 grey levels.
@@ -41,22 +42,10 @@ class PoseDifference:
     angle_rad: float
 
 
-def quat_to_matrix(wxyz) -> np.ndarray:
-    """The 3x3 rotation of a unit quaternion (scalar first)."""
-    w, x, y, z = np.asarray(wxyz, dtype=float) / np.linalg.norm(wxyz)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def pose_difference(world_T_a: np.ndarray, position_m, wxyz) -> PoseDifference:
     """``world_T_a`` (4x4) against the pose (``position_m``, ``wxyz``)."""
     dp = np.asarray(world_T_a[:3, 3], dtype=float) - np.asarray(position_m, dtype=float)
-    angle = np.linalg.norm(rotation_error(world_T_a[:3, :3], quat_to_matrix(wxyz)))
+    angle = np.linalg.norm(rotation_error(world_T_a[:3, :3], wxyz_to_matrix(wxyz)))
     return PoseDifference(float(np.linalg.norm(dp)), float(angle))
 
 
@@ -116,7 +105,7 @@ def pixel_of(meta: dict, point_m) -> tuple[float, float] | None:
     """(column, row) in pixels (0, 0 the top-left corner) where the world point ``point_m`` shows in a
     picture with this ``meta`` (MuJoCo's camera frame: looking along -z, image up +y, right +x;
     a pinhole with ``fovy_deg`` over ``height``, square pixels); None when it lies behind the camera."""
-    R = quat_to_matrix(meta["wxyz"])
+    R = wxyz_to_matrix(meta["wxyz"])
     x, y, z = R.T @ (np.asarray(point_m, dtype=float) - np.asarray(meta["position"], dtype=float))
     if z >= 0:
         return None

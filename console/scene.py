@@ -24,6 +24,7 @@ import viser
 
 from era_common.kinematics import N_JOINTS, as_joint_angles, frame_transforms
 from era_common.model import ARM_BODIES, SceneModel
+from era_common.rotations import matrix_to_wxyz
 
 #: Geom groups drawn by the console: 1 = spacecraft, 2 = arm visual meshes (3 = collision, skipped).
 VISUAL_GROUPS: tuple[int, ...] = (1, 2)
@@ -216,12 +217,6 @@ def body_mesh(model: mujoco.MjModel, geom_ids: Sequence[int]) -> trimesh.Trimesh
     merged = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts)
     _ = merged.vertex_normals  # cached normals are exported to the GLB (else the client shades flat)
     return merged
-
-
-def matrix_to_wxyz(rot: np.ndarray) -> np.ndarray:
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=float).reshape(9))
-    return quat
 
 
 # --------------------------------------------------------------------------------------------

@@ -244,19 +244,44 @@ class AdaptiveDamping:
         return _damping_at(sigma_min, self.lambda_max, self.sigma_threshold)
 
 
-def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad):
+@dataclass(frozen=True)
+class IkResult:
+    """What an inverse-kinematics solve from one start reached.
+
+    ``q_rad`` is the closest pose it found (within the joint limits), whether or not it ``reached``
+    the target; the errors are its residual (m, rad; rotation 0 for a position-only solve), and
+    ``at_limit`` the joints (0-based, D-H order) it left on a limit that the target pushes past.
+    """
+
+    q_rad: np.ndarray
+    reached: bool
+    position_error_m: float
+    rotation_error_rad: float
+    at_limit: tuple[int, ...]
+
+
+def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad) -> IkResult:
     q = np.clip(q_init, JOINT_LOWER_RAD, JOINT_UPPER_RAD)
     rows = slice(0, 3) if position_only else slice(0, 6)
-    err = None
     history = []
     damping = AdaptiveDamping(lambda_max=0.1)
+    pinned = np.zeros(N_JOINTS, dtype=bool)
+    best = None
+
+    def result(q, err, reached):
+        rot = 0.0 if position_only else float(np.linalg.norm(err[3:]))
+        limits = tuple(int(i) for i in np.flatnonzero(pinned))
+        return IkResult(q.copy(), reached, float(np.linalg.norm(err[:3])), rot, limits)
+
     for it in range(max_iters):
         base_T_tool, jac = forward_kinematics_and_jacobian(q)
         err = pose_error(base_T_target, base_T_tool)
         if np.linalg.norm(err[:3]) < pos_tol_m and (position_only or np.linalg.norm(err[3:]) < rot_tol_rad):
-            return q, err
+            return result(q, err, True)
         # Give up on a start that has stalled (typically pinned against a joint limit).
         history.append(float(np.linalg.norm(err[rows])))
+        if best is None or history[-1] < best[0]:
+            best = (history[-1], q.copy(), err)
         if it >= 40 and history[-1] > 0.9 * history[-20] and history[-1] > 1e-4:
             break
         jac = jac[rows]
@@ -274,7 +299,29 @@ def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol
         if step > 0.5:
             dq *= 0.5 / step
         q = np.clip(q + dq, JOINT_LOWER_RAD, JOINT_UPPER_RAD)
-    return None, err
+    _, q_best, err_best = best
+    return result(q_best, err_best, False)
+
+
+def solve_ik_near(
+    base_T_target: np.ndarray,
+    q_seed,
+    *,
+    max_iters: int = 100,
+    pos_tol_m: float = 1e-6,
+    rot_tol_rad: float = 1e-6,
+) -> IkResult:
+    """Inverse kinematics from ``q_seed`` only (no restarts): the solution continuous with the seed.
+
+    For a pose dragged or jogged a step from the seed's (the console's ghost, a straight line's
+    next point): a restart could land on another branch, an arm that flips between two frames.
+    Returns what was reached even when it falls short (``reached`` False, the residual and the
+    joints on a limit say why).
+    """
+    base_T_target = np.asarray(base_T_target, dtype=float)
+    if base_T_target.shape != (4, 4) or not np.all(np.isfinite(base_T_target)):
+        raise ValueError("base_T_target must be a finite 4x4 homogeneous transform")
+    return _ik_from(base_T_target, as_joint_angles(q_seed), False, max_iters, pos_tol_m, rot_tol_rad)
 
 
 def inverse_kinematics(
@@ -313,10 +360,10 @@ def inverse_kinematics(
     starts += [rng.uniform(JOINT_LOWER_RAD, JOINT_UPPER_RAD) for _ in range(restarts)]
     best_err = np.inf
     for q_init in starts:
-        q, err = _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad)
-        if q is not None:
-            return q
-        best_err = min(best_err, float(np.linalg.norm(err[:3])))
+        found = _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad)
+        if found.reached:
+            return found.q_rad
+        best_err = min(best_err, found.position_error_m)
     kind = "position" if position_only else "pose"
     raise UnreachableError(
         f"{kind} {np.round(base_T_target[:3, 3], 4).tolist()} is unreachable within the joint limits "

@@ -23,6 +23,15 @@ from era_common.kinematics import (
     jacobian,
     rotation_error,
     sample_workspace,
+    solve_ik_near,
+)
+from era_common.rotations import (
+    axis_angle_matrix,
+    matrix_to_wxyz,
+    pose_matrix,
+    rotation_angle,
+    slerp_matrix,
+    wxyz_to_matrix,
 )
 
 pytestmark = [pytest.mark.unit]
@@ -156,6 +165,52 @@ def test_inverse_kinematics_rejects_non_finite_target():
     target[0, 3] = np.nan
     with pytest.raises(ValueError, match="finite"):
         inverse_kinematics(target)
+
+
+def test_ik_near_follows_small_steps_continuously_from_its_seed():
+    # A drag: 1 cm and 1 degree steps from a pose; each solution stays on the seed's branch.
+    q = np.array([0.3, 0.4, -0.6, 0.2, 0.5, -0.1])
+    T = forward_kinematics(q)
+    turn = axis_angle_matrix([0.0, 1.0, 0.0], np.radians(1.0))
+    for _step in range(20):
+        T = T.copy()
+        T[:3, 3] += [0.01, 0.0, -0.005]
+        T[:3, :3] = turn @ T[:3, :3]
+        found = solve_ik_near(T, q)
+        assert found.reached and found.position_error_m < 1e-6 and found.at_limit == ()
+        assert np.abs(found.q_rad - q).max() < 0.1, "a step of 1 cm and 1 degree is a small joint step"
+        np.testing.assert_allclose(forward_kinematics(found.q_rad), T, atol=1e-5)
+        q = found.q_rad
+
+
+def test_ik_near_says_how_far_off_and_which_joint_limit_stops_it():
+    q = np.array([0.0, 0.0, 0.0, 0.0, np.pi / 2 - 0.01, 0.0])  # joint 5 near its upper limit
+    T = forward_kinematics(q)
+    T[:3, :3] = axis_angle_matrix(T[:3, 1], 0.3) @ T[:3, :3]  # about the tool's y: joint 5's way, past its limit
+    found = solve_ik_near(T, q)
+    assert not found.reached and found.position_error_m + found.rotation_error_rad > 1e-2, found
+    assert found.at_limit == (4,), found  # joint5, 0-based
+    assert np.all(found.q_rad >= JOINT_LOWER_RAD) and np.all(found.q_rad <= JOINT_UPPER_RAD)
+    beyond = np.eye(4)
+    beyond[:3, 3] = [6.0, 0.0, 0.0]
+    far = solve_ik_near(beyond, np.zeros(6))
+    assert not far.reached and far.position_error_m > 0.9  # 6 m from the base, 5.006 m of reach
+
+
+def test_rotations_round_trip_and_interpolate_about_one_axis():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        R = forward_kinematics(random_q(rng, 1)[0])[:3, :3]
+        wxyz = matrix_to_wxyz(R)
+        assert abs(np.linalg.norm(wxyz) - 1.0) < 1e-12
+        np.testing.assert_allclose(wxyz_to_matrix(wxyz), R, atol=1e-12)
+        np.testing.assert_allclose(pose_matrix([1, 2, 3], wxyz)[:3, 3], [1, 2, 3])
+    R0 = np.eye(3)
+    R1 = axis_angle_matrix([0, 0, 1], np.radians(90))
+    half = slerp_matrix(R0, R1, 0.5)
+    np.testing.assert_allclose(half, axis_angle_matrix([0, 0, 1], np.radians(45)), atol=1e-12)
+    assert rotation_angle(R0, half) == pytest.approx(np.radians(45))
+    np.testing.assert_allclose(slerp_matrix(R0, R1, 1.0), R1, atol=1e-12)
 
 
 def test_workspace_samples_stay_within_the_seed_reach():

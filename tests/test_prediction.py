@@ -29,13 +29,13 @@ from console.prediction_error import (
     offset_px,
     pixel_of,
     predicted_tip_error,
-    quat_to_matrix,
     ssim,
 )
 from era_common.kinematics import forward_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.render_process import camera_pose
 from era_common.render_settings import RenderSettings
+from era_common.rotations import wxyz_to_matrix
 from era_common.wire import SimInfo
 from tests.helpers import client_for, eventually, running_server, skip_unless
 
@@ -336,7 +336,7 @@ def test_a_point_shows_where_the_pictures_camera_pose_projects_it(view, scene):
     meta, _jpeg = _render_one(v, pictures, Q_NEAR + 3e-3)
     width, height = SIZE
     focal_px = height / 2 / np.tan(np.radians(meta["fovy_deg"]) / 2)
-    ray = quat_to_matrix(meta["wxyz"]) @ np.array([(160 - width / 2) / focal_px, -(200 - height / 2) / focal_px, -1.0])
+    ray = wxyz_to_matrix(meta["wxyz"]) @ np.array([(160 - width / 2) / focal_px, -(200 - height / 2) / focal_px, -1.0])
     blanket = scene.blanket
     face = blanket.center + blanket.normal * (blanket.thickness / 2 + LINE_LIFT_M)
     origin = np.array(meta["position"])
