@@ -8,9 +8,11 @@ each (``console/panels/``), in the order of ``ConsoleApp.PANELS``:
     * in a replay only (``ReplayPanel``): play/pause, speed and a timeline, under Stop;
     * tabs: **Operate** (task state and phase, cut line, Start autonomous cut, Abort), **Joints**
       (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
-      follows them at once: the predictive display), **Link** (editable delays, telemetry age,
-      commands in flight, telemetry dropped as malformed), **Events** (and the flight recorder:
-      ``console.record_panel``), **Authority**.
+      follows them at once: the predictive display), **Tool** (Cartesian jogs, keys and a handle that
+      move the ghost's blade tip in the tool camera's, the tool's, the blanket's or the world's
+      frame; a virtual fixture on the blanket; send as a joint move or a straight line), **Link**
+      (editable delays, telemetry age, commands in flight, telemetry dropped as malformed),
+      **Events** (and the flight recorder: ``console.record_panel``), **Authority**.
 
 The page is served through ``console.front_door`` (one public port: viser behind it on a private
 loopback port, the console's own routes under ``/era/``). A refresh thread (``REFRESH_HZ``)
@@ -42,6 +44,7 @@ from console.panels.joints import JointsPanel
 from console.panels.link import LinkPanel
 from console.panels.operate import OperatePanel
 from console.panels.replay import ReplayPanel
+from console.panels.tool import ToolPanel
 from console.prediction import PREDICTED_NAME, PredictedView
 from console.scene import ConsoleScene
 from console.tab_cost import TAB_GL_PATH, TabCost
@@ -87,6 +90,7 @@ class ConsoleApp:
         ReplayPanel,
         OperatePanel,
         JointsPanel,
+        ToolPanel,
         LinkPanel,
         EventsPanel,
         AuthorityPanel,
@@ -134,9 +138,13 @@ class ConsoleApp:
             workspace=WorkspaceCloud(self.server, self.scene_model),
         )
         self.panels = self._build_panels()
+        for panel in self.panels:
+            for path, handler in panel.routes().items():
+                self.front_door.add_route(path, handler)
         self.always: AlwaysInView = self.panel(AlwaysInView)
         self.operate: OperatePanel = self.panel(OperatePanel)
         self.joints: JointsPanel = self.panel(JointsPanel)
+        self.tool: ToolPanel = self.panel(ToolPanel)
         self.link: LinkPanel = self.panel(LinkPanel)
         self.events: EventsPanel = self.panel(EventsPanel)
         self.authority: AuthorityPanel = self.panel(AuthorityPanel)

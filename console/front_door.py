@@ -120,6 +120,12 @@ class FrontDoor:
         self._thread = threading.Thread(target=self._accept_loop, name="console-http", daemon=True)
         self._thread.start()
 
+    def add_route(self, path: str, handler: Handler) -> None:
+        """Serve ``path`` (under ``ROUTE_PREFIX``) with ``handler`` from now on."""
+        if not path.startswith(ROUTE_PREFIX) or path in self.routes:
+            raise ValueError(f"route {path!r}: not under {ROUTE_PREFIX} or taken")
+        self.routes = {**self.routes, path: handler}  # one assignment: a request in flight sees old or new
+
     def close(self) -> None:
         """Stop accepting and shut every open connection down (their threads then end by themselves)."""
         self._closing.set()

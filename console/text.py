@@ -7,6 +7,7 @@ only when it changed). Telemetered strings are HTML-escaped here, whatever the s
 from __future__ import annotations
 
 import html
+import math
 import re
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -259,3 +260,50 @@ def rejected_html(bad: Mapping) -> str:
             f"{html.escape(entry.last_reason)}</div>"
         )
     return "".join(rows)
+
+
+#: The blade tip within this of the blanket's surface (mm), inside its outline, reads "on the blanket".
+NEAR_BLANKET_MM = 100.0
+
+
+def reach_markdown(reached: bool, short_m: float, short_rad: float, at_limit: Sequence[str], held: str = "") -> str:
+    """What the last Cartesian move of the ghost reached: all of it, or where it stopped and why
+    (``at_limit``: the joints on a limit, by name; ``held``: what the fixture kept, if anything)."""
+    if reached:
+        note = f" ({html.escape(held)})" if held else ""
+        return f"<span style='color:#9bd39b'>Ghost: reached{note}.</span>"
+    why = (
+        f"{', '.join(at_limit)} at {'its limit' if len(at_limit) == 1 else 'their limits'}"
+        if at_limit
+        else "out of reach"
+    )
+    return (
+        "<span style='color:#f0c060'><b>Ghost stopped</b> at the last reachable pose, "
+        f"{short_m * 1e3:.1f} mm and {math.degrees(short_rad):.2f}° short: {html.escape(why)}.</span>"
+    )
+
+
+def tool_readout_markdown(
+    world_p_tip_m: Sequence[float],
+    uvn_mm: Sequence[float],
+    depth_mm: float,
+    square_deg: float,
+    arm_to_ghost: tuple[float, float] | None,
+    on_outline: bool = True,
+) -> str:
+    """The ghost's blade tip: in the world (m), on the blanket (u, v in mm; depth below the outer
+    surface in mm; ``on_outline``: within its sides) and its blade's angle from square, or how far
+    off the blanket it is; and how far a send would move the tip (``arm_to_ghost``: mm, deg from the
+    telemetered tip; None before telemetry)."""
+    x, y, z = (f"{c:+.4f}" for c in world_p_tip_m)
+    u, v = (f"{c:+.1f}" for c in uvn_mm[:2])
+    near = abs(depth_mm) <= NEAR_BLANKET_MM and on_outline
+    blanket = (
+        f"On the blanket: u {u} mm, v {v} mm, depth {depth_mm:+.2f} mm; blade {square_deg:.2f}° from square"
+        if near
+        else f"Off the blanket: {-depth_mm / 1e3:+.3f} m from its surface{'' if on_outline else ', beside its outline'}"
+    )
+    lines = [f"Ghost tip (world): {x}, {y}, {z} m", blanket]
+    if arm_to_ghost is not None:
+        lines.append(f"Arm tip → ghost: {arm_to_ghost[0]:.1f} mm, {arm_to_ghost[1]:.2f}°")
+    return "<div style='font-size:13px;line-height:1.5'>" + "<br>".join(lines) + "</div>"

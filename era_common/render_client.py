@@ -183,7 +183,9 @@ class RendererClient:
 
     @staticmethod
     def _send_quietly(conn, obj) -> None:
-        with contextlib.suppress(OSError):  # the child ended (or start gave up): start reports why
+        # The child ended (or start gave up; start reports why), or close() closed the pipe meanwhile
+        # (multiprocessing then raises TypeError or ValueError on its cleared handle).
+        with contextlib.suppress(OSError, TypeError, ValueError):
             conn.send(obj)
 
     def render(self, request: RenderRequest, timeout_s: float) -> list[tuple[RenderedCamera, bytes]]:

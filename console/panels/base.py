@@ -17,6 +17,7 @@ import numpy as np
 import viser
 
 from console.frame_channel import FrameHub
+from console.front_door import Handler
 from console.frustums import CameraFrustums
 from console.prediction import PredictedView
 from console.scene import ConsoleScene
@@ -71,6 +72,10 @@ class ConsoleContext:
     replay: dict | None = None  # the sim info's ``replay`` (file, original_prefix): a replay's prefix (Replay)
     replay_status: dict | None = None  # the replay's last R/replay/status, None before one (Replay)
     telemetry_live: bool = False  # joint states arrive (AlwaysInView)
+    #: Put the ghost (and the sliders) on joint angles, rad, as an edit not sent yet (Joints).
+    pose_ghost: Callable[[np.ndarray], None] = lambda _q: None
+    #: Send the ghost's joints as ``tc/joints``; its ``seq``, None while commands are blocked (Joints).
+    send_ghost: Callable[[], int | None] = lambda: None
 
     def __post_init__(self) -> None:
         if self.ghost_q is None:
@@ -123,6 +128,10 @@ class Panel:
     def info_settled(self) -> bool:
         """False while the panel waits for a first ``P/sim/info`` (the app then asks every second, not 5)."""
         return True
+
+    def routes(self) -> dict[str, Handler]:
+        """The panel's own routes on the console's front door (path under ``/era/`` -> handler)."""
+        return {}
 
     def refresh_info(self, info: SimInfo) -> None:
         """A ``P/sim/info`` reply came (about every 5 s)."""

@@ -93,6 +93,8 @@ class JointsPanel(Panel):
         with gui.add_folder("Joint plots (last 60 s)", expand_by_default=False):
             self.joint_plots = JointPlots(gui, ctx.client, lambda: ctx.unit)
         ctx.on_stop.append(self.reset_ghost)  # the ghost shows what was commanded: after a stop, "hold here"
+        ctx.pose_ghost = self.pose_ghost
+        ctx.send_ghost = self.send_joint_targets
 
     @property
     def slider_targets_rad(self) -> np.ndarray:
@@ -171,17 +173,27 @@ class JointsPanel(Panel):
         self._set_sliders(target)
         self._synced_q = self.slider_targets_rad
 
-    def send_joint_targets(self) -> None:
+    def pose_ghost(self, q_rad) -> None:
+        """Put the sliders and the ghost on ``q_rad`` (another tab's edit: the Tool tab's jogs and
+        handle), held as an edit not sent yet: the commanded target no longer pulls them back."""
+        with self._live_lock:
+            self._last_edit_s = time.monotonic()
+        self._set_sliders(q_rad)
+        self._warn_limits()
+
+    def send_joint_targets(self) -> int | None:
         """Send the sliders' angles as ``tc/joints`` (Apply, or live mode's next send); nothing while
-        ``ConsoleContext.command_block`` holds (the sliders still move the ghost: it sends nothing)."""
+        ``ConsoleContext.command_block`` holds (the sliders still move the ghost: it sends nothing).
+        Returns the command's ``seq``, None when nothing was sent."""
         reason = self.ctx.command_block()
         if reason is not None:
             log.info("tc/joints not sent: %s", reason)
-            return
+            return None
         q = self.slider_targets_rad
         self._synced_q = q
         seq = self.ctx.client.move_joints(q)
         log.info("sent tc/joints seq %d: %s", seq, np.round(q, 4).tolist())
+        return seq
 
     def _on_show_ghost(self) -> None:
         self.ctx.ghost_wanted = bool(self.show_ghost.value)

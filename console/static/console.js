@@ -1,4 +1,4 @@
-// era-teleop console page script: the camera panes and the keyboard rule for sliders.
+// era-teleop console page script: the camera panes, the keyboard rules for sliders and the jog pad.
 //
 // Loaded once per tab by the bootstrap element of console/page.py, from this console's own
 // origin (console/front_door.py serves /era/). It adds what viser's page cannot do:
@@ -10,7 +10,8 @@
 //    blocks the controls (the server is gone: only the page can say so); once the console answers
 //    again the page reloads by itself, so that everything on it comes from the console now running;
 //  * arrow, Home and End keys on a focused slider move the slider only: they do not reach
-//    viser's camera controls, which listen on the document.
+//    viser's camera controls, which listen on the document;
+//  * the Tool tab's jog pad: its keys jog the ghost (a block at the end of this file).
 // State for tests and benchmarks: window.eraConsole (stats as the worker last posted them; ask()).
 (function () {
   "use strict";
@@ -302,4 +303,38 @@
   };
   new MutationObserver(report).observe(document.body, { childList: true, subtree: true });
   report();
+})();
+
+// The Tool tab's jog pad (#era-jogpad, console/panels/tool.py): while it has focus, its keys jog the
+// ghost and none reaches viser's camera controls (they listen on the document: the keys stop at
+// <body>). Arrows and PageUp/PageDown move along x, y and z of the chosen jog frame, with Shift they
+// turn about them; 1, 2 and 3 pick the step. Esc still stops the arm and Tab still moves the focus.
+// Each key is one request to /era/jog with this tab's viser client id; the answer is window.eraJog.
+(() => {
+  const AXES = { ArrowLeft: ["-", "x"], ArrowRight: ["+", "x"], ArrowDown: ["-", "y"], ArrowUp: ["+", "y"],
+    PageDown: ["-", "z"], PageUp: ["+", "z"] };
+  const send = (query) => {
+    const tab = document.getElementById("era-tab");
+    if (!tab) return;
+    fetch(`/era/jog?client=${encodeURIComponent(tab.dataset.client)}&${query}`, { cache: "no-store" })
+      .then((response) => response.json())
+      .then((answer) => { window.eraJog = answer; })
+      .catch((error) => console.error("era console: jog not sent", error));
+  };
+  const onKey = (event) => {
+    const target = event.target;
+    if (!(target instanceof Element) || !target.closest("#era-jogpad")) return;
+    if (event.key === "Escape" || event.key === "Tab") return;
+    event.stopPropagation();
+    if (event.type !== "keydown") return;
+    const axis = AXES[event.key];
+    if (axis) {
+      event.preventDefault(); // no scrolling of the panel either
+      send(`move=${encodeURIComponent(axis[0] + (event.shiftKey ? "r" : "") + axis[1])}`);
+    } else if (["1", "2", "3"].includes(event.key)) {
+      send(`step=${Number(event.key) - 1}`);
+    }
+  };
+  document.body.addEventListener("keydown", onKey);
+  document.body.addEventListener("keyup", onKey);
 })();
