@@ -139,14 +139,15 @@ class JointsPanel(Panel):
         set_content(self.joint_readout, text.joint_table(ctx.client.state(), unit))
 
     def _on_slider(self, i: int, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return  # set here (``_set_sliders``, a unit's or a limit's change): the setter poses the ghost once
         ctx = self.ctx
         with ctx.lock:
             ctx.ghost_q = self.slider_targets_rad
         self._warn_limits()
         with self._live_lock:
-            if event.client is not None:
-                self._last_edit_s = time.monotonic()
-            if event.client is not None and self.mode.value == "live":
+            self._last_edit_s = time.monotonic()
+            if self.mode.value == "live":
                 self._live_pending = True
         ctx.scene.set_ghost(ctx.ghost_q)
 
@@ -156,6 +157,7 @@ class JointsPanel(Panel):
         with ctx.lock:
             ctx.ghost_q = self.slider_targets_rad
         ctx.scene.set_ghost(ctx.ghost_q)
+        self._warn_limits()
 
     def _follow_target(self, target: np.ndarray) -> None:
         """Keep the ghost on the commanded target when the operator is not editing it.
@@ -179,7 +181,6 @@ class JointsPanel(Panel):
         with self._live_lock:
             self._last_edit_s = time.monotonic()
         self._set_sliders(q_rad)
-        self._warn_limits()
 
     def send_joint_targets(self) -> int | None:
         """Send the sliders' angles as ``tc/joints`` (Apply, or live mode's next send); nothing while
