@@ -15,14 +15,19 @@ from era_common.wire import (
     Keys,
     Rejected,
     StopCommand,
+    ToolPoseCommand,
     parse_link_update,
     parse_telecommand,
 )
-from era_common.wire.telecommands import MAX_TELECOMMAND_BYTES
+from era_common.wire.telecommands import DEFAULT_ANGULAR_SPEED_DPS, MAX_TELECOMMAND_BYTES
 
 pytestmark = [pytest.mark.unit]
 
 LOWER, UPPER = np.full(6, -np.pi / 2), np.full(6, np.pi / 2)
+
+#: The start of a valid tool_pose payload of each path, to be closed with more fields.
+TOOL_JOINT = b'{"position": [1, 2, 3], "wxyz": [1, 0, 0, 0], "path": "joint"'
+TOOL_LINE = b'{"position": [1, 2, 3], "wxyz": [1, 0, 0, 0], "path": "line"'
 
 #: (telecommand name, payload, fragment of the reason)
 MALFORMED = [
@@ -58,6 +63,29 @@ MALFORMED = [
     ("cut", b'{"action": "start", "start": [0, 0, 0]}', "missing field 'end'"),
     ("cut", b'{"action": "start", "start": [0, 0], "end": [0, 0, 0]}', "list of 3 numbers"),
     ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, 0, 0], "speed": "slow"}', "'speed' must be a number"),
+    # tc/tool_pose (docs/protocol.md): each bad input names its field.
+    ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [1, 0, 0, 0.1], "path": "joint"}', "'wxyz' must be a unit quat"),
+    ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [0, 0, 0, 0], "path": "joint"}', "its norm is 0"),
+    ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [1, 0, 0], "path": "joint"}', "'wxyz' must be a list of 4"),
+    ("tool_pose", b'{"position": [1, NaN, 3], "wxyz": [1, 0, 0, 0], "path": "joint"}', "'position[1]' holds NaN"),
+    ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [Infinity, 0, 0, 0], "path": "joint"}', "'wxyz[0]' holds NaN"),
+    ("tool_pose", TOOL_LINE + b', "speed": NaN}', "'speed' holds NaN or infinity"),
+    ("tool_pose", TOOL_LINE + b', "speed": 0.05, "angular_speed_dps": -Infinity}', "'angular_speed_dps' holds NaN"),
+    ("tool_pose", TOOL_JOINT + b', "joints": [0, 0, NaN, 0, 0, 0]}', "'joints[2]' holds NaN or infinity"),
+    ("tool_pose", TOOL_JOINT + b', "extra": [NaN]}', "'extra[0]' holds NaN or infinity"),
+    ("tool_pose", TOOL_LINE + b"}", "'speed' is required for path 'line'"),
+    ("tool_pose", TOOL_LINE + b', "speed": null}', "'speed' is required for path 'line'"),
+    ("tool_pose", TOOL_LINE + b', "speed": 0.5}', "'speed' must be within 0.005..0.1, got 0.5"),
+    ("tool_pose", TOOL_LINE + b', "speed": 0.001}', "'speed' must be within 0.005..0.1, got 0.001"),
+    ("tool_pose", TOOL_LINE + b', "speed": 0.05, "angular_speed_dps": 30}', "'angular_speed_dps' must be within 0.1"),
+    ("tool_pose", TOOL_LINE + b', "speed": 0.05, "joints": [0, 0, 0, 0, 0, 0]}', "'joints' is for path 'joint'"),
+    ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [1, 0, 0, 0], "path": "arc"}', "'path' must be one of joint, line"),
+    ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [1, 0, 0, 0]}', "missing field 'path'"),
+    ("tool_pose", b'{"wxyz": [1, 0, 0, 0], "path": "joint"}', "missing field 'position'"),
+    ("tool_pose", TOOL_JOINT + b', "joints": [2, 0, 0, 0, 0, 0]}', "'joints' outside the limits (rad): joint1=2 not"),
+    ("tool_pose", TOOL_JOINT + b', "joints": [0, 0, 0]}', "'joints' must be a list of 6 numbers"),
+    ("tool_pose", TOOL_JOINT + b', "speed": 0.05}', "'speed' is for path 'line' only"),
+    ("tool_pose", TOOL_JOINT + b', "angular_speed_dps": 1}', "'angular_speed_dps' is for path 'line' only"),
     ("dance", b"{}", "unknown telecommand 'tc/dance'"),
     ("x" * 500, b"{}", "unknown telecommand 'tc/xxxxxxxx"),
     # A key P/tc/** matched that is not under P/tc/ (the bare P/tc, a wildcard put): rejected, not dropped.
@@ -92,6 +120,7 @@ def test_every_telecommand_carries_its_operator_and_only_a_stop_needs_no_authori
         ("cut", {"action": "start", "start": [0, 0, 0], "end": [1, 0, 0]}),
         ("cut", {"action": "abort"}),
         ("stop", {}),
+        ("tool_pose", {"position": [1, 2, 3], "wxyz": [1, 0, 0, 0], "path": "joint"}),
     ):
         cmd = parse_telecommand(name, json.dumps({"operator": "alice", **body}).encode(), LOWER, UPPER)
         assert cmd.operator == "alice"
@@ -107,6 +136,12 @@ def test_valid_telecommands_parse():
     assert isinstance(cut, CutStartCommand) and cut.speed_mps == 0.1
     assert isinstance(parse_telecommand("cut", b'{"action": "abort"}', LOWER, UPPER), CutAbortCommand)
     assert isinstance(parse_telecommand("stop", b"{}", LOWER, UPPER), StopCommand)
+    line = parse_telecommand("tool_pose", TOOL_LINE + b', "speed": 0.02, "wxyz": [0.9999, 0, 0, 0]}', LOWER, UPPER)
+    assert isinstance(line, ToolPoseCommand) and line.path == "line" and line.speed_mps == 0.02
+    assert line.world_q_tool_wxyz == (1.0, 0.0, 0.0, 0.0)  # within 1e-3 of unit: normalised
+    assert line.line_angular_speed_dps == DEFAULT_ANGULAR_SPEED_DPS and line.joints_rad is None
+    joint = parse_telecommand("tool_pose", TOOL_JOINT + b', "joints": [0.1, 0, 0, 0, 0, 0]}', LOWER, UPPER)
+    assert joint.path == "joint" and joint.joints_rad.tolist() == [0.1, 0, 0, 0, 0, 0] and joint.speed_mps is None
 
 
 def test_payload_size_limit():

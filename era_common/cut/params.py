@@ -14,13 +14,14 @@ import enum
 
 import numpy as np
 
-from era_common.kinematics import MAX_TIP_SPEED_MPS, UNDAMPED_SIGMA_MIN
+from era_common.kinematics import UNDAMPED_SIGMA_MIN
+from era_common.tip_speed import MAX_SPEED_MPS as TIP_MAX_SPEED_MPS
+from era_common.tip_speed import MIN_SPEED_MPS as TIP_MIN_SPEED_MPS
 
 # -- the request (wire contract, docs/protocol.md) ---------------------------------------------
-#: Cut speed range (m/s): at most the ERA's maximum tip speed (seed Table 2.1); at least what cuts the
-#: blanket's diagonal (1.17 m) in 4 minutes, so a typo like 1e-9 cannot hold the arm at the blanket for years.
-MAX_SPEED_MPS = MAX_TIP_SPEED_MPS
-MIN_SPEED_MPS = 0.005
+#: Cut speed range (m/s): the arm's Cartesian tip-speed range (``era_common.tip_speed`` says why).
+MAX_SPEED_MPS = TIP_MAX_SPEED_MPS
+MIN_SPEED_MPS = TIP_MIN_SPEED_MPS
 #: Shortest accepted cut (m), in the blanket plane. Chosen here.
 MIN_LENGTH_M = 0.05
 

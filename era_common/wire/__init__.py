@@ -35,6 +35,7 @@ from era_common.wire.telecommands import (
     StopCommand,
     TelecommandMessage,
     TelecommandRegistry,
+    ToolPoseCommand,
     parse_telecommand,
 )
 from era_common.wire.telemetry import (
@@ -91,6 +92,7 @@ __all__ = [
     "TelecommandRegistry",
     "Telemetry",
     "ToolPose",
+    "ToolPoseCommand",
     "check",
     "check_camera_frame",
     "dumps",

@@ -20,6 +20,8 @@ MAX_STAMP_S = 253_402_300_800.0
 #: enough for any reason the server gives, a failed thread's exception included).
 MAX_NAME_CHARS = 64
 MAX_TEXT_CHARS = 16 * 1024
+#: A quaternion on the wire (a tool pose, a camera's) is a unit quaternion to within this.
+UNIT_QUATERNION_TOL = 1e-3
 #: The image sides a camera attachment may claim (px).
 MAX_IMAGE_SIDE_PX = 8192
 

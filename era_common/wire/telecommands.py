@@ -14,6 +14,7 @@ sim's words (``UPLINK``): the types of the class say what is valid; ``parse`` ad
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar, Literal
@@ -21,8 +22,9 @@ from typing import Annotated, Any, ClassVar, Literal
 import numpy as np
 
 from era_common.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
+from era_common.tip_speed import MAX_SPEED_MPS, MIN_SPEED_MPS
 from era_common.wire.codec import Bounds, Message, wire, wire_fields
-from era_common.wire.common import MAX_NAME_CHARS, Name, Seq, Stamp
+from era_common.wire.common import MAX_NAME_CHARS, UNIT_QUATERNION_TOL, Name, QuaternionWxyz, Seq, Stamp
 from era_common.wire.validate import Invalid, UplinkReasons, check, check_value, shown
 
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.
@@ -87,6 +89,16 @@ class JointLimits:
     lower_rad: np.ndarray
     upper_rad: np.ndarray
 
+    def outside(self, q_rad: np.ndarray) -> str | None:
+        """The joints of ``q_rad`` outside the limits, as a reason (``joint1=2 not in [-1.571, 1.571]``); None."""
+        lower, upper = self.lower_rad, self.upper_rad
+        found = [
+            f"joint{i + 1}={fmt(q_rad[i])} not in [{fmt(lower[i])}, {fmt(upper[i])}]"
+            for i in range(N_JOINTS)
+            if not lower[i] <= q_rad[i] <= upper[i]
+        ]
+        return "; ".join(found) or None
+
 
 @dataclass(frozen=True, kw_only=True)
 class TelecommandMessage(Message):
@@ -130,14 +142,9 @@ class JointsCommand(TelecommandMessage):
     @classmethod
     def parse(cls, obj: dict, header: dict, limits: JointLimits) -> JointsCommand:
         q = np.array(obj["position"], dtype=float)
-        lower, upper = limits.lower_rad, limits.upper_rad
-        outside = [
-            f"joint{i + 1}={fmt(q[i])} not in [{fmt(lower[i])}, {fmt(upper[i])}]"
-            for i in range(N_JOINTS)
-            if not lower[i] <= q[i] <= upper[i]
-        ]
+        outside = limits.outside(q)
         if outside:
-            raise Rejected("joint target outside the limits (rad): " + "; ".join(outside))
+            raise Rejected("joint target outside the limits (rad): " + outside)
         return cls(**header, position_rad=q)
 
 
@@ -177,6 +184,91 @@ class CutAbortCommand(TelecommandMessage):
     action: ClassVar[str] = "abort"
 
     action_name: Literal["abort"] = wire("action", default="abort")
+
+
+#: Rotation rate of a ``tool_pose`` line (deg/s): its range, and what a line that names none turns at.
+#: Chosen here: 0.1 deg/s lets a 1-degree trim take 10 s at most; 5 deg/s is what the slowest joints
+#: (joints 1-3, 0.15-0.2 rad/s, the arm's velocity limits) can give the tool about its tip with room left.
+MIN_ANGULAR_SPEED_DPS = 0.1
+MAX_ANGULAR_SPEED_DPS = 5.0
+DEFAULT_ANGULAR_SPEED_DPS = 2.0
+ToolPath = Literal["joint", "line"]
+LineSpeed = Annotated[float, Bounds(minimum=MIN_SPEED_MPS, maximum=MAX_SPEED_MPS)]
+AngularSpeed = Annotated[float, Bounds(minimum=MIN_ANGULAR_SPEED_DPS, maximum=MAX_ANGULAR_SPEED_DPS)]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ToolPoseCommand(TelecommandMessage):
+    """``P/tc/tool_pose``: move the blade tip to a pose (world frame = arm base D-H frame 0).
+
+    ``path`` ``joint``: to the joint solution ``joints`` when given (checked onboard against the pose
+    by forward kinematics), else one the arm solves from its current target, in joint space as
+    ``P/tc/joints``; ``line``: from rest, the blade tip on the straight line at ``speed`` with the
+    orientation turned about one axis at ``angular_speed_dps`` at most. Cancels a running task.
+    """
+
+    key: ClassVar[str] = "tool_pose"
+
+    world_p_tool_m: Point3 = wire("position", "blade tip position, world frame (m)")
+    world_q_tool_wxyz: QuaternionWxyz = wire("wxyz", "blade tip orientation, world frame: unit quaternion, w first")
+    path: ToolPath = wire(doc="joint: in joint space; line: the blade tip on a straight line, from rest")
+    speed_mps: LineSpeed | None = wire(
+        "speed", f"line only, and required there: blade-tip speed (m/s, {MIN_SPEED_MPS:g}..{MAX_SPEED_MPS:g})",
+        required=False,
+    )
+    angular_speed_dps: AngularSpeed | None = wire(
+        doc=f"line only: the orientation's turn rate (deg/s, {MIN_ANGULAR_SPEED_DPS:g}..{MAX_ANGULAR_SPEED_DPS:g}; "
+        f"default {DEFAULT_ANGULAR_SPEED_DPS:g})",
+        required=False,
+    )
+    joints_rad: JointTargets | None = wire(
+        "joints", "joint path only: an IK solution of the pose the sender computed (6 rad, within the limits)",
+        required=False,
+    )
+
+    @staticmethod
+    def wire_checks(obj: dict, path: str) -> str | None:
+        """What the types cannot say: ``wxyz`` is a unit quaternion (to ``UNIT_QUATERNION_TOL``)."""
+        norm = math.hypot(*(float(v) for v in obj["wxyz"]))
+        if abs(norm - 1.0) > UNIT_QUATERNION_TOL:
+            tol = UNIT_QUATERNION_TOL
+            return f"'wxyz' must be a unit quaternion (norm within {tol:g} of 1), its norm is {norm:.4g}"
+        return None
+
+    @property
+    def line_angular_speed_dps(self) -> float:
+        """The turn rate a line moves at (deg/s): the one asked for, or ``DEFAULT_ANGULAR_SPEED_DPS``."""
+        return DEFAULT_ANGULAR_SPEED_DPS if self.angular_speed_dps is None else self.angular_speed_dps
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> ToolPoseCommand:
+        path = obj["path"]
+        if path == "line":
+            if obj.get("speed") is None:
+                raise Rejected(f"'speed' is required for path 'line' (m/s, {MIN_SPEED_MPS:g}..{MAX_SPEED_MPS:g})")
+            if obj.get("joints") is not None:
+                raise Rejected("'joints' is for path 'joint' only: a line's joints follow from the line")
+        else:
+            for name in ("speed", "angular_speed_dps"):
+                if obj.get(name) is not None:
+                    raise Rejected(f"'{name}' is for path 'line' only: a joint path moves at the joint limits")
+        joints = obj.get("joints")
+        q = None if joints is None else np.array(joints, dtype=float)
+        if q is not None:
+            outside = limits.outside(q)
+            if outside:
+                raise Rejected("'joints' outside the limits (rad): " + outside)
+        wxyz = np.array(obj["wxyz"], dtype=float)
+        speed, angular = obj.get("speed"), obj.get("angular_speed_dps")
+        return cls(
+            **header,
+            world_p_tool_m=np.array(obj["position"], dtype=float),
+            world_q_tool_wxyz=tuple((wxyz / np.linalg.norm(wxyz)).tolist()),
+            path=path,
+            speed_mps=None if speed is None else float(speed),
+            angular_speed_dps=None if angular is None else float(angular),
+            joints_rad=q,
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -235,7 +327,7 @@ class TelecommandRegistry:
 
 
 #: The contract's telecommands (docs/protocol.md).
-TELECOMMANDS = TelecommandRegistry([JointsCommand, CutStartCommand, CutAbortCommand, StopCommand])
+TELECOMMANDS = TelecommandRegistry([JointsCommand, CutStartCommand, CutAbortCommand, StopCommand, ToolPoseCommand])
 CUT_ACTIONS = TELECOMMANDS.actions("cut")
 
 Telecommand = TelecommandMessage

@@ -33,6 +33,7 @@ from typing import Annotated, Any, ClassVar, Literal
 from era_common.kinematics import N_JOINTS
 from era_common.wire.codec import Bounds, Message, Noun, wire, wire_fields
 from era_common.wire.common import (
+    UNIT_QUATERNION_TOL,
     JointVector,
     Name,
     Pixels,
@@ -58,8 +59,6 @@ MAX_BLANKET_BYTES = 2 * 1024 * 1024
 #: Camera frames: the JPEG bytes and the attachment (the image sides' cap is the message's).
 MAX_JPEG_BYTES = 8 * 1024 * 1024
 MAX_ATTACHMENT_BYTES = 1024
-#: A tool quaternion is a unit quaternion to within this.
-UNIT_QUATERNION_TOL = 1e-3
 #: Camera names: what a key chunk and the console's labels hold safely.
 CAMERA_NAME = re.compile(r"[A-Za-z0-9_.-]{1,32}")
 
