@@ -1,5 +1,6 @@
 """Joint control: PID position controllers driving the effort actuators, a joint setpoint shaper,
-and Cartesian resolved-rate motion of the blade tip (``TipMotion``, its straight line ``LineMotion``).
+and Cartesian resolved-rate motion of the blade tip (``TipMotion``, its straight line ``LineMotion``;
+``sim_server.tool_pose.ToolLineMotion`` turns the tool on the way too).
 
 Units: rad, rad/s, N m, m, m/s, s. Vectors are ordered joint1..joint6.
 """
@@ -171,19 +172,26 @@ class TipMotion:
         """(tip position (m), tip velocity (m/s)) of the reference ``t_s`` into the motion (base frame)."""
         raise NotImplementedError
 
+    def orientation_reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """(``base_R_tool``, angular velocity (rad/s, base frame) or None for none) of the reference at
+        ``t_s``: ``base_R_tool`` held still, unless a subclass turns the tool (``ToolLineMotion``)."""
+        return self.base_R_tool, None
+
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt_s``; return (setpoint q, setpoint qdot)."""
         self.elapsed_s += dt_s
         p_ref, v_ref = self.tip_reference(self.elapsed_s)
+        base_R_ref, w_ref = self.orientation_reference(self.elapsed_s)
         self.q, qdot = resolved_rate_step(
             self.q,
             p_ref,
             v_ref,
-            self.base_R_tool,
+            base_R_ref,
             dt_s,
             self.position_gain_per_s,
             self.rotation_gain_per_s,
             damping=self._damping,
+            w_ref_radps=w_ref,
         )
         return self.q.copy(), qdot
 
@@ -267,12 +275,14 @@ def resolved_rate_step(
     rotation_gain_per_s: float = TRACKING_GAIN_PER_S,
     *,
     damping: Callable[[np.ndarray], float] = adaptive_damping,
+    w_ref_radps: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One closed-loop resolved-rate step of the setpoint ``q`` (seed eq. 3.21-3.22).
 
-    ``qdot = J(q)^-1 [v_ref + k_p (p_ref - p(q)); k_r rot_err(base_R_tool, R(q))]``, damped near
-    singularities, then ``q + qdot dt``. Base frame, m, m/s, rad. ``damping`` gives the damping of a
-    Jacobian (``adaptive_damping``; a motion passes its own ``AdaptiveDamping``, the same values cheaper).
+    ``qdot = J(q)^-1 [v_ref + k_p (p_ref - p(q)); w_ref + k_r rot_err(base_R_tool, R(q))]``, damped near
+    singularities, then ``q + qdot dt``. Base frame, m, m/s, rad, rad/s. ``damping`` gives the damping of a
+    Jacobian (``adaptive_damping``; a motion passes its own ``AdaptiveDamping``, the same values cheaper);
+    ``w_ref_radps`` the reference's angular velocity (None: an orientation held still, ``w_ref = 0``).
 
     Returns:
         (new q, qdot).
@@ -280,5 +290,7 @@ def resolved_rate_step(
     base_T_tool, jac = forward_kinematics_and_jacobian(q)
     v = v_ref_mps + position_gain_per_s * (p_ref_m - base_T_tool[:3, 3])
     w = rotation_gain_per_s * rotation_error(base_R_tool, base_T_tool[:3, :3])
+    if w_ref_radps is not None:
+        w = w + w_ref_radps
     qdot = damped_pinv_solve(jac, np.concatenate([v, w]), damping(jac))
     return q + qdot * dt_s, qdot

@@ -12,12 +12,13 @@ import numpy as np
 
 from era_common.cut import CutInfeasible, plan_cut
 from era_common.model import SceneModel
-from era_common.wire import CutAbortCommand, CutStartCommand, JointsCommand, Rejected, StopCommand
+from era_common.wire import CutAbortCommand, CutStartCommand, JointsCommand, Rejected, StopCommand, ToolPoseCommand
 from era_common.wire.telecommands import Telecommand
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
 from sim_server.cut import CutTask
 from sim_server.task_slot import TaskSlot
+from sim_server.tool_pose import ToolPoseMoves
 
 log = logging.getLogger("era.sim")
 
@@ -47,6 +48,7 @@ class CommandDispatcher:
         self._answers = answers
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cut-planner")
         self._pending_cut: PendingCut | None = None
+        self._tool_moves = ToolPoseMoves(scene, sim)
 
     def shutdown(self) -> None:
         """Cancel the planning in progress, if any; no cut is planned after this."""
@@ -67,6 +69,16 @@ class CommandDispatcher:
         self._tasks.cancel("cancelled by tc/joints")
         self._sim.set_goal(cmd.position_rad)
         return f"tc/joints accepted: moving to {np.round(cmd.position_rad, 4).tolist()} rad"
+
+    @execute.register
+    def _execute_tool_pose(self, cmd: ToolPoseCommand) -> str | None:
+        # Checked first: a rejected tool_pose changes nothing (the cut being planned, the task run on).
+        # A line needs the arm at rest, and a running task moves it: the line is rejected then.
+        moving = "a cut task is running" if self._tasks.running else None
+        plan = self._tool_moves.plan(cmd, moving_reason=moving)
+        self._supersede_pending_cut(cmd)
+        self._tasks.cancel("cancelled by tc/tool_pose")
+        return self._tool_moves.start(plan)
 
     @execute.register
     def _execute_stop(self, cmd: StopCommand) -> str | None:

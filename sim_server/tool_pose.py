@@ -1,0 +1,172 @@
+"""``P/tc/tool_pose`` onboard: check the move against the arm as it is now, then make it.
+
+* ``joint``: the goal (the sender's ``joints``, checked by forward kinematics, or IK from the arm's
+  target: ``era_common.tool_move.solve_joint_move``) is reached through ``ArmSimulation.set_goal``,
+  exactly as ``P/tc/joints``. Before that, the path the setpoint shaper will drive from the setpoint
+  as it is now (``shaper_path``: the shaper itself, run on a copy; each joint on its own trapezoid,
+  so not the straight joint-space segment) is checked for clearance from the client and the servicer.
+* ``line``: from rest only (``moving`` says why not); the whole line is checked first
+  (``era_common.tool_move.plan_line_move``), then ``ToolLineMotion`` drives it by resolved rate.
+
+Whatever fails raises ``Rejected`` with the reason; nothing has changed then. World frame (= arm base
+D-H frame 0), m, m/s, rad, rad/s, s.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from era_common.collision import ClearanceChecker
+from era_common.kinematics import rotation_error
+from era_common.model import SceneModel
+from era_common.rotations import pose_matrix, slerp_matrix
+from era_common.tool_move import JointMove, LineMove, ToolMoveInfeasible, plan_line_move, solve_joint_move
+from era_common.wire import Rejected, ToolPoseCommand
+from sim_server.arm import ArmSimulation
+from sim_server.control import LineMotion, TipMotion
+
+#: A ``line`` starts from rest: no motion running and every joint slower than this (rad/s). A settled
+#: arm's PID leaves ~1e-5 rad/s; chosen here, well above that and well below any commanded motion.
+AT_REST_RADPS = 1e-3
+#: The step (s) at which a copy of the setpoint shaper is run to find a joint path's corners; the
+#: clearance is then checked along the straight joint-space pieces between them at the checker's own
+#: 1.5 mrad step. 10 ms (5 physics ticks): a 20 s move costs ~40 ms on the physics thread, and the
+#: pieces stay within ~1 mrad of the 2 ms path. Chosen here.
+PATH_SIM_STEP_S = 0.01
+#: The longest joint path simulated for its check (s); the slowest full-range move takes ~20 s.
+MAX_PATH_S = 120.0
+
+
+class ToolLineMotion(TipMotion):
+    """The blade tip along a checked ``LineMove`` by resolved rate (``TipMotion``), the orientation
+    turned about the line's one axis in step with the position (``slerp_matrix``), with its angular
+    velocity fed forward.
+
+    The path parameter ``s`` (0..1) follows ``LineMotion``'s half-cosine-ramped profile over a unit
+    length at ``1 / cruise_s`` (so ``duration_s`` is the plan's, ``line_timing``).
+    """
+
+    def __init__(self, move: LineMove, q_start):
+        super().__init__(move.world_p_start_m, move.world_R_start, q_start)
+        self.move = move
+        self._delta_m = move.world_p_end_m - move.world_p_start_m
+        # world frame: R_end = exp(rotvec) R_start; the reference turns at rotvec * ds/dt
+        self._rotvec = rotation_error(move.world_R_end, move.world_R_start)
+        unit_line = np.zeros(3), np.array([1.0, 0.0, 0.0])  # s as a distance: 0..1 "m" at 1 / cruise_s
+        self._profile = LineMotion(*unit_line, 1.0 / move.cruise_s, move.world_R_start, q_start)
+        self.duration_s = self._profile.duration_s
+
+    @property
+    def progress(self) -> float:
+        return min(1.0, self.elapsed_s / self.duration_s)
+
+    def tip_reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        s, s_dot = self._profile.path_distance(t_s)
+        return self.p0_m + s * self._delta_m, s_dot * self._delta_m
+
+    def orientation_reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        s, s_dot = self._profile.path_distance(t_s)
+        return slerp_matrix(self.move.world_R_start, self.move.world_R_end, s), s_dot * self._rotvec
+
+
+def shaper_path(sim: ArmSimulation, q_goal, dt_s: float = PATH_SIM_STEP_S) -> np.ndarray:
+    """The setpoints (k, 6) that ``sim.set_goal(q_goal)`` would drive from now, every ``dt_s``, both ends
+    included: the arm's own shaper run on a copy, started as ``set_goal`` starts it (from the motion's
+    setpoint and rate when a motion runs)."""
+    shaper = copy.deepcopy(sim.shaper)
+    if sim.motion is not None:
+        shaper.reset(sim.q_target)
+        shaper.velocity = np.asarray(sim.qdot_target, dtype=float).copy()
+    shaper.goal = np.asarray(q_goal, dtype=float).copy()
+    path = [shaper.position.copy()]
+    for _ in range(round(MAX_PATH_S / dt_s)):
+        path.append(shaper.step(dt_s)[0])
+        if shaper.settled:
+            break
+    path.append(shaper.goal.copy())
+    return np.array(path)
+
+
+@dataclass(frozen=True)
+class ToolPosePlan:
+    """A checked ``tool_pose``: a joint goal or a line, ready to start."""
+
+    cmd: ToolPoseCommand
+    joint: JointMove | None = None
+    line: LineMove | None = None
+
+
+class ToolPoseMoves:
+    """Checks and starts ``tool_pose`` moves on ``sim`` (on the physics thread; its checker is its own)."""
+
+    def __init__(self, scene: SceneModel, sim: ArmSimulation):
+        self._sim = sim
+        self._checker = ClearanceChecker(scene)
+
+    def moving(self) -> str | None:
+        """Why the arm is not at rest (a ``line`` needs rest), or None."""
+        sim = self._sim
+        motion = sim.motion
+        if motion is not None and not (getattr(motion, "done", False) or getattr(motion, "finished", False)):
+            return "a motion is running"
+        if motion is None and not sim.shaper.settled:
+            return "the arm is moving to its joint target"
+        rate = float(np.abs(sim.qdot).max())
+        if rate > AT_REST_RADPS:
+            return f"a joint turns at {rate:.2g} rad/s (at rest: below {AT_REST_RADPS:g})"
+        return None
+
+    def plan(self, cmd: ToolPoseCommand, moving_reason: str | None = None) -> ToolPosePlan:
+        """Check ``cmd`` against the arm now; raise ``Rejected`` with the reason (nothing changes).
+
+        ``moving_reason``: why the arm is not at rest, if it is not (default: ``moving()``), for a line.
+        """
+        world_T_goal = pose_matrix(cmd.world_p_tool_m, cmd.world_q_tool_wxyz)
+        sim = self._sim
+        try:
+            if cmd.path == "joint":
+                move = solve_joint_move(world_T_goal, sim.goal, cmd.joints_rad)
+                self._check_joint_path(move.q_goal_rad)
+                return ToolPosePlan(cmd, joint=move)
+            why = self.moving() if moving_reason is None else moving_reason
+            if why is not None:
+                raise Rejected(f"a line starts from rest and the arm is moving: {why}; stop or wait first")
+            speed_radps = math.radians(cmd.line_angular_speed_dps)
+            line = plan_line_move(
+                world_T_goal, sim.q_target, cmd.speed_mps, speed_radps, sim.shaper.velocity_limit_radps, self._checker
+            )
+            return ToolPosePlan(cmd, line=line)
+        except ToolMoveInfeasible as exc:
+            raise Rejected(str(exc)) from None
+
+    def _check_joint_path(self, q_goal: np.ndarray) -> None:
+        path = shaper_path(self._sim, q_goal)
+        for k in range(len(path) - 1):
+            hit = self._checker.first_clash_on_segment(path[k], path[k + 1])
+            if hit is not None:
+                fraction, clashes = hit
+                raise ToolMoveInfeasible(
+                    f"'position' and 'wxyz': the joint path collides at {(k + fraction) / (len(path) - 1):.0%} "
+                    f"of its time: {clashes[0]}"
+                )
+
+    def start(self, plan: ToolPosePlan) -> str:
+        """Start a checked move; return the acceptance message."""
+        label = plan.cmd.label
+        if plan.joint is not None:
+            self._sim.set_goal(plan.joint.q_goal_rad)
+            source = {"joints": "the sender's joints", "near": "solved onboard", "restarts": "solved onboard, restarts"}
+            q = np.round(plan.joint.q_goal_rad, 4).tolist()
+            return f"{label} accepted: joint path to {q} rad ({source[plan.joint.solved_by]})"
+        line = plan.line
+        self._sim.start_motion(ToolLineMotion(line, self._sim.q_target))
+        slowed = f", slowed by {line.limited_by}" if line.limited_by else ""
+        return (
+            f"{label} accepted: line of {line.length_m:.4f} m and {math.degrees(line.angle_rad):.2f}° in "
+            f"{line.duration_s:.2f} s planned (at {line.speed_mps:.4f} m/s, "
+            f"{math.degrees(line.angular_speed_radps):.2f}°/s{slowed})"
+        )
