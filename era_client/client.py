@@ -64,6 +64,7 @@ from era_common.wire import (
     SimInfo,
     StopCommand,
     TelecommandMessage,
+    ToolPoseCommand,
     dumps,
     read_reply,
     telemetry,
@@ -610,6 +611,29 @@ class TeleopClient:
     def move_joints(self, q_rad: Iterable[float]) -> int:
         """Send new joint targets (rad); return the command's ``seq``."""
         return self._send(JointsCommand, position_rad=np.array([float(v) for v in q_rad]))
+
+    def move_tool(
+        self,
+        position: Iterable[float],
+        wxyz: Iterable[float],
+        path: Literal["joint", "line"] = "joint",
+        speed: float | None = None,
+        angular_speed_dps: float | None = None,
+        joints: Iterable[float] | None = None,
+    ) -> int:
+        """Move the blade tip to a pose (``P/tc/tool_pose``): ``position`` (world = arm base frame, m),
+        ``wxyz`` (unit quaternion, scalar first); ``path`` ``joint`` (optionally to your own IK solution
+        ``joints``, rad) or ``line`` (from rest, at ``speed`` m/s, required, and ``angular_speed_dps``).
+        Return the command's ``seq``; its answer names the joints, or the line's length and duration."""
+        return self._send(
+            ToolPoseCommand,
+            world_p_tool_m=np.array([float(v) for v in position]),
+            world_q_tool_wxyz=tuple(float(v) for v in wxyz),
+            path=path,
+            speed_mps=None if speed is None else float(speed),
+            angular_speed_dps=None if angular_speed_dps is None else float(angular_speed_dps),
+            joints_rad=None if joints is None else np.array([float(v) for v in joints]),
+        )
 
     def stop(self) -> int:
         """Hold the current position and cancel any task; return the ``seq``."""
