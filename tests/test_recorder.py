@@ -28,7 +28,10 @@ from mcap_protobuf.decoder import DecoderFactory
 from era_common.kinematics import forward_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
+from era_common.rotations import matrix_to_wxyz
 from recorder.cli import record_main, replay_main
+from recorder.sinks import McapSink
+from recorder.tap import SessionTap
 from tests.helpers import Program, client_for, free_port, running_server, start_sim_process, wait_for_port
 from tests.lines import random_line
 from tests.test_messages import schema_errors
@@ -506,3 +509,24 @@ def test_the_console_record_panel_records_through_the_consoles_session(tmp_path)
     assert [body["seq"] for _s, _m, body in messages["era/tc/stop"]] == [seq]
     assert any(body["code"] == "accepted" for _s, _m, body in messages["era/tm/events"])
     assert f"{summary.statistics.message_count} messages" in panel.status.content
+
+
+@pytest.mark.realtime
+def test_a_tool_pose_is_recorded_on_its_own_channel_with_its_schema(tmp_path):
+    """The channels follow the telecommand registry: ``P/tc/tool_pose`` is recorded with no recorder change."""
+    path = tmp_path / "tool_pose.mcap"
+    with running_server(LinkSettings(0.0, 0.0), cameras=False) as (_server, endpoint), client_for(endpoint) as client:
+        client.wait_for(lambda c: c.state() is not None, timeout=20)
+        sink = McapSink(path, {"program": "test"})
+        with SessionTap(client.session, "era", [sink]):
+            T = forward_kinematics([0.2, 0.3, -0.5, 0.4, 0.2, 0.1])
+            seq = client.move_tool(T[:3, 3], matrix_to_wxyz(T[:3, :3]), path="line", speed=0.05)
+            client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10)
+        sink.close()
+    summary, _metadata, messages = read_all(path)
+    (body,) = [body for _s, _m, body in messages["era/tc/tool_pose"]]
+    assert body["seq"] == seq and body["path"] == "line" and body["speed"] == 0.05
+    (channel,) = [c for c in summary.channels.values() if c.topic == "era/tc/tool_pose"]
+    schema = summary.schemas[channel.schema_id]
+    assert json.loads(schema.data)["title"] == "P/tc/tool_pose"
+    assert schema_errors(body, json.loads(schema.data)) == []
