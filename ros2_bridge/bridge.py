@@ -20,12 +20,18 @@ in two namespaces do not mix; ``--frame-prefix`` names their frames apart):
   ``camera/<name>/camera_info`` (``sensor_msgs/msg/CameraInfo``) from ``P/sim/info``'s size and
   field of view;
 * ``era/task`` and ``era/events`` (``std_msgs/msg/String``, the JSON bodies; events depth 100);
-* ``joint_command``, a subscription (``sensor_msgs/msg/JointState``): to ``P/tc/joints``.
+* ``joint_command``, a subscription (``sensor_msgs/msg/JointState``): to ``P/tc/joints``;
+* ``tool_pose_command``, a subscription (``geometry_msgs/msg/PoseStamped``): the blade tip's pose in
+  the base frame (``header.frame_id`` = the ``/tf`` root, ``base_link`` with ``--frame-prefix``), to
+  ``P/tc/tool_pose`` with ``path: "joint"`` (IK onboard, from the arm's target). Joint path only: a
+  line needs a speed a ``PoseStamped`` cannot carry, and this bridge serves no ROS parameters (it
+  writes rmw_zenoh's topics, not its services); lines are for ``TeleopClient.move_tool``.
 
 Cameras are those the sim announces in ``P/sim/info`` (asked again when a frame of another comes).
 A ``joint_command`` gives ``position`` for all six joints (by ``name``, or in D-H order when
-``name`` is empty); the latest one goes up at most ``command_rate_hz`` times a second, since a ROS
-publisher may stream targets. Its answer (``accepted``/``rejected``, e.g. when another operator
+``name`` is empty); the latest command of either kind goes up at most ``command_rate_hz`` times a
+second, since a ROS publisher may stream targets (and onboard each supersedes the one before).
+Its answer (``accepted``/``rejected``, e.g. when another operator
 holds command authority) comes back on ``era/events`` and in the bridge's log.
 """
 
@@ -35,6 +41,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import zenoh
@@ -52,7 +59,18 @@ from ros2_bridge.urdf import robot_description
 log = logging.getLogger("era.ros2")
 
 #: The groups of topics ``--topics`` chooses from.
-TOPIC_GROUPS = ("joint_states", "tf", "robot_description", "cameras", "task", "events", "joint_command")
+TOPIC_GROUPS = (
+    "joint_states",
+    "tf",
+    "robot_description",
+    "cameras",
+    "task",
+    "events",
+    "joint_command",
+    "tool_pose_command",
+)
+#: The groups that take commands (a pacer thread sends the latest of them).
+COMMAND_GROUPS = ("joint_command", "tool_pose_command")
 DEFAULT_OPERATOR = "ros2-bridge"
 DEFAULT_NODE_NAME = "era_ros2_bridge"
 #: How often the latest ``joint_command`` may go up (Hz): the console's live mode sends 5 per second.
@@ -93,6 +111,17 @@ class BridgeConfig:
             raise ValueError(f"the command rate must be within (0, 100] Hz, got {self.command_rate_hz:g}")
 
 
+@dataclass(frozen=True)
+class PendingCommand:
+    """A command from ROS waiting for the pacer: its topic, its telecommand key, how to send it (returns
+    the seq) and its values for the log."""
+
+    topic: str
+    key: str
+    send: Callable[[], int]
+    values: list[float]
+
+
 def open_session(options: ZenohOptions) -> zenoh.Session:
     """The bridge's Zenoh session: ``options`` with timestamping on, as rmw_zenoh's session config has it
     (advanced publishers' caches and subscribers' ordering use the timestamps)."""
@@ -122,8 +151,8 @@ class Ros2Bridge:
             self._close_session()
             raise
         self._pacer = None
-        if "joint_command" in config.topics:
-            self._pacer = threading.Thread(target=self._send_commands, name="ros2-joint-command", daemon=True)
+        if set(COMMAND_GROUPS) & set(config.topics):
+            self._pacer = threading.Thread(target=self._send_commands, name="ros2-commands", daemon=True)
             self._pacer.start()
         self.client.add_listener(self._on_telemetry)
 
@@ -145,9 +174,11 @@ class Ros2Bridge:
         self._task = node.publisher("era/task", ros_messages.STRING) if "task" in topics else None
         self._events = node.publisher("era/events", ros_messages.STRING, EVENTS_QOS) if "events" in topics else None
         self._command_cond = threading.Condition()
-        self._pending_command: list[float] | None = None
+        self._pending_command: PendingCommand | None = None
         if "joint_command" in topics:
             node.subscription("joint_command", ros_messages.JOINT_STATE, self._on_joint_command)
+        if "tool_pose_command" in topics:
+            node.subscription("tool_pose_command", ros_messages.POSE_STAMPED, self._on_tool_pose_command)
 
     @property
     def topic_names(self) -> list[str]:
@@ -227,8 +258,24 @@ class Ros2Bridge:
         if not all(math.isfinite(v) for v in targets):
             log.warning("joint_command dropped: 'position' holds NaN or infinity")
             return
+        send = lambda: self.client.move_joints(targets)  # noqa: E731
+        self._queue_command(PendingCommand("joint_command", "joints", send, targets))
+
+    def _on_tool_pose_command(self, message, _attachment) -> None:
+        try:
+            position, wxyz = ros_messages.tool_pose_target(message, self.frames.base)
+        except ValueError as exc:
+            log.warning("tool_pose_command dropped: %s", exc)
+            return
+        if not all(math.isfinite(v) for v in (*position, *wxyz)):
+            log.warning("tool_pose_command dropped: the pose holds NaN or infinity")
+            return
+        send = lambda: self.client.move_tool(position, wxyz, path="joint")  # noqa: E731
+        self._queue_command(PendingCommand("tool_pose_command", "tool_pose", send, [*position, *wxyz]))
+
+    def _queue_command(self, command: PendingCommand) -> None:
         with self._command_cond:
-            self._pending_command = targets
+            self._pending_command = command
             self._command_cond.notify()
 
     def _send_commands(self) -> None:
@@ -242,16 +289,17 @@ class Ros2Bridge:
             if self._stop.wait(max(0.0, next_s - time.monotonic())):
                 return
             with self._command_cond:
-                targets, self._pending_command = self._pending_command, None
-            if targets is None:
+                command, self._pending_command = self._pending_command, None
+            if command is None:
                 continue
             next_s = time.monotonic() + period_s
             try:
-                seq = self.client.move_joints(targets)
+                seq = command.send()
             except zenoh.ZError as exc:
-                log.warning("joint_command not sent: %s", exc)
+                log.warning("%s not sent: %s", command.topic, exc)
                 continue
-            log.info("joint_command -> %s seq %d: %s rad", self.client.keys.tc("joints"), seq, _fmt(targets))
+            key = self.client.keys.tc(command.key)
+            log.info("%s -> %s seq %d: %s", command.topic, key, seq, _fmt(command.values))
 
     def _log_answer(self, body: dict) -> None:
         ref = body.get("ref") or {}

@@ -31,6 +31,7 @@ COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 STRING = "std_msgs/msg/String"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 
 #: ROS 2 Jazzy's type hashes of the messages the bridge publishes or takes (Kilted and Rolling
 #: have the same definitions of these, so the same hashes).
@@ -40,6 +41,7 @@ JAZZY_TYPE_HASHES: dict[str, str] = {
     CAMERA_INFO: "RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275",
     TF_MESSAGE: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     STRING: "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+    POSE_STAMPED: "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
 }
 
 
@@ -183,3 +185,19 @@ def joint_targets(command, joint_names: Sequence[str] = JOINT_NAMES) -> list[flo
         raise ValueError(f"'name' must list each of {', '.join(joint_names)} once, got {', '.join(names)}")
     by_name: Mapping[str, float] = dict(zip(names, positions, strict=True))
     return [by_name[name] for name in joint_names]
+
+
+def tool_pose_target(command, base_frame: str) -> tuple[list[float], list[float]]:
+    """(``position`` (m), ``wxyz``) of a ``geometry_msgs/msg/PoseStamped`` tool pose command, for
+    ``P/tc/tool_pose``: the blade tip (``tool_tip``) in ``base_frame``, the arm base the bridge's
+    ``/tf`` starts from, which is the contract's world frame. ROS's quaternion (x, y, z, w) becomes
+    ``wxyz``; it is sent as it came (the unit-norm check, like every other, is onboard).
+
+    Raises:
+        ValueError: when ``header.frame_id`` is not ``base_frame`` (no other frame is transformed here).
+    """
+    frame_id = command.header.frame_id
+    if frame_id != base_frame:
+        raise ValueError(f"header.frame_id must be '{base_frame}' (the arm base, the world frame), got '{frame_id}'")
+    p, q = command.pose.position, command.pose.orientation
+    return [float(p.x), float(p.y), float(p.z)], [float(q.w), float(q.x), float(q.y), float(q.z)]

@@ -22,8 +22,9 @@ from zenoh_ros2_sdk import ROS2Publisher, ROS2Subscriber, ZenohSession, get_topi
 from zenoh_ros2_sdk.qos import QosDurability, QosProfile
 
 from console.client import TeleopClient
-from era_common.kinematics import JOINT_NAMES
+from era_common.kinematics import JOINT_NAMES, forward_kinematics
 from era_common.link_settings import LinkSettings
+from era_common.rotations import matrix_to_wxyz
 from era_common.zenoh_session import ZenohOptions
 from ros2_bridge import ros_messages
 from ros2_bridge.rmw_zenoh import topic_key
@@ -49,6 +50,7 @@ TOPICS = {
     "/era/task": "std_msgs/msg/String",
     "/era/events": "std_msgs/msg/String",
     "/joint_command": "sensor_msgs/msg/JointState",
+    "/tool_pose_command": "geometry_msgs/msg/PoseStamped",
 }
 LATCHED = QosProfile(durability=QosDurability.TRANSIENT_LOCAL, history_depth=1)
 
@@ -312,6 +314,57 @@ def test_a_joint_command_from_ros_is_rejected_when_another_operator_holds_author
             console.release_authority()
 
 
+def test_a_tool_pose_from_ros_in_the_base_frame_moves_the_tip_there_and_another_frame_is_dropped(ros):
+    watcher = ros["watcher"]
+    with TeleopClient(session=ros["session"], operator=OPERATOR) as as_bridge:
+        assert as_bridge.claim_authority(force=True)["granted"]
+    events_sub, events = subscribe(ros, "/era/events")
+    publisher = ROS2Publisher(
+        "/tool_pose_command", TOPICS["/tool_pose_command"], domain_id=DOMAIN, router_port=ros["port"]
+    )
+    types = publisher.session_mgr.store.types
+    goal = forward_kinematics(np.add(watcher.state()["target"], [0.05, 0.05, -0.05, 0.05, 0.05, 0.05]))
+    qw, qx, qy, qz = matrix_to_wxyz(goal[:3, :3])
+    x, y, z = goal[:3, 3]
+
+    def publish(frame_id: str) -> None:
+        pose = types["geometry_msgs/msg/Pose"](
+            position=types["geometry_msgs/msg/Point"](x=x, y=y, z=z),
+            orientation=types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+        )
+        header = types["std_msgs/msg/Header"](stamp=_time_now(publisher), frame_id=frame_id)
+        publisher.publish(header=header, pose=pose)
+
+    try:
+        mark = len(ros["bridge"].lines)
+        publish("tool_tip")
+        ros["bridge"].wait_line("tool_pose_command dropped: header.frame_id must be 'base_link'", 10)
+        assert "tool_pose_command ->" not in ros["bridge"].output(mark)
+        event = _until_event(lambda: publish("base_link"), events, "accepted", "era/tc/tool_pose", 30)
+        assert "joint path to" in event["message"] and f"(sent by '{OPERATOR}')" in event["message"]
+        watcher.wait_for(lambda c: np.linalg.norm(np.subtract(c.state()["tool"]["position"], goal[:3, 3])) < 1e-3, 30)
+    finally:
+        publisher.close()
+        events_sub.close()
+
+
+def _until_event(publish, events: Received, code: str, key: str, timeout_s: float) -> dict:
+    """Call ``publish`` every 0.5 s until ``events`` has a ``code`` event on ``key`` for the bridge's operator."""
+    deadline = time.monotonic() + timeout_s
+    seen = len(events.messages)
+    while time.monotonic() < deadline:
+        publish()
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            for message in events.messages[seen:]:
+                event = json.loads(message.data)
+                ref = event.get("ref") or {}
+                if event["code"] == code and ref.get("operator") == OPERATOR and ref.get("key") == key:
+                    return event
+            time.sleep(0.05)
+    raise TimeoutError(f"no {code} event on {key} for {OPERATOR} within {timeout_s} s")
+
+
 def test_a_command_without_rmw_zenohs_attachment_is_dropped_and_logged(ros):
     """As rmw_zenoh subscribers do: a sample without the attachment is no ROS message."""
     watcher = ros["watcher"]
@@ -333,7 +386,10 @@ def test_a_command_without_rmw_zenohs_attachment_is_dropped_and_logged(ros):
 
 def test_sigterm_stops_the_bridge_and_its_node_leaves_the_graph(ros):
     tokens = eventually(_bridge_tokens, 10, "the bridge's liveliness tokens", interval_s=0.1)
-    assert sum("/NN/" in t for t in tokens) == 1 and sum("/MP/" in t for t in tokens) == len(TOPICS) - 1
+    subscriptions = {"/joint_command", "/tool_pose_command"}
+    assert sum("/NN/" in t for t in tokens) == 1
+    assert sum("/MP/" in t for t in tokens) == len(TOPICS) - len(subscriptions)
+    assert sum("/MS/" in t for t in tokens) == len(subscriptions)
     exit_s, code, output = ros["bridge"].terminate()
     assert code == 0 and exit_s < 10, output
     assert "Traceback" not in output

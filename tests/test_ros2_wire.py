@@ -211,6 +211,20 @@ def test_joint_commands_name_every_joint_once():
         ros_messages.joint_targets(msg(["joint1", "joint2"], [0.0]))
 
 
+def test_tool_pose_commands_are_in_the_base_frame_and_their_quaternion_becomes_wxyz():
+    types = ros_messages.typestore().types
+    pose = types["geometry_msgs/msg/Pose"](
+        position=types["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=3.0),
+        orientation=types["geometry_msgs/msg/Quaternion"](x=0.1, y=0.2, z=0.3, w=0.9),
+    )
+    command = types[ros_messages.POSE_STAMPED](header=ros_messages.header(0.0, "arm2/base_link"), pose=pose)
+    cdr = ros_messages.serialize(command, ros_messages.POSE_STAMPED)
+    wire = ros_messages.deserialize(cdr, ros_messages.POSE_STAMPED)
+    assert ros_messages.tool_pose_target(wire, "arm2/base_link") == ([1.0, 2.0, 3.0], [0.9, 0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match=r"header\.frame_id must be 'base_link' .* got 'arm2/base_link'"):
+        ros_messages.tool_pose_target(wire, "base_link")
+
+
 def test_camera_info_is_the_pinhole_mujoco_renders():
     info = ros_messages.camera_info(160, 120, 60.0, 1.0, "tool_camera_optical_frame")
     fx, _, cx, _, fy, cy, *_ = info.k
