@@ -191,6 +191,11 @@ def test_a_line_follows_the_straight_line_in_the_answered_time(sim):
         event = answer(client, client.move_tool(goal[:3, 3], wxyz(goal), path="line", speed=0.04, angular_speed_dps=2))
         assert event["code"] == "accepted", event
         planned_s = float(re.search(r"in ([\d.]+) s planned", event["message"]).group(1))
+        # At rest at the start too (the ramp's first ticks): wait for the tip near the goal first.
+        client.wait_for(
+            lambda c: np.linalg.norm(np.subtract(c.state()["tool"]["position"], goal[:3, 3])) < 1e-3,
+            timeout=planned_s + 10,
+        )
         settled(client)
     finally:
         client.remove_listener(listener)
