@@ -170,10 +170,7 @@ def by_handle(app, client) -> dict:
     tool, blanket, t0 = app.tool, app.scene_model.blanket, time.monotonic()
     tool.depth_mm.value = 0.0
     tool.fixture.value = True  # the ghost onto the fixture: on the surface, the blade square
-    handle = tool.handle
-    handle.position = tuple(mark_m(blanket).tolist())
-    tool._on_drag()  # what viser calls as a browser drags the handle there (then the drag's end)
-    tool._on_drag_end()
+    tool.drag_handle_to(mark_m(blanket))
     tool.send_joint_move()
     state = settle(client, app.ctx.ghost_q)
     tool.fixture.value = False

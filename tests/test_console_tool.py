@@ -115,21 +115,18 @@ def test_the_fixture_holds_jogs_and_drags_on_the_blanket_and_a_drag_past_reach_s
         if name != "+x":  # what the fixture took out of the jog is said
             assert "fixture held it" in tool.reach_note.content, name
 
-    # A drag (what viser calls on a browser's drag of the handle): 4 cm along v, held on the blanket.
+    # A drag of the handle (what viser's callbacks do as a browser drags it): 4 cm along v.
     tool.fixture.value = False
     start = ghost_tip(app)
     tool.frame.value = "world"
-    tool.handle.position = tuple(start[:3, 3] + 0.04 * b.v)
-    tool._on_drag()
+    tool.drag_handle_to(start[:3, 3] + 0.04 * b.v)
     np.testing.assert_allclose(ghost_tip(app)[:3, 3], start[:3, 3] + 0.04 * b.v, atol=1e-6)
     # Past the reach: the ghost stops at the last reachable pose and says so; the handle goes back to it.
     before = ghost_tip(app)
-    tool.handle.position = (8.0, 0.0, 0.0)
-    tool._on_drag()
+    tool.drag_handle_to((8.0, 0.0, 0.0))
     stopped = ghost_tip(app)
     assert np.linalg.norm(stopped[:3, 3] - before[:3, 3]) > 0.05
     assert "Ghost stopped" in tool.reach_note.content and "mm" in tool.reach_note.content
-    tool._on_drag_end()
     np.testing.assert_allclose(np.asarray(tool.handle.position), stopped[:3, 3], atol=1e-9)
 
 
@@ -184,3 +181,47 @@ def hold(page, key: str, seconds: float = 0.6) -> None:
     page.keyboard.down(key)
     time.sleep(seconds)
     page.keyboard.up(key)
+
+
+def test_a_straight_line_send_moves_the_tip_to_the_ghost_and_waits_for_rest(console):
+    app, client, other = console
+    tool = app.tool
+    q_start = above_blanket(app, 0.06)
+    app.joints.pose_ghost(q_start)
+    app.tool.send_joint_move()
+    eventually(lambda: tool.send_line.disabled, 10, "Send straight line disabled while the joint move is on its way")
+    eventually(lambda: not tool.send_line.disabled, 60, "Send straight line enabled once the arm is at rest")
+    assert np.abs(np.subtract(client.state()["target"], app.ctx.ghost_q)).max() < 1e-12
+    tool.frame.value = "blanket"
+    tool.step.value = STEP_LABELS[2]
+    for name in ("+x", "+x", "-y", "+rz"):  # 20 mm along u, 10 mm along -v, 5 degrees about the normal
+        assert tool.jog(name).reached
+    goal = ghost_tip(app)
+    count = client.event_count
+    seq = tool.send_line_move()
+    answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10, after=count)
+    assert answer["code"] == "accepted" and answer["ref"]["key"] == "era/tc/tool_pose", answer
+    assert "line of" in answer["message"]
+    # Moving: a second line would be rejected onboard, so the console does not offer one.
+    eventually(lambda: tool.send_line.disabled, 10, "Send straight line disabled while the arm moves")
+    assert "from rest" in tool._line_block()
+
+    def arm_on_goal() -> bool:
+        tip = client.state()["tool"]
+        return np.linalg.norm(np.subtract(tip["position"], goal[:3, 3])) < 1e-3 and rotation_angle(
+            wxyz_to_matrix(tip["wxyz"]), goal[:3, :3]
+        ) < np.radians(1.0)
+
+    eventually(arm_on_goal, 60, "the blade tip on the ghost's after the line")
+    # The other side of the rule: with another operator holding command, the console's sends are refused.
+    assert other.request_authority("claim").granted
+    try:
+        eventually(lambda: not tool.send_line.disabled, 60, "at rest again")
+        tool.jog("-x")
+        for send in (tool.send_line_move, tool.send_joint_move):
+            count = client.event_count
+            seq = send()
+            refused = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10, after=count)
+            assert refused["code"] == "rejected" and "authority" in refused["message"], refused
+    finally:
+        other.release_authority()

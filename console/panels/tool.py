@@ -52,6 +52,7 @@ STEP_LABELS = tuple(f"{m * 1e3:g} mm · {np.degrees(r):g}°" for m, r in JOG_STE
 HANDLE_SCALE = 0.25  # the handle's arrows (m)
 HANDLE_FOLLOW_M, HANDLE_FOLLOW_RAD = 1e-5, 1e-5  # the handle is re-posed when the ghost moves this much
 MOVING_RADPS = 1e-3  # joint rates above this: the arm moves (a straight line starts from rest)
+GOING_RAD = 2e-3  # a joint this far from its target: the arm is on its way there
 DEFAULT_LINE_SPEED_MPS = 0.02
 DEFAULT_DEPTH_MM = 3.0  # the blanket's mid-plane (6 mm thick): where the autonomous cut runs
 
@@ -196,6 +197,19 @@ class ToolPanel(Panel):
             asked[:3, :3] = handle_R @ (self._handle_R.T @ self._handle_tool_R)
             self._move_ghost(forward_kinematics(q), asked, q, repose_handle=False)
 
+    def drag_handle_to(self, world_p_m, world_q_wxyz=None) -> Reach | None:
+        """What a browser's drag of the handle to this pose does (its start, its move, its end), for
+        scripts and tests; ``world_q_wxyz`` default: the handle's orientation as it is."""
+        with self._lock:
+            self._dragging = True
+            self.handle.position = tuple(float(v) for v in world_p_m)
+            if world_q_wxyz is not None:
+                self.handle.wxyz = tuple(float(v) for v in world_q_wxyz)
+            self._on_drag()
+            found = self.last_reach
+            self._on_drag_end()
+            return found
+
     def _on_drag_end(self) -> None:
         with self._lock:
             self._dragging = False
@@ -254,9 +268,17 @@ class ToolPanel(Panel):
         reason = self.ctx.command_block()
         if reason is not None:
             return reason
-        state = self.ctx.client.state()
-        if state is not None and np.abs(np.asarray(state["velocity"], dtype=float)).max() > MOVING_RADPS:
-            return "the arm is moving: a straight line starts from rest"
+        client = self.ctx.client
+        state = client.state()
+        sent = client.sent_commands()
+        # The last command unanswered, or answered after the last joint state was sampled onboard (its
+        # motion not in the telemetry yet): the arm may be about to move.
+        if sent and (sent[-1].in_flight or state is None or float(sent[-1].answer.get("stamp", 0)) > state["stamp"]):
+            return "a command is on its way: a straight line starts from rest, once it is done"
+        if state is not None:
+            going_rad = np.abs(np.subtract(state["target"], state["position"])).max()
+            if np.abs(np.asarray(state["velocity"], dtype=float)).max() > MOVING_RADPS or going_rad > GOING_RAD:
+                return "the arm is moving: a straight line starts from rest"
         return None
 
     # -- the keys' route -----------------------------------------------------------------------
