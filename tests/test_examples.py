@@ -43,3 +43,12 @@ def test_frame_grabber_saves_decodable_jpegs(tmp_path):
     assert {f.name.split("_")[0] for f in files} == set(CAMERA_NAMES) and len(files) == 2 * len(CAMERA_NAMES), out
     for f in files:
         assert cv2.imread(str(f)).shape == (240, 320, 3)
+
+
+def test_tool_moves_go_down_a_line_back_and_turn_about_the_tip():
+    with running_server(LinkSettings(0.2, 0.2), cameras=False) as (_server, ep):
+        out = run_example("04_tool_moves.py", "--connect", ep)
+    assert out.count(": accepted:") == 4 and out.count("line of 0.0300 m") == 2, out
+    moved_mm = float(out.split("tip moved ")[1].split(" mm")[0])
+    assert moved_mm < 1.0, out  # a turn about the blade tip keeps the tip where it is
+    assert out.strip().endswith("done")
