@@ -23,6 +23,14 @@ from era_common.kinematics import JOINT_NAMES
 ARM_BODIES = (*(f"link{i}" for i in range(1, 7)), "cutter")
 #: Bodies of the two spacecraft (the blanket belongs to the client).
 SPACECRAFT_BODIES = ("servicer", "client", "blanket")
+#: The wrist force/torque sensor (``era_common/assets/build.py`` writes it): a joint-less, massless
+#: body between link 6 and the cutter, its site on the tool flange (the sensor frame: origin on the
+#: flange, axes those of D-H frame n, the blade tip 0.260 m along its -x), and MuJoCo's ``force``
+#: and ``torque`` sensors on that site. The site's name is the frame's name on the wire.
+WRIST_BODY = "wrist_ft"
+WRIST_SITE = "wrist_ft"
+WRIST_FORCE_SENSOR = "wrist_force"
+WRIST_TORQUE_SENSOR = "wrist_torque"
 
 
 @dataclass(frozen=True)
@@ -153,6 +161,13 @@ class SceneModel:
         self.spacecraft_body_ids = frozenset(
             mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in SPACECRAFT_BODIES
         )
+        self.wrist_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, WRIST_SITE)
+        force, torque = (
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, n) for n in (WRIST_FORCE_SENSOR, WRIST_TORQUE_SENSOR)
+        )
+        #: ``sensordata`` slices of the wrist sensor's force (N) and torque (N·m); None without the sensor.
+        self.wrist_force_index = None if force < 0 else slice(m.sensor_adr[force], m.sensor_adr[force] + 3)
+        self.wrist_torque_index = None if torque < 0 else slice(m.sensor_adr[torque], m.sensor_adr[torque] + 3)
         self.home_qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")][self.qpos_adr].copy()
         self.blanket = self._read_blanket()
 
@@ -181,6 +196,16 @@ class SceneModel:
 
     def set_joint_positions(self, data: mujoco.MjData, q) -> None:
         data.qpos[self.qpos_index] = q
+
+    def wrist_wrench(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The wrist sensor's reading after a step or ``mj_forward``: (force (N), torque (N·m)), noise-free.
+
+        MuJoCo's convention, which the wire keeps (``P/tm/wrench``, docs/protocol.md): the wrench the
+        arm side (link 6) exerts on the tool side (the cutter and all beyond it), in the sensor site's
+        frame, the torque about the site's origin. At rest it holds the tool up: the tool's weight
+        reversed (+m·|g| upwards in the world); an external force f pushing on the tool reads -f.
+        """
+        return data.sensordata[self.wrist_force_index].copy(), data.sensordata[self.wrist_torque_index].copy()
 
     def _mjcf_camera_names(self) -> list[str]:
         return [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]

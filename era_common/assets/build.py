@@ -9,7 +9,8 @@ local z axis through its origin). Its child is placed by the fixed part of the D
 ``Rz(theta_offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, so the MuJoCo chain is the D-H chain exactly.
 Every mesh vertex is written in its body's frame; inertias come from the meshes (uniform density
 per link, the link's mass from the seed's Table 2.2). The cameras on link 6 are the registry's
-(``era_common.cameras``); ``build(out, cameras=...)`` writes a model with others.
+(``era_common.cameras``); ``build(out, cameras=...)`` writes a model with others. Between link 6 and
+the cutter sits the wrist force/torque sensor (``wrist_sensor_lines``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import trimesh
 from era_common.assets import ASSETS_DIR
 from era_common.cameras import CAMERAS, CameraSpec
 from era_common.kinematics import DH_TABLE, JOINT_LOWER_RAD, JOINT_NAMES, JOINT_UPPER_RAD, dh_transform
+from era_common.model import WRIST_BODY, WRIST_FORCE_SENSOR, WRIST_SITE, WRIST_TORQUE_SENSOR
 
 #: Link masses (kg), seed Table 2.2. The cutter is its own body on link 6.
 LINK_MASS_KG = {
@@ -185,9 +187,36 @@ def camera_lines(cameras: Sequence[CameraSpec], pad: str) -> list[str]:
     return lines
 
 
+def wrist_sensor_lines(inertials: dict[str, Inertial], pad: str, indent: str) -> list[str]:
+    """The wrist force/torque sensor and the cutter it carries, as children of link 6.
+
+    The sensor is a joint-less, massless body (its housing's mass stays in link 6's 4.0606 kg, so
+    the arm's dynamics are unchanged) whose frame is link 6's; its site ``WRIST_SITE`` sits on the
+    tool flange (``END_EFFECTOR_LENGTH_M`` along link 6's axis), axes those of frame n. The cutter is
+    the sensor's child, so MuJoCo's ``force``/``torque`` sensors on the site read the wrench the arm
+    side exerts on the cutter (``era_common.model.SceneModel.wrist_wrench``).
+    """
+    a6 = DH_TABLE[5].a_m
+    x0 = -END_EFFECTOR_LENGTH_M
+    tool = pad + indent * 2
+    T6 = child_transform(5)
+    return [
+        f'{pad}<body name="{WRIST_BODY}">',
+        f'{pad}{indent}<site name="{WRIST_SITE}" pos="{fmt([x0, 0, 0])}" size="0.012" rgba="0.9 0.6 0.1 1"/>',
+        f'{pad}{indent}<body name="cutter">',
+        f"{tool}{inertial_xml(inertials['cutter'])}",
+        f'{tool}<geom class="visual" mesh="cutter" material="blade"/>',
+        f'{tool}<geom class="collision" type="box" size="0.05 0.045 0.055" pos="{fmt([x0 - 0.05, 0, 0])}"/>',
+        f'{tool}<geom name="blade" class="collision" type="cylinder" '
+        f'size="{BLADE_RADIUS_M} {BLADE_THICKNESS_M / 2}" pos="{fmt([a6 + BLADE_RADIUS_M, 0, 0])}" zaxis="0 1 0"/>',
+        f'{tool}<site name="tool_tip" pos="{fmt(T6[:3, 3])}" quat="{fmt(quat_wxyz(T6[:3, :3]))}" size="0.01"/>',
+        f"{pad}{indent}</body>",
+        f"{pad}</body>",
+    ]
+
+
 def arm_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAMERAS) -> str:
     """The MJCF text of the arm (robot only, menagerie style), with ``cameras`` on the end-effector."""
-    a6 = DH_TABLE[5].a_m
     lines = []
     indent = "    "
     for i in range(6):
@@ -212,25 +241,7 @@ def arm_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAME
         )
         if name == "link6":
             lines += camera_lines(cameras, inner)
-            lines.append(f'{inner}<body name="cutter">')
-            lines.append(f"{inner}{indent}{inertial_xml(inertials['cutter'])}")
-            lines.append(f'{inner}{indent}<geom class="visual" mesh="cutter" material="blade"/>')
-            x0 = -END_EFFECTOR_LENGTH_M
-            lines.append(
-                f'{inner}{indent}<geom class="collision" type="box" size="0.05 0.045 0.055" '
-                f'pos="{fmt([x0 - 0.05, 0, 0])}"/>'
-            )
-            lines.append(
-                f'{inner}{indent}<geom name="blade" class="collision" type="cylinder" '
-                f'size="{BLADE_RADIUS_M} {BLADE_THICKNESS_M / 2}" pos="{fmt([a6 + BLADE_RADIUS_M, 0, 0])}" '
-                'zaxis="0 1 0"/>'
-            )
-            T6 = child_transform(5)
-            lines.append(
-                f'{inner}{indent}<site name="tool_tip" pos="{fmt(T6[:3, 3])}" '
-                f'quat="{fmt(quat_wxyz(T6[:3, :3]))}" size="0.01"/>'
-            )
-            lines.append(f"{inner}</body>")
+            lines += wrist_sensor_lines(inertials, inner, indent)
     for i in reversed(range(6)):
         lines.append(f"{indent * (i + 1)}</body>")
     bodies = "\n".join(lines)
@@ -275,6 +286,12 @@ def arm_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAME
   <actuator>
 {actuators}
   </actuator>
+
+  <sensor>
+    <!-- The wrist F/T sensor: what the arm side exerts on the cutter, in the site's frame, about its origin. -->
+    <force name="{WRIST_FORCE_SENSOR}" site="{WRIST_SITE}"/>
+    <torque name="{WRIST_TORQUE_SENSOR}" site="{WRIST_SITE}"/>
+  </sensor>
 
   <keyframe>
     <key name="home" qpos="0 0 0 0 0 0"/>

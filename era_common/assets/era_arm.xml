@@ -65,12 +65,15 @@
                             <camera name="base_cam" pos="-0.42 -0.09 -0.19" fovy="70" xyaxes="-0.0371644 0.999309 0 -0.166814 -0.00620381 -0.985969"/>
                             <geom class="visual" type="box" size="0.03 0.025 0.025" pos="-0.66 0.09 0.19" material="camera"/>
                             <geom class="visual" type="box" size="0.03 0.025 0.025" pos="-0.42 -0.09 -0.19" material="camera"/>
-                            <body name="cutter">
-                                <inertial pos="-0.633908088 1.98873582e-18 -6.50521303e-18" mass="0.0192" fullinertia="3.06903765e-05 5.11538993e-05 4.4510784e-05 8.06163167e-22 -1.18721268e-20 3.84162236e-22"/>
-                                <geom class="visual" mesh="cutter" material="blade"/>
-                                <geom class="collision" type="box" size="0.05 0.045 0.055" pos="-0.627 0 0"/>
-                                <geom name="blade" class="collision" type="cylinder" size="0.06 0.001" pos="-0.777 0 0" zaxis="0 1 0"/>
-                                <site name="tool_tip" pos="-0.837 -0 0" quat="1 0 0 0" size="0.01"/>
+                            <body name="wrist_ft">
+                                <site name="wrist_ft" pos="-0.577 0 0" size="0.012" rgba="0.9 0.6 0.1 1"/>
+                                <body name="cutter">
+                                    <inertial pos="-0.633908088 1.98873582e-18 -6.50521303e-18" mass="0.0192" fullinertia="3.06903765e-05 5.11538993e-05 4.4510784e-05 8.06163167e-22 -1.18721268e-20 3.84162236e-22"/>
+                                    <geom class="visual" mesh="cutter" material="blade"/>
+                                    <geom class="collision" type="box" size="0.05 0.045 0.055" pos="-0.627 0 0"/>
+                                    <geom name="blade" class="collision" type="cylinder" size="0.06 0.001" pos="-0.777 0 0" zaxis="0 1 0"/>
+                                    <site name="tool_tip" pos="-0.837 -0 0" quat="1 0 0 0" size="0.01"/>
+                                </body>
                             </body>
                         </body>
                     </body>
@@ -88,6 +91,12 @@
     <motor name="joint5" joint="joint5" ctrlrange="-400 400"/>
     <motor name="joint6" joint="joint6" ctrlrange="-400 400"/>
   </actuator>
+
+  <sensor>
+    <!-- The wrist F/T sensor: what the arm side exerts on the cutter, in the site's frame, about its origin. -->
+    <force name="wrist_force" site="wrist_ft"/>
+    <torque name="wrist_torque" site="wrist_ft"/>
+  </sensor>
 
   <keyframe>
     <key name="home" qpos="0 0 0 0 0 0"/>
