@@ -18,6 +18,7 @@ from era_common.cli import StartupError, configure_logging, freeze_heap_for_exit
 from era_common.kinematics import JOINT_NAMES
 from era_common.link_settings import add_link_arguments, link_from_args
 from era_common.render_settings import ANTIALIAS_CHOICES, DEFAULT_JPEG_QUALITY, RenderSettings
+from era_common.wrench_settings import add_wrench_arguments, wrench_from_args
 from era_common.zenoh_session import DEFAULT_ENDPOINT, add_zenoh_arguments, explain_open_error, options_from_args
 
 
@@ -63,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a model error on purpose: joint JOINT's link (1-6) stands DEG degrees from what its encoder reads, "
         "tracks and telemeters; the ground model does not know (repeatable)",
     )
+    add_wrench_arguments(parser)
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
     return parser
@@ -117,6 +119,7 @@ def config_from_args(args: argparse.Namespace):
         cameras=not args.no_cameras,
         camera_render=camera_render_from_args(args),
         joint_offset_rad=joint_offsets_rad(args.joint_offset),
+        wrench=wrench_from_args(args),
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )

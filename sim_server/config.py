@@ -9,6 +9,7 @@ import numpy as np
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.link_settings import LinkSettings
 from era_common.render_settings import RenderSettings
+from era_common.wrench_settings import WrenchSettings
 from era_common.zenoh_session import ZenohOptions
 
 MAX_JOINT_OFFSET_RAD = np.radians(10.0)  # a model error to study, not a different arm
@@ -33,6 +34,9 @@ class ServerConfig:
     #: A deliberate onboard model error (``era-sim --joint-offset``): each joint's link angle minus its
     #: encoder reading (rad), unknown to the ground model (``sim_server.arm``). Zero: none.
     joint_offset_rad: tuple[float, ...] = (0.0,) * 6
+    #: The wrist force/torque sensor: ``P/tm/wrench``'s rate, its noise and the onboard limit
+    #: (``era-sim --wrench-*``). None: no sensor reading, no ``P/tm/wrench``, no limit (benchmarks).
+    wrench: WrenchSettings | None = field(default_factory=WrenchSettings)
 
     def __post_init__(self):
         if not self.speed > 0:

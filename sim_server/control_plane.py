@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from era_common.kinematics import DH_TABLE, JOINT_NAMES
-from era_common.model import SceneModel
+from era_common.model import WRIST_SITE, SceneModel
 from era_common.wire import (
     PROTOCOL_VERSION,
     AuthorityReply,
@@ -24,6 +24,7 @@ from era_common.wire import (
     Rejected,
     RenderInfo,
     SimInfo,
+    WrenchInfo,
     dumps,
     parse_authority_request,
     parse_link_update,
@@ -173,4 +174,12 @@ class ControlPlane:
             real_time_factor=self.real_time_factor(),
             link_stats=self.link.stats(),
             render=self.render_info() if self.cameras_active() else None,
+            wrench=self._wrench_info(),
         ).to_json()
+
+    def _wrench_info(self) -> WrenchInfo | None:
+        """``P/sim/info`` ``wrench``: the wrist sensor's frame and settings (None when it is off)."""
+        w = self.config.wrench
+        if w is None:
+            return None
+        return WrenchInfo(frame=WRIST_SITE, **w.to_json())

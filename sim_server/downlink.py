@@ -23,6 +23,7 @@ from era_common.wire import (
     TaskStatus,
     Telemetry,
     ToolPose,
+    Wrench,
     dumps,
 )
 from sim_server.arm import ArmSimulation
@@ -30,6 +31,7 @@ from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame
 from sim_server.cut import CutTask
 from sim_server.link import DelayQueue, LatencyLink
+from sim_server.wrist_sensor import WristSensor
 
 log = logging.getLogger("era.sim")
 
@@ -90,6 +92,10 @@ class Downlink:
             tool=ToolPose(world_p_tool_m=tuple(T[:3, 3].tolist()), world_q_tool_wxyz=tuple(wxyz.tolist())),
         )
         self.send(self.keys.joint_states, state)
+
+    def wrench(self, sensor: WristSensor) -> None:
+        """Send the wrist sensor's latest measured wrench now (``P/tm/wrench``)."""
+        self.send(self.keys.tm(Wrench.kind), sensor.telemetry())
 
     def task(self, task: CutTask | None) -> None:
         """Send the task status (idle without a task)."""

@@ -1,32 +1,46 @@
-"""The safety monitor: stops the arm on contact with a satellite, once per impact (called every tick)."""
+"""The safety monitor: stops the arm on contact with a satellite, once per impact, and when the wrist
+sensor's measured wrench exceeds its limit, once per excursion (called every tick)."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from era_common.model import SceneModel
+from era_common.wrench_settings import WrenchSettings
 from sim_server.arm import ArmSimulation
 
 #: Still in contact after a stop: pushing this much deeper (m) stops the arm again.
 SAFETY_DEEPER_M = 0.001
+#: After a wrench stop, the next excursion starts once the load fell below this fraction of its limit
+#: (force and torque both): noise at the limit does not make a stream of stops.
+WRENCH_REARM_FRACTION = 0.9
 
 
 class SafetyMonitor:
-    """Stops the arm on contact with a satellite, and again if, still touching, it pushes deeper.
+    """Stops the arm on contact with a satellite, and again if, still touching, it pushes deeper;
+    and, with ``wrench`` settings, when the measured wrench goes over the limit.
 
-    Backing off a contact is allowed (that is how the operator gets clear after a stop).
+    Backing off a contact is allowed (that is how the operator gets clear after a stop), and so is
+    moving while the wrench is still over its limit after a stop: a stop comes once per excursion,
+    the next once the wrench fell under ``WRENCH_REARM_FRACTION`` of its limits and rose over them again.
 
     Args:
         scene: the scene model (which bodies are arm, which spacecraft).
         sim: the arm simulation it watches and holds.
+        wrench: the limits (N, N·m) on the measured wrench; None: no wrench limit.
     """
 
-    def __init__(self, scene: SceneModel, sim: ArmSimulation):
+    def __init__(self, scene: SceneModel, sim: ArmSimulation, wrench: WrenchSettings | None = None):
         self.scene = scene
         self.sim = sim
+        self.wrench = wrench
         self._contact_depth_m: float | None = None  # penetration when the last safety stop latched
+        self._wrench_over = False  # an excursion over the limit stopped the arm and has not ended
 
     def reset(self) -> None:
-        """Forget the latched contact (after a sim reset)."""
+        """Forget the latched contact and excursion (after a sim reset)."""
         self._contact_depth_m = None
+        self._wrench_over = False
 
     def check(self) -> str | None:
         """Check this tick's contacts; on a new stop, hold the arm and return what was hit (else None)."""
@@ -43,3 +57,23 @@ class SafetyMonitor:
         self.sim.hold()
         pairs = ", ".join(f"{a} with {b}" for a, b in sorted(set(contacts)))
         return f"contact of {pairs} ({1000 * depth_m:.1f} mm deep): arm stopped"
+
+    def check_wrench(self, force_n: np.ndarray, torque_nm: np.ndarray) -> str | None:
+        """Check this tick's measured wrench (sensor frame); on a new excursion over the limit, hold the
+        arm and return what was over (else None). The limit is on the norms of the measured force and
+        torque: the tool's weight and inertial load and the noise are in them."""
+        if self.wrench is None:
+            return None
+        f, t = float(np.linalg.norm(force_n)), float(np.linalg.norm(torque_nm))
+        limit_f, limit_t = self.wrench.limit_force_n, self.wrench.limit_torque_nm
+        if self._wrench_over:
+            if f < WRENCH_REARM_FRACTION * limit_f and t < WRENCH_REARM_FRACTION * limit_t:
+                self._wrench_over = False
+            return None
+        over = [f"force {f:.1f} N > {limit_f:g} N"] if f > limit_f else []
+        over += [f"torque {t:.2f} N·m > {limit_t:g} N·m"] if t > limit_t else []
+        if not over:
+            return None
+        self._wrench_over = True
+        self.sim.hold()
+        return f"wrist wrench over its limit: {' and '.join(over)}: arm stopped"

@@ -54,6 +54,7 @@ from sim_server.link import LatencyLink
 from sim_server.safety import SafetyMonitor
 from sim_server.task_slot import TaskSlot
 from sim_server.uplink import CommandUplink
+from sim_server.wrist_sensor import WristSensor
 
 log = logging.getLogger("era.sim")
 
@@ -88,7 +89,10 @@ class SimServer:
         self.keys = Keys(self.config.prefix)
         self.scene = scene or SceneModel()
         self.sim = ArmSimulation(self.scene, joint_offset_rad=self.config.joint_offset_rad)
-        self.safety = SafetyMonitor(self.scene, self.sim)
+        wrench = self.config.wrench
+        #: The wrist force/torque sensor (None when ``config.wrench`` is None).
+        self.wrist = None if wrench is None else WristSensor(self.scene, self.sim.data, wrench, seed=self.config.seed)
+        self.safety = SafetyMonitor(self.scene, self.sim, wrench)
         self.link = LatencyLink(self.config.link, seed=self.config.seed)
         self.cuts = BlanketCuts(self.scene.blanket)
         self.authority = CommandAuthority()
@@ -297,6 +301,7 @@ class SimServer:
         # the renderer process.
         snapshot_every = max(1, round(MAX_CAMERA_SNAPSHOT_PERIOD_S / dt))
         camera_every = state_every if state_every <= snapshot_every else snapshot_every
+        wrench_every = 0 if self.wrist is None else max(1, round(1.0 / (self.config.wrench.rate_hz * dt)))
         task_every = round(1.0 / (TASK_RATE_HZ * dt))
         idle_every = round(1.0 / (IDLE_RATE_HZ * dt))
         tick = 0
@@ -323,6 +328,8 @@ class SimServer:
                 tick += 1
                 if tick % state_every == 0:
                     self._downlink.joint_states(self.sim)
+                if wrench_every and tick % wrench_every == 0:
+                    self._downlink.wrench(self.wrist)
                 if tick % camera_every == 0 and self._camera_rig is not None:
                     self._camera_rig.submit_state(self.sim.data.qpos, time.time(), self.sim.data.time)
                 if tick % task_every == 0:
@@ -369,16 +376,22 @@ class SimServer:
         self.sim.step()
         tip = self.sim.data.site_xpos[self.scene.tool_site]
         self.cuts.update(tip)
+        if self.wrist is not None:
+            self.wrist.read()
         self._tasks.report()
         self._check_safety()
 
     def _check_safety(self) -> None:
-        """Run the safety monitor; a stop fails the task and is an event."""
+        """Run the safety monitor (contacts, then the measured wrench); a stop fails the task and is an
+        event, carrying the wrench measured on that tick when the sensor is on."""
         message = self.safety.check()
+        if message is None and self.wrist is not None:
+            message = self.safety.check_wrench(self.wrist.force_n, self.wrist.torque_nm)
         if message is None:
             return
         self._tasks.fail(f"safety stop: {message}")
-        self.event("error", "safety_stop", message)
+        wrench = {} if self.wrist is None else {"wrench": self.wrist.reading()}
+        self.event("error", "safety_stop", message, **wrench)
 
     def _reset(self) -> None:
         """``P/sim/reset``, on the physics thread: arm home, blanket uncut, no task, the link's queues empty."""

@@ -5,23 +5,26 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 import pytest
 
 from era_common.link_settings import LinkSettings
 from era_common.wire import (
+    JSON_KINDS,
+    TELEMETRY,
     AuthorityReply,
     AuthorityState,
     BadReply,
     BadSample,
+    Event,
     JointStates,
     Keys,
     Rejected,
     SimInfo,
-    Telemetry,
+    Wrench,
+    WrenchInfo,
+    WrenchReading,
     check,
     dumps,
     encode,
@@ -29,11 +32,10 @@ from era_common.wire import (
     parse_telecommand,
     read_reply,
     read_sample,
-    wire,
 )
-from era_common.wire.common import Name, Vector3
 from era_common.wire.telemetry import SAMPLES, ToolPose
 from era_common.wire.validate import first_non_finite
+from era_common.wrench_settings import WrenchSettings
 from tests.helpers import client_for, running_server
 
 LOWER, UPPER = np.full(6, -np.pi / 2), np.full(6, np.pi / 2)
@@ -183,30 +185,71 @@ def test_real_replies_of_a_real_sim_server_are_read_typed():
 # -- the recipe of docs/extending.md: a new telemetry message is checked from its types alone -------
 
 
-@dataclass(frozen=True, kw_only=True)
-class Wrench(Telemetry):
-    """The worked example of docs/extending.md (not a message of the contract)."""
-
-    kind: ClassVar[str] = "wrench"
-    max_bytes: ClassVar[int] = 4 * 1024
-
-    sim_time_s: float = wire("sim_time", "simulation time (s)")
-    frame: Name = wire(doc="the frame force and torque are given in")
-    force_n: Vector3 = wire("force", "force on the tool (N)")
-    torque_nm: Vector3 = wire("torque", "torque on the tool (N·m)")
-
-
 @pytest.mark.unit
 def test_a_new_message_is_checked_from_its_types_as_docs_extending_says():
-    msg = Wrench(seq=1, stamp=STAMP, sim_time_s=2.0, frame="tool", force_n=(1.0, 2.0, 3.0), torque_nm=(0.0,) * 3)
+    """``P/tm/wrench``, the worked example of docs/extending.md, now a message of the contract."""
+    msg = Wrench(seq=1, stamp=STAMP, sim_time_s=2.0, frame="wrist_ft", force_n=(1.0, 2.0, 3.0), torque_nm=(0.0,) * 3)
+    assert read_sample("wrench", encode(msg)) == msg
+    assert TELEMETRY["wrench"] is Wrench and "wrench" in JSON_KINDS
     body = json.loads(encode(msg))
-    assert Wrench.from_json(check(Wrench, body, SAMPLES)) == msg
+    assert set(body) == {"seq", "stamp", "sim_time", "frame", "force", "torque"}
     assert Keys("arm2").tm(Wrench.kind) == "arm2/tm/wrench"
     for field, value, reason in [
         ("force", [1, 2], "'force' must be a list of 3 numbers, got a list of 2"),
+        ("force", None, "'force' must be a list of 3 numbers, got null"),
         ("frame", "", "'frame' must be 1..64 printable characters"),
+        ("frame", "wrist\n", "'frame' must be 1..64 printable characters"),
         ("torque", [0, 0, 1e999], "'torque[2]' is not finite"),
+        ("torque", [0, "0", 0], "'torque[1]' must be a number, got a string"),
+        ("sim_time", "now", "'sim_time' must be a number, got a string"),
+        ("seq", -1, "'seq' is outside 0..9223372036854775807"),
     ]:
         with pytest.raises(BadSample) as exc:
             check(Wrench, body | {field: value}, SAMPLES)
+        assert str(exc.value) == reason
+    for missing in ("force", "torque", "frame", "sim_time"):
+        with pytest.raises(BadSample, match=f"missing field '{missing}'"):
+            check(Wrench, {k: v for k, v in body.items() if k != missing}, SAMPLES)
+    with pytest.raises(BadSample, match="exceeds the 4096-byte limit"):
+        parse_json_sample("wrench", encode(msg)[:-1] + b', "pad": "' + b"x" * 4096 + b'"}')
+    with pytest.raises(BadSample, match="payload holds NaN"):
+        parse_json_sample("wrench", b'{"seq": 1, "stamp": 2, "sim_time": 0, "frame": "f", "force": [NaN, 0, 0], '
+                                    b'"torque": [0, 0, 0]}')  # fmt: skip
+
+
+@pytest.mark.unit
+def test_a_safety_stop_event_carries_the_wrench_typed_and_checked():
+    reading = WrenchReading(frame="wrist_ft", force_n=(0.0, 0.0, 41.0), torque_nm=(0.1, 0.0, 0.0))
+    event = Event(seq=4, stamp=STAMP, level="error", code="safety_stop", message="over", wrench=reading)
+    assert read_sample("events", encode(event)) == event
+    body = json.loads(encode(event))
+    with pytest.raises(BadSample, match=r"'wrench.force' must be a list of 3 numbers, got a list of 1"):
+        check(Event, body | {"wrench": body["wrench"] | {"force": [1.0]}}, SAMPLES)
+    assert "wrench" not in json.loads(encode(Event(level="info", code="reset", message="")))  # absent, not null
+
+
+@pytest.mark.unit
+def test_sim_info_reads_its_wrench_or_none_and_checks_its_ranges(scene):
+    from sim_server.server import ServerConfig, SimServer
+
+    info = SimServer(ServerConfig(cameras=False), scene=scene).info()
+    assert info["wrench"] == {
+        "frame": "wrist_ft",
+        "rate": 100.0,
+        "noise_force_n": 0.02,
+        "noise_torque_nm": 0.001,
+        "limit_force_n": 40.0,
+        "limit_torque_nm": 8.0,
+    }
+    assert read_reply(SimInfo, info).wrench == WrenchInfo(frame="wrist_ft", **WrenchSettings().to_json())
+    assert read_reply(SimInfo, {k: v for k, v in info.items() if k != "wrench"}).wrench is None  # older servers
+    assert "wrench" not in SimServer(ServerConfig(cameras=False, wrench=None), scene=scene).info()
+    for field, value, reason in [
+        ("rate", 0, "'wrench.rate' = 0 is outside 1..500"),
+        ("noise_force_n", -0.1, "'wrench.noise_force_n' = -0.1 is outside 0..10"),
+        ("limit_torque_nm", 1e6, "'wrench.limit_torque_nm' = 1e+06 is outside 0.1..200"),
+        ("frame", "", "'wrench.frame' must be 1..64 printable characters"),
+    ]:
+        with pytest.raises(BadReply) as exc:
+            read_reply(SimInfo, info | {"wrench": info["wrench"] | {field: value}})
         assert str(exc.value) == reason

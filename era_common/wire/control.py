@@ -21,6 +21,16 @@ from era_common.wire.common import Name, Pixels, Stamp, Text
 from era_common.wire.telecommands import UPLINK, Rejected, decode_json_object, shown
 from era_common.wire.validate import Invalid, Reasons, check, check_value
 from era_common.wire.validate import decode_json_object as json_object
+from era_common.wrench_settings import (
+    MAX_LIMIT_FORCE_N,
+    MAX_LIMIT_TORQUE_NM,
+    MAX_NOISE_FORCE_N,
+    MAX_NOISE_TORQUE_NM,
+    MAX_RATE_HZ,
+    MIN_LIMIT_FORCE_N,
+    MIN_LIMIT_TORQUE_NM,
+    MIN_RATE_HZ,
+)
 
 LINK_FIELDS = tuple(f.name for f in fields(LinkSettings))
 #: Largest reply read (bytes): a ``P/sim/info`` with many cameras is a few KiB.
@@ -112,6 +122,29 @@ class RenderInfo(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
+class WrenchInfo(Message):
+    """``P/sim/info`` ``wrench``: the wrist force/torque sensor whose samples ``P/tm/wrench`` carries
+    (``era_common.wrench_settings``: what each setting means and its default)."""
+
+    frame: Name = wire(doc="the sensor frame force and torque are given in (P/tm/wrench frame)")
+    rate_hz: Annotated[float, Bounds(minimum=MIN_RATE_HZ, maximum=MAX_RATE_HZ)] = wire(
+        "rate", "P/tm/wrench samples per second it sends (Hz)"
+    )
+    noise_force_n: Annotated[float, Bounds(minimum=0.0, maximum=MAX_NOISE_FORCE_N)] = wire(
+        doc="standard deviation of the Gaussian noise on each force component (N)"
+    )
+    noise_torque_nm: Annotated[float, Bounds(minimum=0.0, maximum=MAX_NOISE_TORQUE_NM)] = wire(
+        doc="standard deviation of the Gaussian noise on each torque component (N·m)"
+    )
+    limit_force_n: Annotated[float, Bounds(minimum=MIN_LIMIT_FORCE_N, maximum=MAX_LIMIT_FORCE_N)] = wire(
+        doc="onboard safety stop when the measured force's norm exceeds this (N)"
+    )
+    limit_torque_nm: Annotated[float, Bounds(minimum=MIN_LIMIT_TORQUE_NM, maximum=MAX_LIMIT_TORQUE_NM)] = wire(
+        doc="onboard safety stop when the measured torque's norm exceeds this (N·m)"
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class SimInfo(Message):
     """``P/sim/info``: what the sim server runs (a get's reply).
 
@@ -142,6 +175,11 @@ class SimInfo(Message):
     render: RenderInfo | None = wire(
         doc="how the cameras are rendered (the GL found, the settings and what they resolved to); absent when "
         "the cameras are off, and from servers before it was added",
+        required=False,
+    )
+    wrench: WrenchInfo | None = wire(
+        doc="the wrist force/torque sensor (P/tm/wrench): its frame, rate, noise and onboard limit; absent from "
+        "servers before it was added",
         required=False,
     )
 

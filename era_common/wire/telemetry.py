@@ -56,6 +56,7 @@ MAX_JOINT_STATES_BYTES = 16 * 1024
 MAX_TASK_BYTES = 16 * 1024
 MAX_EVENT_BYTES = 64 * 1024
 MAX_BLANKET_BYTES = 2 * 1024 * 1024
+MAX_WRENCH_BYTES = 4 * 1024
 #: Camera frames: the JPEG bytes and the attachment (the image sides' cap is the message's).
 MAX_JPEG_BYTES = 8 * 1024 * 1024
 MAX_ATTACHMENT_BYTES = 1024
@@ -195,6 +196,35 @@ class BlanketState(Telemetry):
 
 
 @dataclass(frozen=True, kw_only=True)
+class Wrench(Telemetry):
+    """``P/tm/wrench``: the wrist force/torque sensor's reading, in its frame ``frame`` (``--wrench-rate``).
+
+    The convention is MuJoCo's: the wrench the arm side (link 6) exerts on the tool side (the
+    cutter and everything it touches), expressed in the sensor frame (origin on the tool flange,
+    axes those of D-H frame n: the blade tip 0.260 m along -x), the torque about the frame's origin.
+    At rest it reads the tool's weight held up; a force f pushing on the tool reads -f. Noise
+    included (``P/sim/info`` ``wrench``: its σ).
+    """
+
+    kind: ClassVar[str] = "wrench"
+    max_bytes: ClassVar[int] = MAX_WRENCH_BYTES
+
+    sim_time_s: float = wire("sim_time", "simulation time (s)")
+    frame: Name = wire(doc="the frame force and torque are given in: the wrist sensor's, wrist_ft")
+    force_n: Vector3 = wire("force", "force the arm side exerts on the tool, in frame (N)")
+    torque_nm: Vector3 = wire("torque", "torque the arm side exerts on the tool about frame's origin, in frame (N·m)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class WrenchReading(Message):
+    """A wrench measured at one instant (an event's ``wrench``): as ``P/tm/wrench``'s fields, same convention."""
+
+    frame: Name = wire(doc="the frame force and torque are given in")
+    force_n: Vector3 = wire("force", "force the arm side exerts on the tool, in frame (N)")
+    torque_nm: Vector3 = wire("torque", "torque the arm side exerts on the tool about frame's origin, in frame (N·m)")
+
+
+@dataclass(frozen=True, kw_only=True)
 class EventRef(Message):
     """The telecommand (or control-plane put) an event answers."""
 
@@ -224,6 +254,9 @@ class Event(Telemetry):
     ref: EventRef | None = wire(doc="the telecommand answered, or null", default=None, optional_on_read=True)
     authority: AuthorityState | None = wire(doc="authority events: the new holder", required=False)
     result: dict[str, Any] | None = wire(doc="cut_done: the cut quality figures", required=False)
+    wrench: WrenchReading | None = wire(
+        doc="safety_stop: the wrist sensor's measured wrench on the tick it stopped", required=False
+    )
 
     @staticmethod
     def wire_checks(obj: dict, path: str) -> str | None:
@@ -238,7 +271,7 @@ class Event(Telemetry):
 
 #: Every telemetry message, by its key after ``P/tm/``.
 TELEMETRY: dict[str, type[Telemetry]] = {
-    cls.kind: cls for cls in (JointStates, CameraAttachment, TaskStatus, BlanketState, Event)
+    cls.kind: cls for cls in (JointStates, CameraAttachment, TaskStatus, BlanketState, Event, Wrench)
 }
 
 
