@@ -67,6 +67,9 @@ def good(kind: str) -> dict:
     if kind == "events":
         ref = {"key": "era/tc/joints", "seq": 41, "operator": "ann@ground:12/ab12"}
         return header | {"level": "info", "code": "accepted", "message": "tc/joints accepted", "ref": ref}
+    if kind == "wrench":
+        force, torque = [0.01, -0.02, 0.05], [0.0, 0.002, 0.0]
+        return header | {"sim_time": 12.5, "frame": "wrist_ft", "force": force, "torque": torque}
     if kind == "camera":
         return {"seq": 7, "stamp": STAMP, "sim_time": 12.5, "width": 16, "height": 12}
     raise KeyError(kind)
@@ -207,6 +210,12 @@ REFUSED = [
     ("events", ("ref", "key"), 5, "'ref.key' must be a string"),
     ("events", ("ref", "operator"), "", "'ref.operator' must be 1..64 printable characters"),
     ("events", ("result",), [], "'result' must be an object, got a list of 0"),
+    ("events", ("wrench",), [0, 0, 41], "'wrench' must be an object, got a list of 3"),
+    ("wrench", ("force",), [0.0, 0.0], "'force' must be a list of 3 numbers, got a list of 2"),
+    ("wrench", ("torque", 1), "0.002", "'torque[1]' must be a number, got a string"),
+    ("wrench", ("frame",), DELETE, "missing field 'frame'"),
+    ("wrench", ("frame",), "wrist\x00ft", "'frame' must be 1..64 printable characters"),
+    ("wrench", ("force",), [0.0] * 1000, "bytes exceeds the 4096-byte limit"),
 ]
 
 
@@ -493,6 +502,31 @@ def test_the_client_drops_counts_and_logs_bad_samples_once_per_key_and_survives_
         assert bad[OTHER_KEYS].count > 0
 
 
+@pytest.mark.realtime
+def test_hostile_wrench_samples_from_a_stranger_are_dropped_counted_and_the_good_one_kept():
+    with loopback_pair() as (pub, client):
+        pub.put("wrench", good("wrench"))
+        wait_until(lambda: client.latest("wrench") is not None, 10, "a good wrench sample")
+        hostile = [
+            b'{"seq": 4, "stamp": 2, "sim_time": 1, "frame": "f", "force": [Infinity, 0, 0], "torque": [0, 0, 0]}',
+            encode(changed(good("wrench"), ("force",), [1, 2])),
+            encode(changed(good("wrench"), ("torque",), {"x": 1})),
+            encode(changed(good("wrench"), ("frame",), "")),
+            encode(changed(good("wrench"), ("seq",), -5)),
+            encode(changed(good("wrench"), ("sim_time",), DELETE)),
+            b"\xff" * 64,
+            encode(changed(good("wrench"), ("force",), [0.0] * 2000)),  # over the 4 KiB cap
+        ]
+        for payload in hostile:
+            pub.put("wrench", payload)
+        pub.put("wrench", changed(good("wrench"), ("seq",), 99))
+        wait_until(lambda: client.latest("wrench")["seq"] == 99, 10, "the good sample after the hostile ones")
+        bad = client.bad_samples()["era/tm/wrench"]
+        assert bad.count == len(hostile)
+        assert bad.last_reason == "payload of 10112 bytes exceeds the limit"
+        assert client.latest("wrench") == changed(good("wrench"), ("seq",), 99)  # nothing hostile was kept
+
+
 def _console_log(caplog) -> list[logging.LogRecord]:
     """What went wrong in the console: errors and exceptions under ``era.console``."""
     return [
@@ -572,6 +606,8 @@ HOSTILE = [
     ("events", encode(changed(authority_event(), ("authority",), DELETE)), None),
     ("events", encode(changed(EVENT, ("message",), "m" * 20_000)), None),
     ("events", b'{"seq": 9, "stamp": NaN, "code": "x", "level": "info", "message": ""}', None),
+    ("wrench", encode(changed(good("wrench"), ("force",), [1e3, "1e3", 0])), None),
+    ("wrench", b'{"seq": 2, "stamp": 2, "sim_time": 1, "frame": "f", "force": [NaN, 0, 0], "torque": [0, 0, 0]}', None),
 ]
 HOSTILE_KEYS = sorted({f"era/tm/{kind}" for kind, _, _ in HOSTILE})
 

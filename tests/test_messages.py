@@ -149,9 +149,9 @@ def test_the_checker_catches_what_the_schemas_forbid():
 @pytest.mark.process
 @pytest.mark.realtime
 def test_every_message_of_a_real_run_fits_its_schema(scene):
-    """Joint states, task (idle and a cut's), blanket, events (accepted, rejected, authority, cut),
+    """Joint states, task (idle and a cut's), blanket, wrench, events (accepted, rejected, authority, cut),
     camera attachments (cameras on at 64x48 when the machine renders), replies, sent telecommands."""
-    tm_schemas = {kind: load(f"tm.{kind}.json") for kind in ("joint_states", "task", "blanket", "events")}
+    tm_schemas = {kind: load(f"tm.{kind}.json") for kind in ("joint_states", "task", "blanket", "events", "wrench")}
     attachment_schema = load("tm.camera.attachment.json")
     seen: dict[str, list] = {}
     lock = threading.Lock()
