@@ -2,7 +2,10 @@
 
 Frames (Foxglove's 3D panel): ``world`` is the scene's world frame; ``dh_0`` … ``dh_6`` are the seven
 D-H frames of the telemetered arm (``era_common.kinematics``: ``dh_0`` the arm base, ``dh_6`` the blade
-tip, whose blade points along -x), each a child of the one before, ``dh_0`` of ``world``; ``<name>_camera``
+tip, whose blade points along -x), each a child of the one before, ``dh_0`` of ``world``; ``wrist_ft`` (a
+child of ``dh_6``, fixed: 0.260 m along its +x, same axes) is the wrist force/torque sensor's frame, the one
+``P/tm/wrench`` is given in (Foxglove's Plot panel reads that channel's ``force`` and ``torque`` as they
+are); ``<name>_camera``
 (a child of ``world``) is each camera in the optical convention Foxglove's image panels use (+z along
 the view, +x right, +y down in the image), posed from the MJCF model at the telemetered joints.
 Stamps are the samples' onboard ``stamp`` (Unix s).
@@ -17,7 +20,7 @@ import mujoco
 import numpy as np
 
 from era_common.kinematics import frame_transforms
-from era_common.model import Blanket, SceneModel
+from era_common.model import WRIST_SITE, Blanket, SceneModel
 
 WORLD_FRAME = "world"
 #: MuJoCo's camera frame (looking along -z, y up) to the optical frame (+z forward, y down).
@@ -77,6 +80,7 @@ class FoxgloveViews:
         self._scene = scene_model
         self._data: mujoco.MjData | None = None
         self._world_T_base: np.ndarray | None = None
+        self._tip_T_wrist: np.ndarray | None = None
 
     def _model(self) -> tuple[SceneModel, mujoco.MjData]:
         if self._scene is None:
@@ -88,6 +92,12 @@ class FoxgloveViews:
             self._world_T_base = np.eye(4)
             self._world_T_base[:3, :3] = self._data.site_xmat[site].reshape(3, 3)
             self._world_T_base[:3, 3] = self._data.site_xpos[site]
+            poses = {}
+            for name, site in (("tip", self._scene.tool_site), ("wrist", self._scene.wrist_site)):
+                poses[name] = np.eye(4)
+                poses[name][:3, :3] = self._data.site_xmat[site].reshape(3, 3)
+                poses[name][:3, 3] = self._data.site_xpos[site]
+            self._tip_T_wrist = np.linalg.solve(poses["tip"], poses["wrist"])
         return self._scene, self._data
 
     def joint_states(self, body: dict) -> fg.JointStates:
@@ -99,7 +109,7 @@ class FoxgloveViews:
         return fg.JointStates(timestamp=timestamp(body["stamp"]), joints=joints)
 
     def frame_transforms(self, body: dict) -> fg.FrameTransforms:
-        """The D-H frames and the cameras at the telemetered joints of a checked joint-states body."""
+        """The D-H frames, the wrist sensor's and the cameras at the telemetered joints of a joint-states body."""
         scene, data = self._model()
         stamp = timestamp(body["stamp"])
         base_T = frame_transforms(body["position"])
@@ -108,6 +118,7 @@ class FoxgloveViews:
             _transform(stamp, dh_frame(i - 1), dh_frame(i), np.linalg.solve(base_T[i - 1], base_T[i]))
             for i in range(1, len(base_T))
         ]
+        out.append(_transform(stamp, dh_frame(len(base_T) - 1), WRIST_SITE, self._tip_T_wrist))
         scene.set_joint_positions(data, np.asarray(body["position"], dtype=float))
         mujoco.mj_kinematics(scene.model, data)
         mujoco.mj_camlight(scene.model, data)  # the cameras' poses (mj_kinematics leaves them)

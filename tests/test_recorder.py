@@ -272,7 +272,8 @@ def test_foxglove_views_carry_their_required_fields_and_the_frames_match_the_tel
         np.testing.assert_allclose(world_T, forward_kinematics(body["position"]), atol=1e-9)
         # The sim's tool pose is MuJoCo's site, the D-H chain's end within a few mm while the arm moves.
         np.testing.assert_allclose(world_T[:3, 3], body["tool"]["position"], atol=5e-3)
-        assert {t.child_frame_id for t in tf.transforms[7:]} == {"tool_camera", "base_camera"}
+        assert (tf.transforms[7].parent_frame_id, tf.transforms[7].child_frame_id) == ("dh_6", "wrist_ft")
+        assert {t.child_frame_id for t in tf.transforms[8:]} == {"tool_camera", "base_camera"}
     scene = messages["era/foxglove/scene"][-1][2]
     cuts = next(e for e in scene.entities if e.id == "cuts")
     assert len(cuts.lines) == 1 and len(cuts.lines[0].points) > 10  # the cut, as a polyline
@@ -530,3 +531,32 @@ def test_a_tool_pose_is_recorded_on_its_own_channel_with_its_schema(tmp_path):
     schema = summary.schemas[channel.schema_id]
     assert json.loads(schema.data)["title"] == "P/tc/tool_pose"
     assert schema_errors(body, json.loads(schema.data)) == []
+
+
+@pytest.mark.realtime
+def test_the_wrench_is_recorded_on_its_own_channel_with_its_schema_and_foxglove_has_its_frame(tmp_path):
+    """The channels follow the telemetry registry: ``P/tm/wrench`` is recorded with no recorder change;
+    ``P/foxglove/tf`` carries the sensor frame ``wrist_ft`` the wrench is given in, 0.260 m behind the tip."""
+    path = tmp_path / "wrench.mcap"
+    with running_server(LinkSettings(0.0, 0.0), cameras=False) as (_server, endpoint), client_for(endpoint) as client:
+        client.wait_for(lambda c: c.latest("wrench") is not None and c.state() is not None, timeout=20)
+        sink = McapSink(path, {"program": "test"})
+        with SessionTap(client.session, "era", [sink]):
+            first = client.latest("wrench")["seq"]
+            client.wait_for(lambda c: c.latest("wrench")["seq"] >= first + 30, timeout=10)
+        sink.close()
+    summary, _metadata, messages = read_all(path)
+    wrenches = messages["era/tm/wrench"]
+    assert len(wrenches) >= 25 and "era/recorder/raw" not in messages
+    seqs = [body["seq"] for _s, _m, body in wrenches]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # none lost, none recorded twice
+    (channel,) = [c for c in summary.channels.values() if c.topic == "era/tm/wrench"]
+    schema = json.loads(summary.schemas[channel.schema_id].data)
+    assert schema["title"] == "P/tm/wrench"
+    assert all(schema_errors(body, schema) == [] for _s, _m, body in wrenches)
+    assert all(message.publish_time == round(body["stamp"] * 1e9) for _s, message, body in wrenches[:5])
+    tf = messages["era/foxglove/tf"][-1][2]
+    (wrist,) = [t for t in tf.transforms if t.child_frame_id == "wrist_ft"]
+    assert wrist.parent_frame_id == "dh_6"
+    np.testing.assert_allclose([wrist.translation.x, wrist.translation.y, wrist.translation.z], [0.26, 0, 0], atol=1e-9)
+    assert wrist.rotation.w == pytest.approx(1.0)
