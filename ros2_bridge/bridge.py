@@ -19,6 +19,9 @@ in two namespaces do not mix; ``--frame-prefix`` names their frames apart):
   ``P/tm/camera/<name>`` JPEG as it came, stamp = its attachment's ``stamp``; and
   ``camera/<name>/camera_info`` (``sensor_msgs/msg/CameraInfo``) from ``P/sim/info``'s size and
   field of view;
+* ``wrench`` (``geometry_msgs/msg/WrenchStamped``, depth 10): ``P/tm/wrench``, the wrist sensor's force
+  and torque as they came, ``frame_id`` the sensor frame ``wrist_ft`` (on ``/tf_static``), header stamp =
+  the onboard ``stamp``;
 * ``era/task`` and ``era/events`` (``std_msgs/msg/String``, the JSON bodies; events depth 100);
 * ``joint_command``, a subscription (``sensor_msgs/msg/JointState``): to ``P/tc/joints``;
 * ``tool_pose_command``, a subscription (``geometry_msgs/msg/PoseStamped``): the blade tip's pose in
@@ -47,7 +50,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from era_client import TeleopClient
-from era_common.wire import JointStates, Keys, dumps
+from era_common.wire import JointStates, Keys, Wrench, dumps
 from era_common.wire.telecommands import operator_id
 from era_common.zenoh_session import DEFAULT_ENDPOINT, ZenohOptions
 from ros2_bridge import ros_messages
@@ -64,6 +67,7 @@ TOPIC_GROUPS = (
     "tf",
     "robot_description",
     "cameras",
+    "wrench",
     "task",
     "events",
     "joint_command",
@@ -171,6 +175,7 @@ class Ros2Bridge:
         if "robot_description" in topics:
             urdf = robot_description(self.frames)
             node.publisher("robot_description", ros_messages.STRING, LATCHED).publish(ros_messages.string(urdf))
+        self._wrench = node.publisher("wrench", ros_messages.WRENCH_STAMPED) if "wrench" in topics else None
         self._task = node.publisher("era/task", ros_messages.STRING) if "task" in topics else None
         self._events = node.publisher("era/events", ros_messages.STRING, EVENTS_QOS) if "events" in topics else None
         self._command_cond = threading.Condition()
@@ -212,6 +217,8 @@ class Ros2Bridge:
             self._publish_joint_states(JointStates.from_json(body))
         elif kind.startswith("camera/"):
             self._publish_camera(kind[len("camera/") :])
+        elif kind == "wrench" and self._wrench is not None:
+            self._wrench.publish(ros_messages.wrench_stamped(Wrench.from_json(body), self.frames.wrench_frame))
         elif kind == "task" and self._task is not None:
             self._task.publish(ros_messages.string(dumps(body).decode()))
         elif kind == "events":

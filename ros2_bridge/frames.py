@@ -9,6 +9,8 @@ Frames (all right-handed, metres; names get ``--frame-prefix`` in front):
   URDF ``revolute`` joint, axis z) links ``link<i-1>`` (``base_link`` for i = 1) to ``link<i>``; its
   fixed origin is D-H row ``i-1`` at zero angle.
 * ``cutter``: the cutter body, fixed to ``link6`` (same frame).
+* ``wrist_ft``: the wrist force/torque sensor's frame (MJCF site ``wrist_ft``), fixed to ``link6`` on the
+  tool flange, axes those of ``tool_tip``: the ``frame_id`` of ``/wrench``.
 * ``tool_tip``: the blade tip, D-H frame n (MJCF site ``tool_tip``); the blade points along its -x.
 * ``<camera>_camera``: each MJCF camera (``tool``, ``base``): MuJoCo's convention, x right, y up,
   looking along -z. ``<camera>_camera_optical_frame``: the same camera in ROS's optical convention
@@ -27,7 +29,7 @@ import mujoco
 import numpy as np
 
 from era_common.kinematics import DEFAULT_VELOCITY_LIMIT_RADPS, JOINT_NAMES, N_JOINTS, frame_transforms
-from era_common.model import SceneModel
+from era_common.model import WRIST_SITE, SceneModel
 
 BASE_FRAME = "base_link"
 #: Camera frames: MuJoCo's camera frame -> ROS's optical frame (a half turn about x).
@@ -61,6 +63,18 @@ def pose(pos, quat_wxyz) -> np.ndarray:
     mujoco.mju_quat2Mat(rot, np.asarray(quat_wxyz, dtype=float))
     T[:3, :3] = rot.reshape(3, 3)
     T[:3, 3] = pos
+    return T
+
+
+def fixed_pose(m: mujoco.MjModel, body: int, ancestor: int) -> np.ndarray:
+    """``ancestor_T_body`` (4x4) through the joint-less bodies between them (the wrist sensor's, between
+    ``link6`` and ``cutter``); ValueError if a joint lies on the way."""
+    T = np.eye(4)
+    while body != ancestor:
+        if m.body_jntnum[body] or body == 0:
+            raise ValueError(f"body {body} is not fixed to body {ancestor}")
+        T = pose(m.body_pos[body], m.body_quat[body]) @ T
+        body = int(m.body_parentid[body])
     return T
 
 
@@ -111,8 +125,11 @@ class ArmFrames:
                 )
             )
             parent = prefix + f"link{i + 1}"
-        cutter = self.link_bodies["cutter"]
-        edges.append(FrameJoint(prefix + "cutter", parent, pose(m.body_pos[cutter], m.body_quat[cutter])))
+        link6, cutter = self.link_bodies["link6"], self.link_bodies["cutter"]
+        edges.append(FrameJoint(prefix + "cutter", parent, fixed_pose(m, cutter, link6)))
+        wrist = self.scene.wrist_site
+        link6_T_wrist = fixed_pose(m, int(m.site_bodyid[wrist]), link6) @ pose(m.site_pos[wrist], m.site_quat[wrist])
+        edges.append(FrameJoint(self.wrench_frame, parent, link6_T_wrist))
         tip = self.scene.tool_site
         edges.append(FrameJoint(prefix + "tool_tip", prefix + "cutter", pose(m.site_pos[tip], m.site_quat[tip])))
         for camera in self.scene.cameras:
@@ -122,6 +139,11 @@ class ArmFrames:
             edges.append(FrameJoint(frame, cam_parent, pose(m.cam_pos[cam], m.cam_quat[cam])))
             edges.append(FrameJoint(self.camera_frame(camera.name), frame, CAMERA_T_OPTICAL))
         self.edges: tuple[FrameJoint, ...] = tuple(edges)
+
+    @property
+    def wrench_frame(self) -> str:
+        """The wrist sensor's frame (``/wrench``'s ``frame_id``)."""
+        return self.prefix + WRIST_SITE
 
     def body_frame(self, body_id: int) -> str:
         for name, b in self.link_bodies.items():

@@ -24,7 +24,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
 from era_common.kinematics import JOINT_NAMES, N_JOINTS
-from era_common.wire import JointStates
+from era_common.wire import JointStates, Wrench
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
@@ -32,6 +32,7 @@ CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 STRING = "std_msgs/msg/String"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 
 #: ROS 2 Jazzy's type hashes of the messages the bridge publishes or takes (Kilted and Rolling
 #: have the same definitions of these, so the same hashes).
@@ -42,6 +43,7 @@ JAZZY_TYPE_HASHES: dict[str, str] = {
     TF_MESSAGE: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     STRING: "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
     POSE_STAMPED: "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+    WRENCH_STAMPED: "RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77",
 }
 
 
@@ -95,6 +97,16 @@ def joint_state(state: JointStates, frame_id: str = ""):
         velocity=np.asarray(state.velocity_rad_s, dtype=np.float64),
         effort=np.asarray(state.effort_nm, dtype=np.float64),
     )
+
+
+def wrench_stamped(wrench: Wrench, frame_id: str):
+    """``geometry_msgs/msg/WrenchStamped`` of a ``P/tm/wrench`` sample: force (N) and torque (N·m) as they
+    came, in ``frame_id`` (the sensor frame, ``wrist_ft``); header stamp = its onboard ``stamp``. The
+    sign is the contract's: what the arm side exerts on the tool (docs/protocol.md)."""
+    types = typestore().types
+    vector = lambda v: types["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))  # noqa: E731
+    body = types["geometry_msgs/msg/Wrench"](force=vector(wrench.force_n), torque=vector(wrench.torque_nm))
+    return message_class(WRENCH_STAMPED)(header=header(wrench.stamp, frame_id), wrench=body)
 
 
 def compressed_image(jpeg: bytes, stamp: float, frame_id: str):

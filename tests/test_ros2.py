@@ -47,6 +47,7 @@ TOPICS = {
     "/camera/base/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
     "/camera/tool/camera_info": "sensor_msgs/msg/CameraInfo",
     "/camera/base/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/wrench": "geometry_msgs/msg/WrenchStamped",
     "/era/task": "std_msgs/msg/String",
     "/era/events": "std_msgs/msg/String",
     "/joint_command": "sensor_msgs/msg/JointState",
@@ -204,6 +205,29 @@ def latched(ros, topic: str, attempts: int = 5) -> Received:
     raise TimeoutError(f"no late subscriber got {topic}'s cached sample in {attempts} attempts")
 
 
+def test_the_wrench_arrives_as_telemetered_in_the_sensor_frame_with_onboard_stamps(ros):
+    telemetry: dict[float, dict] = {}
+    watcher = ros["watcher"]
+    watcher.add_listener(lambda kind, body: telemetry.__setitem__(body["stamp"], body) if kind == "wrench" else None)
+    sub, received = subscribe(ros, "/wrench")
+    try:
+
+        def matched():
+            for message in list(received.messages):
+                body = telemetry.get(ros_messages.stamp_s(message.header.stamp))
+                if body is not None:
+                    return message, body
+            return None
+
+        message, body = eventually(matched, 30, "a /wrench message matching a P/tm/wrench sample")
+    finally:
+        sub.close()
+    assert message.header.frame_id == "wrist_ft"
+    f, t = message.wrench.force, message.wrench.torque
+    assert [f.x, f.y, f.z] == body["force"] and [t.x, t.y, t.z] == body["torque"]
+    assert np.linalg.norm(body["force"]) == pytest.approx(0.048, abs=0.2)  # the cutter's weight, held up
+
+
 def test_a_late_subscriber_gets_the_urdf_and_the_static_frames(ros):
     urdfs, statics = latched(ros, "/robot_description"), latched(ros, "/tf_static")
     robot = ET.fromstring(urdfs.messages[0].data)
@@ -211,7 +235,7 @@ def test_a_late_subscriber_gets_the_urdf_and_the_static_frames(ros):
     assert {"base_link", "link6", "tool_tip", "tool_camera_optical_frame"} <= links
     static_children = {t.child_frame_id for t in statics.messages[0].transforms}
     cameras = {f"{name}_camera{end}" for name in ("tool", "base") for end in ("", "_optical_frame")}
-    assert static_children == {"cutter", "tool_tip", *cameras}
+    assert static_children == {"cutter", "tool_tip", "wrist_ft", *cameras}
     assert static_children <= links
 
 

@@ -16,6 +16,7 @@ from zenoh_ros2_sdk.qos import QosDurability, QosProfile, QosReliability
 from zenoh_ros2_sdk.utils import get_type_hash
 
 from era_common.kinematics import JOINT_NAMES, forward_kinematics
+from era_common.wire import Wrench
 from ros2_bridge import ros_messages
 from ros2_bridge.cli import main
 from ros2_bridge.frames import ArmFrames, rot_z
@@ -156,7 +157,7 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
     urdf = robot_description(frames)
     chain = _urdf_chain(urdf)
     links = {link.get("name") for link in ET.fromstring(urdf).iter("link")}
-    assert links == set(frames.frame_names) and len(links) == 13
+    assert links == set(frames.frame_names) and len(links) == 14
     m, data = scene.model, mujoco.MjData(scene.model)
     rng = np.random.default_rng(14)
     for q in [np.zeros(6), *rng.uniform(scene.joint_lower_rad, scene.joint_upper_rad, (4, 6))]:
@@ -167,6 +168,8 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
             assert np.allclose(_base_T(chain, name, q), _world_pose(data.xpos[body], data.xmat[body]), atol=1e-9), name
         tip = _world_pose(data.site_xpos[scene.tool_site], data.site_xmat[scene.tool_site])
         assert np.allclose(_base_T(chain, "tool_tip", q), tip, atol=1e-9)
+        wrist = _world_pose(data.site_xpos[scene.wrist_site], data.site_xmat[scene.wrist_site])
+        assert np.allclose(_base_T(chain, frames.wrench_frame, q), wrist, atol=1e-9)
         assert np.allclose(forward_kinematics(q), tip, atol=1e-9)
         for camera in scene.cameras:
             cam = scene.camera_ids[camera.name]
@@ -184,6 +187,19 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
     assert [float(limits[n].get("upper")) for n in JOINT_NAMES] == pytest.approx(scene.joint_upper_rad)
     assert [float(limits[n].get("effort")) for n in JOINT_NAMES] == pytest.approx(scene.torque_limit_nm)
     assert sum(1 for _ in ET.fromstring(urdf).iter("visual")) >= 6 * 3  # every link is drawn
+
+
+def test_a_wrench_sample_becomes_a_wrench_stamped_in_the_sensor_frame_as_it_came():
+    sample = Wrench(seq=2, stamp=1.75e9 + 0.25, sim_time_s=3.0, frame="wrist_ft", force_n=(0.1, -0.2, 41.0),
+                    torque_nm=(0.0, 0.003, -1.5))  # fmt: skip
+    message = ros_messages.wrench_stamped(sample, "arm2/wrist_ft")
+    kind = ros_messages.WRENCH_STAMPED
+    back = ros_messages.deserialize(ros_messages.serialize(message, kind), kind)
+    assert back.header.frame_id == "arm2/wrist_ft"
+    assert ros_messages.stamp_s(back.header.stamp) == pytest.approx(sample.stamp)
+    f, t = back.wrench.force, back.wrench.torque
+    assert (f.x, f.y, f.z, t.x, t.y, t.z) == (*sample.force_n, *sample.torque_nm)
+    assert ArmFrames(prefix="arm2/").wrench_frame == "arm2/wrist_ft"
 
 
 def test_frame_prefix_names_every_frame(scene):
