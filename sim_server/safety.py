@@ -64,16 +64,18 @@ class SafetyMonitor:
         torque: the tool's weight and inertial load and the noise are in them."""
         if self.wrench is None:
             return None
-        f, t = float(np.linalg.norm(force_n)), float(np.linalg.norm(torque_nm))
+        f2, t2 = float(force_n @ force_n), float(torque_nm @ torque_nm)  # squared norms: cheap, every tick
         limit_f, limit_t = self.wrench.limit_force_n, self.wrench.limit_torque_nm
         if self._wrench_over:
-            if f < WRENCH_REARM_FRACTION * limit_f and t < WRENCH_REARM_FRACTION * limit_t:
+            rearm = WRENCH_REARM_FRACTION**2
+            if f2 < rearm * limit_f**2 and t2 < rearm * limit_t**2:
                 self._wrench_over = False
             return None
+        if f2 <= limit_f**2 and t2 <= limit_t**2:
+            return None
+        f, t = np.sqrt(f2), np.sqrt(t2)
         over = [f"force {f:.1f} N > {limit_f:g} N"] if f > limit_f else []
         over += [f"torque {t:.2f} N·m > {limit_t:g} N·m"] if t > limit_t else []
-        if not over:
-            return None
         self._wrench_over = True
         self.sim.hold()
         return f"wrist wrench over its limit: {' and '.join(over)}: arm stopped"

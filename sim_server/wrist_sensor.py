@@ -13,7 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from era_common.model import WRIST_SITE, SceneModel
+from era_common.model import WRIST_SITE, SceneModel, index_of
 from era_common.wire import Wrench, WrenchReading
 from era_common.wrench_settings import WrenchSettings
 
@@ -42,14 +42,23 @@ class WristSensor:
         self.scene, self.data = scene, data
         self._sigma = np.repeat([settings.noise_force_n, settings.noise_torque_nm], 3)
         self._rng = np.random.default_rng(None if seed is None else [seed, NOISE_STREAM])
-        self.force_n = np.zeros(3)
-        self.torque_nm = np.zeros(3)
+        self._wrench = np.zeros(6)  # force (N), torque (N·m): one array, one addition per tick
+        f, t = scene.wrist_force_index, scene.wrist_torque_index
+        #: ``sensordata`` indices of force then torque (those of ``SceneModel.wrist_wrench``), read at once.
+        self._index = index_of([*range(f.start, f.stop), *range(t.start, t.stop)])
+
+    @property
+    def force_n(self) -> np.ndarray:
+        return self._wrench[:3]
+
+    @property
+    def torque_nm(self) -> np.ndarray:
+        return self._wrench[3:]
 
     def read(self) -> None:
-        """Take this tick's reading: MuJoCo's noise-free wrench plus the noise."""
-        force_n, torque_nm = self.scene.wrist_wrench(self.data)
-        noise = self._rng.standard_normal(6) * self._sigma
-        self.force_n, self.torque_nm = force_n + noise[:3], torque_nm + noise[3:]
+        """Take this tick's reading: MuJoCo's noise-free wrench (``SceneModel.wrist_wrench``: computed in
+        the step, from the state at its start) plus the noise."""
+        self._wrench = self.data.sensordata[self._index] + self._rng.standard_normal(6) * self._sigma
 
     def reading(self) -> WrenchReading:
         """The latest measured wrench as an event carries it."""
