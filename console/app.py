@@ -6,7 +6,8 @@ each (``console/panels/``), in the order of ``ConsoleApp.PANELS``:
       lost, age, who holds command), the Stop button (also the Esc key, from any tab), and the camera
       panes over the 3D view (``console/static/console.js``, fed outside viser: ``console.frame_channel``);
     * in a replay only (``ReplayPanel``): play/pause, speed and a timeline, under Stop;
-    * tabs: **Operate** (task state and phase, cut line, Start autonomous cut, Abort), **Joints**
+    * tabs: **Operate** (task state and phase, cut line, Start autonomous cut, Abort; the wrist
+      force/torque sensor: ``WrenchPanel``), **Joints**
       (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
       follows them at once: the predictive display), **Tool** (Cartesian jogs, keys and a handle that
       move the ghost's blade tip in the tool camera's, the tool's, the blanket's or the world's
@@ -45,6 +46,7 @@ from console.panels.link import LinkPanel
 from console.panels.operate import OperatePanel
 from console.panels.replay import ReplayPanel
 from console.panels.tool import ToolPanel
+from console.panels.wrench import WrenchPanel
 from console.prediction import PREDICTED_NAME, PredictedView
 from console.scene import ConsoleScene
 from console.tab_cost import TAB_GL_PATH, TabCost
@@ -89,6 +91,7 @@ class ConsoleApp:
         InFlightPanel,
         ReplayPanel,
         OperatePanel,
+        WrenchPanel,
         JointsPanel,
         ToolPanel,
         LinkPanel,
@@ -145,6 +148,7 @@ class ConsoleApp:
         self.operate: OperatePanel = self.panel(OperatePanel)
         self.joints: JointsPanel = self.panel(JointsPanel)
         self.tool: ToolPanel = self.panel(ToolPanel)
+        self.wrench: WrenchPanel = self.panel(WrenchPanel)
         self.link: LinkPanel = self.panel(LinkPanel)
         self.events: EventsPanel = self.panel(EventsPanel)
         self.authority: AuthorityPanel = self.panel(AuthorityPanel)

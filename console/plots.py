@@ -669,3 +669,114 @@ class CutPlots(_RateLimited):
         self.client.remove_listener(self._on_telemetry)
         self.deviation_plot.remove()
         self.completion_plot.remove()
+
+
+#: One wrench sample per this many seconds of onboard time is plotted: the one of largest force
+#: norm among those received in it (a 10 ms spike at 100 Hz still shows).
+WRENCH_SAMPLE_PERIOD_S = 0.1
+#: The least span of the force and torque plots' value axes (N; N·m).
+FORCE_MIN_SPAN_N, TORQUE_MIN_SPAN_NM = 0.1, 0.01
+AXIS_STROKES = ("rgb(230, 90, 70)", "rgb(40, 200, 80)", "rgb(120, 170, 255)")  # x, y, z: RGB as in 3D
+NORM_STROKE = TELEMETRY_STROKE
+LIMIT_STROKE = "rgb(255, 80, 80)"
+
+
+class WrenchPlots(_RateLimited):
+    """The wrist sensor's force (N) and torque (N·m) over the last ``window_s`` of onboard time: the
+    three components in the sensor's frame, the norm, and the onboard limit (dashed) once known.
+
+    From ``P/tm/wrench`` (100 Hz), thinned to the sample of largest force norm per
+    ``WRENCH_SAMPLE_PERIOD_S`` (a spike is never thinned away), on the onboard ``stamp`` axis.
+
+    Args:
+        gui: where the two plots go.
+        client: the ground client (a listener is added; ``close()`` removes it).
+        window_s: span shown (s).
+    """
+
+    def __init__(self, gui: viser.GuiApi, client: TeleopClient, window_s: float = WINDOW_S):
+        super().__init__()
+        self.client, self.window_s = client, float(window_s)
+        self._lock = threading.Lock()
+        maxlen = math.ceil(window_s / WRENCH_SAMPLE_PERIOD_S) + 3
+        self._history = StripHistory(8, 0.0, maxlen)  # fx, fy, fz, |f|, tx, ty, tz, |t|
+        self._bin: tuple[float, np.ndarray] | None = None  # (bin start stamp, its peak sample)
+        self._shown: tuple | None = None
+        self.limits: tuple[float, float] | None = None  # (N, N·m), from P/sim/info
+        now = time.time()
+        self.plots = [
+            _Plot(
+                gui,
+                (
+                    {"label": "onboard time"},
+                    *(
+                        {"label": f"{name} {axis}", "stroke": stroke, "width": 1.2}
+                        for axis, stroke in zip("xyz", AXIS_STROKES, strict=True)
+                    ),
+                    {"label": f"|{name}|", "stroke": NORM_STROKE, "width": 1.8},
+                    {"label": "limit", "stroke": LIMIT_STROKE, "width": 1.0, "dash": (6.0, 4.0)},
+                ),
+                _x_axis(None),
+                label,
+                _from_zero_ticks(min_span),
+                blank_x=(now - self.window_s, now),
+                time_x=True,
+                title=title,
+                aspect=2.5,
+            )
+            for name, label, min_span, title in (
+                ("F", "force (N)", FORCE_MIN_SPAN_N, "Wrist force, sensor frame"),
+                ("τ", "torque (N·m)", TORQUE_MIN_SPAN_NM, "Wrist torque, sensor frame"),
+            )
+        ]
+        client.add_listener(self._on_telemetry)
+
+    def set_limits(self, force_n: float, torque_nm: float) -> None:
+        """The onboard limits to draw (``P/sim/info`` ``wrench``)."""
+        with self._lock:
+            self.limits = (float(force_n), float(torque_nm))
+
+    @property
+    def sample_count(self) -> int:
+        with self._lock:
+            return len(self._history)
+
+    def _on_telemetry(self, kind: str, body: dict) -> None:
+        if kind != "wrench":
+            return
+        force, torque = np.asarray(body["force"], float), np.asarray(body["torque"], float)
+        values = np.concatenate([force, [np.linalg.norm(force)], torque, [np.linalg.norm(torque)]])
+        if not np.all(np.isfinite(values)) or np.abs(values).max() > 1e6:
+            return  # odd telemetry: not plotted
+        stamp = float(body["stamp"])
+        with self._lock:
+            if self._bin is not None and stamp - self._bin[0] >= WRENCH_SAMPLE_PERIOD_S:
+                self._history.add(self._bin[0], self._bin[1])
+                self._bin = None
+            if self._bin is None:
+                self._bin = (stamp, values)
+            elif values[3] > self._bin[1][3]:
+                self._bin = (self._bin[0], values)
+
+    def update(self, now_s: float | None = None) -> int:
+        """Send the plots whose data changed; how many were sent (``now_s`` only for the rate limit)."""
+        if not self._due(time.time() if now_s is None else now_s):
+            return 0
+        with self._lock:
+            shown = (self._history.version, self.limits)
+            if shown == self._shown:
+                return 0
+            latest = self._history.latest_t()
+            t, v = self._history.window(None if latest is None else latest - self.window_s)
+            limits = self.limits
+        self._shown = shown
+        sent = 0
+        for k, plot in enumerate(self.plots):
+            limit = np.full(len(t), np.nan if limits is None else limits[k])
+            sent += plot.show((t, *(v[:, 4 * k + i] for i in range(4)), limit))
+        return sent
+
+    def close(self) -> None:
+        self.client.remove_listener(self._on_telemetry)
+        for plot in self.plots:
+            plot.remove()

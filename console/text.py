@@ -307,3 +307,20 @@ def tool_readout_markdown(
     if arm_to_ghost is not None:
         lines.append(f"Arm tip → ghost: {arm_to_ghost[0]:.1f} mm, {arm_to_ghost[1]:.2f}°")
     return "<div style='font-size:13px;line-height:1.5'>" + "<br>".join(lines) + "</div>"
+
+
+def wrench_markdown(body: Mapping | None, info) -> str:
+    """The latest reading (a ``P/tm/wrench`` body) against the limits of ``info`` (``SimInfo.wrench``,
+    None: the sim has no wrist sensor)."""
+    if info is None:
+        return "<div style='font-size:13px'>Wrist sensor: none on this arm (no <code>P/tm/wrench</code>).</div>"
+    if body is None:
+        return f"<div style='font-size:13px'>Wrist sensor ({html.escape(info.frame)}): no reading yet.</div>"
+    f, t = math.hypot(*body["force"]), math.hypot(*body["torque"])
+    warn = f > 0.8 * info.limit_force_n or t > 0.8 * info.limit_torque_nm
+    colour = "#f0c060" if warn else "inherit"
+    return (
+        f"<div style='font-size:13px;color:{colour}'>Wrist: |F| {f:.2f} N of {info.limit_force_n:g}, "
+        f"|τ| {t:.3f} N·m of {info.limit_torque_nm:g} (onboard limits) · {html.escape(str(body['frame']))}, "
+        f"{info.rate_hz:g} Hz, noise σ {info.noise_force_n:g} N</div>"
+    )

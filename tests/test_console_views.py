@@ -21,18 +21,22 @@ from console.app import DEGREES, RADIANS
 from console.frustums import CameraFrustums, opencv_wxyz_from_mujoco_camera, thumbnail_rgb
 from console.plots import (
     JOINT_HOLD_TOL_RAD,
+    WRENCH_SAMPLE_PERIOD_S,
     AgePlot,
     CutPlots,
     JointPlots,
     StripHistory,
+    WrenchPlots,
 )
 from console.scene import ArmPoser
 from console.viser_compat import gui_updates, handle_uuid, queued_messages, scene_updates
 from console.workspace import WorkspaceCloud, limit_warnings
+from era_client import TeleopClient
 from era_common.cut.geometry import lateral_deviation_m
 from era_common.kinematics import JOINT_NAMES, MAX_REACH_M, inverse_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
+from era_common.zenoh_session import ZenohOptions
 from sim_server.cut.quality import CutQuality
 from tests.helpers import client_for, free_port, running_server, skip_unless
 
@@ -195,6 +199,32 @@ def test_thumbnails_fit_160x120_keep_the_aspect_and_never_upscale():
 # --------------------------------------------------------------------------------------------
 # Plots
 # --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.process
+def test_wrench_plots_keep_each_period_s_peak_and_draw_the_limit(rig):
+    # A client of its own, on a Zenoh session no sim reaches: the rig's sim streams a live wrench.
+    alone = TeleopClient(ZenohOptions(mode="peer", listen=[f"tcp/127.0.0.1:{free_port()}"]))
+    plots = WrenchPlots(rig.server.gui, alone)
+    try:
+        t0 = 1_700_000_000.0
+        for k in range(60):  # 0.6 s at 100 Hz, 0.01 N of force; one 10 ms spike of 12 N at 0.33 s
+            force = [0.0, 0.0, 12.0 if k == 33 else 0.01]
+            plots._on_telemetry("wrench", {"stamp": t0 + 0.01 * k, "force": force, "torque": [0.0, 0.001, 0.0]})
+        plots.set_limits(40.0, 8.0)
+        assert plots.sample_count == int(0.6 / WRENCH_SAMPLE_PERIOD_S) - 1  # the last bin still open
+        assert plots.update(now_s=1.0) == 2
+        t, _fx, _fy, fz, f_norm, limit = plots.plots[0].sent
+        assert np.nanmax(fz) == 12.0  # along z, as pushed
+        assert np.nanmax(f_norm) == 12.0 and np.count_nonzero(f_norm > 1.0) == 1  # the spike is kept
+        assert set(limit.tolist()) == {40.0}
+        assert set(plots.plots[1].sent[5].tolist()) == {8.0}
+        assert np.all(np.diff(t) >= WRENCH_SAMPLE_PERIOD_S - 1e-9)
+        plots._on_telemetry("wrench", {"stamp": t0 + 1.0, "force": [float("nan"), 0, 0], "torque": [0, 0, 0]})
+        assert plots.update(now_s=2.0) == 0  # a NaN sample is not plotted (and closes no bin)
+    finally:
+        plots.close()
+        alone.close()
 
 
 @pytest.mark.process
