@@ -205,6 +205,7 @@ def test_a_straight_line_send_moves_the_tip_to_the_ghost_and_waits_for_rest(cons
     # Moving: a second line would be rejected onboard, so the console does not offer one.
     eventually(lambda: tool.send_line.disabled, 10, "Send straight line disabled while the arm moves")
     assert "from rest" in tool._line_block()
+    eventually(lambda: "from rest" in tool.line_note.content and tool.line_note.visible, 10, "the reason shown")
 
     def arm_on_goal() -> bool:
         tip = client.state()["tool"]

@@ -78,7 +78,6 @@ class ToolPanel(Panel):
         self._handle_R: np.ndarray | None = None  # the handle's orientation as last posed (world)
         self._handle_tool_R: np.ndarray | None = None  # the ghost's tool orientation then
         self.last_reach: Reach | None = None
-        self.last_held = ""
         self.reach_note = gui.add_html(text.reach_markdown(True, 0.0, 0.0, ()))
         self.readout = gui.add_html("")
         self.frame = gui.add_dropdown(
@@ -131,7 +130,8 @@ class ToolPanel(Panel):
             hint="P/tc/tool_pose, path line: the blade tip straight to the ghost's, from rest",
         )
         self.send_line.on_click(lambda _e: self.send_line_move())
-        self.command_note = gui.add_html("", visible=False)
+        self.line_note = gui.add_html("", visible=False)  # why only the line is disabled (the arm moves)
+        self.command_note = gui.add_html("", visible=False)  # why both sends are disabled
         world_T_tool = forward_kinematics(ctx.ghost_q)
         self.handle = ctx.server.scene.add_transform_controls(
             "/tool_handle", scale=HANDLE_SCALE, depth_test=False, position=world_T_tool[:3, 3]
@@ -230,7 +230,7 @@ class ToolPanel(Panel):
         found = reach(world_T_from, world_T_asked, q_from, partial)
         if np.abs(found.q_rad - q_from).max() > 0.0:
             self.ctx.pose_ghost(found.q_rad)
-        self.last_reach, self.last_held = found, held
+        self.last_reach = found
         limits = [JOINT_NAMES[i] for i in found.at_limit]
         set_content(self.reach_note, text.reach_markdown(found.reached, found.short_m, found.short_rad, limits, held))
         if repose_handle:
@@ -265,9 +265,11 @@ class ToolPanel(Panel):
         return seq
 
     def _line_block(self) -> str | None:
-        reason = self.ctx.command_block()
-        if reason is not None:
-            return reason
+        """Why no straight line may be sent now: a reason no command may be sent, or ``_motion_block``."""
+        return self.ctx.command_block() or self._motion_block()
+
+    def _motion_block(self) -> str | None:
+        """Why the arm may not be at rest when a line sent now reaches it (a line starts from rest)."""
         client = self.ctx.client
         state = client.state()
         sent = client.sent_commands()
@@ -314,10 +316,12 @@ class ToolPanel(Panel):
     # -- refresh -------------------------------------------------------------------------------
     def refresh(self, snapshot: Snapshot) -> None:
         ctx = self.ctx
-        gate((self.send_joints,), self.command_note, ctx.command_block())
-        line_block = self._line_block()
-        if self.send_line.disabled != (line_block is not None):
-            self.send_line.disabled = line_block is not None
+        block = ctx.command_block()
+        gate((self.send_joints,), self.command_note, block)  # the note below both sends says it for both
+        motion = None if block is not None else self._motion_block()
+        if self.send_line.disabled != (block is not None or motion is not None):
+            self.send_line.disabled = block is not None or motion is not None
+        gate((), self.line_note, motion)  # the line's own reason, beside it
         with self._lock:
             world_T_tool = forward_kinematics(ctx.ghost_q)
             if not self._dragging and self._handle_R is not None:
