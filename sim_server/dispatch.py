@@ -1,5 +1,6 @@
-"""What each valid telecommand does to the arm: one executor per command class, a cut planned off the
-physics thread and answered when its planning ends, and the commands that supersede that cut."""
+"""What each valid telecommand does to the arm: one executor per command class, a cut or a tool pose
+planned off the physics thread and answered when its planning ends, and the commands that supersede
+that plan."""
 
 from __future__ import annotations
 
@@ -24,21 +25,21 @@ log = logging.getLogger("era.sim")
 
 
 @dataclass(frozen=True)
-class PendingCut:
-    """A valid cut start whose plan is being computed off the physics thread."""
+class PendingPlan:
+    """A valid cut start or tool pose whose plan is being computed off the physics thread."""
 
-    cmd: CutStartCommand
+    cmd: CutStartCommand | ToolPoseCommand
     future: Future
 
 
 class CommandDispatcher:
-    """Executes valid telecommands on the physics thread (``execute``, ``finish_pending_cut``).
+    """Executes valid telecommands on the physics thread (``execute``, ``finish_pending``).
 
     Args:
         scene: the scene the cuts are planned in.
         sim: the arm the commands move.
         tasks: the slot the cut task runs in.
-        answers: where a cut's answer goes once its planning ends.
+        answers: where a planned command's answer goes once its planning ends.
     """
 
     def __init__(self, scene: SceneModel, sim: ArmSimulation, tasks: TaskSlot, answers: Answers):
@@ -47,7 +48,7 @@ class CommandDispatcher:
         self._tasks = tasks
         self._answers = answers
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cut-planner")
-        self._pending_cut: PendingCut | None = None
+        self._pending: PendingPlan | None = None
         self._tool_moves = ToolPoseMoves(scene, sim)
 
     def shutdown(self) -> None:
@@ -65,31 +66,31 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_joints(self, cmd: JointsCommand) -> str | None:
-        self._supersede_pending_cut(cmd)
+        self._supersede_pending(cmd)
         self._tasks.cancel("cancelled by tc/joints")
         self._sim.set_goal(cmd.position_rad)
         return f"tc/joints accepted: moving to {np.round(cmd.position_rad, 4).tolist()} rad"
 
     @execute.register
     def _execute_tool_pose(self, cmd: ToolPoseCommand) -> str | None:
-        # Checked first: a rejected tool_pose changes nothing (the cut being planned, the task run on).
-        # A line needs the arm at rest, and a running task moves it: the line is rejected then.
-        moving = "a cut task is running" if self._tasks.running else None
-        plan = self._tool_moves.plan(cmd, moving_reason=moving)
-        self._supersede_pending_cut(cmd)
-        self._tasks.cancel("cancelled by tc/tool_pose")
-        return self._tool_moves.start(plan)
+        # Checked off the physics thread against a copy of the arm now (up to 0.1 s for a far joint
+        # path), answered when done. It supersedes a plan pending now; a rejected one changes nothing
+        # more (the running task runs on). A line needs the arm at rest: a running task moves it.
+        self._supersede_pending(cmd)
+        now = self._tool_moves.snapshot("a cut task is running" if self._tasks.running else None)
+        self._pending = PendingPlan(cmd, self._planner.submit(self._tool_moves.plan, cmd, now))
+        return None
 
     @execute.register
     def _execute_stop(self, cmd: StopCommand) -> str | None:
-        self._supersede_pending_cut(cmd)
+        self._supersede_pending(cmd)
         self._tasks.cancel("cancelled by tc/stop")
         self._sim.brake()
         return "tc/stop accepted: braking to a hold"
 
     @execute.register
     def _execute_cut_abort(self, cmd: CutAbortCommand) -> str | None:
-        if self._supersede_pending_cut(cmd):
+        if self._supersede_pending(cmd):
             return "tc/cut abort accepted: the cut being planned was cancelled"
         if not self._tasks.running:
             raise Rejected("no cut is running")
@@ -100,22 +101,44 @@ class CommandDispatcher:
     def _execute_cut_start(self, cmd: CutStartCommand) -> str | None:
         if self._tasks.running:
             raise Rejected(f"a cut is already running (state {self._tasks.task.state}); abort it first")
-        if self._pending_cut is not None:
+        if self._pending is not None and isinstance(self._pending.cmd, CutStartCommand):
             raise Rejected("another cut is being planned")
+        self._supersede_pending(cmd)  # a tool pose being checked
         # Planning takes a few tenths of a second: off the physics thread, answered when done.
         q_now = self._sim.q
         future = self._planner.submit(
             plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self._scene, q_current=q_now
         )
-        self._pending_cut = PendingCut(cmd, future)
+        self._pending = PendingPlan(cmd, future)
         return None
 
-    def finish_pending_cut(self) -> None:
-        """On the physics thread: start the planned cut, or reject it, once its planning is done."""
-        pending = self._pending_cut
+    def finish_pending(self) -> None:
+        """On the physics thread: start the planned cut or tool pose, or reject it, once its planning is done."""
+        pending = self._pending
         if pending is None or not pending.future.done():
             return
-        self._pending_cut = None
+        self._pending = None
+        if isinstance(pending.cmd, ToolPoseCommand):
+            self._finish_tool_pose(pending)
+        else:
+            self._finish_cut(pending)
+
+    def _finish_tool_pose(self, pending: PendingPlan) -> None:
+        cmd = pending.cmd
+        try:
+            plan = pending.future.result()
+            self._tasks.cancel("cancelled by tc/tool_pose")
+            message = self._tool_moves.start(plan)
+        except Rejected as exc:
+            self._answers.rejected_command(cmd, str(exc))
+            return
+        except Exception as exc:  # a checker bug: this move is rejected, the arm holds what it was doing
+            log.exception("%s: the tool pose check failed", cmd.label)
+            self._answers.rejected_command(cmd, f"internal error in the tool pose check ({type(exc).__name__})")
+            return
+        self._answers.accepted(cmd, message)
+
+    def _finish_cut(self, pending: PendingPlan) -> None:
         cmd = pending.cmd
         try:
             plan = pending.future.result()
@@ -132,13 +155,13 @@ class CommandDispatcher:
         self._tasks.start(task)
         self._answers.accepted(cmd, f"{cmd.label} accepted: {plan.length_m:.3f} m at {plan.speed_mps:.3f} m/s")
 
-    def _supersede_pending_cut(self, cmd: Telecommand) -> bool:
-        """A command that supersedes the cut being planned rejects it, if any; True if there was one."""
-        return self.drop_pending_cut(f"superseded by {cmd.label} before its planning finished")
+    def _supersede_pending(self, cmd: Telecommand) -> bool:
+        """A command that supersedes the cut or tool pose being planned rejects it, if any; True if there was one."""
+        return self.drop_pending(f"superseded by {cmd.label} before its planning finished")
 
-    def drop_pending_cut(self, reason: str) -> bool:
-        """Reject the cut being planned, if any (its answer says ``reason``); True if there was one."""
-        pending, self._pending_cut = self._pending_cut, None
+    def drop_pending(self, reason: str) -> bool:
+        """Reject the cut or tool pose being planned, if any (its answer says ``reason``); True if there was one."""
+        pending, self._pending = self._pending, None
         if pending is None:
             return False
         pending.future.cancel()

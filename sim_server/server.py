@@ -315,7 +315,7 @@ class SimServer:
             if self._control.take_reset_request():
                 self._reset()
             self._uplink.apply_released()
-            self._dispatcher.finish_pending_cut()
+            self._dispatcher.finish_pending()
             wall_elapsed = time.monotonic() - wall0
             target = wall_elapsed * speed
             if target - sim_elapsed > MAX_CATCHUP_S * speed:
@@ -395,7 +395,7 @@ class SimServer:
 
     def _reset(self) -> None:
         """``P/sim/reset``, on the physics thread: arm home, blanket uncut, no task, the link's queues empty."""
-        self._dispatcher.drop_pending_cut("the simulation was reset")
+        self._dispatcher.drop_pending("the simulation was reset")
         dropped = self.link.clear()
         self._tasks.clear()
         self.sim.reset()

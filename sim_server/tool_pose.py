@@ -8,8 +8,11 @@
 * ``line``: from rest only (``moving`` says why not); the whole line is checked first
   (``era_common.tool_move.plan_line_move``), then ``ToolLineMotion`` drives it by resolved rate.
 
-Whatever fails raises ``Rejected`` with the reason; nothing has changed then. World frame (= arm base
-D-H frame 0), m, m/s, rad, rad/s, s.
+The checks take milliseconds to a tenth of a second, so they run off the physics thread (the cut
+planner's thread, as a cut's planning): ``ToolPoseMoves.snapshot`` copies what they need of the arm
+on the physics thread (``ArmNow``), ``plan`` checks against that copy anywhere, ``start`` starts the
+checked move on the physics thread. Whatever fails raises ``Rejected`` with the reason; nothing has
+changed then. World frame (= arm base D-H frame 0), m, m/s, rad, rad/s, s.
 """
 
 from __future__ import annotations
@@ -73,14 +76,27 @@ class ToolLineMotion(TipMotion):
         return slerp_matrix(self.move.world_R_start, self.move.world_R_end, s), s_dot * self._rotvec
 
 
-def shaper_path(sim: ArmSimulation, q_goal, dt_s: float = PATH_SIM_STEP_S) -> np.ndarray:
-    """The setpoints (k, 6) that ``sim.set_goal(q_goal)`` would drive from now, every ``dt_s``, both ends
-    included: the arm's own shaper run on a copy, started as ``set_goal`` starts it (from the motion's
-    setpoint and rate when a motion runs)."""
-    shaper = copy.deepcopy(sim.shaper)
-    if sim.motion is not None:
-        shaper.reset(sim.q_target)
-        shaper.velocity = np.asarray(sim.qdot_target, dtype=float).copy()
+@dataclass(frozen=True)
+class ArmNow:
+    """What the checks need of the arm, copied on the physics thread when the command came.
+
+    ``goal_rad``: the joint target a joint path's IK is seeded from; ``q_target_rad``: the setpoint a
+    line starts from; ``shaper``: a copy of the setpoint shaper, started as ``set_goal`` would start
+    it (from the running motion's setpoint and rate, if one runs); ``moving``: why the arm is not at
+    rest, or None; ``velocity_limit_radps``: the joints' rate limits.
+    """
+
+    goal_rad: np.ndarray
+    q_target_rad: np.ndarray
+    shaper: object
+    moving: str | None
+    velocity_limit_radps: np.ndarray
+
+
+def shaper_path(now: ArmNow, q_goal, dt_s: float = PATH_SIM_STEP_S) -> np.ndarray:
+    """The setpoints (k, 6) that ``sim.set_goal(q_goal)`` would drive from ``now``, every ``dt_s``, both
+    ends included: the arm's own shaper run on a copy."""
+    shaper = copy.deepcopy(now.shaper)
     shaper.goal = np.asarray(q_goal, dtype=float).copy()
     path = [shaper.position.copy()]
     for _ in range(round(MAX_PATH_S / dt_s)):
@@ -101,14 +117,15 @@ class ToolPosePlan:
 
 
 class ToolPoseMoves:
-    """Checks and starts ``tool_pose`` moves on ``sim`` (on the physics thread; its checker is its own)."""
+    """Checks and starts ``tool_pose`` moves on ``sim``: ``snapshot`` and ``start`` on the physics
+    thread, ``plan`` on one other thread at a time (its clearance checker is its own)."""
 
     def __init__(self, scene: SceneModel, sim: ArmSimulation):
         self._sim = sim
         self._checker = ClearanceChecker(scene)
 
     def moving(self) -> str | None:
-        """Why the arm is not at rest (a ``line`` needs rest), or None."""
+        """Why the arm is not at rest (a ``line`` needs rest), or None. On the physics thread."""
         sim = self._sim
         motion = sim.motion
         if motion is not None and not (getattr(motion, "done", False) or getattr(motion, "finished", False)):
@@ -120,31 +137,42 @@ class ToolPoseMoves:
             return f"a joint turns at {rate:.2g} rad/s (at rest: below {AT_REST_RADPS:g})"
         return None
 
-    def plan(self, cmd: ToolPoseCommand, moving_reason: str | None = None) -> ToolPosePlan:
-        """Check ``cmd`` against the arm now; raise ``Rejected`` with the reason (nothing changes).
-
-        ``moving_reason``: why the arm is not at rest, if it is not (default: ``moving()``), for a line.
-        """
-        world_T_goal = pose_matrix(cmd.world_p_tool_m, cmd.world_q_tool_wxyz)
+    def snapshot(self, moving_reason: str | None = None) -> ArmNow:
+        """The arm as the checks see it, now (on the physics thread). ``moving_reason``: why the arm is
+        not at rest, if the caller knows (a task running); default ``moving()``."""
         sim = self._sim
+        shaper = copy.deepcopy(sim.shaper)
+        if sim.motion is not None:
+            shaper.reset(sim.q_target)
+            shaper.velocity = np.asarray(sim.qdot_target, dtype=float).copy()
+        return ArmNow(
+            goal_rad=np.array(sim.goal, dtype=float),
+            q_target_rad=np.array(sim.q_target, dtype=float),
+            shaper=shaper,
+            moving=self.moving() if moving_reason is None else moving_reason,
+            velocity_limit_radps=np.array(sim.shaper.velocity_limit_radps, dtype=float),
+        )
+
+    def plan(self, cmd: ToolPoseCommand, now: ArmNow) -> ToolPosePlan:
+        """Check ``cmd`` against the arm as it was at ``now``; raise ``Rejected`` with the reason."""
+        world_T_goal = pose_matrix(cmd.world_p_tool_m, cmd.world_q_tool_wxyz)
         try:
             if cmd.path == "joint":
-                move = solve_joint_move(world_T_goal, sim.goal, cmd.joints_rad)
-                self._check_joint_path(move.q_goal_rad)
+                move = solve_joint_move(world_T_goal, now.goal_rad, cmd.joints_rad)
+                self._check_joint_path(now, move.q_goal_rad)
                 return ToolPosePlan(cmd, joint=move)
-            why = self.moving() if moving_reason is None else moving_reason
-            if why is not None:
-                raise Rejected(f"a line starts from rest and the arm is moving: {why}; stop or wait first")
+            if now.moving is not None:
+                raise Rejected(f"a line starts from rest and the arm is moving: {now.moving}; stop or wait first")
             speed_radps = math.radians(cmd.line_angular_speed_dps)
             line = plan_line_move(
-                world_T_goal, sim.q_target, cmd.speed_mps, speed_radps, sim.shaper.velocity_limit_radps, self._checker
+                world_T_goal, now.q_target_rad, cmd.speed_mps, speed_radps, now.velocity_limit_radps, self._checker
             )
             return ToolPosePlan(cmd, line=line)
         except ToolMoveInfeasible as exc:
             raise Rejected(str(exc)) from None
 
-    def _check_joint_path(self, q_goal: np.ndarray) -> None:
-        path = shaper_path(self._sim, q_goal)
+    def _check_joint_path(self, now: ArmNow, q_goal: np.ndarray) -> None:
+        path = shaper_path(now, q_goal)
         for k in range(len(path) - 1):
             hit = self._checker.first_clash_on_segment(path[k], path[k + 1])
             if hit is not None:
@@ -155,8 +183,11 @@ class ToolPoseMoves:
                 )
 
     def start(self, plan: ToolPosePlan) -> str:
-        """Start a checked move; return the acceptance message."""
+        """Start a checked move (on the physics thread); return the acceptance message. A line whose arm
+        began to move while it was checked is rejected (``Rejected``)."""
         label = plan.cmd.label
+        if plan.line is not None and (why := self.moving()) is not None:
+            raise Rejected(f"a line starts from rest and the arm began to move while it was checked: {why}")
         if plan.joint is not None:
             self._sim.set_goal(plan.joint.q_goal_rad)
             source = {"joints": "the sender's joints", "near": "solved onboard", "restarts": "solved onboard, restarts"}

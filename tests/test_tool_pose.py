@@ -56,7 +56,7 @@ def test_a_line_keeps_the_tip_on_the_line_and_ends_at_the_pose(scene):
         world_p_tool_m=goal[:3, 3], world_q_tool_wxyz=tuple(matrix_to_wxyz(goal[:3, :3])), path="line", speed_mps=0.05
     )
     moves = ToolPoseMoves(scene, sim)
-    plan = moves.plan(cmd)
+    plan = moves.plan(cmd, moves.snapshot())
     line = plan.line
     assert line.length_m == pytest.approx(0.0877, abs=1e-3) and math.degrees(line.angle_rad) == pytest.approx(4.0)
     # The rotation (4 deg at the default 2 deg/s) takes longer than the translation (at 0.05 m/s): it sets the time.
