@@ -223,7 +223,7 @@ class JointsPanel(Panel):
         if not (np.array_equal(lower, self._lower_rad) and np.array_equal(upper, self._upper_rad)):
             q = self.slider_targets_rad
             self._lower_rad, self._upper_rad = lower, upper
-            self._show_sliders(q)
+            self._set_sliders(q)  # the ghost with them, should the new limits clip it
 
     def refresh(self, snapshot: Snapshot) -> None:
         reason = self.ctx.command_block()
