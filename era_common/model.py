@@ -68,20 +68,45 @@ class Blanket:
     def on_blanket(self, p_world) -> bool:
         """True when a world point (m) is on the blanket as a cut request's point: within ``thickness``
         of the mid-plane and inside the outline."""
-        u, v, n = self.to_plane(p_world)
-        return bool(abs(n) <= self.thickness and abs(u) <= self.size[0] / 2 and abs(v) <= self.size[1] / 2)
+        u, v, n = self.plane_point(p_world)
+        return abs(n) <= self.thickness and self.in_outline(u, v)
 
     def inside_material(self, p_world) -> bool:
         """True when a world point (m) is inside the blanket material: within ``thickness / 2`` of the
         mid-plane and inside the outline. Cheap: called every physics tick."""
-        u, v, n = (self._plane_R_world @ (np.asarray(p_world, dtype=float) - self.center)).tolist()
+        return self.inside_material_uvn(*self.plane_point(p_world))
+
+    def inside_material_uvn(self, u_m: float, v_m: float, n_m: float) -> bool:
+        """``inside_material`` of a point given by its ``plane_point`` coordinates (m)."""
         half_u, half_v, half_n = self._material_half_extent_m
-        return abs(u) <= half_u and abs(v) <= half_v and abs(n) <= half_n
+        return abs(u_m) <= half_u and abs(v_m) <= half_v and abs(n_m) <= half_n
+
+    def in_outline(self, u_m: float, v_m: float) -> bool:
+        """True when blanket coordinates (m, from the centre along ``u`` and ``v``) are within the outline."""
+        return abs(u_m) <= self.size[0] / 2 and abs(v_m) <= self.size[1] / 2
+
+    def plane_point(self, p_world) -> tuple[float, float, float]:
+        """(u, v, n) coordinates (m) of one world point, as Python floats: ``to_plane`` for one point,
+        several times cheaper (the physics tick calls it)."""
+        px, py, pz = np.asarray(p_world, dtype=float).tolist()
+        cx, cy, cz = self._center_m
+        return self.plane_vector((px - cx, py - cy, pz - cz))
+
+    def plane_vector(self, w_world) -> tuple[float, float, float]:
+        """(u, v, n) components of one world vector (a velocity, an axis; an array or three floats), as
+        Python floats."""
+        x, y, z = w_world.tolist() if isinstance(w_world, np.ndarray) else w_world
+        (ux, uy, uz), (vx, vy, vz), (nx, ny, nz) = self._plane_rows
+        return ux * x + uy * y + uz * z, vx * x + vy * y + vz * z, nx * x + ny * y + nz * z
 
     @cached_property
-    def _plane_R_world(self) -> np.ndarray:
-        """World -> (u, v, n): rows are the blanket axes."""
-        return np.array([self.u, self.v, self.normal], dtype=float)
+    def _plane_rows(self) -> tuple[tuple[float, float, float], ...]:
+        """World -> (u, v, n): the blanket axes, as rows of Python floats."""
+        return tuple(tuple(np.asarray(a, dtype=float).tolist()) for a in (self.u, self.v, self.normal))
+
+    @cached_property
+    def _center_m(self) -> tuple[float, float, float]:
+        return tuple(np.asarray(self.center, dtype=float).tolist())
 
     @cached_property
     def _material_half_extent_m(self) -> tuple[float, float, float]:
