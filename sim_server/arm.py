@@ -10,10 +10,18 @@ stands that far from what its encoder reads. ``q`` is the encoder's reading (wha
 tracks and the telemetry reports), ``data.qpos`` the links' true angles (what MuJoCo simulates,
 the cameras show and the blade tip, ``world_T_tool``, really is). The ground model knows no such
 offset, so its prediction misses the real arm by what the offset turns it.
+
+The blanket resists the blade (``blanket_material``, ``sim_server.cutting_force``): every tick, before
+``mj_step``, the cutting force of the tip's state is put on the cutter (``xfrc_applied``), where the
+wrist sensor reads it; ``blanket_material=None`` turns it off (the blade then passes freely, as
+before issue 23). The controller feeds the wrist sensor's reading forward (``wrench_feedforward``,
+``sim_server.wrench_feedforward``): without it the seed's soft gains let that force push the tip
+millimetres off the cut line.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 import mujoco
@@ -21,7 +29,10 @@ import numpy as np
 
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.model import SceneModel
+from sim_server.blanket_features import BlanketFeature
 from sim_server.control import JointPid, PidGains, SetpointShaper
+from sim_server.cutting_force import DEFAULT_MATERIAL, BlanketMaterial, BlanketResistance
+from sim_server.wrench_feedforward import WrenchFeedforward
 
 
 class Motion(Protocol):
@@ -41,6 +52,9 @@ class ArmSimulation:
         accel_limit_radps2: np.ndarray = DEFAULT_ACCEL_LIMIT_RADPS2,
         model_feedforward: bool = True,
         joint_offset_rad=None,
+        blanket_material: BlanketMaterial | None = DEFAULT_MATERIAL,
+        blanket_features: Sequence[BlanketFeature] = (),
+        wrench_feedforward: bool = True,
     ):
         self.scene = scene if scene is not None else SceneModel()
         #: Link angle minus encoder reading, per joint (rad): zero unless a model error is asked for.
@@ -53,8 +67,15 @@ class ArmSimulation:
         self.pid = JointPid(self.scene.torque_limit_nm, gains or PidGains())
         self.shaper = SetpointShaper(np.asarray(velocity_limit_radps, float), np.asarray(accel_limit_radps2, float))
         self.model_feedforward = model_feedforward
+        #: The wrist sensor's external wrench fed forward to the joints (None: off, or no sensor in the model).
+        has_sensor = self.scene.wrist_force_index is not None
+        self.wrench_feedforward = WrenchFeedforward(self.scene) if wrench_feedforward and has_sensor else None
         self._qacc = np.zeros(self.model.nv)
         self._tau_inertial = np.zeros(self.model.nv)
+        #: The blanket's force on the blade (None: the blade passes through freely).
+        self.resistance = (
+            None if blanket_material is None else BlanketResistance(self.scene, blanket_material, blanket_features)
+        )
         self.motion: Motion | None = None
         self.q_target = np.zeros(6)
         self.qdot_target = np.zeros(6)
@@ -67,6 +88,8 @@ class ArmSimulation:
         q = self.scene.home_qpos if q is None else np.asarray(q, dtype=float)
         self.scene.set_joint_positions(self.data, q + self.joint_offset_rad)
         mujoco.mj_forward(self.model, self.data)
+        if self.resistance is not None:
+            self.resistance.reset()  # mj_resetData zeroed xfrc_applied
         self.pid.reset()
         self.shaper.reset(q)
         self.motion = None
@@ -144,7 +167,12 @@ class ArmSimulation:
             self._qacc[dof] = qddot_target
             mujoco.mj_mulM(self.model, self.data, self._tau_inertial, self._qacc)
             feedforward = self._tau_inertial[dof] + self.data.qfrc_bias[dof]
+        if self.wrench_feedforward is not None:
+            external = self.wrench_feedforward.torques(self.model, self.data)
+            feedforward = external if feedforward is None else feedforward + external
         self.q_target, self.qdot_target = q_target, qdot_target
         tau = self.pid.compute(self.q, self.qdot, q_target, qdot_target, self.dt_s, feedforward)
         self.data.ctrl[self.scene.actuator_index] = tau
+        if self.resistance is not None:
+            self.resistance.apply(self.model, self.data)
         mujoco.mj_step(self.model, self.data)
