@@ -64,6 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="a model error on purpose: joint JOINT's link (1-6) stands DEG degrees from what its encoder reads, "
         "tracks and telemeters; the ground model does not know (repeatable)",
     )
+    sim.add_argument(
+        "--blanket-feature",
+        action="append",
+        default=[],
+        metavar="KIND,...",
+        help="a feature of the blanket the ground does not know, in blanket coordinates (m from its centre along "
+        "u, v): hard_point,U,V,RADIUS (a fastener under it) or seam,U1,V1,U2,V2,WIDTH (a taped seam) (repeatable)",
+    )
     add_wrench_arguments(parser)
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
@@ -88,6 +96,19 @@ def joint_offsets_rad(pairs: list[list[str]]) -> tuple[float, ...]:
             raise ValueError(f"--joint-offset: {value:g}° for {name} is not within ±{limit_deg:g}° (a model error)")
         offsets[JOINT_NAMES.index(name)] = np.radians(value)
     return tuple(offsets.tolist())
+
+
+def blanket_features_from_args(texts: list[str]) -> tuple:
+    """The ``--blanket-feature`` values, parsed and checked on the packaged blanket (loaded only when there
+    are some); ValueError naming the flag."""
+    if not texts:
+        return ()
+    from era_common.model import SceneModel
+    from sim_server.blanket_features import features_from_flags, parse_feature
+
+    for text in texts:  # the value's own errors first, before the model is loaded
+        parse_feature(text)
+    return features_from_flags(texts, SceneModel().blanket)
 
 
 def camera_render_from_args(args: argparse.Namespace) -> RenderSettings:
@@ -120,6 +141,7 @@ def config_from_args(args: argparse.Namespace):
         camera_render=camera_render_from_args(args),
         joint_offset_rad=joint_offsets_rad(args.joint_offset),
         wrench=wrench_from_args(args),
+        blanket_features=blanket_features_from_args(args.blanket_feature),
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )

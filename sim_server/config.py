@@ -11,6 +11,8 @@ from era_common.link_settings import LinkSettings
 from era_common.render_settings import RenderSettings
 from era_common.wrench_settings import WrenchSettings
 from era_common.zenoh_session import ZenohOptions
+from sim_server.blanket_features import BlanketFeature
+from sim_server.cutting_force import DEFAULT_MATERIAL, BlanketMaterial
 
 MAX_JOINT_OFFSET_RAD = np.radians(10.0)  # a model error to study, not a different arm
 
@@ -37,6 +39,11 @@ class ServerConfig:
     #: The wrist force/torque sensor: ``P/tm/wrench``'s rate, its noise and the onboard limit
     #: (``era-sim --wrench-*``). None: no sensor reading, no ``P/tm/wrench``, no limit (benchmarks).
     wrench: WrenchSettings | None = field(default_factory=WrenchSettings)
+    #: The blanket's resistance to the blade (``sim_server.cutting_force``). None: the blade passes freely.
+    blanket_material: BlanketMaterial | None = DEFAULT_MATERIAL
+    #: Seams and hard points (``era-sim --blanket-feature``), onboard only: ``P/sim/info`` does not carry
+    #: them, the ground learns of them through the wrist sensor (``sim_server.blanket_features``).
+    blanket_features: tuple[BlanketFeature, ...] = ()
 
     def __post_init__(self):
         if not self.speed > 0:

@@ -44,6 +44,7 @@ from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
 from sim_server.authority import CommandAuthority
 from sim_server.blanket import BlanketCuts
+from sim_server.blanket_features import check_on, describe
 from sim_server.cameras import CameraFrame, CameraRig
 from sim_server.config import ServerConfig
 from sim_server.control_plane import ControlPlane
@@ -88,7 +89,14 @@ class SimServer:
         self.fatal_error: str | None = None
         self.keys = Keys(self.config.prefix)
         self.scene = scene or SceneModel()
-        self.sim = ArmSimulation(self.scene, joint_offset_rad=self.config.joint_offset_rad)
+        for feature in self.config.blanket_features:
+            check_on(feature, self.scene.blanket)
+        self.sim = ArmSimulation(
+            self.scene,
+            joint_offset_rad=self.config.joint_offset_rad,
+            blanket_material=self.config.blanket_material,
+            blanket_features=self.config.blanket_features,
+        )
         wrench = self.config.wrench
         #: The wrist force/torque sensor (None when ``config.wrench`` is None).
         self.wrist = None if wrench is None else WristSensor(self.scene, self.sim.data, wrench, seed=self.config.seed)
@@ -184,6 +192,9 @@ class SimServer:
         if offsets:
             shown = ", ".join(f"{n} {np.degrees(o):+g}°" for n, o in offsets)
             log.warning("model error on purpose: link minus encoder %s (the ground model does not know)", shown)
+        if self.config.blanket_features:
+            shown = "; ".join(describe(f) for f in self.config.blanket_features)
+            log.warning("blanket features onboard (the ground does not know): %s", shown)
 
     def _start_cameras(self) -> None:
         c = self.config
