@@ -32,19 +32,22 @@ undefined at rest, and a step there would make the explicit integrator chatter. 
 unit vector is regularized, ``v / sqrt(|v|² + ε²)``: zero at rest, ``v/|v|`` within 1 % above
 ``7 ε``. ε is chosen so that the force's slope at rest, ``F / ε`` (a damping, N·s/m) is at most
 ``max_damping_ns_per_m``: the resistance is then a damper no stiffer than the integrator takes at a
-2 ms step (the arm's smallest tip inertia is about 1.8 kg at cutting poses: a damper ``c`` is stable
-for ``c dt / m < 1`` with the one-tick-old state the force is computed from, 900 N·s/m; 300 keeps a
-factor of 3). For a plain-blanket cut (about 1 N) ε is 3 mm/s, under the slowest cut speed (5 mm/s);
-on a hard point (tens of N) ε grows, so the point resists like a stiff damper at slow speeds.
+2 ms step. The arm's smallest tip inertia at cutting poses is about 1.8 kg (``(J M⁻¹ Jᵀ)⁻¹``); the
+force, computed with this tick's velocity, is applied explicitly, so a damper ``c`` decays without
+ringing for ``c dt / m < 1`` (900 N·s/m) and is stable below twice that; 600 keeps a third in hand.
+For a plain-blanket cut (about 2 N of coefficients at the mid-plane) ε is 3.5 mm/s, under the slowest
+cut speed (5 mm/s); on a hard point (tens of N) ε grows, so the point resists like a stiff damper
+at slow speeds and at its full force only well above ε (the regularization's price, measured in
+``benchmarks/README.md``).
 
 **Where it acts** (``BlanketResistance.apply``, every tick before ``mj_step``): on the ``cutter``
 body, as ``xfrc_applied``: the force at the tip, carried to the body's centre of mass (``xipos``)
 with its moment ``(tip - com) x f``. The wrist sensor (between link 6 and the cutter) therefore reads
 it, as it would the real blade's load. ``qfrc_applied = Jᵀ f`` would move the arm exactly the same
 but act on the joints directly, bypassing the sensor: never use it here. The force is computed from
-the state MuJoCo computed in the previous step (one tick, 2 ms, old: the tip's position, velocity
-and orientation as ``CutTask`` reads them), in plain Python floats (as ``era_common.kinematics``):
-this runs every tick.
+the state MuJoCo computed in the previous step (one tick, 2 ms, old: the tip's position and
+orientation as ``CutTask`` reads them) and this tick's joint velocities, in plain Python floats (as
+``era_common.kinematics``): this runs every tick.
 """
 
 from __future__ import annotations
@@ -94,8 +97,8 @@ class BlanketMaterial:
     * ``hard_point_peak_factor = 50``: a fastener or harness is not cut; at its centre the resistance
       is 50 times the blanket's (about 50 N at the cut depth: over the onboard limit of 40 N, so the
       safety stop is the last line; the anomaly detector should hold well before).
-    * ``max_damping_ns_per_m = 300`` N·s/m, ``min_regularization_mps = 1e-3`` m/s: the regularization
-      at rest (module docstring): the force's slope at rest is at most 300 N·s/m, ε never below 1 mm/s.
+    * ``max_damping_ns_per_m = 600`` N·s/m, ``min_regularization_mps = 1e-3`` m/s: the regularization
+      at rest (module docstring): the force's slope at rest is at most 600 N·s/m, ε never below 1 mm/s.
     """
 
     layers: int = 20
@@ -106,7 +109,7 @@ class BlanketMaterial:
     pierce_n: float = 1.5
     seam_factor: float = 2.5
     hard_point_peak_factor: float = 50.0
-    max_damping_ns_per_m: float = 300.0
+    max_damping_ns_per_m: float = 600.0
     min_regularization_mps: float = 1e-3
 
     def __post_init__(self):
@@ -197,7 +200,7 @@ class BlanketResistance:
         self.features = tuple(features)
         self._tip_site = scene.tool_site
         self.body = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
-        self._velocity = np.zeros(6)  # mj_objectVelocity: angular, then linear (world)
+        self._jacp = np.zeros((3, scene.model.nv))  # the tip's translational Jacobian (world)
         axes = (self.blanket.u, self.blanket.v, self.blanket.normal)
         self._axes = tuple(tuple(np.asarray(a, float).tolist()) for a in axes)
         self._half_thickness_m = self.blanket.thickness / 2
@@ -219,8 +222,8 @@ class BlanketResistance:
         u, v, n = b.plane_point(data.site_xpos[self._tip_site])
         if not b.inside_material_uvn(u, v, n):
             return None
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, self._tip_site, self._velocity, 0)
-        velocity = b.plane_vector(self._velocity[3:])
+        mujoco.mj_jacSite(model, data, self._jacp, None, self._tip_site)
+        velocity = b.plane_vector(self._jacp @ data.qvel)  # this tick's velocity, through last tick's Jacobian
         r = data.site_xmat[self._tip_site].tolist()  # row-major: the tool's y axis is column 1
         yu, yv, _ = b.plane_vector((r[1], r[4], r[7]))
         self.toughness_factor = self.toughness_at(u, v)
