@@ -20,7 +20,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from era_common.model import SceneModel
+from era_common.model import SceneModel, index_of
 from sim_server.cutting_force import TOOL_BODY
 
 
@@ -39,19 +39,32 @@ class WrenchFeedforward:
         self._site = scene.wrist_site
         self._tool = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
         #: The tool's weight (N, world): the sensor holds it up at rest (+m|g| upwards).
-        self._weight_n = float(m.body_subtreemass[self._tool]) * np.asarray(m.opt.gravity, dtype=float)
-        self._jacp = np.zeros((3, m.nv))
-        self._jacr = np.zeros((3, m.nv))
+        self._weight_n = tuple((float(m.body_subtreemass[self._tool]) * np.asarray(m.opt.gravity, float)).tolist())
+        f, t = scene.wrist_force_index, scene.wrist_torque_index
+        #: ``sensordata`` indices of the force, then the torque (read at once).
+        self._index = index_of([*range(f.start, f.stop), *range(t.start, t.stop)])
+        self._jac = np.zeros((6, m.nv))  # translational rows, then rotational: mj_jacSite fills both views
+        self._jacp, self._jacr = self._jac[:3], self._jac[3:]
         self._dof = scene.dof_index
 
     def torques(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """``J_pᵀ F + J_rᵀ T`` of the wrist site for the sensor's reading less the tool's weight held up
-        (world frame, torque about the sensor's origin)."""
-        site_R = data.site_xmat[self._site].reshape(3, 3)
-        force_s, torque_s = self.scene.wrist_wrench(data)
-        lever_m = data.xipos[self._tool] - data.site_xpos[self._site]
+        (world frame, torque about the sensor's origin). In plain floats but for the one product with the
+        Jacobian: this runs every tick (``np.cross`` alone would cost more than all of it)."""
+        fx, fy, fz, tx, ty, tz = data.sensordata[self._index].tolist()
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = data.site_xmat[self._site].tolist()
+        sx, sy, sz = data.site_xpos[self._site].tolist()
+        cx, cy, cz = data.xipos[self._tool].tolist()
+        lx, ly, lz = cx - sx, cy - sy, cz - sz  # from the sensor's origin to the tool's centre of mass
+        wx, wy, wz = self._weight_n
         # At rest the sensor reads -weight (held up) and lever x -weight about its origin: take them off.
-        force_w = site_R @ force_s + self._weight_n
-        torque_w = site_R @ torque_s + np.cross(lever_m, self._weight_n)
+        wrench = (
+            r00 * fx + r01 * fy + r02 * fz + wx,
+            r10 * fx + r11 * fy + r12 * fz + wy,
+            r20 * fx + r21 * fy + r22 * fz + wz,
+            r00 * tx + r01 * ty + r02 * tz + ly * wz - lz * wy,
+            r10 * tx + r11 * ty + r12 * tz + lz * wx - lx * wz,
+            r20 * tx + r21 * ty + r22 * tz + lx * wy - ly * wx,
+        )
         mujoco.mj_jacSite(model, data, self._jacp, self._jacr, self._site)
-        return (self._jacp.T @ force_w + self._jacr.T @ torque_w)[self._dof]
+        return (np.array(wrench) @ self._jac)[self._dof]
