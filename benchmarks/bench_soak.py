@@ -23,7 +23,8 @@ Sampled every ``--sample-every`` s (60; 15 with ``--quick``), one table row each
 * the tab's JS heap: CDP ``Runtime.getHeapUsage`` (used bytes) right after a CDP
   ``HeapProfiler.collectGarbage``, so a minute's garbage does not hide a trend;
 * the ``seq`` gaps the client saw, per key, and those a reset explains: a gap whose last message
-  before it was stamped before a reset and whose first after it after the reset. The reset's event
+  before it was stamped before a reset and whose first after it arrived with the reset's event
+  (within 2 s). The reset's event
   says how many queued messages it dropped (all queues: uplink, downlink, camera downlink), and the
   summary compares, reset by reset, the gaps it explains with that count;
 * the physics real-time factor from the joint states: sim_time advanced / stamp advanced over
@@ -52,11 +53,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import os
 import re
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,6 +81,7 @@ PREDICTED_PID_RE = re.compile(r"predicted \w+ view: renderer pid (\d+)")
 RESET_DROPPED_RE = re.compile(r"(\d+) queued messages dropped")
 PROCESSES = ("era-teleop", "camera renderer", "predicted renderer", "recorder")
 NAN = float("nan")
+RTF_WINDOW_S = 10.0
 
 # -- what the client sees --------------------------------------------------------------------------
 
@@ -102,7 +106,9 @@ class Watcher:
     received: dict[str, int] = field(default_factory=dict)
     gaps: list[Gap] = field(default_factory=list)
     resets: list[dict] = field(default_factory=list)  # {"stamp", "arrived_s", "dropped"}
-    rtf_pairs: list[tuple[float, float, float]] = field(default_factory=list)  # (arrival, d sim_time, d stamp)
+    #: 10 s windows of joint states: (arrival of the window's last state, sim_time advanced, stamp advanced)
+    rtf_windows: list[tuple[float, float, float]] = field(default_factory=list)
+    _window: list[float] = field(default_factory=lambda: [NAN, 0.0, 0.0])  # the window being summed
     _last_state: tuple[float, float] | None = None  # (stamp, sim_time)
     errors: list[dict] = field(default_factory=list)  # error events and rejections
     warnings: dict[str, int] = field(default_factory=dict)  # warning events by code
@@ -127,7 +133,13 @@ class Watcher:
                 if self._last_state is not None:
                     d_sim, d_wall = state[1] - self._last_state[1], state[0] - self._last_state[0]
                     if d_sim > 0 and d_wall > 0:  # a reset puts sim_time back to 0
-                        self.rtf_pairs.append((now, d_sim, d_wall))
+                        w = self._window
+                        if w[0] != w[0]:
+                            w[0] = now
+                        w[1], w[2] = w[1] + d_sim, w[2] + d_wall
+                        if now - w[0] >= RTF_WINDOW_S:
+                            self.rtf_windows.append((now, w[1], w[2]))
+                            self._window = [NAN, 0.0, 0.0]
                 self._last_state = state
             elif kind == "events":
                 code, level = body.get("code", "?"), body.get("level", "?")
@@ -143,12 +155,15 @@ class Watcher:
                     self.warnings[code] = self.warnings.get(code, 0) + 1
 
     def explain(self) -> None:
-        """Mark each gap that spans a reset (stamped before it, the next message after it)."""
+        """Mark each gap that spans a reset."""
         with self.lock:
             for gap in self.gaps:
                 if gap.reset is None:
                     for i, reset in enumerate(self.resets):
-                        if gap.before_stamp < reset["stamp"] <= gap.after_stamp:
+                        # the message before the gap was stamped before the reset, the one after it came
+                        # with the reset (by arrival: a camera frame rendered before the reset and handed
+                        # on after it carries the older stamp of the state it shows)
+                        if gap.before_stamp < reset["stamp"] and abs(gap.arrived_s - reset["arrived_s"]) <= 2.0:
                             gap.reset = i
                             break
 
@@ -157,7 +172,7 @@ class Watcher:
         self.explain()
         with self.lock:
             gaps = [g for g in self.gaps if t0 <= g.arrived_s < t1]
-            pairs = [p for p in self.rtf_pairs if t0 <= p[0] < t1]
+            pairs = [p for p in self.rtf_windows if t0 <= p[0] < t1]
             errors = [e for e in self.errors if t0 <= e["arrived_s"] < t1]
             resets = [r for r in self.resets if t0 <= r["arrived_s"] < t1]
         d_sim, d_wall = sum(p[1] for p in pairs), sum(p[2] for p in pairs)
@@ -173,20 +188,10 @@ class Watcher:
             "errors": len(errors),
         }
 
-    def worst_rtf(self, window_s: float = 10.0) -> float:
-        """The lowest RTF over consecutive windows of ``window_s`` s of arrivals."""
+    def worst_rtf(self) -> float:
+        """The lowest RTF over the ``RTF_WINDOW_S`` windows of joint states."""
         with self.lock:
-            pairs = list(self.rtf_pairs)
-        if not pairs:
-            return NAN
-        worst, start, d_sim, d_wall = NAN, pairs[0][0], 0.0, 0.0
-        for arrival, ds, dw in pairs:
-            if arrival - start >= window_s:
-                if d_wall:
-                    worst = min(worst, d_sim / d_wall) if worst == worst else d_sim / d_wall
-                start, d_sim, d_wall = arrival, 0.0, 0.0
-            d_sim, d_wall = d_sim + ds, d_wall + dw
-        return worst
+            return min((w[1] / w[2] for w in self.rtf_windows), default=NAN)
 
     def per_reset(self) -> list[dict]:
         """Each reset: what its event says it dropped, and the gaps it explains by key."""
@@ -321,6 +326,175 @@ def renderer_pids(teleop) -> dict[str, int | None]:
     return {"camera renderer": others[0] if len(others) == 1 else None, "predicted renderer": predicted}
 
 
+@dataclass
+class Teleop:
+    """The sim + console under test, however it runs: its pid, URL, renderers, warnings, liveness."""
+
+    pid: int
+    url: str
+    renderers: Callable[[], dict[str, int | None]]
+    warnings: Callable[[], list[str]]
+    alive: Callable[[], bool]
+
+
+def teleop_flags(args, endpoint: str, web_port: int) -> list[str]:
+    delay = str(args.delay)
+    return ["--listen", endpoint, "--port", str(web_port), "--up-delay", delay, "--down-delay", delay]
+
+
+@contextlib.contextmanager
+def teleop_process(args, endpoint: str, web_port: int) -> Iterator[Teleop]:
+    """``python -m era_teleop`` as a user runs it, INFO logging."""
+    with started(
+        ["-m", "era_teleop", *teleop_flags(args, endpoint, web_port), "--log-level", "INFO"], "era-teleop"
+    ) as p:
+        line = p.wait_line("era-teleop ready", timeout=180)
+        url = line.split("open ", 1)[1].split()[0]
+        yield Teleop(p.pid, url, lambda: renderer_pids(p), p.warnings, lambda: p.popen.poll() is None)
+
+
+class _Warnings(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if len(self.lines) < 1000:
+            self.lines.append(f"{record.levelname} {record.name}: {record.getMessage()}")
+
+
+@contextlib.contextmanager
+def teleop_in_process(args, endpoint: str, web_port: int) -> Iterator[Teleop]:
+    """What ``era_teleop.launcher.main`` runs (the sim server, a ``TeleopClient`` on its session, the
+    ``ConsoleApp``), in this process, so tracemalloc and gc see it."""
+    from console.app import ConsoleApp
+    from era_teleop.launcher import build_parser
+    from sim_server.cli import config_from_args, serving
+
+    handler = _Warnings()  # kept for the report, not printed
+    logging.getLogger().addHandler(handler)
+    logging.getLogger().setLevel(logging.WARNING)
+    config = config_from_args(build_parser().parse_args(teleop_flags(args, endpoint, web_port)))
+    with serving(config) as server, TeleopClient(session=server.session, prefix=config.prefix) as client:
+        app = ConsoleApp(client, host="127.0.0.1", port=web_port, scene_model=server.scene)
+        try:
+
+            def renderers() -> dict[str, int | None]:
+                rig = server._camera_rig
+                return {"camera renderer": rig.pid if rig else None, "predicted renderer": app.ctx.prediction.pid}
+
+            yield Teleop(os.getpid(), app.url, renderers, lambda: list(handler.lines), lambda: True)
+        finally:
+            app.close()
+            logging.getLogger().removeHandler(handler)
+
+
+# -- where the memory goes (--tracemalloc) ---------------------------------------------------------
+
+
+def mallinfo_mb() -> dict[str, float]:
+    """glibc's ``mallinfo2``: bytes in use by malloc (``uordblks``) and held from the system (``arena``
+    + ``hblkhd``), MiB; empty where it is not available."""
+    import ctypes
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [
+            (name, ctypes.c_size_t)
+            for name in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+                         "fordblks", "keepcost")
+        ]  # fmt: skip
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallinfo2.restype = MallInfo2
+        m = libc.mallinfo2()
+    except (OSError, AttributeError):
+        return {}
+    return {"malloc_in_use_mb": m.uordblks / 2**20, "malloc_held_mb": (m.arena + m.hblkhd) / 2**20}
+
+
+@dataclass
+class Probe:
+    """gc's object counts by type, malloc's figures and RSS at one moment; the last one also holds a
+    tracemalloc snapshot of what was allocated since the first and is still alive."""
+
+    t_s: float
+    types: dict[str, int]
+    malloc: dict[str, float]
+    rss_mb: float
+    snapshot: object = None
+    traced_mb: float = 0.0
+
+    @classmethod
+    def take(cls, t_s: float, frames: int, first: bool) -> Probe:
+        """The first probe starts tracemalloc (``frames`` deep: tracing only over the window keeps the
+        warm-up at full speed); a later one takes its snapshot."""
+        import gc
+        import tracemalloc
+
+        gc.collect()
+        types: dict[str, int] = {}
+        for o in gc.get_objects():
+            name = type(o).__module__ + "." + type(o).__qualname__
+            types[name] = types.get(name, 0) + 1
+        probe = cls(t_s, types, mallinfo_mb(), rss_mb(os.getpid()))
+        if first:
+            tracemalloc.start(frames)
+        else:
+            probe.traced_mb = tracemalloc.get_traced_memory()[0] / 2**20
+            probe.snapshot = tracemalloc.take_snapshot().filter_traces(
+                [tracemalloc.Filter(False, tracemalloc.__file__), tracemalloc.Filter(False, __file__)]
+            )
+            tracemalloc.stop()
+        return probe
+
+
+def short(frame) -> str:
+    path = frame.filename
+    for marker in ("site-packages/", str(harness.ROOT) + "/", "/lib/python3.11/"):
+        if marker in path:
+            path = path.split(marker, 1)[1]
+            break
+    return f"{path}:{frame.lineno}"
+
+
+def probe_report(report: harness.Report, first: Probe, last: Probe, top: int = 15) -> dict:
+    """What grew between two probes: live blocks allocated in between (tracemalloc, by traceback and
+    by line), gc objects by type, malloc and RSS."""
+    minutes = (last.t_s - first.t_s) / 60
+    per10 = 10 / minutes
+    out: dict = {"minutes": minutes, "first_t_s": first.t_s, "last_t_s": last.t_s}
+    rows = []
+    for stat in last.snapshot.statistics("traceback")[:top]:
+        frames = [short(f) for f in stat.traceback][::-1]  # innermost first
+        rows.append([f"{stat.size / 2**20 * per10:.3f}", stat.count, " < ".join(frames[:8])])
+    out["by_traceback"] = rows
+    report.table(
+        ["MB / 10 min", "blocks", "allocated at (innermost first)"],
+        rows,
+        title=f"tracemalloc: allocated over the {minutes:.1f} min window and still alive, by traceback",
+    )
+    rows = [
+        [f"{stat.size / 2**20 * per10:.3f}", stat.count, short(stat.traceback[0])]
+        for stat in last.snapshot.statistics("lineno")[:top]
+    ]
+    out["by_line"] = rows
+    report.table(["MB / 10 min", "blocks", "line"], rows, title="tracemalloc: by line")
+    growth = sorted(((last.types.get(k, 0) - first.types.get(k, 0), k) for k in last.types), reverse=True)[:top]
+    rows = [[k, first.types.get(k, 0), last.types[k], f"{d:+d}"] for d, k in growth if d > 0]
+    out["gc_types"] = rows
+    report.table(["type", "first", "last", "change"], rows, title="gc: objects by type")
+    rows = [
+        ["RSS", f"{first.rss_mb:.1f}", f"{last.rss_mb:.1f}"],
+        ["traced (live, allocated in the window)", "0", f"{last.traced_mb:.1f}"],
+    ]
+    for key in first.malloc:
+        rows.append([key.replace("_", " "), f"{first.malloc[key]:.1f}", f"{last.malloc[key]:.1f}"])
+    out["totals"] = rows
+    report.table(["MB", f"at {first.t_s / 60:.1f} min", f"at {last.t_s / 60:.1f} min"], rows, title="totals")
+    return out
+
+
 def js_heap_mb(cdp) -> float:
     """The tab's used JS heap (MiB) after a garbage collection, over CDP."""
     try:
@@ -381,19 +555,19 @@ def sample_row(s: dict) -> list[str]:
 
 def run(args, report: harness.Report) -> dict:
     endpoint, web_port = free_endpoint(), free_port()
-    delay = str(args.delay)
-    teleop_args = ["-m", "era_teleop", "--listen", endpoint, "--port", str(web_port)]
-    teleop_args += ["--up-delay", delay, "--down-delay", delay, "--log-level", "INFO"]
     tmp = tempfile.TemporaryDirectory(prefix="era-soak-")
     mcap = args.mcap or Path(tmp.name) / "soak.mcap"
     record_args = ["-m", "recorder", "record", "-o", str(mcap), "--overwrite", "--connect", endpoint]
     scene = SceneModel()
     samples: list[dict] = []
+    probes: list[Probe] = []
+    warm_s = warmup_s(args.minutes)
     with contextlib.ExitStack() as stack:
         stack.callback(tmp.cleanup)
-        teleop = stack.enter_context(started(teleop_args, "era-teleop"))
-        line = teleop.wait_line("era-teleop ready", timeout=180)
-        url = line.split("open ", 1)[1].split()[0]
+        teleop = stack.enter_context(
+            (teleop_in_process if args.tracemalloc else teleop_process)(args, endpoint, web_port)
+        )
+        url = teleop.url
         recorder = stack.enter_context(started(record_args, "era-record"))
         recorder.wait_line("recording", timeout=60)
         client = stack.enter_context(peer_client(endpoint))
@@ -410,13 +584,14 @@ def run(args, report: harness.Report) -> dict:
         report.note(f"era-teleop pid {teleop.pid} at {url}, recorder pid {recorder.pid} -> {mcap}; soak started")
         report.table(COLUMNS, [], title="samples (printed as they come)")
         t_prev = t_start
-        for k in range(1, round(args.minutes * 60 / args.sample_every) + 1):
+        n_samples = round(args.minutes * 60 / args.sample_every)
+        for k in range(1, n_samples + 1):
             due = t_start + k * args.sample_every
             while time.time() < due:
                 # in the page's own wait, so Playwright keeps taking its events
                 page.wait_for_timeout(min(1000.0, max(1.0, (due - time.time()) * 1e3)))
             now = time.time()
-            pids = {"era-teleop": teleop.pid, "recorder": recorder.pid, **renderer_pids(teleop)}
+            pids = {"era-teleop": teleop.pid, "recorder": recorder.pid, **teleop.renderers()}
             s = {
                 "t_s": now - t_start,
                 "load": os.getloadavg()[0],
@@ -431,7 +606,9 @@ def run(args, report: harness.Report) -> dict:
             t_prev = now
             samples.append(s)
             print("| " + " | ".join(str(c) for c in sample_row(s)) + " |", flush=True)
-            if teleop.popen.poll() is not None or recorder.popen.poll() is not None:
+            if args.tracemalloc and ((not probes and s["t_s"] >= warm_s - 1) or k == n_samples):
+                probes.append(Probe.take(s["t_s"], args.tracemalloc, first=not probes))
+            if not teleop.alive() or recorder.popen.poll() is not None:
                 report.note("a process exited during the soak: stopping early")
                 break
         operator.close()
@@ -453,8 +630,16 @@ def run(args, report: harness.Report) -> dict:
             },
             "poller": {"polls": poller.polls, "queries": poller.queries, "problems": poller.problems},
             "log_warnings": {"era-teleop": teleop.warnings(), "recorder": recorder.warnings()},
+            "in_process": bool(args.tracemalloc),
         }
+    if len(probes) == 2:
+        result["probe"] = probe_report(report, *probes)
     return result
+
+
+def warmup_s(minutes: float) -> float:
+    """The warm-up left out of the growth: 10 minutes, or the first third of a shorter run."""
+    return min(10 * 60.0, minutes * 60 / 3)
 
 
 def summarize(args, report: harness.Report, result: dict) -> None:
@@ -463,7 +648,7 @@ def summarize(args, report: harness.Report, result: dict) -> None:
     if not samples:
         report.note("no samples")
         return
-    warm_s = min(10 * 60.0, args.minutes * 60 / 3)
+    warm_s = warmup_s(args.minutes)
     after = [s for s in samples if s["t_s"] >= warm_s - 1]
     t = [s["t_s"] for s in after]
     rows = []
@@ -552,16 +737,20 @@ def plot(path: Path, result: dict, warm_s: float) -> str:
         return "no plot: matplotlib is not installed (it is the optional `plot` extra: pip install -e '.[plot]')"
     samples = result["samples"]
     t = np.array([s["t_s"] / 60 for s in samples])
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True, height_ratios=[3, 1.3])
-    ax = axes[0]
+    warm = int(np.searchsorted(t, warm_s / 60 - 1 / 60))  # the first sample after the warm-up
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True, height_ratios=[3, 2.2, 1.2])
     for name in (*PROCESSES, "tab JS heap"):
-        values = [s["js_heap_mb"] if name == "tab JS heap" else s["rss_mb"][name] for s in samples]
-        ax.plot(t, values, marker=".", label=name)
-    ax.axvline(warm_s / 60, color="grey", lw=0.8, ls="--")
-    ax.set_ylabel("RSS / JS heap (MB)")
-    ax.legend(fontsize=7, ncol=3, loc="upper left")
-    ax.grid(alpha=0.3)
-    ax = axes[1]
+        values = np.array([s["js_heap_mb"] if name == "tab JS heap" else s["rss_mb"][name] for s in samples])
+        (line,) = axes[0].plot(t, values, marker=".", label=name)
+        if warm < len(values):
+            axes[1].plot(t[warm:], values[warm:] - values[warm], marker=".", color=line.get_color())
+    for ax in axes[:2]:
+        ax.axvline(warm_s / 60, color="grey", lw=0.8, ls="--")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("RSS / JS heap (MB)")
+    axes[0].legend(fontsize=7, ncol=3, loc="upper left")
+    axes[1].set_ylabel("change after warm-up (MB)")
+    ax = axes[2]
     ax.plot(t, [s["mcap_mb"] for s in samples], color="k", marker=".")
     ax.set_ylabel("MCAP (MB)")
     ax.set_xlabel("minutes into the soak")
@@ -581,6 +770,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=27, help="the cut lines' random seed")
     parser.add_argument("--mcap", type=Path, help="the recording (default: a temporary file, removed after)")
     parser.add_argument("--plot", type=Path, metavar="PATH", help="a PNG of memory and file size over time")
+    parser.add_argument(
+        "--tracemalloc",
+        type=int,
+        default=0,
+        metavar="FRAMES",
+        help="run the sim and the console in this process instead and report what grew from the end of the "
+        "warm-up to the end: tracemalloc (FRAMES deep, tracing only then), gc objects by type, malloc",
+    )
     parser.add_argument("--timeout", type=float, help="watchdog: kill the run after S s (default: the run + 600)")
     args = harness.parse_args(parser, argv, quick={"minutes": 2.0, "sample_every": 15.0})
     if args.timeout is None:
@@ -590,7 +787,7 @@ def main(argv: list[str] | None = None) -> int:
         result = run(args, report)
     summarize(args, report, result)
     if args.plot:
-        report.note(plot(args.plot, result, min(10 * 60.0, args.minutes * 60 / 3)))
+        report.note(plot(args.plot, result, warmup_s(args.minutes)))
     report.finish()
     return 0
 
