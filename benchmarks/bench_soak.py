@@ -435,7 +435,9 @@ class Probe:
         gc.collect()
         types: dict[str, int] = {}
         for o in gc.get_objects():
-            name = type(o).__module__ + "." + type(o).__qualname__
+            t = type(o)
+            module = t.__module__ if isinstance(t.__module__, str) else "?"
+            name = f"{module}.{t.__qualname__ if isinstance(t.__qualname__, str) else t.__name__}"
             types[name] = types.get(name, 0) + 1
         probe = cls(t_s, types, mallinfo_mb(), rss_mb(os.getpid()))
         if first:
