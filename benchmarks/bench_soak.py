@@ -413,22 +413,35 @@ def mallinfo_mb() -> dict[str, float]:
     return {"malloc_in_use_mb": m.uordblks / 2**20, "malloc_held_mb": (m.arena + m.hblkhd) / 2**20}
 
 
+def heap_figures() -> dict[str, float]:
+    """This process's heap, cheaply: malloc's figures, pymalloc's blocks, gc's objects, tracemalloc's."""
+    import gc
+    import sys
+    import tracemalloc
+
+    out = {
+        **mallinfo_mb(),
+        "pymalloc_blocks": float(sys.getallocatedblocks()),
+        "gc_objects": float(len(gc.get_objects())),
+    }
+    if tracemalloc.is_tracing():
+        out["traced_mb"] = tracemalloc.get_traced_memory()[0] / 2**20
+        out["tracemalloc_own_mb"] = tracemalloc.get_tracemalloc_memory() / 2**20
+    return out
+
+
 @dataclass
 class Probe:
-    """gc's object counts by type, malloc's figures and RSS at one moment; the last one also holds a
-    tracemalloc snapshot of what was allocated since the first and is still alive."""
+    """gc's object counts by type and a tracemalloc snapshot at one moment."""
 
     t_s: float
     types: dict[str, int]
-    malloc: dict[str, float]
-    rss_mb: float
     snapshot: object = None
-    traced_mb: float = 0.0
 
     @classmethod
-    def take(cls, t_s: float, frames: int, first: bool) -> Probe:
+    def take(cls, t_s: float, frames: int) -> Probe:
         """The first probe starts tracemalloc (``frames`` deep: tracing only over the window keeps the
-        warm-up at full speed); a later one takes its snapshot."""
+        warm-up at full speed), later ones take a snapshot; the last one stops it."""
         import gc
         import tracemalloc
 
@@ -439,15 +452,13 @@ class Probe:
             module = t.__module__ if isinstance(t.__module__, str) else "?"
             name = f"{module}.{t.__qualname__ if isinstance(t.__qualname__, str) else t.__name__}"
             types[name] = types.get(name, 0) + 1
-        probe = cls(t_s, types, mallinfo_mb(), rss_mb(os.getpid()))
-        if first:
+        probe = cls(t_s, types)
+        if not tracemalloc.is_tracing():
             tracemalloc.start(frames)
         else:
-            probe.traced_mb = tracemalloc.get_traced_memory()[0] / 2**20
             probe.snapshot = tracemalloc.take_snapshot().filter_traces(
                 [tracemalloc.Filter(False, tracemalloc.__file__), tracemalloc.Filter(False, __file__)]
             )
-            tracemalloc.stop()
         return probe
 
 
@@ -460,40 +471,30 @@ def short(frame) -> str:
     return f"{path}:{frame.lineno}"
 
 
-def probe_report(report: harness.Report, first: Probe, last: Probe, top: int = 15) -> dict:
-    """What grew between two probes: live blocks allocated in between (tracemalloc, by traceback and
-    by line), gc objects by type, malloc and RSS."""
+def probe_report(report: harness.Report, start: Probe, first: Probe, last: Probe, top: int = 15) -> dict:
+    """What grew between the two snapshots (tracing from ``start``), by traceback and by line (what a
+    bounded container turns over cancels out), and gc's objects by type."""
     minutes = (last.t_s - first.t_s) / 60
     per10 = 10 / minutes
-    out: dict = {"minutes": minutes, "first_t_s": first.t_s, "last_t_s": last.t_s}
+    out: dict = {"minutes": minutes, "t_s": [start.t_s, first.t_s, last.t_s]}
     rows = []
-    for stat in last.snapshot.statistics("traceback")[:top]:
+    for stat in last.snapshot.compare_to(first.snapshot, "traceback")[:top]:
         frames = [short(f) for f in stat.traceback][::-1]  # innermost first
-        rows.append([f"{stat.size / 2**20 * per10:.3f}", stat.count, " < ".join(frames[:8])])
+        rows.append([f"{stat.size_diff / 2**20 * per10:+.3f}", f"{stat.count_diff:+d}", " < ".join(frames[:8])])
     out["by_traceback"] = rows
-    report.table(
-        ["MB / 10 min", "blocks", "allocated at (innermost first)"],
-        rows,
-        title=f"tracemalloc: allocated over the {minutes:.1f} min window and still alive, by traceback",
-    )
+    title = f"tracemalloc: growth from {first.t_s / 60:.1f} to {last.t_s / 60:.1f} min, by traceback"
+    report.table(["MB / 10 min", "blocks", "allocated at (innermost first)"], rows, title=title)
     rows = [
-        [f"{stat.size / 2**20 * per10:.3f}", stat.count, short(stat.traceback[0])]
-        for stat in last.snapshot.statistics("lineno")[:top]
+        [f"{stat.size_diff / 2**20 * per10:+.3f}", f"{stat.count_diff:+d}", short(stat.traceback[0])]
+        for stat in last.snapshot.compare_to(first.snapshot, "lineno")[:top]
     ]
     out["by_line"] = rows
     report.table(["MB / 10 min", "blocks", "line"], rows, title="tracemalloc: by line")
-    growth = sorted(((last.types.get(k, 0) - first.types.get(k, 0), k) for k in last.types), reverse=True)[:top]
-    rows = [[k, first.types.get(k, 0), last.types[k], f"{d:+d}"] for d, k in growth if d > 0]
+    growth = sorted(((last.types.get(k, 0) - start.types.get(k, 0), k) for k in last.types), reverse=True)[:top]
+    rows = [[k, start.types.get(k, 0), last.types[k], f"{d:+d}"] for d, k in growth if d > 0]
     out["gc_types"] = rows
-    report.table(["type", "first", "last", "change"], rows, title="gc: objects by type")
-    rows = [
-        ["RSS", f"{first.rss_mb:.1f}", f"{last.rss_mb:.1f}"],
-        ["traced (live, allocated in the window)", "0", f"{last.traced_mb:.1f}"],
-    ]
-    for key in first.malloc:
-        rows.append([key.replace("_", " "), f"{first.malloc[key]:.1f}", f"{last.malloc[key]:.1f}"])
-    out["totals"] = rows
-    report.table(["MB", f"at {first.t_s / 60:.1f} min", f"at {last.t_s / 60:.1f} min"], rows, title="totals")
+    title = f"gc: objects by type, {start.t_s / 60:.1f} to {last.t_s / 60:.1f} min"
+    report.table(["type", "first", "last", "change"], rows, title=title)
     return out
 
 
@@ -563,12 +564,12 @@ def run(args, report: harness.Report) -> dict:
     scene = SceneModel()
     samples: list[dict] = []
     probes: list[Probe] = []
+    in_process = args.in_process or args.tracemalloc > 0
     warm_s = warmup_s(args.minutes)
+    window_s = args.minutes * 60 - warm_s
     with contextlib.ExitStack() as stack:
         stack.callback(tmp.cleanup)
-        teleop = stack.enter_context(
-            (teleop_in_process if args.tracemalloc else teleop_process)(args, endpoint, web_port)
-        )
+        teleop = stack.enter_context((teleop_in_process if in_process else teleop_process)(args, endpoint, web_port))
         url = teleop.url
         recorder = stack.enter_context(started(record_args, "era-record"))
         recorder.wait_line("recording", timeout=60)
@@ -608,8 +609,12 @@ def run(args, report: harness.Report) -> dict:
             t_prev = now
             samples.append(s)
             print("| " + " | ".join(str(c) for c in sample_row(s)) + " |", flush=True)
-            if args.tracemalloc and ((not probes and s["t_s"] >= warm_s - 1) or k == n_samples):
-                probes.append(Probe.take(s["t_s"], args.tracemalloc, first=not probes))
+            if in_process:
+                s["heap"] = heap_figures()
+            # tracing from the end of the warm-up; snapshots a third of the window later and at the end
+            moments = (warm_s, warm_s + window_s / 3)
+            if args.tracemalloc and ((len(probes) < 2 and s["t_s"] >= moments[len(probes)] - 1) or k == n_samples):
+                probes.append(Probe.take(s["t_s"], args.tracemalloc))
             if not teleop.alive() or recorder.popen.poll() is not None:
                 report.note("a process exited during the soak: stopping early")
                 break
@@ -632,9 +637,9 @@ def run(args, report: harness.Report) -> dict:
             },
             "poller": {"polls": poller.polls, "queries": poller.queries, "problems": poller.problems},
             "log_warnings": {"era-teleop": teleop.warnings(), "recorder": recorder.warnings()},
-            "in_process": bool(args.tracemalloc),
+            "in_process": in_process,
         }
-    if len(probes) == 2:
+    if len(probes) == 3:
         result["probe"] = probe_report(report, *probes)
     return result
 
@@ -683,6 +688,18 @@ def summarize(args, report: harness.Report, result: dict) -> None:
         rows,
         title=f"memory growth after {warm_s / 60:.1f} min of warm-up (least squares over {len(after)} samples)",
     )
+    if after and "heap" in after[0]:
+        rows = []
+        for key in after[0]["heap"]:
+            values = [s["heap"].get(key, NAN) for s in after]
+            unit = "" if key in ("pymalloc_blocks", "gc_objects") else " MB"
+            slope = slope_per_10min(t, values)
+            rows.append(
+                [key.replace("_", " "), fmt(values[0], ".1f"), fmt(values[-1], ".1f"), f"{fmt(slope, '.2f')}{unit}"]
+            )
+        rss = [s["rss_mb"]["era-teleop"] for s in after]
+        rows.insert(0, ["RSS MB", fmt(rss[0]), fmt(rss[-1]), f"{fmt(slope_per_10min(t, rss), '.2f')} MB"])
+        report.table(["in-process heap", "after warm-up", "last", "per 10 min"], rows, title="where the growth is")
     per_reset = result["per_reset"]
     matched = sum(1 for r in per_reset if r["dropped"] == r["gaps"])
     gaps = sum(s["gaps"] for s in samples)
@@ -773,12 +790,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mcap", type=Path, help="the recording (default: a temporary file, removed after)")
     parser.add_argument("--plot", type=Path, metavar="PATH", help="a PNG of memory and file size over time")
     parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run the sim and the console in this process (what era-teleop runs) and sample its heap: "
+        "malloc in use and held (mallinfo2), pymalloc blocks, gc objects",
+    )
+    parser.add_argument(
         "--tracemalloc",
         type=int,
         default=0,
         metavar="FRAMES",
-        help="run the sim and the console in this process instead and report what grew from the end of the "
-        "warm-up to the end: tracemalloc (FRAMES deep, tracing only then), gc objects by type, malloc",
+        help="--in-process, and tracemalloc FRAMES deep from the end of the warm-up: what grew from a "
+        "third into the rest of the run to its end, by traceback and by line, and gc objects by type",
     )
     parser.add_argument("--timeout", type=float, help="watchdog: kill the run after S s (default: the run + 600)")
     args = harness.parse_args(parser, argv, quick={"minutes": 2.0, "sample_every": 15.0})
