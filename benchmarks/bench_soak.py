@@ -39,6 +39,14 @@ samples after the first 10 minutes (or the first third of a run shorter than 30 
 the issue's target (< 1 MB per 10 min). ``--json PATH`` writes everything, ``--plot PATH`` a PNG
 (needs matplotlib: ``pip install -e '.[plot]'``; without it the plot is skipped, and said so).
 
+Where the growth is: ``--in-process`` runs what ``era_teleop.launcher`` runs (the sim server, a
+``TeleopClient`` on its session, the ``ConsoleApp``) in this process instead of ``era-teleop``, and
+samples its heap too (glibc ``mallinfo2``: malloc's bytes in use and held; pymalloc's blocks; gc's
+objects), each with its slope; ``--tracemalloc N`` also traces (N frames) from the end of the warm-up
+and prints what grew from a third into the rest of the run to its end, by traceback and by line
+(what a bounded container turns over cancels out), and gc's objects by type. Tracing slows the
+physics several times over: its RTF and cut count then mean nothing.
+
 Not part of the test suite. Bounded: every process it starts is stopped by its PID at the end, on an
 error, on Ctrl-C or SIGTERM, and by a watchdog after ``--timeout`` s (default: the run + 10 min).
 
