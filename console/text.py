@@ -320,7 +320,7 @@ def wrench_markdown(body: Mapping | None, info) -> str:
     warn = f > 0.8 * info.limit_force_n or t > 0.8 * info.limit_torque_nm
     colour = "#f0c060" if warn else "inherit"
     return (
-        f"<div style='font-size:13px;color:{colour}'>Wrist: |F| {f:.2f} N of {info.limit_force_n:g}, "
-        f"|τ| {t:.3f} N·m of {info.limit_torque_nm:g} (onboard limits) · {html.escape(str(body['frame']))}, "
+        f"<div style='font-size:13px;color:{colour}'>Wrist: |F| {f:.1f} N of {info.limit_force_n:g}, "
+        f"|τ| {t:.2f} N·m of {info.limit_torque_nm:g} (onboard limits) · {html.escape(str(body['frame']))}, "
         f"{info.rate_hz:g} Hz, noise σ {info.noise_force_n:g} N</div>"
     )

@@ -27,6 +27,9 @@ ARROW_MIN_N = 0.2  # below this (the cutter's weight is 0.05 N) no arrow: only n
 ARROW_REDRAW_M = 0.003  # the arrow is re-sent when an end moves this much
 ARROW_RGB = (255, 80, 200)
 SENSOR_SITE = "wrist_ft"
+#: The readout is rewritten every this many refreshes (1 Hz at 20 Hz): each rewrite is a GUI update
+#: every open tab applies (a software-WebGL page pays for it), and the plots show the detail.
+READOUT_EVERY = 20
 
 
 def has_wrist_sensor(scene_model: SceneModel) -> bool:
@@ -66,7 +69,7 @@ class WrenchPanel(Panel):
             self.plots.set_limits(info.wrench.limit_force_n, info.wrench.limit_torque_nm)
 
     def refresh(self, snapshot: Snapshot) -> None:
-        if snapshot.text:
+        if snapshot.tick % READOUT_EVERY == 0:  # 1 Hz: the noise would change its digits at every text tick
             set_content(self.readout, text.wrench_markdown(self.ctx.client.latest("wrench"), self.info))
         self.plots.update(snapshot.wall_s)
         self._draw()
