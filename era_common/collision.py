@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from era_common.model import SceneModel
+from era_common.tools import DEFAULT_TOOL
 
 #: Required clearance (m) of the cutter body (blade, motor block) from the spacecraft near the cut
 #: (plunge, line, retract). The blade tip works 3 mm above the hull at the cut depth (blanket
@@ -47,6 +48,8 @@ class ClearanceChecker:
         scene: the scene whose model is copied.
         cutter_clearance_m: default required distance of the cutter's geoms from the spacecraft (m).
         link_clearance_m: required distance of all other arm geoms (m).
+        tool_in_hand: the tool carried on the flange in every configuration checked (None: none; the
+            others stay in their slots), as ``SceneModel.set_joint_positions`` places it.
     """
 
     def __init__(
@@ -54,6 +57,7 @@ class ClearanceChecker:
         scene: SceneModel,
         cutter_clearance_m: float = CUTTER_CLEARANCE_M,
         link_clearance_m: float = LINK_CLEARANCE_M,
+        tool_in_hand: str | None = DEFAULT_TOOL,
     ):
         if max(cutter_clearance_m, link_clearance_m) > REPORT_MARGIN_M:
             raise ValueError(f"clearances above {REPORT_MARGIN_M} m are not reported by the checker")
@@ -71,6 +75,7 @@ class ClearanceChecker:
         # The margin makes MuJoCo report pairs closer than it (with their distance).
         m.geom_margin[self._is_arm] = REPORT_MARGIN_M
         self.qpos_adr = scene.qpos_adr
+        self.tool_in_hand = tool_in_hand
 
     def required_clearance(self, cutter_clearance_m: float) -> None:
         """Set the cutter's required clearance (m) for the following checks (links keep theirs)."""
@@ -78,7 +83,7 @@ class ClearanceChecker:
 
     def clashes(self, q) -> list[Clash]:
         """Clearance violations at joint configuration ``q`` (rad); empty when clear."""
-        self.data.qpos[self.qpos_adr] = q
+        self.scene.set_joint_positions(self.data, q, self.tool_in_hand)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
         if self.data.ncon == 0:

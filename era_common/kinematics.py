@@ -3,8 +3,11 @@
 Conventions:
     * Standard (Spong) Denavit-Hartenberg: ``i-1_T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``
       with ``theta_i = q_i + theta_offset_i``; joint i turns about ``z_{i-1}``.
-    * Frame 0 is the arm base (site ``arm_base``), frame n the blade tip (site ``tool_tip``).
-      The blade points along ``-x_n``.
+    * Frame 0 is the arm base (site ``arm_base``), frame n the tip of the tool in hand: by default the
+      cutter's blade tip (site ``tool_tip``; the blade points along ``-x_n``). Every tool's tip lies on
+      the tool flange's axis with the flange's axes (``era_common.tools``), so a tool changes only how
+      far frame n lies beyond the flange: ``tool_length_m`` (m, flange to tip along ``-x_n``; default
+      ``CUTTER_LENGTH_M``, today's numbers exactly). ``tool_length_m=0`` puts frame n on the flange.
     * Angles in radians, lengths in metres, transforms are 4x4 homogeneous matrices named
       ``<to>_T_<from>`` (``base_T_tool`` maps tool-frame coordinates to base-frame ones).
     * Jacobians are geometric, expressed in the base frame, linear rows first, then angular.
@@ -34,7 +37,8 @@ class DHRow:
     alpha_rad: float
 
 
-#: Seed Table 3.1. Row 6 ("n") includes the end-effector (0.577 m) and cutter (0.260 m).
+#: Seed Table 3.1. Row 6 ("n") includes the end-effector (0.577 m) and cutter (0.260 m): frame n is the
+#: cutter's blade tip; another tool's tip is ``tool_length_m`` beyond the flange instead (``_DH_FLOATS``).
 DH_TABLE: tuple[DHRow, ...] = (
     DHRow(0.0, 0.577, 0.0, np.pi / 2),
     DHRow(-np.pi / 2, 0.0, -0.224, np.pi / 2),
@@ -43,6 +47,12 @@ DH_TABLE: tuple[DHRow, ...] = (
     DHRow(0.0, 0.0, -0.224, -np.pi / 2),
     DHRow(0.0, 0.0, -0.837, 0.0),
 )
+
+#: The end-effector's length (m), seed Table 2.2: joint 6's axis to the tool flange, along ``-x_n``.
+END_EFFECTOR_LENGTH_M = 0.577
+#: The cutter's length (m), seed Table 2.2: the flange to the blade tip, along ``-x_n``. The default
+#: ``tool_length_m`` everywhere: D-H row 6's ``a`` is ``-(END_EFFECTOR_LENGTH_M + CUTTER_LENGTH_M)``.
+CUTTER_LENGTH_M = 0.260
 
 #: Joint limits (rad), the seed's workspace study (§3.6): every joint in [-pi/2, pi/2].
 JOINT_LOWER_RAD = np.full(N_JOINTS, -np.pi / 2)
@@ -96,9 +106,21 @@ _DH_FLOATS = tuple(
 )
 
 
-def _chain(q) -> list[tuple[float, ...]]:
+def _dh_floats(tool_length_m: float) -> tuple[tuple[float, ...], ...]:
+    """``_DH_FLOATS`` with frame n ``tool_length_m`` (m) beyond the flange: row 6's ``a`` is the table's
+    plus the difference from the cutter's length (exactly the table's for the cutter)."""
+    if tool_length_m == CUTTER_LENGTH_M:
+        return _DH_FLOATS
+    if not (math.isfinite(tool_length_m) and 0.0 <= tool_length_m <= 1.0):
+        raise ValueError(f"tool_length_m must be within 0..1 m, got {tool_length_m!r}")
+    theta, d, a, ca, sa = _DH_FLOATS[-1]
+    return (*_DH_FLOATS[:-1], (theta, d, a - (tool_length_m - CUTTER_LENGTH_M), ca, sa))
+
+
+def _chain(q, tool_length_m: float = CUTTER_LENGTH_M) -> list[tuple[float, ...]]:
     """The frames ``base_T_0 .. base_T_n``, each as 12 floats: the rotation row by row, then the origin
-    ``(r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)``.
+    ``(r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)``; frame n ``tool_length_m`` beyond the
+    flange (m; the module's conventions).
 
     Each step is ``base_T_i = base_T_i-1 dh_transform(q_i + offset_i, d_i, a_i, alpha_i)`` written out
     in Python floats: the resolved-rate loop runs this every physics tick and the IK every iteration,
@@ -108,7 +130,8 @@ def _chain(q) -> list[tuple[float, ...]]:
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px = py = pz = 0.0
     frames = [(r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz)]
-    for qi, (offset_rad, d_m, a_m, ca, sa) in zip(as_joint_angles(q).tolist(), _DH_FLOATS, strict=True):
+    rows = _dh_floats(tool_length_m)
+    for qi, (offset_rad, d_m, a_m, ca, sa) in zip(as_joint_angles(q).tolist(), rows, strict=True):
         ct, st = math.cos(qi + offset_rad), math.sin(qi + offset_rad)
         # Origin: p += R [a ct, a st, d]. Rotation: R = R [[ct, -ca st, sa st], [st, ca ct, -sa ct], [0, sa, ca]].
         act, ast = a_m * ct, a_m * st
@@ -131,22 +154,24 @@ def _transform(frame: tuple[float, ...]) -> np.ndarray:
     return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz], [0.0, 0.0, 0.0, 1.0]])
 
 
-def frame_transforms(q) -> list[np.ndarray]:
+def frame_transforms(q, tool_length_m: float = CUTTER_LENGTH_M) -> list[np.ndarray]:
     """Return ``[base_T_0, base_T_1, ..., base_T_n]``: all seven D-H frames in the base frame."""
-    return [_transform(frame) for frame in _chain(q)]
+    return [_transform(frame) for frame in _chain(q, tool_length_m)]
 
 
-def forward_kinematics(q) -> np.ndarray:
-    """Return ``base_T_tool`` (4x4): the blade-tip frame n in the arm-base frame 0."""
-    return _transform(_chain(q)[-1])
+def forward_kinematics(q, tool_length_m: float = CUTTER_LENGTH_M) -> np.ndarray:
+    """Return ``base_T_tool`` (4x4): the tool-tip frame n (``tool_length_m`` beyond the flange; default the
+    cutter's blade tip) in the arm-base frame 0."""
+    return _transform(_chain(q, tool_length_m)[-1])
 
 
-def forward_kinematics_and_jacobian(q) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(base_T_tool, jacobian)`` from one pass over the D-H chain.
+def forward_kinematics_and_jacobian(q, tool_length_m: float = CUTTER_LENGTH_M) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(base_T_tool, jacobian)`` from one pass over the D-H chain (frame n ``tool_length_m``
+    beyond the flange).
 
     Column i of the Jacobian is ``[z_i x (p_n - o_i); z_i]`` (joint i+1 turns about ``z_i``).
     """
-    frames = _chain(q)
+    frames = _chain(q, tool_length_m)
     tool = frames[-1]
     px, py, pz = tool[9:]
     columns = []
@@ -157,9 +182,9 @@ def forward_kinematics_and_jacobian(q) -> tuple[np.ndarray, np.ndarray]:
     return _transform(tool), np.ascontiguousarray(np.array(columns).T)
 
 
-def jacobian(q) -> np.ndarray:
-    """Geometric Jacobian (6x6) of the blade tip in the base frame: rows [v; omega]."""
-    return forward_kinematics_and_jacobian(q)[1]
+def jacobian(q, tool_length_m: float = CUTTER_LENGTH_M) -> np.ndarray:
+    """Geometric Jacobian (6x6) of the tool tip (default the blade tip) in the base frame: rows [v; omega]."""
+    return forward_kinematics_and_jacobian(q, tool_length_m)[1]
 
 
 def rotation_error(base_R_target: np.ndarray, base_R_current: np.ndarray) -> np.ndarray:
@@ -260,7 +285,7 @@ class IkResult:
     at_limit: tuple[int, ...]
 
 
-def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad) -> IkResult:
+def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad, tool_length_m) -> IkResult:
     q = np.clip(q_init, JOINT_LOWER_RAD, JOINT_UPPER_RAD)
     rows = slice(0, 3) if position_only else slice(0, 6)
     history = []
@@ -274,7 +299,7 @@ def _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol
         return IkResult(q.copy(), reached, float(np.linalg.norm(err[:3])), rot, limits)
 
     for it in range(max_iters):
-        base_T_tool, jac = forward_kinematics_and_jacobian(q)
+        base_T_tool, jac = forward_kinematics_and_jacobian(q, tool_length_m)
         err = pose_error(base_T_target, base_T_tool)
         if np.linalg.norm(err[:3]) < pos_tol_m and (position_only or np.linalg.norm(err[3:]) < rot_tol_rad):
             return result(q, err, True)
@@ -310,6 +335,7 @@ def solve_ik_near(
     max_iters: int = 100,
     pos_tol_m: float = 1e-6,
     rot_tol_rad: float = 1e-6,
+    tool_length_m: float = CUTTER_LENGTH_M,
 ) -> IkResult:
     """Inverse kinematics from ``q_seed`` only (no restarts): the solution continuous with the seed.
 
@@ -321,7 +347,7 @@ def solve_ik_near(
     base_T_target = np.asarray(base_T_target, dtype=float)
     if base_T_target.shape != (4, 4) or not np.all(np.isfinite(base_T_target)):
         raise ValueError("base_T_target must be a finite 4x4 homogeneous transform")
-    return _ik_from(base_T_target, as_joint_angles(q_seed), False, max_iters, pos_tol_m, rot_tol_rad)
+    return _ik_from(base_T_target, as_joint_angles(q_seed), False, max_iters, pos_tol_m, rot_tol_rad, tool_length_m)
 
 
 def inverse_kinematics(
@@ -334,6 +360,7 @@ def inverse_kinematics(
     pos_tol_m: float = 1e-6,
     rot_tol_rad: float = 1e-6,
     seed: int = 0,
+    tool_length_m: float = CUTTER_LENGTH_M,
 ) -> np.ndarray:
     """Numerical inverse kinematics within the joint limits.
 
@@ -345,6 +372,7 @@ def inverse_kinematics(
         q0: initial guess (rad).
         position_only: solve for the blade-tip position only (3 equations, 6 unknowns).
         restarts: random restarts after the first attempt.
+        tool_length_m: where frame n is, beyond the flange (m; default the cutter's blade tip).
 
     Returns:
         q (rad), within limits, reaching the target to ``pos_tol_m`` / ``rot_tol_rad``.
@@ -360,7 +388,7 @@ def inverse_kinematics(
     starts += [rng.uniform(JOINT_LOWER_RAD, JOINT_UPPER_RAD) for _ in range(restarts)]
     best_err = np.inf
     for q_init in starts:
-        found = _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad)
+        found = _ik_from(base_T_target, q_init, position_only, max_iters, pos_tol_m, rot_tol_rad, tool_length_m)
         if found.reached:
             return found.q_rad
         best_err = min(best_err, found.position_error_m)

@@ -17,12 +17,14 @@ import numpy as np
 
 from era_common.assets import SCENE_XML
 from era_common.cameras import CAMERAS, CameraSpec
-from era_common.kinematics import JOINT_NAMES
+from era_common.kinematics import JOINT_NAMES, forward_kinematics
+from era_common.tools import DEFAULT_TOOL, TOOL_NAMES, TOOLS
 
-#: Bodies of the arm (joints 1..6 and the cutter).
-ARM_BODIES = (*(f"link{i}" for i in range(1, 7)), "cutter")
-#: Bodies of the two spacecraft (the blanket belongs to the client).
-SPACECRAFT_BODIES = ("servicer", "client", "blanket")
+#: Bodies of the arm: joints 1..6, then the tools (``era_common.tools``; free bodies, each welded to the
+#: flange or to its slot, so a stowed tool counts as the arm's: it moves with the arm once taken).
+ARM_BODIES = (*(f"link{i}" for i in range(1, 7)), *TOOL_NAMES)
+#: Bodies of the two spacecraft (the blanket belongs to the client, the tool box to the servicer).
+SPACECRAFT_BODIES = ("servicer", "client", "blanket", "tool_box")
 #: The wrist force/torque sensor (``era_common/assets/build.py`` writes it): a joint-less, massless
 #: body between link 6 and the cutter, its site on the tool flange (the sensor frame: origin on the
 #: flange, axes those of D-H frame n, the blade tip 0.260 m along its -x), and MuJoCo's ``force``
@@ -135,6 +137,22 @@ class Blanket:
         }
 
 
+@dataclass(frozen=True)
+class ToolIds:
+    """The model's ids of one tool (``era_common.tools.ToolSpec``): its body, its free joint's ``qpos``
+    (7: position, then ``wxyz``) and ``qvel`` (6) addresses, its mount and tip sites, its two welds
+    (``hold``: on the flange, ``stow``: in its slot) and its slot's site."""
+
+    body: int
+    qpos_adr: int
+    dof_adr: int
+    mount_site: int
+    tip_site: int
+    hold_eq: int
+    stow_eq: int
+    slot_site: int
+
+
 def index_of(ids) -> slice | np.ndarray:
     """Indices ``ids`` as a ``slice`` when they are consecutive and ascending, else as an array: either
     selects the same elements, the slice as a view and several times cheaper (per-tick reads and writes)."""
@@ -193,8 +211,54 @@ class SceneModel:
         #: ``sensordata`` slices of the wrist sensor's force (N) and torque (N·m); None without the sensor.
         self.wrist_force_index = None if force < 0 else slice(m.sensor_adr[force], m.sensor_adr[force] + 3)
         self.wrist_torque_index = None if torque < 0 else slice(m.sensor_adr[torque], m.sensor_adr[torque] + 3)
+        #: Every tool's ids (``ToolIds``), by wire name.
+        self.tools = {t.name: self._tool_ids(t) for t in TOOLS}
         self.home_qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")][self.qpos_adr].copy()
         self.blanket = self._read_blanket()
+
+    def _tool_ids(self, tool) -> ToolIds:
+        m = self.model
+
+        def id_of(kind, name: str) -> int:
+            found = mujoco.mj_name2id(m, kind, name)
+            if found < 0:
+                raise ValueError(f"model lacks {kind.name} {name!r} of tool {tool.name!r} (era_common/assets/build.py)")
+            return found
+
+        body = id_of(mujoco.mjtObj.mjOBJ_BODY, tool.name)
+        joint = int(m.body_jntadr[body])
+        return ToolIds(
+            body=body,
+            qpos_adr=int(m.jnt_qposadr[joint]),
+            dof_adr=int(m.jnt_dofadr[joint]),
+            mount_site=id_of(mujoco.mjtObj.mjOBJ_SITE, tool.mount_site),
+            tip_site=id_of(mujoco.mjtObj.mjOBJ_SITE, tool.tip_site),
+            hold_eq=id_of(mujoco.mjtObj.mjOBJ_EQUALITY, tool.hold_weld),
+            stow_eq=id_of(mujoco.mjtObj.mjOBJ_EQUALITY, tool.stow_weld),
+            slot_site=id_of(mujoco.mjtObj.mjOBJ_SITE, tool.slot),
+        )
+
+    def place_tools(
+        self, data: mujoco.MjData, in_hand: str | None = DEFAULT_TOOL, model: mujoco.MjModel | None = None
+    ) -> None:
+        """Put the tools where their welds hold them, at rest, for ``data``'s joint positions: ``in_hand``
+        (None: none) on the flange, every other tool in its slot, and switch the welds to match; ends
+        with ``mj_kinematics``. For a model a weld holds exactly (a reset, a checker, a ground view):
+        the tool's mount frame on its site's. ``model``: the one ``data`` belongs to (default: this
+        scene's; the sim's own copy when its slots are moved on purpose)."""
+        m = self.model if model is None else model
+        mujoco.mj_kinematics(m, data)
+        quat = np.zeros(4)
+        for name, ids in self.tools.items():
+            held = name == in_hand
+            site = self.wrist_site if held else ids.slot_site
+            mujoco.mju_mat2Quat(quat, data.site_xmat[site])
+            data.qpos[ids.qpos_adr : ids.qpos_adr + 3] = data.site_xpos[site]
+            data.qpos[ids.qpos_adr + 3 : ids.qpos_adr + 7] = quat
+            data.qvel[ids.dof_adr : ids.dof_adr + 6] = 0.0
+            data.eq_active[ids.hold_eq] = held
+            data.eq_active[ids.stow_eq] = not held
+        mujoco.mj_kinematics(m, data)
 
     def _read_blanket(self) -> Blanket:
         m = self.model
@@ -219,8 +283,34 @@ class SceneModel:
     def joint_velocities(self, data: mujoco.MjData) -> np.ndarray:
         return data.qvel[self.dof_index].copy()
 
-    def set_joint_positions(self, data: mujoco.MjData, q) -> None:
+    def set_joint_positions(self, data: mujoco.MjData, q, tool_in_hand: str | None = DEFAULT_TOOL) -> None:
+        """The joints at ``q`` (rad, the links' angles), and ``tool_in_hand`` (None: none) carried on the
+        flange as its weld holds it (its free joint's ``qpos`` set to the flange's pose by forward
+        kinematics: the arm base is the world origin); the other tools' ``qpos`` is left as it is (in
+        their slots, for a model as loaded). Call ``mj_kinematics`` after, as before tools existed."""
         data.qpos[self.qpos_index] = q
+        if tool_in_hand is not None:
+            adr = self.tools[tool_in_hand].qpos_adr
+            data.qpos[adr : adr + 7] = self.flange_qpos(q)
+
+    def qpos_for(self, q, tool_in_hand: str | None = DEFAULT_TOOL) -> np.ndarray:
+        """A full ``qpos`` (the model's ``qpos0``: every tool in its slot) with the joints at ``q`` and
+        ``tool_in_hand`` on the flange: what a ground view renders for joint angles alone."""
+        qpos = self.model.qpos0.copy()
+        qpos[self.qpos_index] = q
+        if tool_in_hand is not None:
+            adr = self.tools[tool_in_hand].qpos_adr
+            qpos[adr : adr + 7] = self.flange_qpos(q)
+        return qpos
+
+    @staticmethod
+    def flange_qpos(q) -> np.ndarray:
+        """A free joint's ``qpos`` (position, ``wxyz``) that puts a tool's mount frame on the flange for
+        joints ``q`` (rad): D-H frame n with no tool beyond the flange."""
+        world_T_flange = forward_kinematics(q, tool_length_m=0.0)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, world_T_flange[:3, :3].ravel())
+        return np.concatenate([world_T_flange[:3, 3], quat])
 
     def wrist_wrench(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """The wrist sensor's reading after a step or ``mj_forward``: (force (N), torque (N·m)), noise-free.

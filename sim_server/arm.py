@@ -17,12 +17,19 @@ wrist sensor reads it; ``blanket_material=None`` turns it off (the blade then pa
 before issue 23). The controller feeds the wrist sensor's reading forward (``wrench_feedforward``,
 ``sim_server.wrench_feedforward``): without it the seed's soft gains let that force push the tip
 millimetres off the cut line.
+
+The tools (``sim_server.tool_interface``, ``tools``): free bodies welded to the flange or to their slot
+of the tool box; a reset puts every one in its slot but the cutter, in hand. ``world_T_tool`` is the
+tip of the tool in hand (the flange with none). ``tool_misalign`` (``era-sim --tool-misalign``) moves
+the slots on the sim's own copy of the model, a model error the ground does not know.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from typing import Protocol
+
+import copy
 
 import mujoco
 import numpy as np
@@ -32,6 +39,7 @@ from era_common.model import SceneModel
 from sim_server.blanket_features import BlanketFeature
 from sim_server.control import JointPid, PidGains, SetpointShaper
 from sim_server.cutting_force import DEFAULT_MATERIAL, BlanketMaterial, BlanketResistance
+from sim_server.tool_interface import ToolInterface, ToolMisalign
 from sim_server.wrench_feedforward import WrenchFeedforward
 
 
@@ -55,6 +63,7 @@ class ArmSimulation:
         blanket_material: BlanketMaterial | None = DEFAULT_MATERIAL,
         blanket_features: Sequence[BlanketFeature] = (),
         wrench_feedforward: bool = True,
+        tool_misalign: ToolMisalign | None = None,
     ):
         self.scene = scene if scene is not None else SceneModel()
         #: Link angle minus encoder reading, per joint (rad): zero unless a model error is asked for.
@@ -62,7 +71,12 @@ class ArmSimulation:
         if self.joint_offset_rad.shape != (6,) or not np.isfinite(self.joint_offset_rad).all():
             raise ValueError(f"joint_offset_rad must be 6 finite angles (rad), got {joint_offset_rad!r}")
         self.model = self.scene.model
+        if tool_misalign is not None:  # the slots moved on purpose: on a copy, the scene's model stays nominal
+            self.model = copy.deepcopy(self.model)
+            tool_misalign.apply(self.model, self.scene)
         self.data = mujoco.MjData(self.model)
+        #: The tool interface: which tool is held, which stowed, their welds.
+        self.tools = ToolInterface(self.scene, self.model, self.data)
         self.dt_s = float(self.model.opt.timestep)
         self.pid = JointPid(self.scene.torque_limit_nm, gains or PidGains())
         self.shaper = SetpointShaper(np.asarray(velocity_limit_radps, float), np.asarray(accel_limit_radps2, float))
@@ -87,6 +101,7 @@ class ArmSimulation:
         mujoco.mj_resetData(self.model, self.data)
         q = self.scene.home_qpos if q is None else np.asarray(q, dtype=float)
         self.scene.set_joint_positions(self.data, q + self.joint_offset_rad)
+        self.tools.reset()
         mujoco.mj_forward(self.model, self.data)
         if self.resistance is not None:
             self.resistance.reset()  # mj_resetData zeroed xfrc_applied
@@ -119,10 +134,12 @@ class ArmSimulation:
         return self.motion is None and self.shaper.settled
 
     def world_T_tool(self) -> np.ndarray:
-        """Pose of the ``tool_tip`` site in the world frame (4x4)."""
+        """Pose of the tip of the tool in hand in the world frame (4x4): the cutter's ``tool_tip`` site by
+        default, the flange's ``wrist_ft`` with none in hand."""
+        site = self.tools.tip_site
         T = np.eye(4)
-        T[:3, :3] = self.data.site_xmat[self.scene.tool_site].reshape(3, 3)
-        T[:3, 3] = self.data.site_xpos[self.scene.tool_site]
+        T[:3, :3] = self.data.site_xmat[site].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[site]
         return T
 
     # -- commands ----------------------------------------------------------------------------

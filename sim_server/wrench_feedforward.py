@@ -6,9 +6,11 @@ about 1 N) alone would push the tip 2 to 20 mm off the cut line. Like the model 
 (``sim_server.arm``: ``M q̈ + bias``), this adds to the PID's output what the controller can know:
 the external wrench on the tool as the wrist sensor measures it, carried to the joints by the
 flange's Jacobian, ``τ = J_pᵀ F + J_rᵀ T``. The sensor reads what the arm side exerts on the tool
-(``P/tm/wrench``'s convention), which at rest is the tool's weight held up: that part is taken off,
-as the model feed-forward's gravity already holds it (what is left is the external load, plus the
-19 g tool's own m·a, negligible). With it the PID only corrects what the feed-forward misses.
+(``P/tm/wrench``'s convention): the external load, and the tool's own weight held up and its m·a. All
+of it is fed forward: the tool is a body of its own, welded to the flange (``era_common.tools``), so
+the model feed-forward (``M q̈ + bias`` of the arm's joints) knows nothing of its mass; the sensor
+carries it to the joints instead, whichever tool is in hand (the 0.8 kg blanket tool weighs 2 N),
+and nothing with none. With it the PID only corrects what the feed-forward misses.
 
 The reading used is MuJoCo's, noise-free (``SceneModel.wrist_wrench``), from the state MuJoCo computed
 in the previous step (one tick, 2 ms, old); the onboard sensor adds 0.02 N σ of noise to it, which
@@ -21,11 +23,11 @@ import mujoco
 import numpy as np
 
 from era_common.model import SceneModel, index_of
-from sim_server.cutting_force import TOOL_BODY
 
 
 class WrenchFeedforward:
-    """Joint torques (N·m, D-H order) that cancel the external wrench on the tool the wrist sensor reads.
+    """Joint torques (N·m, D-H order) that cancel the wrench on the tool the wrist sensor reads (its load,
+    weight and m·a).
 
     Args:
         scene: the scene model; it must carry the wrist sensor (``SceneModel.wrist_force_index``).
@@ -37,9 +39,6 @@ class WrenchFeedforward:
         self.scene = scene
         m = scene.model
         self._site = scene.wrist_site
-        self._tool = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
-        #: The tool's weight (N, world): the sensor holds it up at rest (+m|g| upwards).
-        self._weight_n = tuple((float(m.body_subtreemass[self._tool]) * np.asarray(m.opt.gravity, float)).tolist())
         f, t = scene.wrist_force_index, scene.wrist_torque_index
         #: ``sensordata`` indices of the force, then the torque (read at once).
         self._index = index_of([*range(f.start, f.stop), *range(t.start, t.stop)])
@@ -48,23 +47,17 @@ class WrenchFeedforward:
         self._dof = scene.dof_index
 
     def torques(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-        """``J_pᵀ F + J_rᵀ T`` of the wrist site for the sensor's reading less the tool's weight held up
-        (world frame, torque about the sensor's origin). In plain floats but for the one product with the
-        Jacobian: this runs every tick (``np.cross`` alone would cost more than all of it)."""
+        """``J_pᵀ F + J_rᵀ T`` of the wrist site for the sensor's reading (world frame, torque about the
+        sensor's origin). In plain floats but for the one product with the Jacobian: this runs every tick."""
         fx, fy, fz, tx, ty, tz = data.sensordata[self._index].tolist()
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = data.site_xmat[self._site].tolist()
-        sx, sy, sz = data.site_xpos[self._site].tolist()
-        cx, cy, cz = data.xipos[self._tool].tolist()
-        lx, ly, lz = cx - sx, cy - sy, cz - sz  # from the sensor's origin to the tool's centre of mass
-        wx, wy, wz = self._weight_n
-        # At rest the sensor reads -weight (held up) and lever x -weight about its origin: take them off.
         wrench = (
-            r00 * fx + r01 * fy + r02 * fz + wx,
-            r10 * fx + r11 * fy + r12 * fz + wy,
-            r20 * fx + r21 * fy + r22 * fz + wz,
-            r00 * tx + r01 * ty + r02 * tz + ly * wz - lz * wy,
-            r10 * tx + r11 * ty + r12 * tz + lz * wx - lx * wz,
-            r20 * tx + r21 * ty + r22 * tz + lx * wy - ly * wx,
+            r00 * fx + r01 * fy + r02 * fz,
+            r10 * fx + r11 * fy + r12 * fz,
+            r20 * fx + r21 * fy + r22 * fz,
+            r00 * tx + r01 * ty + r02 * tz,
+            r10 * tx + r11 * ty + r12 * tz,
+            r20 * tx + r21 * ty + r22 * tz,
         )
         mujoco.mj_jacSite(model, data, self._jacp, self._jacr, self._site)
         return (np.array(wrench) @ self._jac)[self._dof]

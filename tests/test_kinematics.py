@@ -120,7 +120,9 @@ def test_jacobian_matches_mujoco_and_finite_differences(scene):
         jac = jacobian(q)
         scene.set_joint_positions(data, q)
         mujoco.mj_forward(scene.model, data)
-        mujoco.mj_jacSite(scene.model, data, jacp, jacr, scene.tool_site)
+        # The cutter is a body of its own welded to the flange: the tip's Jacobian is that of its point on link 6.
+        tip, link6 = data.site_xpos[scene.tool_site], scene.model.site_bodyid[scene.wrist_site]
+        mujoco.mj_jac(scene.model, data, jacp, jacr, tip, link6)
         np.testing.assert_allclose(jac[:3], jacp[:, scene.dof_adr], atol=1e-9)
         np.testing.assert_allclose(jac[3:], jacr[:, scene.dof_adr], atol=1e-9)
         # Linear rows by central differences of the FK position.

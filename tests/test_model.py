@@ -34,7 +34,8 @@ def test_scene_compiles_and_steps_under_control_noise_without_warnings(path: Pat
 
 def test_generated_model_is_up_to_date(tmp_path):
     builder.build(tmp_path)
-    assert (tmp_path / "era_arm.xml").read_text() == (ASSETS_DIR / "era_arm.xml").read_text()
+    for name in ("era_arm.xml", "era_tools.xml"):
+        assert (tmp_path / name).read_text() == (ASSETS_DIR / name).read_text()
 
 
 def test_model_joints_masses_and_limits_follow_the_seed(scene):
@@ -43,9 +44,10 @@ def test_model_joints_masses_and_limits_follow_the_seed(scene):
     assert names == list(JOINT_NAMES)
     np.testing.assert_allclose(scene.joint_lower_rad, JOINT_LOWER_RAD)
     np.testing.assert_allclose(scene.joint_upper_rad, JOINT_UPPER_RAD)
-    for body, mass in builder.LINK_MASS_KG.items():
+    for body, mass in builder.BODY_MASS_KG.items():
         assert m.body_mass[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)] == pytest.approx(mass)
-    assert sum(builder.LINK_MASS_KG.values()) == pytest.approx(31.9272)  # seed Table 2.2 total
+    seed_parts = [*builder.LINK_MASS_KG.values(), builder.BODY_MASS_KG["cutter"]]
+    assert sum(seed_parts) == pytest.approx(31.9272)  # seed Table 2.2 total
     assert np.all(m.dof_armature[scene.dof_adr] > 0)
     assert m.opt.gravity[2] == pytest.approx(-2.5)
     assert m.opt.timestep == pytest.approx(0.002)
@@ -54,6 +56,7 @@ def test_model_joints_masses_and_limits_follow_the_seed(scene):
 def test_cameras_sit_on_the_end_effector_180_degrees_apart(scene):
     m = scene.model
     data = mujoco.MjData(m)
+    scene.set_joint_positions(data, scene.home_qpos)  # the cutter on the flange
     mujoco.mj_forward(m, data)
     end_effector = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "link6")
     tool, base = scene.camera_ids["tool"], scene.camera_ids["base"]

@@ -22,35 +22,45 @@ from tests.helpers import client_for, eventually, running_server
 
 #: A pose clear of both satellites, every joint turned (so no axis lines up with gravity by chance).
 POSE = np.array([0.3, 0.2, -0.4, 0.5, 0.2, 0.7])
-CUTTER_KG = builder.LINK_MASS_KG["cutter"]
+CUTTER_KG = builder.BODY_MASS_KG["cutter"]
 
 
 def _body(model, name: str) -> int:
     return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
 
 
+#: How close a settled arm's reading comes to the static one (N, N·m): the cutter is a body of its own,
+#: welded to the flange (``era_common.tools``), so the static reading is that of the arm held still by its
+#: controller, the weld settled (inverse dynamics holds no soft weld up), its m·a all but gone.
+SETTLED_ATOL = 1e-4
+
+
 def _static(scene, q, xfrc=None) -> tuple[mujoco.MjData, np.ndarray, np.ndarray]:
-    """The arm held still at ``q`` (inverse dynamics with zero velocity and acceleration), with
-    ``xfrc`` (force, torque at the cutter's centre of mass; world frame) on the cutter; returns the
-    data and the sensor's reading turned into the world frame (force N, torque N·m)."""
-    data = mujoco.MjData(scene.model)
-    scene.set_joint_positions(data, q)
+    """The arm held still at ``q`` by its controller for 3 s, with ``xfrc`` (force, torque at the
+    cutter's centre of mass; world frame) on the cutter; returns the data and the sensor's reading
+    turned into the world frame (force N, torque N·m)."""
+    sim = ArmSimulation(scene, blanket_material=None)
+    sim.reset(q)
     if xfrc is not None:
-        data.xfrc_applied[_body(scene.model, "cutter")] = xfrc
-    mujoco.mj_inverse(scene.model, data)  # qvel = qacc = 0: the arm stands still whatever acts on it
+        sim.data.xfrc_applied[_body(scene.model, "cutter")] = xfrc
+    for _ in range(1500):
+        sim.step()
+    data = sim.data
     world_R_site = data.site_xmat[scene.wrist_site].reshape(3, 3)
     force, torque = scene.wrist_wrench(data)
     return data, world_R_site @ force, world_R_site @ torque
 
 
 @pytest.mark.unit
-def test_the_sensor_is_a_massless_body_between_link6_and_the_cutter_with_its_site_on_the_flange(scene):
+def test_the_sensor_is_a_massless_body_on_link6_its_site_on_the_flange_the_cutter_welded_to_it(scene):
     m = scene.model
     sensor, cutter, link6 = _body(m, WRIST_BODY), _body(m, "cutter"), _body(m, "link6")
-    assert m.body_parentid[sensor] == link6 and m.body_parentid[cutter] == sensor
+    assert m.body_parentid[sensor] == link6 and m.body_parentid[cutter] == 0  # the cutter: a free body
     assert m.body_jntnum[sensor] == 0 and m.body_mass[sensor] == 0.0  # link 6 keeps its 4.0606 kg
     assert m.body_geomnum[sensor] == 0  # nothing to draw or collide: the console and contacts are unchanged
     assert sum(m.body_mass[_body(m, b)] for b in builder.LINK_MASS_KG) == pytest.approx(m.body_subtreemass[1])
+    hold = scene.tools["cutter"].hold_eq
+    assert m.eq_obj1id[hold] == scene.wrist_site and m.eq_obj2id[hold] == scene.tools["cutter"].mount_site
     data = mujoco.MjData(m)
     scene.set_joint_positions(data, POSE)
     mujoco.mj_kinematics(m, data)
@@ -71,10 +81,10 @@ def test_at_rest_the_sensor_holds_up_the_cutters_weight_about_its_centre_of_mass
     g = scene.model.opt.gravity
     for q in (np.zeros(6), POSE):
         data, force, torque = _static(scene, q)
-        np.testing.assert_allclose(force, -CUTTER_KG * g, atol=1e-12)  # +0.048 N up: the arm holds the tool
+        np.testing.assert_allclose(force, -CUTTER_KG * g, atol=SETTLED_ATOL)  # +0.048 N up: the arm holds it
         lever = data.xipos[_body(scene.model, "cutter")] - data.site_xpos[scene.wrist_site]
-        np.testing.assert_allclose(torque, np.cross(lever, -CUTTER_KG * g), atol=1e-12)
-    assert np.linalg.norm(force) == pytest.approx(0.048)
+        np.testing.assert_allclose(torque, np.cross(lever, -CUTTER_KG * g), atol=SETTLED_ATOL)
+    assert np.linalg.norm(force) == pytest.approx(0.048, abs=SETTLED_ATOL)
 
 
 @pytest.mark.unit
@@ -85,8 +95,8 @@ def test_an_external_wrench_on_the_tool_reads_back_reversed_about_the_sensor_ori
     _, weight_f, weight_t = _static(scene, POSE)
     data, force, torque = _static(scene, POSE, np.concatenate([f, tau]))
     lever = data.xipos[_body(scene.model, "cutter")] - data.site_xpos[scene.wrist_site]
-    np.testing.assert_allclose(force - weight_f, -f, atol=1e-12)
-    np.testing.assert_allclose(torque - weight_t, -(tau + np.cross(lever, f)), atol=1e-12)
+    np.testing.assert_allclose(force - weight_f, -f, atol=SETTLED_ATOL)
+    np.testing.assert_allclose(torque - weight_t, -(tau + np.cross(lever, f)), atol=SETTLED_ATOL)
 
 
 @pytest.mark.unit
@@ -199,7 +209,8 @@ def test_a_wrench_under_the_limit_does_not_stop_the_arm_and_one_over_it_does_onc
     _run(sim, sensor, safety, 10)
     _push(sim, torque_world=(0.0, 0.0, 9.0))  # 9 N·m about the cutter's centre of mass: a torque stop
     (stop,) = _run(sim, sensor, safety, 10)
-    assert re.fullmatch(r"wrist wrench over its limit: torque (9\.0|8\.9)\d N·m > 8 N·m: arm stopped", stop), stop
+    # The weld carries the torque to the sensor within a few ticks: the stop fires on the way up to 9 N·m.
+    assert re.fullmatch(r"wrist wrench over its limit: torque (9\.0|8\.\d)\d N·m > 8 N·m: arm stopped", stop), stop
     safety.reset()
     assert len(_run(sim, sensor, safety, 5)) == 1  # after a sim reset a standing excursion stops again
     assert SafetyMonitor(scene, sim).check_wrench(np.full(3, 1e3), np.full(3, 1e3)) is None  # no limits: none

@@ -9,8 +9,12 @@ local z axis through its origin). Its child is placed by the fixed part of the D
 ``Rz(theta_offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, so the MuJoCo chain is the D-H chain exactly.
 Every mesh vertex is written in its body's frame; inertias come from the meshes (uniform density
 per link, the link's mass from the seed's Table 2.2). The cameras on link 6 are the registry's
-(``era_common.cameras``); ``build(out, cameras=...)`` writes a model with others. Between link 6 and
-the cutter sits the wrist force/torque sensor (``wrist_sensor_lines``).
+(``era_common.cameras``); ``build(out, cameras=...)`` writes a model with others. On link 6's tool
+flange sits the wrist force/torque sensor (``wrist_sensor_lines``).
+
+The tools (``era_common.tools``, the cutter among them) are bodies of their own, each with a free
+joint, held on the flange or in their slot of the tool box by welds: ``era_tools.xml`` (``tools_xml``),
+which ``scene.xml`` includes, holds the box, the tools, their welds and their contact exclusions.
 """
 
 from __future__ import annotations
@@ -25,10 +29,18 @@ import trimesh
 
 from era_common.assets import ASSETS_DIR
 from era_common.cameras import CAMERAS, CameraSpec
-from era_common.kinematics import DH_TABLE, JOINT_LOWER_RAD, JOINT_NAMES, JOINT_UPPER_RAD, dh_transform
+from era_common.kinematics import (
+    DH_TABLE,
+    END_EFFECTOR_LENGTH_M,
+    JOINT_LOWER_RAD,
+    JOINT_NAMES,
+    JOINT_UPPER_RAD,
+    dh_transform,
+)
 from era_common.model import WRIST_BODY, WRIST_FORCE_SENSOR, WRIST_SITE, WRIST_TORQUE_SENSOR
+from era_common.tools import TOOL_BOX, TOOLS, ToolSpec
 
-#: Link masses (kg), seed Table 2.2. The cutter is its own body on link 6.
+#: Link masses (kg), seed Table 2.2. The tools' (the cutter's among them) are in ``era_common.tools``.
 LINK_MASS_KG = {
     "link1": 4.0606,  # Base
     "link2": 1.572,  # Lower wrist
@@ -36,8 +48,16 @@ LINK_MASS_KG = {
     "link4": 9.9015,  # Upper limb
     "link5": 1.5257,  # Upper wrist
     "link6": 4.0606,  # End-effector
-    "cutter": 0.0192,  # Cutter tool (motor housing and blade)
 }
+#: Every body's mass (kg): the links', then the tools'.
+BODY_MASS_KG = LINK_MASS_KG | {t.name: t.mass_kg for t in TOOLS}
+
+#: The welds of the tool interface (``<weld solref solimp>``): a time constant of 4 ms (two 2 ms steps,
+#: the stiffest MuJoCo integrates stably), critically damped, and an impedance of 0.99 near 0.999
+#: far, so a tool pulled 5 mm off its frame comes home in a few tens of ms and a held tool yields
+#: micrometres under the cutting force. Chosen here (``era_common/assets/README.md``).
+WELD_SOLREF = (0.004, 1.0)
+WELD_SOLIMP = (0.99, 0.999, 0.005, 0.5, 2.0)
 
 #: Reflected motor rotor inertia per joint (kg m^2): a BLDC rotor of ~1e-4 kg m^2 behind a
 #: 100:1 harmonic drive. Not in the seed; needed for its PID gains to be stable at a 2 ms step.
@@ -50,7 +70,6 @@ TORQUE_LIMIT_NM = (1000.0, 3000.0, 1500.0, 1000.0, 400.0, 400.0)
 #: Collision capsule radius per link (m), matching the mesh tube radius.
 LINK_RADIUS_M = {"link1": 0.11, "link2": 0.10, "link3": 0.075, "link4": 0.07, "link5": 0.10, "link6": 0.10}
 
-END_EFFECTOR_LENGTH_M = 0.577  # seed Table 2.2; the remaining 0.260 m of a6 is the cutter
 BLADE_RADIUS_M = 0.06
 BLADE_THICKNESS_M = 0.002
 
@@ -107,27 +126,69 @@ def link_meshes() -> dict[str, trimesh.Trimesh]:
             parts += [housing([0, 0, 0], [0, 0, 1], 0.12, 0.24), cylinder_between([0, 0, 0], flange * 0.92, r)]
             parts.append(cylinder_between(flange * 0.92, flange, 0.16))
         meshes[name] = trimesh.util.concatenate(parts)
-    meshes["cutter"] = cutter_mesh()
     return meshes
 
 
+def tool_meshes() -> dict[str, trimesh.Trimesh]:
+    """Every tool's shape in its mount frame (``era_common.tools``: tip at ``(-length_m, 0, 0)``)."""
+    return {"cutter": cutter_mesh(), "gripper": gripper_mesh(), "inspector": inspector_mesh()}
+
+
 def cutter_mesh() -> trimesh.Trimesh:
-    """Cutter tool (Fig. 2.8) in the link-6 frame: motor block, shaft and rotary blade.
+    """Cutter tool (Fig. 2.8) in its mount frame: motor block, pegs, shaft and rotary blade.
 
     The blade is a disc in the x-z plane of frame n whose rim touches the tool tip at
-    ``(a6, 0, 0)``; the blade cuts along ``z_n`` with its edge pointing along ``-x_n``.
+    ``(-CUTTER_LENGTH_M, 0, 0)``; the blade cuts along ``z_n`` with its edge pointing along ``-x_n``.
+    (The shape of before issue 24, moved from the link-6 frame by the end-effector's length.)
     """
-    a6 = DH_TABLE[5].a_m
-    x0 = -END_EFFECTOR_LENGTH_M
+    tip_x = -_tool("cutter").length_m
     motor = trimesh.creation.box(extents=[0.1, 0.09, 0.11])
-    motor.apply_translation([x0 - 0.05, 0, 0])
-    pegs = [cylinder_between([x0, 0, z], [x0 - 0.02, 0, z], 0.01) for z in (-0.04, 0.04)]
-    blade_center_x = a6 + BLADE_RADIUS_M
-    shaft = cylinder_between([x0 - 0.1, 0, 0], [blade_center_x, 0, 0], 0.012)
+    motor.apply_translation([-0.05, 0, 0])
+    pegs = [cylinder_between([0, 0, z], [-0.02, 0, z], 0.01) for z in (-0.04, 0.04)]
+    blade_center_x = tip_x + BLADE_RADIUS_M
+    shaft = cylinder_between([-0.1, 0, 0], [blade_center_x, 0, 0], 0.012)
     blade = cylinder_between(
         [blade_center_x, -BLADE_THICKNESS_M / 2, 0], [blade_center_x, BLADE_THICKNESS_M / 2, 0], BLADE_RADIUS_M
     )
     return trimesh.util.concatenate([motor, shaft, blade, *pegs])
+
+
+#: The blanket tool's jaws (m): their length along the tool axis, their gap and plate thickness.
+GRIPPER_JAW_LENGTH_M = 0.10
+GRIPPER_JAW_GAP_M = 0.02
+GRIPPER_JAW_THICKNESS_M = 0.01
+
+
+def gripper_mesh() -> trimesh.Trimesh:
+    """The blanket tool in its mount frame, after RRM's and MDA's blanket manipulation tools: an
+    interface plate, a drive housing, and two flat jaws either side of the tool's x-z plane whose tips
+    pinch at the tool tip ``(-length_m, 0, 0)`` (a blanket edge goes between them, along ``z_n``)."""
+    tip_x = -_tool("gripper").length_m
+    plate = cylinder_between([0, 0, 0], [-0.02, 0, 0], 0.08)
+    drive = cylinder_between([-0.02, 0, 0], [tip_x + GRIPPER_JAW_LENGTH_M, 0, 0], 0.05)
+    jaws = []
+    for side in (-1, 1):
+        jaw = trimesh.creation.box(extents=[GRIPPER_JAW_LENGTH_M, GRIPPER_JAW_THICKNESS_M, 0.06])
+        y = side * (GRIPPER_JAW_GAP_M + GRIPPER_JAW_THICKNESS_M) / 2
+        jaw.apply_translation([tip_x + GRIPPER_JAW_LENGTH_M / 2, y, 0])
+        jaws.append(jaw)
+    return trimesh.util.concatenate([plate, drive, *jaws])
+
+
+def inspector_mesh() -> trimesh.Trimesh:
+    """The inspection camera tool in its mount frame, after RRM's VIPIR: an interface plate, an
+    electronics housing, a slender boom and the camera head at the tool tip, looking along ``-x_n``."""
+    tip_x = -_tool("inspector").length_m
+    plate = cylinder_between([0, 0, 0], [-0.02, 0, 0], 0.08)
+    housing_part = cylinder_between([-0.02, 0, 0], [-0.09, 0, 0], 0.05)
+    boom = cylinder_between([-0.09, 0, 0], [tip_x + 0.03, 0, 0], 0.012)
+    head = trimesh.creation.box(extents=[0.03, 0.04, 0.04])
+    head.apply_translation([tip_x + 0.015, 0, 0])
+    return trimesh.util.concatenate([plate, housing_part, boom, head])
+
+
+def _tool(name: str) -> ToolSpec:
+    return next(t for t in TOOLS if t.name == name)
 
 
 def inertial_of(mesh: trimesh.Trimesh, mass_kg: float) -> Inertial:
@@ -187,32 +248,124 @@ def camera_lines(cameras: Sequence[CameraSpec], pad: str) -> list[str]:
     return lines
 
 
-def wrist_sensor_lines(inertials: dict[str, Inertial], pad: str, indent: str) -> list[str]:
-    """The wrist force/torque sensor and the cutter it carries, as children of link 6.
+def wrist_sensor_lines(pad: str, indent: str) -> list[str]:
+    """The wrist force/torque sensor on link 6's tool flange.
 
     The sensor is a joint-less, massless body (its housing's mass stays in link 6's 4.0606 kg, so
     the arm's dynamics are unchanged) whose frame is link 6's; its site ``WRIST_SITE`` sits on the
-    tool flange (``END_EFFECTOR_LENGTH_M`` along link 6's axis), axes those of frame n. The cutter is
-    the sensor's child, so MuJoCo's ``force``/``torque`` sensors on the site read the wrench the arm
-    side exerts on the cutter (``era_common.model.SceneModel.wrist_wrench``).
+    tool flange (``END_EFFECTOR_LENGTH_M`` along link 6's axis), axes those of frame n. The tool in
+    hand is welded to that site (``tools_xml``), so MuJoCo's ``force``/``torque`` sensors on it read the
+    wrench the arm side exerts on the tool through the weld (``era_common.model.SceneModel.wrist_wrench``).
     """
-    a6 = DH_TABLE[5].a_m
     x0 = -END_EFFECTOR_LENGTH_M
-    tool = pad + indent * 2
-    T6 = child_transform(5)
     return [
         f'{pad}<body name="{WRIST_BODY}">',
         f'{pad}{indent}<site name="{WRIST_SITE}" pos="{fmt([x0, 0, 0])}" size="0.012" rgba="0.9 0.6 0.1 1"/>',
-        f'{pad}{indent}<body name="cutter">',
-        f"{tool}{inertial_xml(inertials['cutter'])}",
-        f'{tool}<geom class="visual" mesh="cutter" material="blade"/>',
-        f'{tool}<geom class="collision" type="box" size="0.05 0.045 0.055" pos="{fmt([x0 - 0.05, 0, 0])}"/>',
-        f'{tool}<geom name="blade" class="collision" type="cylinder" '
-        f'size="{BLADE_RADIUS_M} {BLADE_THICKNESS_M / 2}" pos="{fmt([a6 + BLADE_RADIUS_M, 0, 0])}" zaxis="0 1 0"/>',
-        f'{tool}<site name="tool_tip" pos="{fmt(T6[:3, 3])}" quat="{fmt(quat_wxyz(T6[:3, :3]))}" size="0.01"/>',
-        f"{pad}{indent}</body>",
         f"{pad}</body>",
     ]
+
+
+def tool_body_lines(tool: ToolSpec, inertial: Inertial, world_T_mount: np.ndarray, pad: str) -> list[str]:
+    """One tool: a free body whose frame is its mount frame, placed at ``world_T_mount``; its mesh,
+    collision shapes, mount and tip sites, and its camera if it has one."""
+    inner = pad + "    "
+    tip = [-tool.length_m, 0.0, 0.0]
+    lines = [
+        f'{pad}<body name="{tool.name}" childclass="era" pos="{fmt(world_T_mount[:3, 3])}" '
+        f'quat="{fmt(quat_wxyz(world_T_mount[:3, :3]))}">',
+        f'{inner}<freejoint name="{tool.name}_free"/>',
+        f"{inner}{inertial_xml(inertial)}",
+        f'{inner}<geom class="visual" mesh="{tool.name}" material="{"blade" if tool.name == "cutter" else "tool"}"/>',
+    ]
+    if tool.name == "cutter":
+        lines += [
+            f'{inner}<geom class="collision" type="box" size="0.05 0.045 0.055" pos="{fmt([-0.05, 0, 0])}"/>',
+            f'{inner}<geom name="blade" class="collision" type="cylinder" '
+            f'size="{BLADE_RADIUS_M} {BLADE_THICKNESS_M / 2}" pos="{fmt([tip[0] + BLADE_RADIUS_M, 0, 0])}" '
+            f'zaxis="0 1 0"/>',
+        ]
+    else:
+        axis = fmt([-0.03, 0, 0, tip[0] + 0.04, 0, 0])
+        lines.append(f'{inner}<geom class="collision" type="capsule" size="0.05" fromto="{axis}"/>')
+    lines += [
+        f'{inner}<site name="{tool.mount_site}" size="0.008" rgba="0.2 0.8 0.2 1"/>',
+        f'{inner}<site name="{tool.tip_site}" pos="{fmt(tip)}" size="0.01"/>',
+    ]
+    if tool.camera is not None:
+        # MuJoCo's camera looks along its -z: z along +x_n looks along the tool axis, image up z_n.
+        lines.append(f'{inner}<camera name="{tool.camera}" pos="{fmt(tip)}" fovy="50" xyaxes="0 1 0 0 0 1"/>')
+    lines.append(f"{pad}</body>")
+    return lines
+
+
+def tools_xml(inertials: dict[str, Inertial]) -> str:
+    """The MJCF text of the tool box and the tools (``era_tools.xml``, included by ``scene.xml``).
+
+    The box is a fixed body (a strut from the servicer's +X face, a tray, a cradle ring per slot) with a
+    site per slot (the slot's frame). Each tool is a free body, placed in its slot; two welds hold it:
+    ``hold_<tool>`` (the flange site ``wrist_ft`` to the tool's mount site) and ``stow_<tool>`` (its
+    slot's site to its mount site). The file has every tool stowed (its ``qpos0`` in its slot, the stow
+    welds on), a state that holds as it is; ``SceneModel.place_tools`` (the sim's reset) then takes
+    ``DEFAULT_TOOL`` into hand. The tools do not collide with the box (``<exclude>``): stowing is the
+    interface's, not the contacts'.
+    """
+    box = TOOL_BOX
+    center = np.asarray(box.center_m)
+    half = np.asarray(box.half_extent_m)
+    slot_quat = fmt(quat_wxyz(box.world_R_slot))
+    strut_from = np.array([0.7, -0.5, -0.4])
+    strut_to = center + np.array([-half[0], 0.0, -half[2] / 2])
+    spacecraft = 'contype="0" conaffinity="1" group="1" density="0"'  # scene.xml's spacecraft class, written out
+    lines = [
+        '    <body name="tool_box" pos="0 0 0">',
+        f'      <geom name="tool_box_strut" type="capsule" size="0.04" '
+        f'fromto="{fmt(np.concatenate([strut_from, strut_to]))}" {spacecraft} material="tool_box"/>',
+        f'      <geom name="tool_box_tray" type="box" size="{fmt(half)}" pos="{fmt(center)}" {spacecraft} '
+        'material="tool_box"/>',
+    ]
+    for tool in TOOLS:
+        p = np.asarray(box.slot_positions_m[tool.slot])
+        lines.append(f'      <site name="{tool.slot}" pos="{fmt(p)}" quat="{slot_quat}" size="0.01"/>')
+        ring = p - np.array([0.0, 0.0, 0.04])
+        lines.append(
+            f'      <geom name="{tool.slot}_cradle" type="cylinder" size="0.09 0.01" pos="{fmt(ring)}" '
+            'contype="0" conaffinity="0" group="1" density="0" material="tool_box"/>'
+        )
+    lines.append("    </body>")
+    for tool in TOOLS:
+        lines += tool_body_lines(tool, inertials[tool.name], box.world_T_slot(tool.slot), "    ")
+    welds = []
+    for tool in TOOLS:
+        for name, site1, active in ((tool.hold_weld, WRIST_SITE, False), (tool.stow_weld, tool.slot, True)):
+            welds.append(
+                f'    <weld name="{name}" site1="{site1}" site2="{tool.mount_site}" active="{str(active).lower()}" '
+                f'solref="{fmt(WELD_SOLREF)}" solimp="{fmt(WELD_SOLIMP)}"/>'
+            )
+    excludes = "\n".join(f'    <exclude body1="{t.name}" body2="tool_box"/>' for t in TOOLS)
+    meshes = "\n".join(f'    <mesh name="{t.name}" file="{t.name}.stl"/>' for t in TOOLS)
+    body_text = "\n".join(lines)
+    weld_text = "\n".join(welds)
+    return f"""<!-- GENERATED by era_common/assets/build.py from era_common/tools.py. Do not edit. -->
+<mujoco model="era_tools">
+  <asset>
+    <material name="tool" rgba="0.62 0.64 0.68 1" specular="0.5"/>
+    <material name="tool_box" rgba="0.3 0.32 0.36 1" specular="0.2"/>
+{meshes}
+  </asset>
+
+  <worldbody>
+{body_text}
+  </worldbody>
+
+  <equality>
+{weld_text}
+  </equality>
+
+  <contact>
+{excludes}
+  </contact>
+</mujoco>
+"""
 
 
 def arm_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAMERAS) -> str:
@@ -241,7 +394,7 @@ def arm_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAME
         )
         if name == "link6":
             lines += camera_lines(cameras, inner)
-            lines += wrist_sensor_lines(inertials, inner, indent)
+            lines += wrist_sensor_lines(inner, indent)
     for i in reversed(range(6)):
         lines.append(f"{indent * (i + 1)}</body>")
     bodies = "\n".join(lines)
@@ -301,13 +454,15 @@ def arm_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAME
 
 
 def build(out_dir: Path = ASSETS_DIR, cameras: Sequence[CameraSpec] = CAMERAS) -> dict[str, Inertial]:
-    """Write the meshes and ``era_arm.xml`` (with ``cameras``) into ``out_dir``; return the inertials."""
+    """Write the meshes, ``era_arm.xml`` (with ``cameras``) and ``era_tools.xml`` into ``out_dir``; return
+    the inertials."""
     (out_dir / "meshes").mkdir(parents=True, exist_ok=True)
     inertials = {}
-    for name, mesh in link_meshes().items():
+    for name, mesh in (link_meshes() | tool_meshes()).items():
         mesh.export(out_dir / "meshes" / f"{name}.stl")
-        inertials[name] = inertial_of(mesh, LINK_MASS_KG[name])
+        inertials[name] = inertial_of(mesh, BODY_MASS_KG[name])
     (out_dir / "era_arm.xml").write_text(arm_xml(inertials, cameras))
+    (out_dir / "era_tools.xml").write_text(tools_xml(inertials))
     return inertials
 
 

@@ -26,7 +26,6 @@
     <mesh name="link4" file="link4.stl"/>
     <mesh name="link5" file="link5.stl"/>
     <mesh name="link6" file="link6.stl"/>
-    <mesh name="cutter" file="cutter.stl"/>
   </asset>
 
   <worldbody>
@@ -67,13 +66,6 @@
                             <geom class="visual" type="box" size="0.03 0.025 0.025" pos="-0.42 -0.09 -0.19" material="camera"/>
                             <body name="wrist_ft">
                                 <site name="wrist_ft" pos="-0.577 0 0" size="0.012" rgba="0.9 0.6 0.1 1"/>
-                                <body name="cutter">
-                                    <inertial pos="-0.633908088 1.98873582e-18 -6.50521303e-18" mass="0.0192" fullinertia="3.06903765e-05 5.11538993e-05 4.4510784e-05 8.06163167e-22 -1.18721268e-20 3.84162236e-22"/>
-                                    <geom class="visual" mesh="cutter" material="blade"/>
-                                    <geom class="collision" type="box" size="0.05 0.045 0.055" pos="-0.627 0 0"/>
-                                    <geom name="blade" class="collision" type="cylinder" size="0.06 0.001" pos="-0.777 0 0" zaxis="0 1 0"/>
-                                    <site name="tool_tip" pos="-0.837 -0 0" quat="1 0 0 0" size="0.01"/>
-                                </body>
                             </body>
                         </body>
                     </body>

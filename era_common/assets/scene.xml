@@ -3,6 +3,8 @@
      Numbers and their sources: assets/README.md. -->
 <mujoco model="era_servicing_scene">
   <include file="era_arm.xml"/>
+  <!-- The tool box on the servicing satellite and the tools, each held on the flange or in its slot by a weld. -->
+  <include file="era_tools.xml"/>
 
   <compiler angle="radian" autolimits="true"/>
   <!-- Low gravity as in the seed's Gazebo world (seed section 2.4); 2 ms step. -->

@@ -72,6 +72,16 @@ class JointInfo(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
+class ToolInfo(Message):
+    """One tool of ``P/sim/info`` (``era_common.tools``): its name, its slot, its mass, what it can do."""
+
+    name: Name = wire(doc="the wire name (P/tc/tool, P/tm/tool)")
+    slot: Name = wire(doc="its slot in the tool box")
+    mass_kg: float = wire(doc="its mass (kg)")
+    capabilities: tuple[Name, ...] = wire(doc="what it can do: cut, grasp, inspect")
+
+
+@dataclass(frozen=True, kw_only=True)
 class DHRow(Message):
     """One row of the arm's standard Denavit-Hartenberg table (``era_common.kinematics.DH_TABLE``)."""
 
@@ -180,6 +190,13 @@ class SimInfo(Message):
     wrench: WrenchInfo | None = wire(
         doc="the wrist force/torque sensor (P/tm/wrench): its frame, rate, noise and onboard limit; absent from "
         "servers before it was added",
+        required=False,
+    )
+    tools: tuple[ToolInfo, ...] | None = wire(
+        doc="the tools the arm can hold, in slot order; absent from servers before tools", required=False
+    )
+    tool_in_hand: Name | None = wire(
+        doc="the tool on the flange now, or null (none: during a change); absent from servers before tools",
         required=False,
     )
 

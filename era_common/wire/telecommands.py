@@ -272,6 +272,22 @@ class ToolPoseCommand(TelecommandMessage):
 
 
 @dataclass(frozen=True, kw_only=True)
+class ToolChangeCommand(TelecommandMessage):
+    """``P/tc/tool`` change: put the tool in hand into its slot and take ``tool`` from its own, onboard
+    (``era_common.tool_change``); checked first (a known tool, not the one in hand, its slot reachable)."""
+
+    key: ClassVar[str] = "tool"
+    action: ClassVar[str] = "change"
+
+    action_name: Literal["change"] = wire("action", default="change")
+    tool: Name = wire(doc="the tool to take (P/sim/info tools[].name)")
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> ToolChangeCommand:
+        return cls(**header, tool=obj["tool"])
+
+
+@dataclass(frozen=True, kw_only=True)
 class StopCommand(TelecommandMessage):
     """``P/tc/stop``: brake to a hold. Accepted from anyone at any time: a stop only makes the arm safer."""
 
@@ -327,7 +343,9 @@ class TelecommandRegistry:
 
 
 #: The contract's telecommands (docs/protocol.md).
-TELECOMMANDS = TelecommandRegistry([JointsCommand, CutStartCommand, CutAbortCommand, StopCommand, ToolPoseCommand])
+TELECOMMANDS = TelecommandRegistry(
+    [JointsCommand, CutStartCommand, CutAbortCommand, StopCommand, ToolPoseCommand, ToolChangeCommand]
+)
 CUT_ACTIONS = TELECOMMANDS.actions("cut")
 
 Telecommand = TelecommandMessage

@@ -57,6 +57,7 @@ MAX_TASK_BYTES = 16 * 1024
 MAX_EVENT_BYTES = 64 * 1024
 MAX_BLANKET_BYTES = 2 * 1024 * 1024
 MAX_WRENCH_BYTES = 4 * 1024
+MAX_TOOL_BYTES = 4 * 1024
 #: Camera frames: the JPEG bytes and the attachment (the image sides' cap is the message's).
 MAX_JPEG_BYTES = 8 * 1024 * 1024
 MAX_ATTACHMENT_BYTES = 1024
@@ -116,7 +117,7 @@ class JointStates(Telemetry):
     velocity_rad_s: JointVector = wire("velocity", "joint rates (rad/s)")
     effort_nm: JointVector = wire("effort", "joint torques (N·m)")
     target_rad: JointVector = wire("target", "where the arm is going (rad)")
-    tool: ToolPose = wire(doc="blade tip in the world frame")
+    tool: ToolPose = wire(doc="the tip of the tool in hand (the blade tip: the cutter) in the world frame")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -155,7 +156,7 @@ class TaskStatus(Telemetry):
     kind: ClassVar[str] = "task"
     max_bytes: ClassVar[int] = MAX_TASK_BYTES
 
-    task: Name = wire(doc='the task: "cut"')
+    task: Name = wire(doc='the task: "cut" or "tool_change"')
     state: Name = wire(doc="idle, approach, cutting, retract, done, aborted, failed")
     progress: float = wire(doc="planned time of the task passed, 0..1")
     cut_length_m: float = wire(doc="cut so far (m)")
@@ -269,9 +270,44 @@ class Event(Telemetry):
         return None
 
 
+@dataclass(frozen=True, kw_only=True)
+class ToolMisalignment(Message):
+    """The last capture or stow the tool interface tried: how far apart its two frames were (the flange
+    and the tool's mount for a capture; the tool's mount and its slot for a stow) and whether that was
+    inside the capture envelope (then the weld took the tool; otherwise nothing moved)."""
+
+    tool: Name = wire(doc="the tool it concerned")
+    action: Literal["capture", "stow"] = wire(reads_as=Name, doc="capture: onto the flange; stow: into its slot")
+    position_m: float = wire(doc="distance between the two frames' origins (m)")
+    angle_deg: float = wire(doc="angle of the rotation between the two frames (deg)")
+    within: bool = wire(doc="inside the capture envelope: the weld took the tool")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ToolState(Telemetry):
+    """``P/tm/tool``: the tool in hand and the tool box's slots (on every change and at 1 Hz)."""
+
+    kind: ClassVar[str] = "tool"
+    max_bytes: ClassVar[int] = MAX_TOOL_BYTES
+
+    in_hand: Name | None = wire(doc="the tool on the flange, or null (none: during a change)")
+    slots: dict[str, Any] = wire(doc="each slot of the tool box: the tool stowed in it, or null (its tool is in hand)")
+    misalignment: ToolMisalignment | None = wire(
+        doc="the last capture or stow tried since the start or the last reset, or null"
+    )
+
+    @staticmethod
+    def wire_checks(obj: dict, path: str) -> str | None:
+        """What the type cannot say: every slot holds a tool's name or null."""
+        for slot, tool in obj["slots"].items():
+            if tool is not None and not (isinstance(tool, str) and 0 < len(tool) <= 64 and tool.isprintable()):
+                return f"'slots.{shown(slot, 40)}' must be a tool name or null"
+        return None
+
+
 #: Every telemetry message, by its key after ``P/tm/``.
 TELEMETRY: dict[str, type[Telemetry]] = {
-    cls.kind: cls for cls in (JointStates, CameraAttachment, TaskStatus, BlanketState, Event, Wrench)
+    cls.kind: cls for cls in (JointStates, CameraAttachment, TaskStatus, BlanketState, Event, Wrench, ToolState)
 }
 
 
