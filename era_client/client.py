@@ -64,6 +64,7 @@ from era_common.wire import (
     SimInfo,
     StopCommand,
     TelecommandMessage,
+    ToolChangeCommand,
     ToolPoseCommand,
     dumps,
     read_reply,
@@ -649,7 +650,13 @@ class TeleopClient:
         )
 
     def abort_cut(self) -> int:
+        """Abort the running task (a cut retracts; a tool change backs out along the slot's axis); the ``seq``."""
         return self._send(CutAbortCommand)
+
+    def change_tool(self, tool: str) -> int:
+        """Change tools onboard (``P/tc/tool`` change): stow the tool in hand, take ``tool``; the ``seq``.
+        Progress on ``P/tm/task`` (``task`` ``tool_change``), the result on ``P/tm/tool``."""
+        return self._send(ToolChangeCommand, tool=tool)
 
     def sent_commands(self, in_flight_only: bool = False) -> list[SentCommand]:
         """Commands sent by this client (oldest first); ``in_flight_only``: not yet answered."""

@@ -3,8 +3,9 @@ whole of a straight line (its IK continuation, joint limits, conditioning, clear
 
 Onboard (``sim_server.tool_pose``) these decide whether a ``tool_pose`` is accepted; a ground program
 may run the same checks to preview one (this module is shared for that reason, as ``era_common.cut``).
-World frame = the arm base D-H frame 0; m, m/s, rad, rad/s, s. ``world_T_tool`` is the blade-tip frame
-n (``era_common.kinematics``: the blade along ``-x_n``).
+World frame = the arm base D-H frame 0; m, m/s, rad, rad/s, s. ``world_T_tool`` is frame n
+(``era_common.kinematics``): the tip of the tool in hand, ``tool_length_m`` beyond the flange (default
+the cutter's blade tip, the blade along ``-x_n``; 0: the flange itself, as a tool change moves it).
 
 A failed check raises ``ToolMoveInfeasible`` whose message names the field it is about (``position``,
 ``wxyz``, ``joints``) and, on a line, where along it the check failed (the fraction of the line).
@@ -21,6 +22,7 @@ import numpy as np
 from era_common.collision import ClearanceChecker
 from era_common.cut.params import LIMIT_MARGIN_RAD, MIN_SIGMA
 from era_common.kinematics import (
+    CUTTER_LENGTH_M,
     JOINT_LOWER_RAD,
     JOINT_UPPER_RAD,
     MAX_REACH_M,
@@ -89,11 +91,12 @@ class LineMove:
     angular_speed_radps: float
     limited_by: str | None
     q_samples_rad: tuple[np.ndarray, ...]
+    tool_length_m: float = CUTTER_LENGTH_M
 
 
-def pose_miss(world_T_goal: np.ndarray, q_rad) -> tuple[float, float]:
-    """(position miss (m), rotation miss (rad)) of ``q_rad``'s blade tip from ``world_T_goal``."""
-    world_T_tool = forward_kinematics(q_rad)
+def pose_miss(world_T_goal: np.ndarray, q_rad, tool_length_m: float = CUTTER_LENGTH_M) -> tuple[float, float]:
+    """(position miss (m), rotation miss (rad)) of ``q_rad``'s tool tip from ``world_T_goal``."""
+    world_T_tool = forward_kinematics(q_rad, tool_length_m)
     miss_m = float(np.linalg.norm(world_T_goal[:3, 3] - world_T_tool[:3, 3]))
     return miss_m, rotation_angle(world_T_goal[:3, :3], world_T_tool[:3, :3])
 
@@ -116,8 +119,10 @@ def _ik_failure(found: IkResult) -> str:
     return f"the closest solution is {_miss_text(found.position_error_m, found.rotation_error_rad)}{limits}"
 
 
-def solve_joint_move(world_T_goal: np.ndarray, q_seed_rad, joints_rad=None) -> JointMove:
-    """The joint goal of a joint path to ``world_T_goal``.
+def solve_joint_move(
+    world_T_goal: np.ndarray, q_seed_rad, joints_rad=None, tool_length_m: float = CUTTER_LENGTH_M
+) -> JointMove:
+    """The joint goal of a joint path to ``world_T_goal`` (frame n ``tool_length_m`` beyond the flange).
 
     With ``joints_rad`` (the sender's solution, within the limits already): checked by forward
     kinematics to ``JOINTS_POSITION_TOL_M`` and ``JOINTS_ROTATION_TOL_RAD`` and used as it is. Without:
@@ -132,7 +137,7 @@ def solve_joint_move(world_T_goal: np.ndarray, q_seed_rad, joints_rad=None) -> J
     world_T_goal = np.asarray(world_T_goal, dtype=float)
     if joints_rad is not None:
         q = np.asarray(joints_rad, dtype=float)
-        miss_m, miss_rad = pose_miss(world_T_goal, q)
+        miss_m, miss_rad = pose_miss(world_T_goal, q, tool_length_m)
         if miss_m > JOINTS_POSITION_TOL_M or miss_rad > JOINTS_ROTATION_TOL_RAD:
             raise ToolMoveInfeasible(
                 f"'joints' do not reach the pose: {_miss_text(miss_m, miss_rad)} (tolerance "
@@ -140,11 +145,11 @@ def solve_joint_move(world_T_goal: np.ndarray, q_seed_rad, joints_rad=None) -> J
             )
         return JointMove(q.copy(), "joints")
     _check_in_reach(world_T_goal)
-    near = solve_ik_near(world_T_goal, q_seed_rad)
+    near = solve_ik_near(world_T_goal, q_seed_rad, tool_length_m=tool_length_m)
     if near.reached:
         return JointMove(near.q_rad, "near")
     try:
-        q = inverse_kinematics(world_T_goal, q0=q_seed_rad, restarts=JOINT_IK_RESTARTS)
+        q = inverse_kinematics(world_T_goal, q0=q_seed_rad, restarts=JOINT_IK_RESTARTS, tool_length_m=tool_length_m)
     except UnreachableError:
         raise ToolMoveInfeasible(
             f"'position' and 'wxyz' are out of reach within the joint limits: {_ik_failure(near)}"
@@ -165,8 +170,10 @@ def plan_line_move(
     angular_speed_radps: float,
     velocity_limit_radps,
     checker: ClearanceChecker | None = None,
+    tool_length_m: float = CUTTER_LENGTH_M,
 ) -> LineMove:
-    """Check the straight line from ``q_start_rad``'s blade tip to ``world_T_goal`` and time it.
+    """Check the straight line from ``q_start_rad``'s tool tip (frame n, ``tool_length_m`` beyond the
+    flange; default the blade tip) to ``world_T_goal`` and time it.
 
     Samples at most ``LINE_STEP_M`` and ``LINE_STEP_RAD`` apart are solved by ``solve_ik_near``, each
     seeded with the one before (the continuation the resolved-rate motion follows); every one must
@@ -184,7 +191,7 @@ def plan_line_move(
     world_T_goal = np.asarray(world_T_goal, dtype=float)
     _check_in_reach(world_T_goal)
     q_start = np.asarray(q_start_rad, dtype=float)
-    world_T_start = forward_kinematics(q_start)
+    world_T_start = forward_kinematics(q_start, tool_length_m)
     p0, R0 = world_T_start[:3, 3], world_T_start[:3, :3]
     p1, R1 = world_T_goal[:3, 3], world_T_goal[:3, :3]
     length_m = float(np.linalg.norm(p1 - p0))
@@ -196,7 +203,7 @@ def plan_line_move(
         where = f"at {s:.0%} of the line"
         world_T_s = np.eye(4)
         world_T_s[:3, :3], world_T_s[:3, 3] = slerp_matrix(R0, R1, s), p0 + s * (p1 - p0)
-        found = solve_ik_near(world_T_s, q)
+        found = solve_ik_near(world_T_s, q, tool_length_m=tool_length_m)
         if not found.reached:
             raise ToolMoveInfeasible(f"'position' and 'wxyz': the line leaves the reach {where}: {_ik_failure(found)}")
         q = found.q_rad
@@ -206,7 +213,7 @@ def plan_line_move(
                 f"'position' and 'wxyz': the line takes joint{joint + 1} to {q[joint]:+.3f} rad {where}, "
                 f"within {LIMIT_MARGIN_RAD} rad of its limit"
             )
-        sigma = float(np.linalg.svd(forward_kinematics_and_jacobian(q)[1], compute_uv=False)[-1])
+        sigma = float(np.linalg.svd(forward_kinematics_and_jacobian(q, tool_length_m)[1], compute_uv=False)[-1])
         if sigma < MIN_SIGMA:
             raise ToolMoveInfeasible(
                 f"'position' and 'wxyz': the line passes near a singularity {where} "
@@ -244,4 +251,5 @@ def plan_line_move(
         angular_speed_radps=angle_rad / cruise_s,
         limited_by=limiter if limiter.startswith("joint") else None,
         q_samples_rad=tuple(samples),
+        tool_length_m=tool_length_m,
     )

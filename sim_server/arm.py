@@ -26,10 +26,9 @@ the slots on the sim's own copy of the model, a model error the ground does not 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Protocol
-
-import copy
 
 import mujoco
 import numpy as np

@@ -72,6 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="a feature of the blanket the ground does not know, in blanket coordinates (m from its centre along "
         "u, v): hard_point,U,V,RADIUS (a fastener under it) or seam,U1,V1,U2,V2,WIDTH (a taped seam) (repeatable)",
     )
+    sim.add_argument(
+        "--tool-misalign",
+        default=None,
+        metavar="MM,DEG[,SEED]",
+        help="a model error on purpose: every slot of the tool box stands MM millimetres and DEG degrees off its "
+        "nominal pose (directions drawn per slot from SEED, default 0); the ground does not know. The capture "
+        "envelope is 5 mm and 2 degrees (era_common/tools.py)",
+    )
     add_wrench_arguments(parser)
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
@@ -111,6 +119,15 @@ def blanket_features_from_args(texts: list[str]) -> tuple:
     return features_from_flags(texts, SceneModel().blanket)
 
 
+def tool_misalign_from_args(text: str | None):
+    """The ``--tool-misalign`` value (None: none); ValueError naming the flag."""
+    if text is None:
+        return None
+    from sim_server.tool_interface import ToolMisalign
+
+    return ToolMisalign.parse(text)
+
+
 def camera_render_from_args(args: argparse.Namespace) -> RenderSettings:
     """The cameras' ``RenderSettings`` from ``--camera-antialias`` and ``--camera-jpeg-quality`` (taken
     as text, so a bad value is one line naming the flag); ValueError naming the flag."""
@@ -142,6 +159,7 @@ def config_from_args(args: argparse.Namespace):
         joint_offset_rad=joint_offsets_rad(args.joint_offset),
         wrench=wrench_from_args(args),
         blanket_features=blanket_features_from_args(args.blanket_feature),
+        tool_misalign=tool_misalign_from_args(args.tool_misalign),
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )

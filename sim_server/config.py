@@ -13,6 +13,7 @@ from era_common.wrench_settings import WrenchSettings
 from era_common.zenoh_session import ZenohOptions
 from sim_server.blanket_features import BlanketFeature
 from sim_server.cutting_force import DEFAULT_MATERIAL, BlanketMaterial
+from sim_server.tool_interface import ToolMisalign
 
 MAX_JOINT_OFFSET_RAD = np.radians(10.0)  # a model error to study, not a different arm
 
@@ -44,6 +45,9 @@ class ServerConfig:
     #: Seams and hard points (``era-sim --blanket-feature``), onboard only: ``P/sim/info`` does not carry
     #: them, the ground learns of them through the wrist sensor (``sim_server.blanket_features``).
     blanket_features: tuple[BlanketFeature, ...] = ()
+    #: The tool box's slots off their nominal poses on purpose (``era-sim --tool-misalign``), onboard only:
+    #: the ground and the onboard planner aim at the nominal slots (``sim_server.tool_interface``). None: none.
+    tool_misalign: ToolMisalign | None = None
 
     def __post_init__(self):
         if not self.speed > 0:

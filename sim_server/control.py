@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from era_common.kinematics import (
+    CUTTER_LENGTH_M,
     N_JOINTS,
     AdaptiveDamping,
     adaptive_damping,
@@ -144,6 +145,7 @@ class TipMotion:
         base_R_tool: orientation held (base frame).
         q_start: the setpoint at the start (rad).
         position_gain_per_s, rotation_gain_per_s: the tracking gains.
+        tool_length_m: where the tracked tip is, beyond the flange (m; default the cutter's blade tip).
     """
 
     duration_s: float
@@ -155,8 +157,10 @@ class TipMotion:
         q_start,
         position_gain_per_s: float = TRACKING_GAIN_PER_S,
         rotation_gain_per_s: float = TRACKING_GAIN_PER_S,
+        tool_length_m: float = CUTTER_LENGTH_M,
     ):
         self.p0_m = np.asarray(p0_m, dtype=float)
+        self.tool_length_m = tool_length_m
         self.base_R_tool = np.asarray(base_R_tool, dtype=float)
         self.position_gain_per_s = position_gain_per_s
         self.rotation_gain_per_s = rotation_gain_per_s
@@ -192,6 +196,7 @@ class TipMotion:
             self.rotation_gain_per_s,
             damping=self._damping,
             w_ref_radps=w_ref,
+            tool_length_m=self.tool_length_m,
         )
         return self.q.copy(), qdot
 
@@ -212,6 +217,7 @@ class LineMotion(TipMotion):
         q_start: setpoint at ``start_m`` (rad).
         ramp_s: the speed rises and falls along a half-cosine over ``ramp_s`` at each end (no
             acceleration step for the PID to chase); the cruise is at ``speed_mps``. See ``line_timing``.
+        tool_length_m: where the tip on the line is, beyond the flange (m; default the blade tip).
     """
 
     start_m: np.ndarray
@@ -223,6 +229,7 @@ class LineMotion(TipMotion):
     rotation_gain_per_s: float = TRACKING_GAIN_PER_S
     ramp_s: float = LINE_RAMP_S
     elapsed_s: float = 0.0
+    tool_length_m: float = CUTTER_LENGTH_M
 
     def __post_init__(self):
         self.start_m = np.asarray(self.start_m, dtype=float)
@@ -276,18 +283,20 @@ def resolved_rate_step(
     *,
     damping: Callable[[np.ndarray], float] = adaptive_damping,
     w_ref_radps: np.ndarray | None = None,
+    tool_length_m: float = CUTTER_LENGTH_M,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One closed-loop resolved-rate step of the setpoint ``q`` (seed eq. 3.21-3.22).
 
     ``qdot = J(q)^-1 [v_ref + k_p (p_ref - p(q)); w_ref + k_r rot_err(base_R_tool, R(q))]``, damped near
     singularities, then ``q + qdot dt``. Base frame, m, m/s, rad, rad/s. ``damping`` gives the damping of a
     Jacobian (``adaptive_damping``; a motion passes its own ``AdaptiveDamping``, the same values cheaper);
-    ``w_ref_radps`` the reference's angular velocity (None: an orientation held still, ``w_ref = 0``).
+    ``w_ref_radps`` the reference's angular velocity (None: an orientation held still, ``w_ref = 0``);
+    ``tool_length_m`` where the tip tracked is, beyond the flange (default the cutter's blade tip).
 
     Returns:
         (new q, qdot).
     """
-    base_T_tool, jac = forward_kinematics_and_jacobian(q)
+    base_T_tool, jac = forward_kinematics_and_jacobian(q, tool_length_m)
     v = v_ref_mps + position_gain_per_s * (p_ref_m - base_T_tool[:3, 3])
     w = rotation_gain_per_s * rotation_error(base_R_tool, base_T_tool[:3, :3])
     if w_ref_radps is not None:

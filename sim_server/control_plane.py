@@ -12,6 +12,7 @@ import zenoh
 
 from era_common.kinematics import DH_TABLE, JOINT_NAMES
 from era_common.model import WRIST_SITE, SceneModel
+from era_common.tools import TOOLS
 from era_common.wire import (
     PROTOCOL_VERSION,
     AuthorityReply,
@@ -24,6 +25,7 @@ from era_common.wire import (
     Rejected,
     RenderInfo,
     SimInfo,
+    ToolInfo,
     WrenchInfo,
     dumps,
     parse_authority_request,
@@ -65,6 +67,8 @@ class ControlPlane:
     cameras_active: Callable[[], bool]
     render_info: Callable[[], RenderInfo | None]
     real_time_factor: Callable[[], float]
+    #: The tool on the flange now, or None (``P/sim/info`` ``tool_in_hand``).
+    tool_in_hand: Callable[[], str | None] = lambda: None
     _reset_requested: threading.Event = field(default_factory=threading.Event, init=False, repr=False)
 
     def declare(self, session: zenoh.Session) -> list:
@@ -175,6 +179,10 @@ class ControlPlane:
             link_stats=self.link.stats(),
             render=self.render_info() if self.cameras_active() else None,
             wrench=self._wrench_info(),
+            tools=tuple(
+                ToolInfo(name=t.name, slot=t.slot, mass_kg=t.mass_kg, capabilities=t.capabilities) for t in TOOLS
+            ),
+            tool_in_hand=self.tool_in_hand(),
         ).to_json()
 
     def _wrench_info(self) -> WrenchInfo | None:

@@ -1,6 +1,6 @@
-"""What each valid telecommand does to the arm: one executor per command class, a cut or a tool pose
-planned off the physics thread and answered when its planning ends, and the commands that supersede
-that plan."""
+"""What each valid telecommand does to the arm: one executor per command class, a cut, a tool pose or a
+tool change planned off the physics thread and answered when its planning ends, and the commands that
+supersede that plan."""
 
 from __future__ import annotations
 
@@ -13,12 +13,23 @@ import numpy as np
 
 from era_common.cut import CutInfeasible, plan_cut
 from era_common.model import SceneModel
-from era_common.wire import CutAbortCommand, CutStartCommand, JointsCommand, Rejected, StopCommand, ToolPoseCommand
+from era_common.tool_change import ToolChangeInfeasible, plan_tool_change
+from era_common.tools import CUT, TOOLS
+from era_common.wire import (
+    CutAbortCommand,
+    CutStartCommand,
+    JointsCommand,
+    Rejected,
+    StopCommand,
+    ToolChangeCommand,
+    ToolPoseCommand,
+)
 from era_common.wire.telecommands import Telecommand
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
 from sim_server.cut import CutTask
 from sim_server.task_slot import TaskSlot
+from sim_server.tool_change import ToolChangeTask
 from sim_server.tool_pose import ToolPoseMoves
 
 log = logging.getLogger("era.sim")
@@ -26,10 +37,12 @@ log = logging.getLogger("era.sim")
 
 @dataclass(frozen=True)
 class PendingPlan:
-    """A valid cut start or tool pose whose plan is being computed off the physics thread."""
+    """A valid cut start, tool pose or tool change whose plan is being computed off the physics thread;
+    ``q_from``: the setpoint it was planned from (a task must start from there)."""
 
-    cmd: CutStartCommand | ToolPoseCommand
+    cmd: CutStartCommand | ToolPoseCommand | ToolChangeCommand
     future: Future
+    q_from: np.ndarray | None = None
 
 
 class CommandDispatcher:
@@ -97,12 +110,45 @@ class CommandDispatcher:
         self._tasks.task.abort()
         return "tc/cut abort accepted: retracting"
 
+    def _check_no_task(self) -> None:
+        """A task (a cut, a tool change) starts only when none runs and none is being planned."""
+        task = self._tasks.task
+        if self._tasks.running:
+            kind = "a tool change" if isinstance(task, ToolChangeTask) else "a cut"
+            raise Rejected(f"{kind} is already running (state {task.state}, {task.phase}); abort it first")
+        if self._pending is not None and isinstance(self._pending.cmd, (CutStartCommand, ToolChangeCommand)):
+            raise Rejected(f"another task is being planned ({self._pending.cmd.label})")
+
+    @execute.register
+    def _execute_tool_change(self, cmd: ToolChangeCommand) -> str | None:
+        # Checked and planned off the physics thread (unknown tool, already in hand, a slot out of reach:
+        # era_common.tool_change), from rest, answered when the planning ends.
+        self._check_no_task()
+        moving = self._tool_moves.moving()
+        if moving is not None:
+            raise Rejected(f"a tool change starts from rest and the arm is moving: {moving}; stop or wait first")
+        self._supersede_pending(cmd)  # a tool pose being checked
+        sim = self._sim
+        q_now = np.array(sim.q_target, dtype=float)
+        future = self._planner.submit(
+            plan_tool_change,
+            self._scene,
+            cmd.tool,
+            sim.tools.in_hand,
+            q_now,
+            sim.shaper.velocity_limit_radps.copy(),
+            sim.shaper.accel_limit_radps2.copy(),
+        )
+        self._pending = PendingPlan(cmd, future, q_now)
+        return None
+
     @execute.register
     def _execute_cut_start(self, cmd: CutStartCommand) -> str | None:
-        if self._tasks.running:
-            raise Rejected(f"a cut is already running (state {self._tasks.task.state}); abort it first")
-        if self._pending is not None and isinstance(self._pending.cmd, CutStartCommand):
-            raise Rejected("another cut is being planned")
+        self._check_no_task()
+        in_hand = self._sim.tools.in_hand
+        cutters = [t.name for t in TOOLS if CUT in t.capabilities]
+        if in_hand not in cutters:
+            raise Rejected(f"the cut needs the {' or the '.join(cutters)}; in hand: {in_hand or 'none'}")
         self._supersede_pending(cmd)  # a tool pose being checked
         # Planning takes a few tenths of a second: off the physics thread, answered when done.
         q_now = self._sim.q
@@ -120,8 +166,35 @@ class CommandDispatcher:
         self._pending = None
         if isinstance(pending.cmd, ToolPoseCommand):
             self._finish_tool_pose(pending)
+        elif isinstance(pending.cmd, ToolChangeCommand):
+            self._finish_tool_change(pending)
         else:
             self._finish_cut(pending)
+
+    def _finish_tool_change(self, pending: PendingPlan) -> None:
+        cmd = pending.cmd
+        try:
+            plan = pending.future.result()
+        except ToolChangeInfeasible as exc:
+            self._answers.rejected_command(cmd, f"tool change infeasible: {exc}")
+            return
+        except Exception as exc:  # a planner bug: rejected, the arm holds what it was doing
+            log.exception("%s: the tool change planner failed", cmd.label)
+            self._answers.rejected_command(cmd, f"internal error in the tool change planner ({type(exc).__name__})")
+            return
+        if self._tasks.running or self._sim.tools.in_hand != plan.tool_from:
+            self._answers.rejected_command(cmd, "the arm changed while the tool change was planned; send it again")
+            return
+        moved = float(np.max(np.abs(self._sim.q_target - pending.q_from)))
+        if self._sim.motion is not None or moved > 1e-6:
+            reason = f"the arm moved {moved:.3g} rad while the change was planned; send it again"
+            self._answers.rejected_command(cmd, reason)
+            return
+        task = ToolChangeTask(plan, self._sim)
+        self._sim.start_motion(task)
+        self._tasks.start(task)
+        legs = ", then ".join(f"{leg.action} the {leg.tool}" for leg in plan.legs)
+        self._answers.accepted(cmd, f"{cmd.label} accepted: {legs}, {plan.duration_s:.0f} s planned")
 
     def _finish_tool_pose(self, pending: PendingPlan) -> None:
         cmd = pending.cmd

@@ -23,6 +23,7 @@ from era_common.wire import (
     TaskStatus,
     Telemetry,
     ToolPose,
+    ToolState,
     Wrench,
     dumps,
 )
@@ -31,6 +32,7 @@ from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame
 from sim_server.cut import CutTask
 from sim_server.link import DelayQueue, LatencyLink
+from sim_server.tool_interface import ToolInterface
 from sim_server.wrist_sensor import WristSensor
 
 log = logging.getLogger("era.sim")
@@ -53,6 +55,7 @@ class Downlink:
         self._seq: dict[str, int] = {}
         self._lock = threading.Lock()
         self._published_cuts_version = -1
+        self._published_tool_version = -1
 
     def _numbered(self, key: str, message: Telemetry) -> bytes:
         """``message`` with the next ``seq`` of ``key`` and a stamp, encoded; call with the lock held."""
@@ -105,6 +108,15 @@ class Downlink:
         """Send the cuts in the blanket."""
         self._published_cuts_version = cuts.version
         self.send(self.keys.blanket, BlanketState(cuts_world_m=cuts.to_json()))
+
+    def tool(self, tools: ToolInterface) -> None:
+        """Send the tool in hand and the slots (``P/tm/tool``)."""
+        self._published_tool_version = tools.version
+        self.send(self.keys.tm(ToolState.kind), tools.telemetry())
+
+    def tool_changed(self, tools: ToolInterface) -> bool:
+        """Whether the tools changed (a capture, a stow, a reset, a refusal) since they were last sent."""
+        return tools.version != self._published_tool_version
 
     def blanket_changed(self, cuts: BlanketCuts) -> bool:
         """Whether the blanket was cut further since it was last sent."""

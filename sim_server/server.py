@@ -96,6 +96,7 @@ class SimServer:
             joint_offset_rad=self.config.joint_offset_rad,
             blanket_material=self.config.blanket_material,
             blanket_features=self.config.blanket_features,
+            tool_misalign=self.config.tool_misalign,
         )
         wrench = self.config.wrench
         #: The wrist force/torque sensor (None when ``config.wrench`` is None).
@@ -121,6 +122,7 @@ class SimServer:
             cameras_active=lambda: self.cameras_active,
             render_info=lambda: None if self._camera_rig is None else self._camera_rig.render_info,
             real_time_factor=lambda: self.real_time_factor,
+            tool_in_hand=lambda: self.sim.tools.in_hand,
         )
         self._fail_lock = threading.Lock()
         self._stop = threading.Event()
@@ -145,7 +147,7 @@ class SimServer:
 
     @property
     def task(self) -> CutTask | None:
-        """The cut task the arm runs or ran last (None: none since the start or the last reset)."""
+        """The task (a cut, a tool change) the arm runs or ran last (None: none since the start or the last reset)."""
         return self._tasks.task
 
     @property
@@ -195,6 +197,12 @@ class SimServer:
         if self.config.blanket_features:
             shown = "; ".join(describe(f) for f in self.config.blanket_features)
             log.warning("blanket features onboard (the ground does not know): %s", shown)
+        if self.config.tool_misalign is not None:
+            m = self.config.tool_misalign
+            log.warning(
+                "model error on purpose: the tool box's slots %.1f mm and %.2f° off (seed %d; unknown to the ground)",
+                m.offset_m * 1e3, np.degrees(m.angle_rad), m.seed,
+            )
 
     def _start_cameras(self) -> None:
         c = self.config
@@ -322,6 +330,7 @@ class SimServer:
         rtf_wall0, rtf_sim0 = wall0, 0.0
         self._tasks.publish()
         self._downlink.blanket(self.cuts)
+        self._downlink.tool(self.sim.tools)
         while not self._stop.is_set():
             if self._control.take_reset_request():
                 self._reset()
@@ -348,8 +357,11 @@ class SimServer:
                         self._tasks.publish()
                     if self._downlink.blanket_changed(self.cuts):
                         self._downlink.blanket(self.cuts)
+                    if self._downlink.tool_changed(self.sim.tools):
+                        self._downlink.tool(self.sim.tools)
                 if tick % idle_every == 0:
                     self._downlink.blanket(self.cuts)
+                    self._downlink.tool(self.sim.tools)
                     if not self._tasks.running:
                         self._tasks.publish()
             now = time.monotonic()
@@ -413,6 +425,12 @@ class SimServer:
         self.cuts.reset()
         self.safety.reset()
         log.info("reset: arm home, blanket uncut, %d queued messages dropped", dropped)
-        self.event("info", "reset", f"simulation reset: arm home, blanket uncut, {dropped} queued messages dropped")
+        self.event(
+            "info",
+            "reset",
+            f"simulation reset: arm home, every tool in its slot but the cutter, in hand, blanket uncut, "
+            f"{dropped} queued messages dropped",
+        )
         self._tasks.publish()
         self._downlink.blanket(self.cuts)
+        self._downlink.tool(self.sim.tools)

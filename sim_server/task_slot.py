@@ -1,4 +1,4 @@
-"""The one cut task the arm runs at a time (or none), and what its state changes send down."""
+"""The one task the arm runs at a time (a cut, a tool change, or none), and what its state changes send down."""
 
 from __future__ import annotations
 
@@ -56,6 +56,12 @@ class TaskSlot:
             return
         state = self._reported_state = task.state
         self.publish()
+        event_for = getattr(task, "event_for", None)  # a task other than the cut says its own events
+        if event_for is not None:
+            event = event_for(state)
+            if event is not None:
+                self._downlink.event(*event)
+            return
         if state == "approach":
             self._downlink.event("info", "cut_started", "autonomous cut started: approach")
         elif state == "done":

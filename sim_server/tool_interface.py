@@ -34,7 +34,7 @@ MAX_MISALIGN_MM = 50.0
 MAX_MISALIGN_DEG = 20.0
 
 
-class CaptureRefused(Exception):
+class CaptureRefused(Exception):  # noqa: N818 - the outcome, as ``CutInfeasible``
     """A capture or stow outside the capture envelope: nothing moved. ``misalignment`` says by how much."""
 
     def __init__(self, misalignment: ToolMisalignment):

@@ -28,6 +28,7 @@ from era_common.kinematics import rotation_error
 from era_common.model import SceneModel
 from era_common.rotations import pose_matrix, slerp_matrix
 from era_common.tool_move import JointMove, LineMove, ToolMoveInfeasible, plan_line_move, solve_joint_move
+from era_common.tools import tool_length_m
 from era_common.wire import Rejected, ToolPoseCommand
 from sim_server.arm import ArmSimulation
 from sim_server.control import LineMotion, TipMotion
@@ -54,7 +55,7 @@ class ToolLineMotion(TipMotion):
     """
 
     def __init__(self, move: LineMove, q_start):
-        super().__init__(move.world_p_start_m, move.world_R_start, q_start)
+        super().__init__(move.world_p_start_m, move.world_R_start, q_start, tool_length_m=move.tool_length_m)
         self.move = move
         self._delta_m = move.world_p_end_m - move.world_p_start_m
         # world frame: R_end = exp(rotvec) R_start; the reference turns at rotvec * ds/dt
@@ -83,7 +84,8 @@ class ArmNow:
     ``goal_rad``: the joint target a joint path's IK is seeded from; ``q_target_rad``: the setpoint a
     line starts from; ``shaper``: a copy of the setpoint shaper, started as ``set_goal`` would start
     it (from the running motion's setpoint and rate, if one runs); ``moving``: why the arm is not at
-    rest, or None; ``velocity_limit_radps``: the joints' rate limits.
+    rest, or None; ``velocity_limit_radps``: the joints' rate limits; ``tool_in_hand``: whose tip the
+    pose is of (``era_common.tools``; None: the flange's).
     """
 
     goal_rad: np.ndarray
@@ -91,6 +93,7 @@ class ArmNow:
     shaper: object
     moving: str | None
     velocity_limit_radps: np.ndarray
+    tool_in_hand: str | None = None
 
 
 def shaper_path(now: ArmNow, q_goal, dt_s: float = PATH_SIM_STEP_S) -> np.ndarray:
@@ -151,21 +154,30 @@ class ToolPoseMoves:
             shaper=shaper,
             moving=self.moving() if moving_reason is None else moving_reason,
             velocity_limit_radps=np.array(sim.shaper.velocity_limit_radps, dtype=float),
+            tool_in_hand=sim.tools.in_hand,
         )
 
     def plan(self, cmd: ToolPoseCommand, now: ArmNow) -> ToolPosePlan:
         """Check ``cmd`` against the arm as it was at ``now``; raise ``Rejected`` with the reason."""
         world_T_goal = pose_matrix(cmd.world_p_tool_m, cmd.world_q_tool_wxyz)
+        length_m = tool_length_m(now.tool_in_hand)
+        self._checker.tool_in_hand = now.tool_in_hand
         try:
             if cmd.path == "joint":
-                move = solve_joint_move(world_T_goal, now.goal_rad, cmd.joints_rad)
+                move = solve_joint_move(world_T_goal, now.goal_rad, cmd.joints_rad, tool_length_m=length_m)
                 self._check_joint_path(now, move.q_goal_rad)
                 return ToolPosePlan(cmd, joint=move)
             if now.moving is not None:
                 raise Rejected(f"a line starts from rest and the arm is moving: {now.moving}; stop or wait first")
             speed_radps = math.radians(cmd.line_angular_speed_dps)
             line = plan_line_move(
-                world_T_goal, now.q_target_rad, cmd.speed_mps, speed_radps, now.velocity_limit_radps, self._checker
+                world_T_goal,
+                now.q_target_rad,
+                cmd.speed_mps,
+                speed_radps,
+                now.velocity_limit_radps,
+                self._checker,
+                tool_length_m=length_m,
             )
             return ToolPosePlan(cmd, line=line)
         except ToolMoveInfeasible as exc:

@@ -366,7 +366,7 @@ def _departure(q_from: np.ndarray, blanket: Blanket, top_m: float) -> list[np.nd
     return qs if (len(qs) - 1) * NORMAL_STEP_M >= MIN_NORMAL_MOVE_M - 1e-9 else None
 
 
-def _approach_routes(q_from: np.ndarray, q_standoff: np.ndarray) -> list[tuple[str, list[np.ndarray]]]:
+def approach_routes(q_from: np.ndarray, q_standoff: np.ndarray) -> list[tuple[str, list[np.ndarray]]]:
     """Candidate joint waypoint lists from ``q_from`` to ``q_standoff``, in order of preference.
 
     ``direct`` is one joint-space straight segment. When it sweeps the blade or a link too close to
@@ -399,7 +399,7 @@ def _approach_routes(q_from: np.ndarray, q_standoff: np.ndarray) -> list[tuple[s
     return routes
 
 
-def _first_clear_route(checker: ClearanceChecker, routes) -> tuple[str, list[np.ndarray]] | str:
+def first_clear_route(checker: ClearanceChecker, routes) -> tuple[str, list[np.ndarray]] | str:
     """The first route whose every segment is clear; else a description of the direct route's clash."""
     first_problem = None
     for name, waypoints in routes:
@@ -525,7 +525,7 @@ def plan_cut(
         checker.required_clearance(LINK_CLEARANCE_M)  # free move: the blade keeps off the hull too
         chosen, route_problem = None, None
         for start_name, start_path in route_starts:
-            route = _first_clear_route(checker, _approach_routes(start_path[-1], target[-1]))
+            route = first_clear_route(checker, approach_routes(start_path[-1], target[-1]))
             if isinstance(route, str):
                 route_problem = route_problem or route
                 continue
