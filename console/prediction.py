@@ -155,7 +155,6 @@ class PredictedView:
         self._restart = False
         blanket = scene_model.blanket
         self._line_lift_m = blanket.normal * (blanket.thickness / 2 + LINE_LIFT_M)
-        self._qpos0 = scene_model.model.qpos0.copy()
         self._lock = threading.Lock()
         self._wanted: _Wanted | None = None
         self._pending = False
@@ -414,8 +413,7 @@ class PredictedView:
             renderer.end()
 
     def _render(self, wanted: _Wanted, send_cuts: bool, send_line: bool) -> None:
-        qpos = self._qpos0.copy()
-        qpos[self.scene_model.qpos_adr] = wanted.q_rad
+        qpos = self.scene_model.qpos_for(wanted.q_rad)  # the cutter on the flange, the other tools stowed
         markings = None
         if send_line:
             markings = ()

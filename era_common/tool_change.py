@@ -38,15 +38,15 @@ from era_common.collision import ClearanceChecker
 from era_common.cut.planning import approach_routes, first_clear_route
 from era_common.model import SceneModel
 from era_common.tool_move import LineMove, ToolMoveInfeasible, plan_line_move, solve_joint_move
-from era_common.tools import TOOL_BOX, TOOL_NAMES, tool_spec
+from era_common.tools import TOOL_BOX, TOOL_NAMES, ToolBox, tool_spec
 from era_common.trajectory import joint_path_duration_s
 
 #: Height of the pre-insert pose above a slot's frame, along its axis (m): every tool's tip then stands
-#: clear above the box's rim. Chosen here.
-INSERT_DEPTH_M = 0.15
-#: Flange speeds (m/s) of the insertion and of the retract. Chosen here: the insertion slow, as the
+#: clear above the box's rim (the longest, the blanket tool's 0.30 m, 3 cm above it). Chosen here.
+INSERT_DEPTH_M = 0.10
+#: Flange speeds (m/s) of the insertion and of the retract. Chosen here: the insertion slow, near the
 #: cut's plunge (0.02 m/s), so the arm's tracking error on arrival is small against the envelope.
-INSERT_SPEED_MPS = 0.02
+INSERT_SPEED_MPS = 0.025
 RETRACT_SPEED_MPS = 0.05
 #: Turn rate the lines may use (rad/s): they do not turn; a cap for the timing only.
 LINE_TURN_RADPS = math.radians(2.0)
@@ -58,7 +58,7 @@ ALIGN_SPEED_MPS = 1e-3
 ALIGN_TIMEOUT_S = 5.0
 #: After a capture or a release the arm holds still this long (s): the weld pulls the tool onto its
 #: frame (a few tens of ms) and the wrist sensor sees that pull settle. Chosen here.
-DWELL_S = 1.0
+DWELL_S = 0.5
 
 
 class ToolChangeInfeasible(ValueError):  # noqa: N818 - the outcome, as ``CutInfeasible``
@@ -70,8 +70,8 @@ class ToolChangeLeg:
     """One half of a change: ``stow`` the tool in hand into its slot, or ``take`` ``tool`` from its slot.
 
     ``approach_waypoints`` run from where the leg starts to ``q_pre`` (the flange at the pre-insert
-    pose); ``insert`` takes the flange down to the slot's frame, ``retract`` back up (both checked
-    lines of the flange, ``tool_length_m`` 0).
+    pose ``world_T_pre``); ``insert`` takes the flange down to the slot's frame, ``retract`` back up
+    (both checked lines of the flange, ``tool_length_m`` 0).
     """
 
     action: Literal["stow", "take"]
@@ -79,6 +79,7 @@ class ToolChangeLeg:
     slot: str
     approach_waypoints: tuple[np.ndarray, ...]
     approach_route: str
+    world_T_pre: np.ndarray
     q_pre: np.ndarray
     insert: LineMove
     retract: LineMove
@@ -109,9 +110,9 @@ class ToolChangePlan:
         return sum(leg.duration_s for leg in self.legs) + self.return_s
 
 
-def world_T_pre_insert(slot: str) -> np.ndarray:
+def world_T_pre_insert(slot: str, box: ToolBox = TOOL_BOX) -> np.ndarray:
     """The flange's pre-insert pose above ``slot`` (4x4, world): its frame raised ``INSERT_DEPTH_M`` along its axis."""
-    world_T = TOOL_BOX.world_T_slot(slot)
+    world_T = box.world_T_slot(slot)
     world_T[:3, 3] += INSERT_DEPTH_M * world_T[:3, 0]
     return world_T
 
@@ -123,8 +124,10 @@ def plan_tool_change(
     q_from,
     velocity_limit_radps,
     accel_limit_radps2,
+    box: ToolBox = TOOL_BOX,
 ) -> ToolChangePlan:
-    """Check and plan the change to ``tool_to`` from the arm's setpoint ``q_from`` (rad) with ``tool_in_hand``.
+    """Check and plan the change to ``tool_to`` from the arm's setpoint ``q_from`` (rad) with ``tool_in_hand``,
+    to the slots of ``box`` (the registry's; another only to test the checks).
 
     Raises:
         ToolChangeInfeasible: an unknown tool, the tool already in hand, a slot the arm cannot reach,
@@ -139,9 +142,9 @@ def plan_tool_change(
     q = np.asarray(q_from, dtype=float).copy()
     legs = []
     if tool_in_hand is not None:
-        legs.append(_leg(checker, limits, "stow", tool_in_hand, q, tool_in_hand, None))
+        legs.append(_leg(checker, limits, box, "stow", tool_in_hand, q, tool_in_hand, None))
         q = legs[-1].retract.q_samples_rad[-1]
-    legs.append(_leg(checker, limits, "take", tool_to, q, None, tool_to))
+    legs.append(_leg(checker, limits, box, "take", tool_to, q, None, tool_to))
     q = legs[-1].retract.q_samples_rad[-1]
     checker.tool_in_hand = tool_to
     route = first_clear_route(checker, approach_routes(q, np.asarray(q_from, dtype=float)))
@@ -153,11 +156,11 @@ def plan_tool_change(
     return ToolChangePlan(tool_in_hand, tool_to, q_start, tuple(legs), tuple(waypoints), name, back_s)
 
 
-def _leg(checker: ClearanceChecker, limits, action: str, tool: str, q_start, going, leaving) -> ToolChangeLeg:
+def _leg(checker: ClearanceChecker, limits, box, action: str, tool: str, q_start, going, leaving) -> ToolChangeLeg:
     """One leg from ``q_start``: the flange carries ``going`` (None: nothing) there and ``leaving`` back."""
     slot = tool_spec(tool).slot
     what = f"the {tool}'s {slot}"
-    world_T_pre = world_T_pre_insert(slot)
+    world_T_pre = world_T_pre_insert(slot, box)
     try:
         q_pre = solve_joint_move(world_T_pre, q_start, tool_length_m=0.0).q_goal_rad
     except ToolMoveInfeasible as exc:
@@ -170,7 +173,7 @@ def _leg(checker: ClearanceChecker, limits, action: str, tool: str, q_start, goi
     v_limits = limits[0]
     try:
         insert = plan_line_move(
-            TOOL_BOX.world_T_slot(slot), q_pre, INSERT_SPEED_MPS, LINE_TURN_RADPS, v_limits, checker, tool_length_m=0.0
+            box.world_T_slot(slot), q_pre, INSERT_SPEED_MPS, LINE_TURN_RADPS, v_limits, checker, tool_length_m=0.0
         )
         checker.tool_in_hand = leaving
         retract = plan_line_move(
@@ -180,4 +183,4 @@ def _leg(checker: ClearanceChecker, limits, action: str, tool: str, q_start, goi
     except ToolMoveInfeasible as exc:
         raise ToolChangeInfeasible(f"{what} is unreachable along its axis: {exc}") from None
     approach_s = joint_path_duration_s(waypoints, *limits)
-    return ToolChangeLeg(action, tool, slot, tuple(waypoints), name, q_pre, insert, retract, approach_s)
+    return ToolChangeLeg(action, tool, slot, tuple(waypoints), name, world_T_pre, q_pre, insert, retract, approach_s)

@@ -148,8 +148,8 @@ class ToolBox:
 
 
 TOOL_BOX = ToolBox(
-    center_m=(2.5, -1.15, -0.05),
-    half_extent_m=(0.16, 0.42, 0.16),
+    center_m=(2.5, -1.15, -0.1),
+    half_extent_m=(0.16, 0.42, 0.12),
     slot_positions_m={"slot1": (2.5, -0.9, 0.25), "slot2": (2.5, -1.15, 0.25), "slot3": (2.5, -1.4, 0.25)},
     yaw_rad=math.radians(60.0),
 )

@@ -87,6 +87,7 @@ class FoxgloveViews:
             self._scene = SceneModel()
         if self._data is None:
             self._data = mujoco.MjData(self._scene.model)
+            self._scene.set_joint_positions(self._data, self._scene.home_qpos)  # the cutter on the flange
             mujoco.mj_kinematics(self._scene.model, self._data)
             site = self._scene.base_site
             self._world_T_base = np.eye(4)

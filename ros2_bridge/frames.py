@@ -125,11 +125,13 @@ class ArmFrames:
                 )
             )
             parent = prefix + f"link{i + 1}"
-        link6, cutter = self.link_bodies["link6"], self.link_bodies["cutter"]
-        edges.append(FrameJoint(prefix + "cutter", parent, fixed_pose(m, cutter, link6)))
+        link6 = self.link_bodies["link6"]
         wrist = self.scene.wrist_site
         link6_T_wrist = fixed_pose(m, int(m.site_bodyid[wrist]), link6) @ pose(m.site_pos[wrist], m.site_quat[wrist])
         edges.append(FrameJoint(self.wrench_frame, parent, link6_T_wrist))
+        # The cutter is a body of its own, welded to the flange (era_common.tools): held, its frame (its mount
+        # frame) is the wrist sensor's. The tool in hand as it changes is issue 24's part 6.
+        edges.append(FrameJoint(prefix + "cutter", parent, link6_T_wrist))
         tip = self.scene.tool_site
         edges.append(FrameJoint(prefix + "tool_tip", prefix + "cutter", pose(m.site_pos[tip], m.site_quat[tip])))
         for camera in self.scene.cameras:

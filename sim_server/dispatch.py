@@ -186,7 +186,7 @@ class CommandDispatcher:
             self._answers.rejected_command(cmd, "the arm changed while the tool change was planned; send it again")
             return
         moved = float(np.max(np.abs(self._sim.q_target - pending.q_from)))
-        if self._sim.motion is not None or moved > 1e-6:
+        if moved > 1e-6 or self._tool_moves.moving() is not None:
             reason = f"the arm moved {moved:.3g} rad while the change was planned; send it again"
             self._answers.rejected_command(cmd, reason)
             return

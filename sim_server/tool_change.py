@@ -27,7 +27,6 @@ from era_common.tool_change import (
     RETRACT_SPEED_MPS,
     ToolChangeLeg,
     ToolChangePlan,
-    world_T_pre_insert,
 )
 from era_common.wire import TaskStatus
 from sim_server.control import LineMotion
@@ -188,7 +187,7 @@ class ToolChangeTask:
             self._motion = None
             self._enter("align", f"{self._verb}: aligning above the slot")
         elif phase == "align":
-            distance, angle = self._flange_error(world_T_pre_insert(leg.slot))
+            distance, angle = self._flange_error(leg.world_T_pre)
             settled = distance <= ALIGN_TOL_M and angle <= ALIGN_TOL_RAD and self._flange_speed() <= ALIGN_SPEED_MPS
             if settled or in_phase_s >= ALIGN_TIMEOUT_S:
                 self._enter("insert", f"{self._verb}: inserting")
@@ -231,7 +230,7 @@ class ToolChangeTask:
             self._motion = None
             self._end(ABORTED, "aborted on the way back; holding")
             return
-        world_T_pre = world_T_pre_insert(leg.slot)
+        world_T_pre = leg.world_T_pre
         world_T_now = forward_kinematics(self._q_hold, tool_length_m=0.0)
         height = float((world_T_pre[:3, 3] - world_T_now[:3, 3]) @ world_T_pre[:3, 0])
         self._enter(phase, message)

@@ -118,10 +118,13 @@ class ToolInterface:
         #: Counts every change (a capture, a stow, a reset): the telemetry is sent when it moves.
         self.version = 0
 
-    def reset(self) -> None:
-        """Every tool at rest in its slot, ``DEFAULT_TOOL`` on the flange (``data``'s joints as they are)."""
-        self.scene.place_tools(self.data, DEFAULT_TOOL, self.model)
-        self.in_hand, self.last = DEFAULT_TOOL, None
+    def reset(self, in_hand: str | None = DEFAULT_TOOL) -> None:
+        """Every tool at rest in its slot but ``in_hand`` (None: none), on the flange, for ``data``'s joints
+        as they are (the sim's reset: ``DEFAULT_TOOL``)."""
+        if in_hand is not None:
+            tool_spec(in_hand)
+        self.scene.place_tools(self.data, in_hand, self.model)
+        self.in_hand, self.last = in_hand, None
         self.version += 1
 
     @property

@@ -1,0 +1,362 @@
+"""Tools (issue 24): the registry and the model, the tool offset in the kinematics, the tool interface's
+capture envelope on the real MuJoCo arm, the change planner's checks, tracking with each tool, and the
+onboard tool change through a real sim server on Zenoh (loopback) stepped faster than real time: a
+change and back then a cut, every bad input rejected with nothing moving, an abort, a stop and a reset
+in mid-change."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import mujoco
+import numpy as np
+import pytest
+
+from era_common.kinematics import (
+    CUTTER_LENGTH_M,
+    DEFAULT_ACCEL_LIMIT_RADPS2,
+    DEFAULT_VELOCITY_LIMIT_RADPS,
+    forward_kinematics,
+    jacobian,
+)
+from era_common.link_settings import LinkSettings
+from era_common.rotations import matrix_to_wxyz
+from era_common.tool_change import INSERT_DEPTH_M, ToolChangeInfeasible, plan_tool_change
+from era_common.tool_move import solve_joint_move
+from era_common.tools import CAPTURE_TOL_DEG, CAPTURE_TOL_M, TOOL_BOX, TOOLS, ToolBox, tool_spec
+from era_common.wire import ToolPoseCommand
+from sim_server.arm import ArmSimulation
+from sim_server.tool_interface import CaptureRefused, ToolMisalign
+from sim_server.tool_pose import ToolPoseMoves
+from tests.helpers import client_for, running_server
+
+#: A flange configuration near the tool box (the reach study of era_common/tools.py): the IK seed of the slots.
+Q_NEAR_BOX = np.array([1.05, -0.79, -0.94, -0.99, -1.2, -0.79])
+#: A working pose clear of the spacecraft and of singularities (tests/test_tool_pose.py's).
+Q_WORK = np.array([0.2, 0.3, -0.5, 0.4, 0.2, 0.1])
+#: The wire tests run the physics faster than real time (the clock is not their subject), but no faster
+#: than a loaded machine keeps up with: the server applies commands between its catch-up runs of up to
+#: 0.25 s x speed of sim time, and a stop must land within a phase of a few seconds.
+FAST = 8.0
+#: A change takes about 35 s of sim time; a loaded 2-core machine steps ~1500 ticks/s (6x real time).
+CHANGE_TIMEOUT_S = 60.0
+
+
+def q_at_slot(tool: str) -> np.ndarray:
+    """Joints that put the flange on ``tool``'s nominal slot frame (IK, ``tool_length_m`` 0)."""
+    return solve_joint_move(TOOL_BOX.world_T_slot(tool_spec(tool).slot), Q_NEAR_BOX, tool_length_m=0.0).q_goal_rad
+
+
+def step(sim: ArmSimulation, seconds: float) -> list[float]:
+    """Step ``sim``; the wrist sensor's force norm (N) of every tick."""
+    force = []
+    for _ in range(round(seconds / sim.dt_s)):
+        sim.step()
+        force.append(float(np.linalg.norm(sim.scene.wrist_wrench(sim.data)[0])))
+    return force
+
+
+def mount_error(sim: ArmSimulation, tool: str, site: int) -> tuple[float, float]:
+    """(m, deg) between ``tool``'s mount frame and ``site``'s frame, as simulated."""
+    ids = sim.scene.tools[tool]
+    d = float(np.linalg.norm(sim.data.site_xpos[ids.mount_site] - sim.data.site_xpos[site]))
+    r = sim.data.site_xmat[ids.mount_site].reshape(3, 3).T @ sim.data.site_xmat[site].reshape(3, 3)
+    return d, math.degrees(math.acos(min(1.0, (np.trace(r) - 1) / 2)))
+
+
+# -- the registry, the model and the kinematics ----------------------------------------------------
+
+
+@pytest.mark.unit
+def test_every_tool_is_a_free_body_of_the_registry_s_mass_with_its_tip_welds_and_slot(scene):
+    m = scene.model
+    assert len(TOOLS) >= 3 and len({t.slot for t in TOOLS}) == len(TOOLS)
+    for tool in TOOLS:
+        ids = scene.tools[tool.name]
+        assert m.body_parentid[ids.body] == 0 and m.jnt_type[m.body_jntadr[ids.body]] == mujoco.mjtJoint.mjJNT_FREE
+        assert m.body_mass[ids.body] == pytest.approx(tool.mass_kg)
+        assert np.all(m.body_inertia[ids.body] > 0)
+        np.testing.assert_allclose(m.site_pos[ids.tip_site], [-tool.length_m, 0, 0], atol=1e-12)
+        np.testing.assert_allclose(m.site_quat[ids.tip_site], [1, 0, 0, 0], atol=1e-12)
+        assert m.eq_type[ids.hold_eq] == m.eq_type[ids.stow_eq] == mujoco.mjtEq.mjEQ_WELD
+        assert (m.eq_obj1id[ids.hold_eq], m.eq_obj2id[ids.hold_eq]) == (scene.wrist_site, ids.mount_site)
+        assert (m.eq_obj1id[ids.stow_eq], m.eq_obj2id[ids.stow_eq]) == (ids.slot_site, ids.mount_site)
+        # The model file has every tool stowed, at rest in its slot's frame: a state that holds as it is.
+        assert (m.eq_active0[ids.hold_eq], m.eq_active0[ids.stow_eq]) == (0, 1)
+    inspector = scene.tools["inspector"]
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "inspector_cam") >= 0
+    assert m.cam_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "inspector_cam")] == inspector.body
+
+
+@pytest.mark.unit
+def test_the_kinematics_reach_the_tip_of_the_tool_in_hand_and_the_cutter_s_is_today_s(scene):
+    rng = np.random.default_rng(24)
+    data = mujoco.MjData(scene.model)
+    for q in rng.uniform(-1.4, 1.4, size=(20, 6)):
+        # The default is the cutter, to the bit: nothing that worked before changes its numbers.
+        assert np.array_equal(forward_kinematics(q), forward_kinematics(q, CUTTER_LENGTH_M))
+        for tool in TOOLS:
+            scene.set_joint_positions(data, q, tool.name)
+            mujoco.mj_kinematics(scene.model, data)
+            tip = scene.tools[tool.name].tip_site
+            world_T_tip = forward_kinematics(q, tool.length_m)
+            np.testing.assert_allclose(data.site_xpos[tip], world_T_tip[:3, 3], atol=1e-9)
+            np.testing.assert_allclose(data.site_xmat[tip].reshape(3, 3), world_T_tip[:3, :3], atol=1e-9)
+        flange = forward_kinematics(q, 0.0)
+        np.testing.assert_allclose(data.site_xpos[scene.wrist_site], flange[:3, 3], atol=1e-9)
+        # The Jacobian of another tip: the flange's moved by the lever (v_tip = v + w x r).
+        j_tool, j_flange = jacobian(q, 0.30), jacobian(q, 0.0)
+        lever = forward_kinematics(q, 0.30)[:3, 3] - flange[:3, 3]
+        np.testing.assert_allclose(j_tool[:3], j_flange[:3] - np.cross(lever, j_flange[3:].T).T, atol=1e-9)
+    with pytest.raises(ValueError, match="tool_length_m must be within 0..1 m"):
+        forward_kinematics(np.zeros(6), -0.1)
+
+
+# -- the tool interface: the capture envelope ------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_a_capture_inside_the_envelope_pulls_the_tool_home_and_the_wrist_sensor_sees_it(scene):
+    misalign = ToolMisalign(0.003, math.radians(1.0), seed=3)  # inside 5 mm and 2 degrees
+    sim = ArmSimulation(scene, tool_misalign=misalign, blanket_material=None)
+    sim.reset(q_at_slot("gripper"))
+    sim.tools.reset(None)  # the flange empty, over the gripper's slot
+    before = sim.tools.version
+    rest = max(step(sim, 0.5)[-10:])
+    found = sim.tools.capture("gripper")
+    assert found.within and found.position_m == pytest.approx(0.003, abs=0.5e-3)
+    assert found.angle_deg == pytest.approx(1.0, abs=0.2)
+    assert sim.tools.in_hand == "gripper" and sim.tools.slots["slot2"] is None and sim.tools.version > before
+    pull = step(sim, 1.0)
+    # The weld pulled the 0.8 kg tool 3 mm onto the flange; the wrist sensor read that pull, and then its weight.
+    assert mount_error(sim, "gripper", scene.wrist_site)[0] < 1e-4
+    weight = tool_spec("gripper").mass_kg * 2.5
+    assert max(pull) > 1.5 * weight > rest
+    assert np.mean(pull[-50:]) == pytest.approx(weight, rel=0.05)
+    # Stowed again into the slot it came from: the same misalignment, the other way.
+    stowed = sim.tools.stow()
+    assert stowed.within and sim.tools.in_hand is None
+    step(sim, 0.5)
+    assert mount_error(sim, "gripper", scene.tools["gripper"].slot_site)[0] < 1e-4
+
+
+@pytest.mark.unit
+def test_a_capture_outside_the_envelope_is_refused_and_nothing_snaps(scene):
+    sim = ArmSimulation(scene, tool_misalign=ToolMisalign(0.008, 0.0, seed=3), blanket_material=None)
+    sim.reset(q_at_slot("gripper"))
+    sim.tools.reset(None)
+    step(sim, 0.2)
+    in_slot = sim.data.xpos[scene.tools["gripper"].body].copy()
+    with pytest.raises(CaptureRefused, match=r"capture of the gripper refused: [78]\.\d mm and 0\.0\d° off") as refused:
+        sim.tools.capture("gripper")
+    assert not refused.value.misalignment.within and sim.tools.last == refused.value.misalignment
+    assert sim.tools.in_hand is None and sim.tools.slots["slot2"] == "gripper"
+    ids = scene.tools["gripper"]
+    assert (sim.data.eq_active[ids.hold_eq], sim.data.eq_active[ids.stow_eq]) == (0, 1)
+    step(sim, 1.0)
+    np.testing.assert_allclose(sim.data.xpos[ids.body], in_slot, atol=1e-6)  # safe in its slot
+    # The cutter in hand, its slot 8 mm off: its stow is refused too, and it stays on the flange.
+    sim.reset(q_at_slot("cutter"))
+    with pytest.raises(CaptureRefused, match="stow of the cutter refused"):
+        sim.tools.stow()
+    step(sim, 0.5)
+    assert sim.tools.in_hand == "cutter" and mount_error(sim, "cutter", scene.wrist_site)[0] < 1e-4
+    assert CAPTURE_TOL_M == 0.005 and CAPTURE_TOL_DEG == 2.0  # the envelope the docs state
+
+
+@pytest.mark.unit
+def test_the_misalign_flag_reaches_the_config_and_bad_values_are_one_line_naming_the_flag(capsys):
+    from sim_server.cli import build_parser, config_from_args, main
+
+    assert config_from_args(build_parser().parse_args([])).tool_misalign is None
+    config = config_from_args(build_parser().parse_args(["--tool-misalign", "3,1.5,7"]))
+    assert config.tool_misalign == ToolMisalign(0.003, math.radians(1.5), 7)
+    for bad, says in (
+        ("3", "--tool-misalign: expected MM,DEG[,SEED], got '3'"),
+        ("3,x", "--tool-misalign: expected numbers MM,DEG[,SEED], got '3,x'"),
+        ("-1,0", "--tool-misalign: MM must be within 0..50, got -1"),
+        ("60,0", "--tool-misalign: MM must be within 0..50, got 60"),
+        ("1,nan", "--tool-misalign: DEG must be within 0..20, got nan"),
+        ("1,25", "--tool-misalign: DEG must be within 0..20, got 25"),
+        ("1,1,-2", "--tool-misalign: SEED must be within 0..4294967295, got -2"),
+    ):
+        assert main([f"--tool-misalign={bad}"]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == [f"era-sim: {says}"]
+
+
+@pytest.mark.unit
+def test_the_planner_refuses_an_unknown_tool_the_one_in_hand_and_a_slot_out_of_reach(scene):
+    args = (DEFAULT_VELOCITY_LIMIT_RADPS, DEFAULT_ACCEL_LIMIT_RADPS2)
+    with pytest.raises(ToolChangeInfeasible, match=r"^unknown tool 'hammer'; valid: cutter, gripper, inspector$"):
+        plan_tool_change(scene, "hammer", "cutter", np.zeros(6), *args)
+    with pytest.raises(ToolChangeInfeasible, match=r"^the cutter is in hand already$"):
+        plan_tool_change(scene, "cutter", "cutter", np.zeros(6), *args)
+    far = ToolBox(
+        TOOL_BOX.center_m, TOOL_BOX.half_extent_m, {s: (7.0, 0.0, 0.2) for s in TOOL_BOX.slot_positions_m}, 0.0
+    )
+    with pytest.raises(ToolChangeInfeasible, match=r"^the cutter's slot1 is unreachable: 'position' is out of reach"):
+        plan_tool_change(scene, "gripper", "cutter", np.zeros(6), *args, box=far)
+
+
+@pytest.mark.slow
+def test_each_tool_s_tip_tracks_a_straight_line_as_the_cutter_s_does(scene):
+    """Tracking per tool: with each tool in hand, a 0.1 m ``tool_pose`` line of its tip at 0.05 m/s."""
+    deviations = {}
+    for tool in TOOLS:
+        sim = ArmSimulation(scene, blanket_material=None)
+        sim.reset(Q_WORK)
+        sim.tools.reset(tool.name)
+        step(sim, 0.5)
+        start = sim.world_T_tool()
+        assert np.allclose(start[:3, 3], forward_kinematics(Q_WORK, tool.length_m)[:3, 3], atol=1e-3)
+        goal = start[:3, 3] + [0.06, -0.05, 0.04]
+        cmd = ToolPoseCommand(
+            world_p_tool_m=goal, world_q_tool_wxyz=tuple(matrix_to_wxyz(start[:3, :3])), path="line", speed_mps=0.05
+        )
+        moves = ToolPoseMoves(scene, sim)
+        moves.start(moves.plan(cmd, moves.snapshot()))
+        tips = []
+        for _ in range(round((sim.motion.duration_s + 1.0) / sim.dt_s)):
+            sim.step()
+            tips.append(sim.world_T_tool()[:3, 3].copy())
+        direction = (goal - start[:3, 3]) / np.linalg.norm(goal - start[:3, 3])
+        rel = np.array(tips) - start[:3, 3]
+        deviations[tool.name] = float(np.linalg.norm(rel - np.outer(rel @ direction, direction), axis=1).max())
+        assert np.linalg.norm(tips[-1] - goal) < 0.5e-3
+    print("line deviation per tool (mm):", {k: round(v * 1e3, 4) for k, v in deviations.items()})
+    assert max(deviations.values()) < 0.5e-3
+    assert deviations["gripper"] < 10 * max(deviations["cutter"], 5e-5)  # 0.8 kg against 19 g: about as good
+
+
+# -- on the wire, a real sim server stepped faster than real time -----------------------------------
+
+
+def _answer(arm, seq: int, timeout: float = 20.0) -> dict:
+    return arm.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=timeout)
+
+
+def _change_ends(arm, timeout: float = CHANGE_TIMEOUT_S) -> dict:
+    """Wait until a tool change runs, then until it ends; its last task status."""
+    arm.wait_for(lambda c: (c.latest("task") or {}).get("task") == "tool_change", timeout=20)
+    arm.wait_for(lambda c: c.latest("task")["state"] in ("done", "aborted", "failed"), timeout=timeout)
+    return arm.latest("task")
+
+
+def _wait_tool(arm, predicate, timeout: float = 10.0) -> dict:
+    arm.wait_for(lambda c: c.latest("tool") is not None and predicate(c.latest("tool")), timeout=timeout)
+    return arm.latest("tool")
+
+
+def _at_rest(arm) -> None:
+    arm.wait_for(lambda c: max(map(abs, c.state()["velocity"])) < 1e-3, timeout=20)
+
+
+@pytest.mark.realtime
+def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_nothing(scene):
+    with (
+        running_server(LinkSettings(0.0, 0.0), scene=scene, cameras=False, speed=FAST) as (server, endpoint),
+        client_for(endpoint) as arm,
+    ):
+        arm.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=10)
+        info = arm.info()
+        assert [t["name"] for t in info["tools"]] == ["cutter", "gripper", "inspector"]
+        assert info["tool_in_hand"] == "cutter" and info["tools"][1]["capabilities"] == ["grasp"]
+        assert arm.latest("tool")["slots"] == {"slot1": None, "slot2": "gripper", "slot3": "inspector"}
+        target = arm.state()["target"]
+        for tool, says in (
+            ("hammer", "unknown tool 'hammer'; valid: cutter, gripper, inspector"),
+            ("cutter", "the cutter is in hand already"),
+        ):
+            answer = _answer(arm, arm.change_tool(tool))
+            assert answer["code"] == "rejected" and says in answer["message"], answer
+        assert arm.state()["target"] == target and server.task is None  # nothing moved, no task
+
+        t0 = time.monotonic()
+        answer = _answer(arm, arm.change_tool("gripper"))
+        assert answer["code"] == "accepted" and "stow the cutter, then take the gripper" in answer["message"]
+        arm.wait_for(lambda c: c.latest("task")["task"] == "tool_change", timeout=10)
+        for seq, says in (
+            (arm.change_tool("inspector"), "a tool change is already running"),
+            (arm.start_cut(*_line(scene)), "a tool change is already running"),
+        ):
+            answer = _answer(arm, seq)
+            assert answer["code"] == "rejected" and says in answer["message"], answer
+        task = _change_ends(arm)
+        wall_s = time.monotonic() - t0
+        assert task["state"] == "done" and task["phase"] == "done", task
+        tool = _wait_tool(arm, lambda t: t["in_hand"] == "gripper")
+        assert tool["slots"] == {"slot1": "cutter", "slot2": None, "slot3": "inspector"}
+        assert tool["misalignment"]["action"] == "capture" and tool["misalignment"]["within"]
+        assert arm.info()["tool_in_hand"] == "gripper"
+        # The tip telemetered is the gripper's: its length beyond the flange, by the D-H chain.
+        state = arm.state()
+        np.testing.assert_allclose(
+            state["tool"]["position"], forward_kinematics(state["position"], 0.30)[:3, 3], atol=1e-3
+        )
+        answer = _answer(arm, arm.start_cut(*_line(scene)))
+        assert answer["code"] == "rejected" and "the cut needs the cutter; in hand: gripper" in answer["message"]
+        print(f"change to the gripper: {task['duration_s']:.1f} s onboard ({task['planned_duration_s']:.1f} s "
+              f"planned), {wall_s:.1f} s wall")
+
+        _answer(arm, arm.change_tool("cutter"))
+        assert _change_ends(arm)["state"] == "done"
+        _wait_tool(arm, lambda t: t["in_hand"] == "cutter" and all(t["slots"][s] for s in ("slot2", "slot3")))
+        _at_rest(arm)
+        answer = _answer(arm, arm.start_cut(*_line(scene)), timeout=30)
+        assert answer["code"] == "accepted", answer
+        arm.wait_for(lambda c: c.latest("task")["task"] == "cut" and c.latest("task")["state"] == "done", timeout=60)
+        cut = arm.latest("task")
+        print(f"cut after two changes: completion {cut['completion']:.3f}, deviation max {cut['deviation_max_m']*1e3:.3f} mm")
+        assert cut["completion"] >= 0.99 and cut["deviation_max_m"] <= 2e-3
+
+
+def _line(scene) -> tuple[list[float], list[float]]:
+    """A 0.3 m cut line across the blanket's centre (world, m)."""
+    b = scene.blanket
+    return b.from_plane([-0.15, 0.05, 0.0]).tolist(), b.from_plane([0.15, -0.05, 0.0]).tolist()
+
+
+@pytest.mark.realtime
+def test_an_abort_a_stop_and_a_reset_in_mid_change_leave_a_known_state(scene):
+    with (
+        running_server(LinkSettings(0.0, 0.0), scene=scene, cameras=False, speed=FAST) as (server, endpoint),
+        client_for(endpoint) as arm,
+    ):
+        arm.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=10)
+        # An abort while inserting the cutter: the flange backs out along the slot's axis and holds.
+        assert _answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
+        arm.wait_for(lambda c: (c.latest("task") or {}).get("phase") == "insert", timeout=CHANGE_TIMEOUT_S)
+        assert _answer(arm, arm.abort_cut())["code"] == "accepted"
+        task = _change_ends(arm)
+        assert task["state"] == "aborted" and "holding" in task["message"], task
+        _at_rest(arm)
+        flange = forward_kinematics(arm.state()["position"], 0.0)[:3, 3]
+        pre = TOOL_BOX.world_T_slot("slot1")[:3, 3] + [0, 0, INSERT_DEPTH_M]
+        np.testing.assert_allclose(flange, pre, atol=2e-3)  # backed out to the pre-insert height
+        assert arm.latest("tool")["in_hand"] == "cutter"  # not released: still in hand
+
+        # A stop with the flange empty (the cutter stowed, the inspector not yet taken): it brakes and
+        # holds, every tool in its slot, and the ground is told.
+        assert _answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
+        _wait_tool(arm, lambda t: t["in_hand"] is None, timeout=CHANGE_TIMEOUT_S)
+        assert _answer(arm, arm.stop())["code"] == "accepted"
+        task = _change_ends(arm)
+        assert task["state"] == "aborted" and "cancelled by tc/stop" in task["message"], task
+        _at_rest(arm)
+        tool = arm.latest("tool")
+        assert tool["in_hand"] is None and all(tool["slots"].values()), tool
+        answer = _answer(arm, arm.start_cut(*_line(scene)))
+        assert "the cut needs the cutter; in hand: none" in answer["message"]
+
+        # A reset: every tool back in its slot, the cutter in hand, no task.
+        count = len(arm.events())
+        arm.reset()
+        arm.wait_for_event("reset", after=count, timeout=10)
+        tool = _wait_tool(arm, lambda t: t["in_hand"] == "cutter")
+        assert tool["slots"] == {"slot1": None, "slot2": "gripper", "slot3": "inspector"}
+        assert tool["misalignment"] is None and server.task is None
+        sim = server.sim
+        for t in TOOLS:
+            site = scene.wrist_site if t.name == "cutter" else scene.tools[t.name].slot_site
+            assert mount_error(sim, t.name, site)[0] < 1e-4
