@@ -109,7 +109,7 @@ def test_the_kinematics_reach_the_tip_of_the_tool_in_hand_and_the_cutter_s_is_to
         j_tool, j_flange = jacobian(q, 0.30), jacobian(q, 0.0)
         lever = forward_kinematics(q, 0.30)[:3, 3] - flange[:3, 3]
         np.testing.assert_allclose(j_tool[:3], j_flange[:3] - np.cross(lever, j_flange[3:].T).T, atol=1e-9)
-    with pytest.raises(ValueError, match="tool_length_m must be within 0..1 m"):
+    with pytest.raises(ValueError, match=r"tool_length_m must be within 0\.\.1 m"):
         forward_kinematics(np.zeros(6), -0.1)
 
 
@@ -307,7 +307,8 @@ def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_
         assert answer["code"] == "accepted", answer
         arm.wait_for(lambda c: c.latest("task")["task"] == "cut" and c.latest("task")["state"] == "done", timeout=60)
         cut = arm.latest("task")
-        print(f"cut after two changes: completion {cut['completion']:.3f}, deviation max {cut['deviation_max_m']*1e3:.3f} mm")
+        deviation_mm = cut["deviation_max_m"] * 1e3
+        print(f"cut after two changes: completion {cut['completion']:.3f}, deviation max {deviation_mm:.3f} mm")
         assert cut["completion"] >= 0.99 and cut["deviation_max_m"] <= 2e-3
 
 
