@@ -200,6 +200,8 @@ class BlanketResistance:
         self.features = tuple(features)
         self._tip_site = scene.tool_site
         self.body = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, TOOL_BODY)
+        #: The body the held cutter is welded to (the flange's): the tip's velocity is the one it carries.
+        self._carrier = int(scene.model.site_bodyid[scene.wrist_site])
         self._jacp = np.zeros((3, scene.model.nv))  # the tip's translational Jacobian (world)
         axes = (self.blanket.u, self.blanket.v, self.blanket.normal)
         self._axes = tuple(tuple(np.asarray(a, float).tolist()) for a in axes)
@@ -222,7 +224,11 @@ class BlanketResistance:
         u, v, n = b.plane_point(data.site_xpos[self._tip_site])
         if not b.inside_material_uvn(u, v, n):
             return None
-        mujoco.mj_jacSite(model, data, self._jacp, None, self._tip_site)
+        # The tip's velocity as the flange carries it (the cutter is a body of its own, welded to the flange:
+        # era_common.tools). The weld holds it within micrometres; its own velocity would add the 19 g
+        # body's tiny motion about the weld, against which the regularized damper (up to 600 N·s/m on 19 g)
+        # would chatter: the damper is sized for the arm's ~1.8 kg of tip inertia, as before tools.
+        mujoco.mj_jac(model, data, self._jacp, None, data.site_xpos[self._tip_site], self._carrier)
         velocity = b.plane_vector(self._jacp @ data.qvel)  # this tick's velocity, through last tick's Jacobian
         r = data.site_xmat[self._tip_site].tolist()  # row-major: the tool's y axis is column 1
         yu, yv, _ = b.plane_vector((r[1], r[4], r[7]))

@@ -20,6 +20,7 @@ which ``scene.xml`` includes, holds the box, the tools, their welds and their co
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +39,7 @@ from era_common.kinematics import (
     dh_transform,
 )
 from era_common.model import WRIST_BODY, WRIST_FORCE_SENSOR, WRIST_SITE, WRIST_TORQUE_SENSOR
-from era_common.tools import TOOL_BOX, TOOLS, ToolSpec
+from era_common.tools import CAPTURE_TOL_M, TOOL_BOX, TOOLS, ToolSpec
 
 #: Link masses (kg), seed Table 2.2. The tools' (the cutter's among them) are in ``era_common.tools``.
 LINK_MASS_KG = {
@@ -52,12 +53,24 @@ LINK_MASS_KG = {
 #: Every body's mass (kg): the links', then the tools'.
 BODY_MASS_KG = LINK_MASS_KG | {t.name: t.mass_kg for t in TOOLS}
 
-#: The welds of the tool interface (``<weld solref solimp>``): a time constant of 4 ms (two 2 ms steps,
-#: the stiffest MuJoCo integrates stably), critically damped, and an impedance of 0.99 near 0.999
-#: far, so a tool pulled 5 mm off its frame comes home in a few tens of ms and a held tool yields
-#: micrometres under the cutting force. Chosen here (``era_common/assets/README.md``).
-WELD_SOLREF = (0.004, 1.0)
-WELD_SOLIMP = (0.99, 0.999, 0.005, 0.5, 2.0)
+#: The welds of the tool interface (``<weld solref solimp>``), chosen here (``era_common/assets/README.md``).
+#: MuJoCo's soft weld acts like a critically damped spring whose stiffness is the tool's own mass (or
+#: inertia) over the time constant squared, and whose static give under a load is ``(1 - d) / d`` of
+#: that load's acceleration over the stiffness. So: the impedance d at MuJoCo's highest, 0.9999 (the
+#: 19 g cutter then yields 0.02 mm at its tip under the 1.7 N of a cut, where 0.99 let it yield 1.2 mm
+#: and the cut drift 0.3 mm); and per tool the shortest time constant, at least two 2 ms steps (the
+#: stiffest MuJoCo integrates stably), whose pull on a tool captured at the envelope's edge
+#: (``CAPTURE_TOL_M``) stays under ``WELD_PULL_N``, a quarter of the wrist sensor's 40 N limit.
+WELD_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+WELD_PULL_N = 10.0
+WELD_MIN_TIMECONST_S = 0.004
+
+
+def weld_solref(tool: ToolSpec) -> tuple[float, float]:
+    """``solref`` (time constant s, damping ratio) of ``tool``'s welds: the pull ``m (1/tc²) CAPTURE_TOL_M``
+    of a capture at the envelope's edge at most ``WELD_PULL_N``, the time constant at least
+    ``WELD_MIN_TIMECONST_S``; critically damped."""
+    return max(WELD_MIN_TIMECONST_S, math.sqrt(tool.mass_kg * CAPTURE_TOL_M / WELD_PULL_N)), 1.0
 
 #: Reflected motor rotor inertia per joint (kg m^2): a BLDC rotor of ~1e-4 kg m^2 behind a
 #: 100:1 harmonic drive. Not in the seed; needed for its PID gains to be stable at a 2 ms step.
@@ -339,7 +352,7 @@ def tools_xml(inertials: dict[str, Inertial]) -> str:
         for name, site1, active in ((tool.hold_weld, WRIST_SITE, False), (tool.stow_weld, tool.slot, True)):
             welds.append(
                 f'    <weld name="{name}" site1="{site1}" site2="{tool.mount_site}" active="{str(active).lower()}" '
-                f'solref="{fmt(WELD_SOLREF)}" solimp="{fmt(WELD_SOLIMP)}"/>'
+                f'solref="{fmt(weld_solref(tool), 4)}" solimp="{fmt(WELD_SOLIMP)}"/>'
             )
     excludes = "\n".join(f'    <exclude body1="{t.name}" body2="tool_box"/>' for t in TOOLS)
     meshes = "\n".join(f'    <mesh name="{t.name}" file="{t.name}.stl"/>' for t in TOOLS)

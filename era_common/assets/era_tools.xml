@@ -48,12 +48,12 @@
   </worldbody>
 
   <equality>
-    <weld name="hold_cutter" site1="wrist_ft" site2="cutter_mount" active="false" solref="0.004 1" solimp="0.99 0.999 0.005 0.5 2"/>
-    <weld name="stow_cutter" site1="slot1" site2="cutter_mount" active="true" solref="0.004 1" solimp="0.99 0.999 0.005 0.5 2"/>
-    <weld name="hold_gripper" site1="wrist_ft" site2="gripper_mount" active="false" solref="0.004 1" solimp="0.99 0.999 0.005 0.5 2"/>
-    <weld name="stow_gripper" site1="slot2" site2="gripper_mount" active="true" solref="0.004 1" solimp="0.99 0.999 0.005 0.5 2"/>
-    <weld name="hold_inspector" site1="wrist_ft" site2="inspector_mount" active="false" solref="0.004 1" solimp="0.99 0.999 0.005 0.5 2"/>
-    <weld name="stow_inspector" site1="slot3" site2="inspector_mount" active="true" solref="0.004 1" solimp="0.99 0.999 0.005 0.5 2"/>
+    <weld name="hold_cutter" site1="wrist_ft" site2="cutter_mount" active="false" solref="0.004 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    <weld name="stow_cutter" site1="slot1" site2="cutter_mount" active="true" solref="0.004 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    <weld name="hold_gripper" site1="wrist_ft" site2="gripper_mount" active="false" solref="0.02 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    <weld name="stow_gripper" site1="slot2" site2="gripper_mount" active="true" solref="0.02 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    <weld name="hold_inspector" site1="wrist_ft" site2="inspector_mount" active="false" solref="0.01581 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
+    <weld name="stow_inspector" site1="slot3" site2="inspector_mount" active="true" solref="0.01581 1" solimp="0.9999 0.9999 0.001 0.5 2"/>
   </equality>
 
   <contact>
