@@ -5,7 +5,7 @@ ground for Foxglove's panels live under ``P/foxglove/``:
 
 | topic | message encoding | schema |
 |---|---|---|
-| ``P/tm/joint_states``, ``P/tm/task``, ``P/tm/blanket``, ``P/tm/events`` | json | the payload's JSON Schema |
+| ``P/tm/<kind>``, every JSON kind: joint_states, task, blanket, events, wrench, tool | json | its JSON Schema |
 | ``P/tm/camera/<name>`` | protobuf | ``foxglove.CompressedImage``: the JPEG untouched, frame ``<name>_camera`` |
 | ``P/tm/camera/<name>/attachment`` | json | the frame's Zenoh attachment (``CameraAttachment``), as it came |
 | ``P/tc/<name>`` | json | the telecommand's JSON Schema (``P/tc/cut``: start or abort) |

@@ -86,6 +86,12 @@ MALFORMED = [
     ("tool_pose", TOOL_JOINT + b', "joints": [0, 0, 0]}', "'joints' must be a list of 6 numbers"),
     ("tool_pose", TOOL_JOINT + b', "speed": 0.05}', "'speed' is for path 'line' only"),
     ("tool_pose", TOOL_JOINT + b', "angular_speed_dps": 1}', "'angular_speed_dps' is for path 'line' only"),
+    # tc/tool (docs/protocol.md, Tools): the action and a tool's name; which tools exist is checked onboard.
+    ("tool", b'{"tool": "gripper"}', "unknown tool action NoneType; valid: change"),
+    ("tool", b'{"action": "swap", "tool": "gripper"}', "unknown tool action 'swap'; valid: change"),
+    ("tool", b'{"action": "change"}', "missing field 'tool'"),
+    ("tool", b'{"action": "change", "tool": 3}', "'tool' must be a printable string of 1..64"),
+    ("tool", b'{"action": "change", "tool": ""}', "'tool' must be a printable string of 1..64"),
     ("dance", b"{}", "unknown telecommand 'tc/dance'"),
     ("x" * 500, b"{}", "unknown telecommand 'tc/xxxxxxxx"),
     # A key P/tc/** matched that is not under P/tc/ (the bare P/tc, a wildcard put): rejected, not dropped.
