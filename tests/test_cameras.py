@@ -25,6 +25,7 @@ from era_common.cameras import CAMERA_NAMES, CAMERAS, CameraSpec
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel, load_model
 from era_common.render_process import RENDERER_NICE
+from era_common.tools import TOOLS
 from era_common.zenoh_session import ZenohOptions
 from tests.helpers import (
     Program,
@@ -56,7 +57,8 @@ def three_camera_scene(tmp_path_factory) -> SceneModel:
 @pytest.mark.unit
 def test_the_builder_places_a_third_camera_and_leaves_the_two_where_they_were(three_camera_scene, scene):
     m, packaged = three_camera_scene.model, scene.model
-    assert m.ncam == 3 and list(three_camera_scene.camera_ids) == ["tool", "base", "side"]
+    tool_cameras = sum(t.camera is not None for t in TOOLS)  # on the tools (era_common.tools), not on link 6
+    assert m.ncam == 3 + tool_cameras and list(three_camera_scene.camera_ids) == ["tool", "base", "side"]
     end_effector = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "link6")
     assert all(m.cam_bodyid[i] == end_effector for i in three_camera_scene.camera_ids.values())
     for name in ("tool", "base"):  # seed Fig. 5.2 placement, to the digit
@@ -81,7 +83,8 @@ def test_the_builder_places_a_third_camera_and_leaves_the_two_where_they_were(th
 
 @pytest.mark.unit
 def test_a_model_without_a_registry_camera_is_refused_with_the_cameras_it_has(scene):
-    with pytest.raises(ValueError, match=r"lacks the cameras \['side_cam'\]; it has \['tool_cam', 'base_cam'\]"):
+    has = r"it has \['tool_cam', 'base_cam', 'inspector_cam'\]"  # the inspection tool carries a camera too
+    with pytest.raises(ValueError, match=r"lacks the cameras \['side_cam'\]; " + has):
         SceneModel(scene.model, cameras=THREE)
 
 

@@ -1,0 +1,325 @@
+"""Tools (issue 24): the capture envelope over seeded misalignments, a tool change's duration and the
+wrist's peak force at capture and release, and tracking with each tool against the cutter's.
+
+(a) Envelope: ``--trials`` seeded slot misalignments (``--tool-misalign``'s ``ToolMisalign``) inside the
+    capture envelope (up to 90 % of 5 mm and 2°) and as many outside it (beyond 110 % of one or the
+    other), over the three tools in turn, each tried both ways: a capture (the flange empty, settled on
+    the tool's nominal slot frame, ``ToolInterface.capture``) and a stow (the tool in hand, settled there,
+    ``ToolInterface.stow``). Inside: every one taken, the tool pulled onto its new frame (residual after
+    0.5 s), the wrist's peak force over that 0.5 s. Outside: every one refused, the welds unchanged and
+    the tool still where it was after 0.5 s (its drift).
+
+(b) Changes: the onboard change (``plan_tool_change`` + ``ToolChangeTask`` on ``ArmSimulation``, the
+    server's own pieces, stepped as fast as it goes, no Zenoh) cutter -> gripper -> inspector -> cutter
+    from home, with nominal slots and with the slots 3 mm and 1° off (inside the envelope); and one with
+    them 8 mm off (outside: the change fails, the tool safe). Per change: planning wall time, planned
+    and onboard duration, the peak wrist force while capturing and releasing, the capture's misalignment.
+
+(c) Tracking: with each tool in hand, a ``P/tc/tool_pose`` line of its tip (0.1 m at 0.05 and 0.1 m/s,
+    from a working pose), the tip's largest lateral deviation from the line and its miss at the end.
+
+Run from the repository root::
+
+    MUJOCO_GL=egl python benchmarks/bench_tools.py
+    MUJOCO_GL=egl python benchmarks/bench_tools.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import harness
+import numpy as np
+
+from era_common.kinematics import forward_kinematics
+from era_common.model import SceneModel
+from era_common.rotations import matrix_to_wxyz
+from era_common.tool_change import plan_tool_change
+from era_common.tool_move import solve_joint_move
+from era_common.tools import CAPTURE_TOL_DEG, CAPTURE_TOL_M, TOOL_BOX, TOOLS, tool_spec
+from era_common.wire import ToolPoseCommand
+from sim_server.arm import ArmSimulation
+from sim_server.tool_change import ToolChangeTask
+from sim_server.tool_interface import CaptureRefused, ToolMisalign
+from sim_server.tool_pose import ToolPoseMoves
+
+#: The IK seed of the slots (the reach study of era_common/tools.py) and a working pose for (c).
+Q_NEAR_BOX = np.array([1.05, -0.79, -0.94, -0.99, -1.2, -0.79])
+Q_WORK = np.array([0.2, 0.3, -0.5, 0.4, 0.2, 0.1])
+SETTLE_S = 0.3
+WATCH_S = 0.5
+
+
+def q_at_slot(tool: str) -> np.ndarray:
+    return solve_joint_move(TOOL_BOX.world_T_slot(tool_spec(tool).slot), Q_NEAR_BOX, tool_length_m=0.0).q_goal_rad
+
+
+def run(sim: ArmSimulation, seconds: float) -> float:
+    """Step ``sim``; the largest wrist force norm (N) on the way."""
+    peak = 0.0
+    for _ in range(round(seconds / sim.dt_s)):
+        sim.step()
+        peak = max(peak, float(np.linalg.norm(sim.scene.wrist_wrench(sim.data)[0])))
+    return peak
+
+
+def draw(rng: np.random.Generator, inside: bool) -> tuple[float, float]:
+    """A misalignment (m, rad): inside up to 90 % of both tolerances, outside beyond 110 % of one."""
+    if inside:
+        return rng.uniform(0.0, 0.9 * CAPTURE_TOL_M), math.radians(rng.uniform(0.0, 0.9 * CAPTURE_TOL_DEG))
+    if rng.random() < 0.5:
+        return rng.uniform(1.1 * CAPTURE_TOL_M, 4 * CAPTURE_TOL_M), math.radians(rng.uniform(0, CAPTURE_TOL_DEG))
+    return rng.uniform(0.0, CAPTURE_TOL_M), math.radians(rng.uniform(1.1 * CAPTURE_TOL_DEG, 4 * CAPTURE_TOL_DEG))
+
+
+def trial(scene: SceneModel, tool: str, action: str, misalign: ToolMisalign, q_slot: np.ndarray) -> dict:
+    """One capture or stow of ``tool`` with the slots off by ``misalign``."""
+    sim = ArmSimulation(scene, tool_misalign=misalign, blanket_material=None)
+    sim.reset(q_slot)
+    sim.tools.reset(None if action == "capture" else tool)
+    run(sim, SETTLE_S)
+    ids = scene.tools[tool]
+    holder = scene.wrist_site if action == "stow" else ids.slot_site  # what holds the tool until the switch
+
+    def offset() -> np.ndarray:
+        return sim.data.site_xpos[ids.mount_site] - sim.data.site_xpos[holder]
+
+    before = offset()
+    welds = (int(sim.data.eq_active[ids.hold_eq]), int(sim.data.eq_active[ids.stow_eq]))
+    try:
+        found = sim.tools.capture(tool) if action == "capture" else sim.tools.stow()
+    except CaptureRefused as exc:
+        run(sim, WATCH_S)
+        after = (int(sim.data.eq_active[ids.hold_eq]), int(sim.data.eq_active[ids.stow_eq]))
+        drift = float(np.linalg.norm(offset() - before))  # still where its weld holds it
+        m = exc.misalignment
+        return {"taken": False, "mm": m.position_m * 1e3, "deg": m.angle_deg, "drift_m": drift, "welds": welds == after}
+    peak = run(sim, WATCH_S)
+    frame = scene.wrist_site if action == "capture" else ids.slot_site
+    residual = float(np.linalg.norm(sim.data.site_xpos[ids.mount_site] - sim.data.site_xpos[frame]))
+    return {"taken": True, "mm": found.position_m * 1e3, "deg": found.angle_deg, "peak_n": peak, "residual_m": residual}
+
+
+def envelope_section(out: harness.Report, scene: SceneModel, trials: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    slots = {t.name: q_at_slot(t.name) for t in TOOLS}
+    rows, raw = [], []
+    for inside in (True, False):
+        for action in ("capture", "stow"):
+            results = []
+            for k in range(trials):
+                tool = TOOLS[k % len(TOOLS)].name
+                offset_m, angle_rad = draw(rng, inside)
+                misalign = ToolMisalign(offset_m, angle_rad, int(rng.integers(2**31)))
+                results.append(trial(scene, tool, action, misalign, slots[tool]) | {"tool": tool})
+            raw += [r | {"inside": inside, "action": action} for r in results]
+            taken = [r for r in results if r["taken"]]
+            refused = [r for r in results if not r["taken"]]
+            peaks = [r["peak_n"] for r in taken]
+            rows.append(
+                [
+                    "inside" if inside else "outside",
+                    action,
+                    len(results),
+                    f"{len(taken)}/{len(results)}",
+                    f"{max(r['mm'] for r in results):.2f} mm, {max(r['deg'] for r in results):.2f}°",
+                    harness.spread(peaks, ".1f") if peaks else "-",
+                    f"{max(r['residual_m'] for r in taken) * 1e6:.1f} µm" if taken else "-",
+                    f"{max(r['drift_m'] for r in refused) * 1e6:.2f} µm, welds kept {sum(r['welds'] for r in refused)}"
+                    f"/{len(refused)}"
+                    if refused
+                    else "-",
+                ]
+            )
+    out.table(
+        [
+            "misalignment",
+            "action",
+            "trials",
+            "taken",
+            "largest measured",
+            "peak wrist force (N)",
+            "residual after 0.5 s",
+            "refused: tool drift, welds unchanged",
+        ],
+        rows,
+        title="(a) The capture envelope (5 mm, 2°): seeded slot misalignments, a capture and a stow each",
+    )
+    per_tool = {}
+    for r in raw:
+        if r["taken"]:
+            per_tool.setdefault((r["tool"], r["action"]), []).append(r["peak_n"])
+    out.table(
+        ["tool", "mass (kg)", "capture", "stow (release)"],
+        [
+            [
+                t.name,
+                t.mass_kg,
+                harness.spread(per_tool.get((t.name, "capture"), [math.nan]), ".1f"),
+                harness.spread(per_tool.get((t.name, "stow"), [math.nan]), ".1f"),
+            ]
+            for t in TOOLS
+        ],
+        title="(a) Peak wrist force (N) inside the envelope, per tool: median (min..max)",
+    )
+    out.data["envelope"] = raw
+
+
+def change(scene: SceneModel, sim: ArmSimulation, tool: str) -> dict:
+    """One change to ``tool`` from where ``sim`` stands: plan, run to its end."""
+    t0 = time.perf_counter()
+    plan = plan_tool_change(
+        scene, tool, sim.tools.in_hand, sim.q_target, sim.shaper.velocity_limit_radps, sim.shaper.accel_limit_radps2
+    )
+    planning_s = time.perf_counter() - t0
+    task = ToolChangeTask(plan, sim)
+    sim.start_motion(task)
+    peaks = {"capture": 0.0, "release": 0.0}
+    while not task.finished:
+        sim.step()
+        if task.phase in peaks:
+            peaks[task.phase] = max(peaks[task.phase], float(np.linalg.norm(sim.scene.wrist_wrench(sim.data)[0])))
+    last = sim.tools.last
+    return {
+        "from": plan.tool_from,
+        "to": tool,
+        "state": task.state,
+        "message": task.message,
+        "planning_s": planning_s,
+        "planned_s": plan.duration_s,
+        "onboard_s": task.elapsed_s,
+        "peak_capture_n": peaks["capture"],
+        "peak_release_n": peaks["release"],
+        "capture_mm": None if last is None else last.position_m * 1e3,
+        "in_hand": sim.tools.in_hand,
+    }
+
+
+def changes_section(out: harness.Report, scene: SceneModel, sequence: list[str]) -> None:
+    rows, raw = [], []
+    cases = {"nominal slots": None, "slots 3 mm, 1° off": ToolMisalign(0.003, math.radians(1.0), 7)}
+    for label, misalign in cases.items():
+        sim = ArmSimulation(scene, tool_misalign=misalign, blanket_material=None)
+        for tool in sequence:
+            r = change(scene, sim, tool) | {"case": label}
+            raw.append(r)
+            rows.append(
+                [
+                    label,
+                    f"{r['from']} -> {tool}",
+                    r["state"],
+                    f"{r['planning_s']:.2f}",
+                    f"{r['planned_s']:.1f}",
+                    f"{r['onboard_s']:.1f}",
+                    f"{r['peak_capture_n']:.2f}",
+                    f"{r['peak_release_n']:.2f}",
+                    f"{r['capture_mm']:.2f}",
+                ]
+            )
+    sim = ArmSimulation(scene, tool_misalign=ToolMisalign(0.008, 0.0, 7), blanket_material=None)
+    r = change(scene, sim, sequence[0]) | {"case": "slots 8 mm off"}
+    raw.append(r)
+    rows.append(
+        [
+            "slots 8 mm off",
+            f"{r['from']} -> {sequence[0]}",
+            r["state"],
+            f"{r['planning_s']:.2f}",
+            f"{r['planned_s']:.1f}",
+            f"{r['onboard_s']:.1f}",
+            f"{r['peak_capture_n']:.2f}",
+            f"{r['peak_release_n']:.2f}",
+            f"{r['capture_mm']:.2f}",
+        ]
+    )
+    out.table(
+        [
+            "slots",
+            "change",
+            "end",
+            "planning (s)",
+            "planned (s)",
+            "onboard (s)",
+            "peak force capture (N)",
+            "peak force release (N)",
+            "last misalignment (mm)",
+        ],
+        rows,
+        title="(b) Tool changes from home, each from where the last ended (sim time; planning: wall time here)",
+    )
+    out.note(f"the 8 mm case: {r['message']}; in hand afterwards: {r['in_hand']}")
+    out.data["changes"] = raw
+
+
+def tracking_section(out: harness.Report, scene: SceneModel, speeds: list[float]) -> None:
+    rows, raw = [], []
+    for tool in TOOLS:
+        for speed in speeds:
+            sim = ArmSimulation(scene, blanket_material=None)
+            sim.reset(Q_WORK)
+            sim.tools.reset(tool.name)
+            run(sim, 0.5)
+            start = sim.world_T_tool()
+            goal = start[:3, 3] + np.array([0.06, -0.05, 0.04]) / np.linalg.norm([0.06, -0.05, 0.04]) * 0.1
+            cmd = ToolPoseCommand(
+                world_p_tool_m=goal,
+                world_q_tool_wxyz=tuple(matrix_to_wxyz(start[:3, :3])),
+                path="line",
+                speed_mps=speed,
+            )
+            moves = ToolPoseMoves(scene, sim)
+            moves.start(moves.plan(cmd, moves.snapshot()))
+            tips = []
+            for _ in range(round((sim.motion.duration_s + 1.0) / sim.dt_s)):
+                sim.step()
+                tips.append(sim.world_T_tool()[:3, 3].copy())
+            d = (goal - start[:3, 3]) / np.linalg.norm(goal - start[:3, 3])
+            rel = np.array(tips) - start[:3, 3]
+            deviation = float(np.linalg.norm(rel - np.outer(rel @ d, d), axis=1).max())
+            miss = float(np.linalg.norm(tips[-1] - goal))
+            fk = float(np.linalg.norm(forward_kinematics(sim.q, tool.length_m)[:3, 3] - tips[-1]))
+            raw.append({"tool": tool.name, "speed": speed, "deviation_m": deviation, "miss_m": miss, "fk_m": fk})
+            rows.append(
+                [tool.name, tool.mass_kg, speed, f"{deviation * 1e3:.4f}", f"{miss * 1e3:.4f}", f"{fk * 1e6:.2f}"]
+            )
+    out.table(
+        [
+            "tool",
+            "mass (kg)",
+            "speed (m/s)",
+            "max lateral deviation (mm)",
+            "miss at the end (mm)",
+            "tip vs FK of the joints (µm)",
+        ],
+        rows,
+        title="(c) Tracking with each tool: a 0.1 m line of its tip from a working pose",
+    )
+    out.data["tracking"] = raw
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--trials", type=int, default=60, help="(a) misalignments per side and action")
+    parser.add_argument("--seed", type=int, default=24)
+    parser.add_argument("--only", choices=["envelope", "changes", "tracking"], action="append")
+    parser.add_argument("--speeds", type=float, nargs="+", default=[0.05, 0.1], help="(c) line speeds, m/s")
+    quick = {"trials": 3, "speeds": [0.1]}
+    args = harness.parse_args(parser, quick=quick, timeout_s=1800.0)
+    sections = set(args.only or ["envelope", "changes", "tracking"])
+    out = harness.Report("bench_tools", args.json)
+    scene = SceneModel()
+    with harness.bounded(args.timeout):
+        if "envelope" in sections:
+            envelope_section(out, scene, args.trials, args.seed)
+        if "changes" in sections:
+            sequence = ["gripper"] if args.quick else ["gripper", "inspector", "cutter"]
+            changes_section(out, scene, sequence)
+        if "tracking" in sections:
+            tracking_section(out, scene, args.speeds)
+    out.finish()
+
+
+if __name__ == "__main__":
+    main()
