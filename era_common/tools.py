@@ -122,7 +122,7 @@ class ToolBox:
     ``slot_positions_m`` are the slots' frames (where a stowed tool's mount, and the flange stowing
     it, are), world frame; ``yaw_rad`` turns every slot's ``y_n`` about world z from world x. The
     slots' ``x_n`` is world +z: the tool hangs tip down. Placed where the arm reaches it well with the
-    seed's ±90° limits (every joint at least 0.3 rad inside them, the Jacobian's smallest singular
+    seed's ±90° limits (every joint at least 0.25 rad inside them, the Jacobian's smallest singular
     value above 0.05): a tool's flange cannot come nearer than about 1.7 m to the arm base, so the box
     stands 2.5 m out from it, on the side away from the client (``era_common/assets/README.md``).
     """
