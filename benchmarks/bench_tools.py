@@ -15,7 +15,7 @@ wrist's peak force at capture and release, and tracking with each tool against t
     them 8 mm off (outside: the change fails, the tool safe). Per change: planning wall time, planned
     and onboard duration, the peak wrist force while capturing and releasing, the capture's misalignment.
 
-(c) Tracking: with each tool in hand, a ``P/tc/tool_pose`` line of its tip (0.1 m at 0.05 and 0.1 m/s,
+(c) Tracking: with each tool in hand, a ``P/tc/tool_pose`` line of its tip (0.088 m at 0.05 and 0.1 m/s,
     from a working pose), the tip's largest lateral deviation from the line and its miss at the end.
 
 Run from the repository root::
@@ -35,34 +35,20 @@ import numpy as np
 
 from era_common.kinematics import forward_kinematics
 from era_common.model import SceneModel
-from era_common.rotations import matrix_to_wxyz
 from era_common.tool_change import plan_tool_change
-from era_common.tool_move import solve_joint_move
-from era_common.tools import CAPTURE_TOL_DEG, CAPTURE_TOL_M, TOOL_BOX, TOOLS, tool_spec
-from era_common.wire import ToolPoseCommand
+from era_common.tools import CAPTURE_TOL_DEG, CAPTURE_TOL_M, TOOLS
 from sim_server.arm import ArmSimulation
 from sim_server.tool_change import ToolChangeTask
 from sim_server.tool_interface import CaptureRefused, ToolMisalign
-from sim_server.tool_pose import ToolPoseMoves
+from tests.tool_cases import lateral_deviation_m, q_at_slot, tip_line, wrist_forces
 
-#: The IK seed of the slots (the reach study of era_common/tools.py) and a working pose for (c).
-Q_NEAR_BOX = np.array([1.05, -0.79, -0.94, -0.99, -1.2, -0.79])
-Q_WORK = np.array([0.2, 0.3, -0.5, 0.4, 0.2, 0.1])
 SETTLE_S = 0.3
 WATCH_S = 0.5
 
 
-def q_at_slot(tool: str) -> np.ndarray:
-    return solve_joint_move(TOOL_BOX.world_T_slot(tool_spec(tool).slot), Q_NEAR_BOX, tool_length_m=0.0).q_goal_rad
-
-
 def run(sim: ArmSimulation, seconds: float) -> float:
     """Step ``sim``; the largest wrist force norm (N) on the way."""
-    peak = 0.0
-    for _ in range(round(seconds / sim.dt_s)):
-        sim.step()
-        peak = max(peak, float(np.linalg.norm(sim.scene.wrist_wrench(sim.data)[0])))
-    return peak
+    return max(wrist_forces(sim, seconds))
 
 
 def draw(rng: np.random.Generator, inside: bool) -> tuple[float, float]:
@@ -197,43 +183,24 @@ def change(scene: SceneModel, sim: ArmSimulation, tool: str) -> dict:
     }
 
 
+def change_row(r: dict) -> list[str]:
+    """One row of (b)'s table."""
+    figures = (r["planning_s"], r["planned_s"], r["onboard_s"], r["peak_capture_n"], r["peak_release_n"])
+    formats = (".2f", ".1f", ".1f", ".2f", ".2f")
+    cells = [format(v, f) for v, f in zip(figures, formats, strict=True)]
+    return [r["case"], f"{r['from']} -> {r['to']}", r["state"], *cells, f"{r['capture_mm']:.2f}"]
+
+
 def changes_section(out: harness.Report, scene: SceneModel, sequence: list[str]) -> None:
-    rows, raw = [], []
+    raw = []
     cases = {"nominal slots": None, "slots 3 mm, 1° off": ToolMisalign(0.003, math.radians(1.0), 7)}
     for label, misalign in cases.items():
         sim = ArmSimulation(scene, tool_misalign=misalign, blanket_material=None)
-        for tool in sequence:
-            r = change(scene, sim, tool) | {"case": label}
-            raw.append(r)
-            rows.append(
-                [
-                    label,
-                    f"{r['from']} -> {tool}",
-                    r["state"],
-                    f"{r['planning_s']:.2f}",
-                    f"{r['planned_s']:.1f}",
-                    f"{r['onboard_s']:.1f}",
-                    f"{r['peak_capture_n']:.2f}",
-                    f"{r['peak_release_n']:.2f}",
-                    f"{r['capture_mm']:.2f}",
-                ]
-            )
+        raw += [change(scene, sim, tool) | {"case": label} for tool in sequence]
     sim = ArmSimulation(scene, tool_misalign=ToolMisalign(0.008, 0.0, 7), blanket_material=None)
     r = change(scene, sim, sequence[0]) | {"case": "slots 8 mm off"}
     raw.append(r)
-    rows.append(
-        [
-            "slots 8 mm off",
-            f"{r['from']} -> {sequence[0]}",
-            r["state"],
-            f"{r['planning_s']:.2f}",
-            f"{r['planned_s']:.1f}",
-            f"{r['onboard_s']:.1f}",
-            f"{r['peak_capture_n']:.2f}",
-            f"{r['peak_release_n']:.2f}",
-            f"{r['capture_mm']:.2f}",
-        ]
-    )
+    rows = [change_row(x) for x in raw]
     out.table(
         [
             "slots",
@@ -257,29 +224,10 @@ def tracking_section(out: harness.Report, scene: SceneModel, speeds: list[float]
     rows, raw = [], []
     for tool in TOOLS:
         for speed in speeds:
-            sim = ArmSimulation(scene, blanket_material=None)
-            sim.reset(Q_WORK)
-            sim.tools.reset(tool.name)
-            run(sim, 0.5)
-            start = sim.world_T_tool()
-            goal = start[:3, 3] + np.array([0.06, -0.05, 0.04]) / np.linalg.norm([0.06, -0.05, 0.04]) * 0.1
-            cmd = ToolPoseCommand(
-                world_p_tool_m=goal,
-                world_q_tool_wxyz=tuple(matrix_to_wxyz(start[:3, :3])),
-                path="line",
-                speed_mps=speed,
-            )
-            moves = ToolPoseMoves(scene, sim)
-            moves.start(moves.plan(cmd, moves.snapshot()))
-            tips = []
-            for _ in range(round((sim.motion.duration_s + 1.0) / sim.dt_s)):
-                sim.step()
-                tips.append(sim.world_T_tool()[:3, 3].copy())
-            d = (goal - start[:3, 3]) / np.linalg.norm(goal - start[:3, 3])
-            rel = np.array(tips) - start[:3, 3]
-            deviation = float(np.linalg.norm(rel - np.outer(rel @ d, d), axis=1).max())
+            q_end, start, goal, tips = tip_line(scene, tool.name, speed)
+            deviation = lateral_deviation_m(tips, start[:3, 3], goal)
             miss = float(np.linalg.norm(tips[-1] - goal))
-            fk = float(np.linalg.norm(forward_kinematics(sim.q, tool.length_m)[:3, 3] - tips[-1]))
+            fk = float(np.linalg.norm(forward_kinematics(q_end, tool.length_m)[:3, 3] - tips[-1]))
             raw.append({"tool": tool.name, "speed": speed, "deviation_m": deviation, "miss_m": miss, "fk_m": fk})
             rows.append(
                 [tool.name, tool.mass_kg, speed, f"{deviation * 1e3:.4f}", f"{miss * 1e3:.4f}", f"{fk * 1e6:.2f}"]
@@ -294,7 +242,7 @@ def tracking_section(out: harness.Report, scene: SceneModel, speeds: list[float]
             "tip vs FK of the joints (µm)",
         ],
         rows,
-        title="(c) Tracking with each tool: a 0.1 m line of its tip from a working pose",
+        title="(c) Tracking with each tool: a 0.088 m line of its tip from a working pose",
     )
     out.data["tracking"] = raw
 

@@ -6,6 +6,7 @@ in mid-change."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 
@@ -21,40 +22,20 @@ from era_common.kinematics import (
     jacobian,
 )
 from era_common.link_settings import LinkSettings
-from era_common.rotations import matrix_to_wxyz
 from era_common.tool_change import INSERT_DEPTH_M, ToolChangeInfeasible, plan_tool_change
-from era_common.tool_move import solve_joint_move
 from era_common.tools import CAPTURE_TOL_DEG, CAPTURE_TOL_M, TOOL_BOX, TOOLS, ToolBox, tool_spec
-from era_common.wire import ToolPoseCommand
 from sim_server.arm import ArmSimulation
 from sim_server.tool_interface import CaptureRefused, ToolMisalign
-from sim_server.tool_pose import ToolPoseMoves
 from tests.helpers import client_for, running_server
+from tests.tool_cases import Q_WORK, lateral_deviation_m, q_at_slot, tip_line
+from tests.tool_cases import wrist_forces as step
 
-#: A flange configuration near the tool box (the reach study of era_common/tools.py): the IK seed of the slots.
-Q_NEAR_BOX = np.array([1.05, -0.79, -0.94, -0.99, -1.2, -0.79])
-#: A working pose clear of the spacecraft and of singularities (tests/test_tool_pose.py's).
-Q_WORK = np.array([0.2, 0.3, -0.5, 0.4, 0.2, 0.1])
 #: The wire tests run the physics faster than real time (the clock is not their subject), but no faster
 #: than a loaded machine keeps up with: the server applies commands between its catch-up runs of up to
 #: 0.25 s x speed of sim time, and a stop must land within a phase of a few seconds.
 FAST = 8.0
 #: A change takes about 35 s of sim time; a loaded 2-core machine steps ~1500 ticks/s (6x real time).
 CHANGE_TIMEOUT_S = 60.0
-
-
-def q_at_slot(tool: str) -> np.ndarray:
-    """Joints that put the flange on ``tool``'s nominal slot frame (IK, ``tool_length_m`` 0)."""
-    return solve_joint_move(TOOL_BOX.world_T_slot(tool_spec(tool).slot), Q_NEAR_BOX, tool_length_m=0.0).q_goal_rad
-
-
-def step(sim: ArmSimulation, seconds: float) -> list[float]:
-    """Step ``sim``; the wrist sensor's force norm (N) of every tick."""
-    force = []
-    for _ in range(round(seconds / sim.dt_s)):
-        sim.step()
-        force.append(float(np.linalg.norm(sim.scene.wrist_wrench(sim.data)[0])))
-    return force
 
 
 def mount_error(sim: ArmSimulation, tool: str, site: int) -> tuple[float, float]:
@@ -201,28 +182,12 @@ def test_the_planner_refuses_an_unknown_tool_the_one_in_hand_and_a_slot_out_of_r
 
 @pytest.mark.slow
 def test_each_tool_s_tip_tracks_a_straight_line_as_the_cutter_s_does(scene):
-    """Tracking per tool: with each tool in hand, a 0.1 m ``tool_pose`` line of its tip at 0.05 m/s."""
+    """Tracking per tool: with each tool in hand, a 0.088 m ``tool_pose`` line of its tip at 0.05 m/s."""
     deviations = {}
     for tool in TOOLS:
-        sim = ArmSimulation(scene, blanket_material=None)
-        sim.reset(Q_WORK)
-        sim.tools.reset(tool.name)
-        step(sim, 0.5)
-        start = sim.world_T_tool()
+        _, start, goal, tips = tip_line(scene, tool.name, 0.05)
         assert np.allclose(start[:3, 3], forward_kinematics(Q_WORK, tool.length_m)[:3, 3], atol=1e-3)
-        goal = start[:3, 3] + [0.06, -0.05, 0.04]
-        cmd = ToolPoseCommand(
-            world_p_tool_m=goal, world_q_tool_wxyz=tuple(matrix_to_wxyz(start[:3, :3])), path="line", speed_mps=0.05
-        )
-        moves = ToolPoseMoves(scene, sim)
-        moves.start(moves.plan(cmd, moves.snapshot()))
-        tips = []
-        for _ in range(round((sim.motion.duration_s + 1.0) / sim.dt_s)):
-            sim.step()
-            tips.append(sim.world_T_tool()[:3, 3].copy())
-        direction = (goal - start[:3, 3]) / np.linalg.norm(goal - start[:3, 3])
-        rel = np.array(tips) - start[:3, 3]
-        deviations[tool.name] = float(np.linalg.norm(rel - np.outer(rel @ direction, direction), axis=1).max())
+        deviations[tool.name] = lateral_deviation_m(tips, start[:3, 3], goal)
         assert np.linalg.norm(tips[-1] - goal) < 0.5e-3
     print("line deviation per tool (mm):", {k: round(v * 1e3, 4) for k, v in deviations.items()})
     assert max(deviations.values()) < 0.5e-3
@@ -252,13 +217,20 @@ def _at_rest(arm) -> None:
     arm.wait_for(lambda c: max(map(abs, c.state()["velocity"])) < 1e-3, timeout=20)
 
 
-@pytest.mark.realtime
-def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_nothing(scene):
+@contextlib.contextmanager
+def _fast_server(scene):
+    """A sim server on loopback, no delay, no cameras, at ``FAST``; a client that has its state and tools."""
     with (
         running_server(LinkSettings(0.0, 0.0), scene=scene, cameras=False, speed=FAST) as (server, endpoint),
         client_for(endpoint) as arm,
     ):
         arm.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=10)
+        yield server, arm
+
+
+@pytest.mark.realtime
+def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_nothing(scene):
+    with _fast_server(scene) as (server, arm):
         info = arm.info()
         assert [t["name"] for t in info["tools"]] == ["cutter", "gripper", "inspector"]
         assert info["tool_in_hand"] == "cutter" and info["tools"][1]["capabilities"] == ["grasp"]
@@ -320,11 +292,7 @@ def _line(scene) -> tuple[list[float], list[float]]:
 
 @pytest.mark.realtime
 def test_an_abort_a_stop_and_a_reset_in_mid_change_leave_a_known_state(scene):
-    with (
-        running_server(LinkSettings(0.0, 0.0), scene=scene, cameras=False, speed=FAST) as (server, endpoint),
-        client_for(endpoint) as arm,
-    ):
-        arm.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=10)
+    with _fast_server(scene) as (server, arm):
         # An abort while inserting the cutter: the flange backs out along the slot's axis and holds.
         assert _answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
         arm.wait_for(lambda c: (c.latest("task") or {}).get("phase") == "insert", timeout=CHANGE_TIMEOUT_S)
@@ -350,7 +318,11 @@ def test_an_abort_a_stop_and_a_reset_in_mid_change_leave_a_known_state(scene):
         answer = _answer(arm, arm.start_cut(*_line(scene)))
         assert "the cut needs the cutter; in hand: none" in answer["message"]
 
-        # A reset: every tool back in its slot, the cutter in hand, no task.
+        # A reset in mid-change, the inspector just taken from an empty flange: every tool back in its slot,
+        # the cutter in hand, no task.
+        assert _answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
+        _wait_tool(arm, lambda t: t["in_hand"] == "inspector", timeout=CHANGE_TIMEOUT_S)
+        assert arm.latest("task")["state"] == "changing"
         count = len(arm.events())
         arm.reset()
         arm.wait_for_event("reset", after=count, timeout=10)
