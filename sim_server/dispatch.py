@@ -106,8 +106,10 @@ class CommandDispatcher:
         if self._supersede_pending(cmd):
             return "tc/cut abort accepted: the cut being planned was cancelled"
         if not self._tasks.running:
-            raise Rejected("no cut is running")
+            raise Rejected("no cut is running (nor a tool change)")
         self._tasks.task.abort()
+        if isinstance(self._tasks.task, ToolChangeTask):
+            return "tc/cut abort accepted: the tool change backs out and holds"
         return "tc/cut abort accepted: retracting"
 
     def _check_no_task(self) -> None:
