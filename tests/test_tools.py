@@ -7,6 +7,7 @@ in mid-change."""
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import time
 
@@ -24,6 +25,7 @@ from era_common.kinematics import (
 from era_common.link_settings import LinkSettings
 from era_common.tool_change import INSERT_DEPTH_M, ToolChangeInfeasible, plan_tool_change
 from era_common.tools import CAPTURE_TOL_DEG, CAPTURE_TOL_M, TOOL_BOX, TOOLS, ToolBox, tool_spec
+from era_common.wire import BadSample, ToolMisalignment, ToolState, encode, read_sample
 from sim_server.arm import ArmSimulation
 from sim_server.tool_interface import CaptureRefused, ToolMisalign
 from tests.helpers import client_for, running_server
@@ -167,6 +169,22 @@ def test_the_misalign_flag_reaches_the_config_and_bad_values_are_one_line_naming
 
 
 @pytest.mark.unit
+def test_the_tool_state_is_a_wire_message_the_recorder_records_with_its_schema():
+    from recorder.channels import ChannelLayout
+
+    state = ToolState(
+        in_hand=None,
+        slots={"slot1": "cutter", "slot2": "gripper", "slot3": "inspector"},
+        misalignment=ToolMisalignment(tool="gripper", action="capture", position_m=0.008, angle_deg=0.1, within=False),
+    )
+    assert read_sample("tool", encode(state)) == state
+    with pytest.raises(BadSample, match=r"'slots.slot1' must be a tool name or null"):
+        read_sample("tool", b'{"seq": 0, "stamp": 0, "in_hand": null, "slots": {"slot1": 5}, "misalignment": null}')
+    channel = ChannelLayout("era").telemetry("tool")
+    assert channel.topic == "era/tm/tool" and json.loads(channel.schema_data)["title"] == "P/tm/tool"
+
+
+@pytest.mark.unit
 def test_the_planner_refuses_an_unknown_tool_the_one_in_hand_and_a_slot_out_of_reach(scene):
     args = (DEFAULT_VELOCITY_LIMIT_RADPS, DEFAULT_ACCEL_LIMIT_RADPS2)
     with pytest.raises(ToolChangeInfeasible, match=r"^unknown tool 'hammer'; valid: cutter, gripper, inspector$"):
@@ -254,6 +272,7 @@ def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_
         ):
             answer = _answer(arm, seq)
             assert answer["code"] == "rejected" and says in answer["message"], answer
+        assert arm.latest("task")["state"] == "changing"  # the change runs on, untouched
         task = _change_ends(arm)
         wall_s = time.monotonic() - t0
         assert task["state"] == "done" and task["phase"] == "done", task
