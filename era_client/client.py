@@ -57,6 +57,7 @@ from era_common.wire import (
     BadReply,
     CameraAttachment,
     CutAbortCommand,
+    CutResumeCommand,
     CutStartCommand,
     Event,
     JointsCommand,
@@ -649,7 +650,12 @@ class TeleopClient:
         )
 
     def abort_cut(self) -> int:
+        """Abort the running cut (retract and hold; also the answer to a hold); return the ``seq``."""
         return self._send(CutAbortCommand)
+
+    def resume_cut(self, hold: int) -> int:
+        """Go on with the cut held by the hold ``hold`` (its id, ``task()["hold"]["hold"]``); return the ``seq``."""
+        return self._send(CutResumeCommand, hold=int(hold))
 
     def sent_commands(self, in_flight_only: bool = False) -> list[SentCommand]:
         """Commands sent by this client (oldest first); ``in_flight_only``: not yet answered."""

@@ -72,6 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="a feature of the blanket the ground does not know, in blanket coordinates (m from its centre along "
         "u, v): hard_point,U,V,RADIUS (a fastener under it) or seam,U1,V1,U2,V2,WIDTH (a taped seam) (repeatable)",
     )
+    sim.add_argument(
+        "--cut-monitor",
+        choices=["on", "off"],
+        default="on",
+        help="the cut's force anomaly detector: holds a cut whose force leaves its band (default on; off: no holds, "
+        "the force limit stays)",
+    )
     add_wrench_arguments(parser)
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
@@ -128,6 +135,7 @@ def camera_render_from_args(args: argparse.Namespace) -> RenderSettings:
 
 
 def config_from_args(args: argparse.Namespace):
+    from era_common.cut.force_band import ForceBandSettings
     from sim_server.config import ServerConfig
 
     return ServerConfig(
@@ -142,6 +150,7 @@ def config_from_args(args: argparse.Namespace):
         joint_offset_rad=joint_offsets_rad(args.joint_offset),
         wrench=wrench_from_args(args),
         blanket_features=blanket_features_from_args(args.blanket_feature),
+        cut_monitor=ForceBandSettings() if args.cut_monitor == "on" else None,
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
+from era_common.cut.force_band import ForceBandSettings
 from era_common.link_settings import LinkSettings
 from era_common.render_settings import RenderSettings
 from era_common.wrench_settings import WrenchSettings
@@ -44,6 +45,10 @@ class ServerConfig:
     #: Seams and hard points (``era-sim --blanket-feature``), onboard only: ``P/sim/info`` does not carry
     #: them, the ground learns of them through the wrist sensor (``sim_server.blanket_features``).
     blanket_features: tuple[BlanketFeature, ...] = ()
+    #: The cut's force anomaly detector (``era_common.cut.force_band``, ``sim_server.cut_monitor``): it
+    #: holds a cut whose force leaves its band. None (``era-sim --cut-monitor off``): no holds. Needs
+    #: the wrist sensor (``wrench``).
+    cut_monitor: ForceBandSettings | None = field(default_factory=ForceBandSettings)
 
     def __post_init__(self):
         if not self.speed > 0:

@@ -5,6 +5,7 @@ that plan."""
 from __future__ import annotations
 
 import functools
+import itertools
 import logging
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -12,14 +13,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from era_common.cut import CutInfeasible, plan_cut
+from era_common.cut.force_band import ForceBandSettings
 from era_common.model import SceneModel
-from era_common.wire import CutAbortCommand, CutStartCommand, JointsCommand, Rejected, StopCommand, ToolPoseCommand
+from era_common.wire import (
+    CutAbortCommand,
+    CutResumeCommand,
+    CutStartCommand,
+    JointsCommand,
+    Rejected,
+    StopCommand,
+    ToolPoseCommand,
+)
 from era_common.wire.telecommands import Telecommand
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
 from sim_server.cut import CutTask
+from sim_server.cut_monitor import CutForceMonitor
 from sim_server.task_slot import TaskSlot
 from sim_server.tool_pose import ToolPoseMoves
+from sim_server.wrist_sensor import WristSensor
 
 log = logging.getLogger("era.sim")
 
@@ -40,9 +52,22 @@ class CommandDispatcher:
         sim: the arm the commands move.
         tasks: the slot the cut task runs in.
         answers: where a planned command's answer goes once its planning ends.
+        wrist: the wrist sensor the cut's force monitor reads (None: no monitor).
+        cut_monitor: the monitor's tuning (None: cuts are not monitored, nothing holds them).
+
+    Hold ids (``CutHold.hold``) come from one counter for the server's run: a reset does not restart
+    it, so an answer to a hold from before a reset names no current hold.
     """
 
-    def __init__(self, scene: SceneModel, sim: ArmSimulation, tasks: TaskSlot, answers: Answers):
+    def __init__(
+        self,
+        scene: SceneModel,
+        sim: ArmSimulation,
+        tasks: TaskSlot,
+        answers: Answers,
+        wrist: WristSensor | None = None,
+        cut_monitor: ForceBandSettings | None = None,
+    ):
         self._scene = scene
         self._sim = sim
         self._tasks = tasks
@@ -50,6 +75,9 @@ class CommandDispatcher:
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cut-planner")
         self._pending: PendingPlan | None = None
         self._tool_moves = ToolPoseMoves(scene, sim)
+        self._wrist = wrist
+        self._cut_monitor = cut_monitor if wrist is not None else None
+        self._hold_ids = itertools.count(1)
 
     def shutdown(self) -> None:
         """Cancel the planning in progress, if any; no cut is planned after this."""
@@ -98,6 +126,12 @@ class CommandDispatcher:
         return "tc/cut abort accepted: retracting"
 
     @execute.register
+    def _execute_cut_resume(self, cmd: CutResumeCommand) -> str | None:
+        if not self._tasks.running:
+            raise Rejected(f"no cut is running: hold {cmd.hold} is not current")
+        return f"tc/cut resume accepted: {self._tasks.task.resume(cmd.hold)}"
+
+    @execute.register
     def _execute_cut_start(self, cmd: CutStartCommand) -> str | None:
         if self._tasks.running:
             raise Rejected(f"a cut is already running (state {self._tasks.task.state}); abort it first")
@@ -142,7 +176,10 @@ class CommandDispatcher:
         cmd = pending.cmd
         try:
             plan = pending.future.result()
-            task = CutTask(plan, sim=self._sim)
+            monitor = None
+            if self._cut_monitor is not None:
+                monitor = CutForceMonitor(self._scene, self._wrist, plan, self._cut_monitor)
+            task = CutTask(plan, sim=self._sim, monitor=monitor, hold_ids=self._hold_ids)
         except CutInfeasible as exc:
             self._answers.rejected_command(cmd, f"cut infeasible, {exc}")
             return

@@ -109,7 +109,8 @@ class SimServer:
         self._downlink = Downlink(self.keys, self.link)
         self._tasks = TaskSlot(self._downlink)
         answers = Answers(self.keys, self._downlink.event)
-        self._dispatcher = CommandDispatcher(self.scene, self.sim, self._tasks, answers)
+        monitor = None if self.wrist is None else self.config.cut_monitor
+        self._dispatcher = CommandDispatcher(self.scene, self.sim, self._tasks, answers, self.wrist, monitor)
         self._uplink = CommandUplink(self.keys, self.link, self.scene, self.authority, self._dispatcher, answers)
         self._control = ControlPlane(
             self.config,

@@ -8,7 +8,8 @@ from sim_server.downlink import Downlink
 
 class TaskSlot:
     """Holds the current ``CutTask`` and reports each of its state changes once: task telemetry, and an
-    event for a start (``cut_started``) and each end (``cut_done``, ``cut_aborted``, ``cut_failed``).
+    event for a start (``cut_started``), a hold (``cut_hold``, with the hold) and a resume
+    (``cut_resumed``), and each end (``cut_done``, ``cut_aborted``, ``cut_failed``).
 
     Used on the physics thread only.
     """
@@ -54,9 +55,14 @@ class TaskSlot:
         task = self.task
         if task is None or task.state == self._reported_state:
             return
-        state = self._reported_state = task.state
+        was, state = self._reported_state, task.state
+        self._reported_state = state
         self.publish()
-        if state == "approach":
+        if state == "held":
+            self._downlink.event("warning", "cut_hold", task.hold.message, hold=task.hold)
+        elif was == "held" and state == "cutting":
+            self._downlink.event("info", "cut_resumed", task.message)
+        elif state == "approach":
             self._downlink.event("info", "cut_started", "autonomous cut started: approach")
         elif state == "done":
             self._downlink.event("info", "cut_done", f"cut done: {task.message}", result=task.result())

@@ -40,6 +40,8 @@ class WristSensor:
         if scene.wrist_force_index is None or scene.wrist_torque_index is None:
             raise ValueError("the model has no wrist force/torque sensor (era_common/assets/build.py writes it)")
         self.scene, self.data = scene, data
+        #: σ of the noise per force axis (N): what a detector on this reading must tolerate.
+        self.noise_force_n = float(settings.noise_force_n)
         self._sigma = np.repeat([settings.noise_force_n, settings.noise_torque_nm], 3)
         self._rng = np.random.default_rng(None if seed is None else [seed, NOISE_STREAM])
         self._wrench = np.zeros(6)  # force (N), torque (N·m): one array, one addition per tick

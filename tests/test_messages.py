@@ -246,7 +246,7 @@ def test_the_registry_lists_keys_actions_and_parses_through_each_class(with_ping
     registry, ping = with_ping
     contract = ("joints", "cut", "stop", "tool_pose")
     assert TELECOMMANDS.names == contract and registry.names == (*contract, "ping")
-    assert CUT_ACTIONS == ("start", "abort")
+    assert CUT_ACTIONS == ("start", "abort", "resume")
     cmd = parse_telecommand("ping", b'{"seq": 4, "payload": "hi"}', LOWER, UPPER, registry)
     assert isinstance(cmd, ping) and cmd.seq == 4 and cmd.payload == "hi"
     assert cmd.to_json() == {"seq": 4, "payload": "hi"}
@@ -254,7 +254,7 @@ def test_the_registry_lists_keys_actions_and_parses_through_each_class(with_ping
         parse_telecommand("ping", b"{}", LOWER, UPPER)  # the contract's registry does not know it
     with pytest.raises(Rejected, match=r"valid: tc/joints, tc/cut, tc/stop, tc/tool_pose, tc/ping$"):
         parse_telecommand("pong", b"{}", LOWER, UPPER, registry)
-    with pytest.raises(Rejected, match=r"unknown cut action 'zap'; valid: start, abort$"):
+    with pytest.raises(Rejected, match=r"unknown cut action 'zap'; valid: start, abort, resume$"):
         parse_telecommand("cut", b'{"action": "zap"}', LOWER, UPPER, registry)
     with pytest.raises(ValueError, match="registered already"):
         registry.register(ping)

@@ -100,6 +100,7 @@ class TaskState(enum.StrEnum):
     APPROACH = "approach"
     CUTTING = "cutting"
     RETRACT = "retract"
+    HELD = "held"
     DONE = "done"
     ABORTED = "aborted"
     FAILED = "failed"
@@ -120,10 +121,18 @@ class Phase(enum.StrEnum):
     RETRACT = "retract"
     ABORT_STOP = "abort_stop"
     ABORT_RETRACT = "abort_retract"
+    HOLD_BRAKE = "hold_brake"
+    HELD = "held"
     DONE = "done"
     ABORTED = "aborted"
     FAILED = "failed"
 
+
+#: A force anomaly holds the cut (state ``held``): the tip brakes to rest on the line at up to this
+#: deceleration (m/s^2), or less where a joint would pass its acceleration limit
+#: (``era_common.kinematics.DEFAULT_ACCEL_LIMIT_RADPS2``). Chosen here: 2 m/s^2 stops 0.1 m/s in 2.5 mm;
+#: the arm's joint limits allow 0.5 to 1.6 m/s^2 at the tip on the blanket (3 to 10 mm).
+HOLD_BRAKE_MAX_MPS2 = 2.0
 
 #: The phases a plan times (``CutPlan.durations_s``), in the order they run.
 PLANNED_PHASES = (Phase.DEPART, Phase.APPROACH, Phase.DESCEND, Phase.PLUNGE, Phase.CUTTING, Phase.RETRACT)

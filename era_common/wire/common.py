@@ -26,6 +26,8 @@ UNIT_QUATERNION_TOL = 1e-3
 MAX_IMAGE_SIDE_PX = 8192
 
 Seq = Annotated[int, Bounds(minimum=0, maximum=MAX_SEQ)]
+#: A hold's id: counted up from 1 by the sim server over its run (a reset does not restart it).
+HoldId = Annotated[int, Bounds(minimum=1, maximum=MAX_SEQ)]
 Stamp = Annotated[float, Bounds(minimum=0.0, maximum=MAX_STAMP_S)]
 Name = Annotated[str, Bounds(min_length=1, max_length=MAX_NAME_CHARS, printable=True)]
 Text = Annotated[str, Bounds(max_length=MAX_TEXT_CHARS)]

@@ -24,7 +24,7 @@ import numpy as np
 from era_common.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
 from era_common.tip_speed import MAX_SPEED_MPS, MIN_SPEED_MPS
 from era_common.wire.codec import Bounds, Message, wire, wire_fields
-from era_common.wire.common import MAX_NAME_CHARS, UNIT_QUATERNION_TOL, Name, QuaternionWxyz, Seq, Stamp
+from era_common.wire.common import MAX_NAME_CHARS, UNIT_QUATERNION_TOL, HoldId, Name, QuaternionWxyz, Seq, Stamp
 from era_common.wire.validate import Invalid, UplinkReasons, check, check_value, shown
 
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.
@@ -186,6 +186,21 @@ class CutAbortCommand(TelecommandMessage):
     action_name: Literal["abort"] = wire("action", default="abort")
 
 
+@dataclass(frozen=True, kw_only=True)
+class CutResumeCommand(TelecommandMessage):
+    """``P/tc/cut`` resume: go on with the cut held by the hold ``hold`` (``P/tm/task`` ``hold``)."""
+
+    key: ClassVar[str] = "cut"
+    action: ClassVar[str] = "resume"
+
+    action_name: Literal["resume"] = wire("action", default="resume")
+    hold: HoldId = wire(doc="the id of the hold it answers (the cut_hold event's, P/tm/task's)")
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> CutResumeCommand:
+        return cls(**header, hold=int(obj["hold"]))
+
+
 #: Rotation rate of a ``tool_pose`` line (deg/s): its range, and what a line that names none turns at.
 #: Chosen here: 0.1 deg/s lets a 1-degree trim take 10 s at most; 5 deg/s is what the slowest joints
 #: (joints 1-3, 0.15-0.2 rad/s, the arm's velocity limits) can give the tool about its tip with room left.
@@ -327,7 +342,9 @@ class TelecommandRegistry:
 
 
 #: The contract's telecommands (docs/protocol.md).
-TELECOMMANDS = TelecommandRegistry([JointsCommand, CutStartCommand, CutAbortCommand, StopCommand, ToolPoseCommand])
+TELECOMMANDS = TelecommandRegistry(
+    [JointsCommand, CutStartCommand, CutAbortCommand, CutResumeCommand, StopCommand, ToolPoseCommand]
+)
 CUT_ACTIONS = TELECOMMANDS.actions("cut")
 
 Telecommand = TelecommandMessage

@@ -34,6 +34,7 @@ from era_common.kinematics import N_JOINTS
 from era_common.wire.codec import Bounds, Message, Noun, wire, wire_fields
 from era_common.wire.common import (
     UNIT_QUATERNION_TOL,
+    HoldId,
     JointVector,
     Name,
     Pixels,
@@ -149,6 +150,35 @@ class CameraAttachment(Telemetry):
 
 
 @dataclass(frozen=True, kw_only=True)
+class WrenchReading(Message):
+    """A wrench measured at one instant (an event's ``wrench``): as ``P/tm/wrench``'s fields, same convention."""
+
+    frame: Name = wire(doc="the frame force and torque are given in")
+    force_n: Vector3 = wire("force", "force the arm side exerts on the tool, in frame (N)")
+    torque_nm: Vector3 = wire("torque", "torque the arm side exerts on the tool about frame's origin, in frame (N·m)")
+
+
+#: The band of the cut's force (N): [low, high]; low 0 when the band has no low side.
+ForceBand2 = Annotated[tuple[float, ...], Bounds(length=2)]
+
+
+@dataclass(frozen=True, kw_only=True)
+class CutHold(Message):
+    """A hold of the cut on a force anomaly (``P/tm/task`` ``hold``; the ``cut_hold`` event's ``hold``)."""
+
+    hold: HoldId = wire(doc="the hold's id: the resume that answers it names it")
+    reason: Name = wire(doc="force_high (a hard point, a seam much tougher than expected) or force_low (no material)")
+    message: Text = wire(doc="what was felt, where, and what the arm proposes")
+    proposal: Name = wire(doc="what the arm proposes: abort (retract) or resume")
+    since: Stamp = wire(doc="onboard Unix time when the hold began (s)")
+    along_m: float = wire("along", "the blade tip's distance along the line from its start (m)")
+    force_n: float = wire("force", "the measured cutting force in the blanket plane (N)")
+    expected_n: float = wire("expected", "the force the detector expected (N)")
+    band_n: ForceBand2 = wire("band", "the band it left [low, high] (N)")
+    wrench: WrenchReading = wire(doc="the wrist sensor's measured wrench on the tick it held")
+
+
+@dataclass(frozen=True, kw_only=True)
 class TaskStatus(Telemetry):
     """``P/tm/task``: the autonomous task's state (the extra fields come while a cut exists)."""
 
@@ -156,7 +186,7 @@ class TaskStatus(Telemetry):
     max_bytes: ClassVar[int] = MAX_TASK_BYTES
 
     task: Name = wire(doc='the task: "cut"')
-    state: Name = wire(doc="idle, approach, cutting, retract, done, aborted, failed")
+    state: Name = wire(doc="idle, approach, cutting, retract, held, done, aborted, failed")
     progress: float = wire(doc="planned time of the task passed, 0..1")
     cut_length_m: float = wire(doc="cut so far (m)")
     deviation_rms_m: float = wire(doc="lateral deviation from the line in the blanket plane, RMS (m)")
@@ -168,6 +198,16 @@ class TaskStatus(Telemetry):
     depth_error_max_m: float | None = wire(doc="largest blade depth error (m)", required=False)
     duration_s: float | None = wire(doc="time since the task started (s)", required=False)
     planned_duration_s: float | None = wire(doc="planned duration of the task (s)", required=False)
+    hold: CutHold | None = wire(doc="state held: the hold the task waits on", required=False)
+    cut_force_n: float | None = wire(
+        "cut_force", "cutting: the measured cutting force in the blanket plane (N)", required=False
+    )
+    cut_force_expected_n: float | None = wire(
+        "cut_force_expected", "cutting: the detector's expected force (N)", required=False
+    )
+    cut_force_band_n: ForceBand2 | None = wire(
+        "cut_force_band", "cutting: the detector's band [low, high] (N); widest while it learns", required=False
+    )
 
     @classmethod
     def idle(cls) -> TaskStatus:
@@ -216,15 +256,6 @@ class Wrench(Telemetry):
 
 
 @dataclass(frozen=True, kw_only=True)
-class WrenchReading(Message):
-    """A wrench measured at one instant (an event's ``wrench``): as ``P/tm/wrench``'s fields, same convention."""
-
-    frame: Name = wire(doc="the frame force and torque are given in")
-    force_n: Vector3 = wire("force", "force the arm side exerts on the tool, in frame (N)")
-    torque_nm: Vector3 = wire("torque", "torque the arm side exerts on the tool about frame's origin, in frame (N·m)")
-
-
-@dataclass(frozen=True, kw_only=True)
 class EventRef(Message):
     """The telecommand (or control-plane put) an event answers."""
 
@@ -257,6 +288,7 @@ class Event(Telemetry):
     wrench: WrenchReading | None = wire(
         doc="safety_stop: the wrist sensor's measured wrench on the tick it stopped", required=False
     )
+    hold: CutHold | None = wire(doc="cut_hold: the hold", required=False)
 
     @staticmethod
     def wire_checks(obj: dict, path: str) -> str | None:

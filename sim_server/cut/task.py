@@ -5,10 +5,16 @@ States and phases: the table in ``sim_server.cut``. World frame, m, m/s, rad, s.
 
 from __future__ import annotations
 
+import itertools
+import time
+from collections.abc import Iterator
+
 import numpy as np
 
+from era_common.cut.force_band import ForceAnomaly
 from era_common.cut.params import (
     FINISHED_STATES,
+    HOLD_BRAKE_MAX_MPS2,
     NORMAL_MOVE_SPEED_MPS,
     PLANNED_PHASES,
     SETTLE_TIMEOUT_S,
@@ -24,10 +30,24 @@ from era_common.kinematics import (
     N_JOINTS,
     forward_kinematics_and_jacobian,
 )
-from era_common.wire import TaskStatus
+from era_common.wire import CutHold, Rejected, TaskStatus
 from sim_server.control import LineMotion
 from sim_server.cut.quality import CutQuality
 from sim_server.motions import BrakeMotion, JointPathMotion, RetractMotion
+
+#: What the arm proposes for each anomaly: a hard point must not be cut, and no material under the
+#: blade is a depth the plan did not expect: both retract (the ground may know better and resume).
+PROPOSALS = {"force_high": "abort", "force_low": "abort"}
+
+
+def hold_brake_mps2(q_rad, direction, accel_limit_radps2) -> float:
+    """The deceleration (m/s^2) that brakes the tip along ``direction`` (unit, base frame) at ``q_rad``
+    without any joint passing its acceleration limit, at most ``HOLD_BRAKE_MAX_MPS2``."""
+    jac = forward_kinematics_and_jacobian(q_rad)[1]
+    qdd_per_mps2 = np.abs(np.linalg.pinv(jac) @ np.r_[direction, 0.0, 0.0, 0.0])
+    with np.errstate(divide="ignore"):
+        allowed = np.min(np.where(qdd_per_mps2 > 0, np.asarray(accel_limit_radps2) / qdd_per_mps2, np.inf))
+    return float(min(HOLD_BRAKE_MAX_MPS2, allowed))
 
 
 class CutTask:
@@ -44,13 +64,21 @@ class CutTask:
     ``SETTLE_TIMEOUT_S`` after their setpoint got there); the task fails at once if the setpoint
     moved more than ``START_TOLERANCE_RAD`` since planning.
 
+    Force holds: with ``monitor`` (``sim_server.cut_monitor.CutForceMonitor``) every tick of the
+    cutting phase is checked; an anomaly holds the task (state ``held``): the tip brakes to rest on
+    the line (phase ``hold_brake``, ``hold_brake_mps2``), then holds (phase ``held``) until
+    ``resume(hold_id)`` goes on along the rest of the line or ``abort()`` retracts. ``hold`` is the
+    ``CutHold`` waited on.
+
     Args:
         plan: the plan (from ``plan_cut``).
         sim: the simulation (``ArmSimulation``) this task drives; gives the tip, the start setpoint and
             the joint velocity/acceleration limits of the approach (without it: the arm's defaults).
+        monitor: the cutting force's anomaly detector (None: no holds).
+        hold_ids: where hold ids come from (the server's one counter; default: a new one from 1).
     """
 
-    def __init__(self, plan: CutPlan, sim=None):
+    def __init__(self, plan: CutPlan, sim=None, monitor=None, hold_ids: Iterator[int] | None = None):
         self.plan = plan
         self.sim = sim
         default_v = sim.shaper.velocity_limit_radps if sim is not None else DEFAULT_VELOCITY_LIMIT_RADPS
@@ -75,6 +103,12 @@ class CutTask:
         self._aborting = False
         self._progress_frozen: float | None = None
         self._tip_site = sim.scene.tool_site if sim is not None else None
+        self.monitor = monitor
+        self._hold_ids = hold_ids if hold_ids is not None else itertools.count(1)
+        self.hold: CutHold | None = None
+        self.anomaly: ForceAnomaly | None = None
+        self.holds: list[CutHold] = []  # every hold of this cut, answered or not
+        self._cut_offset_s = 0.0  # cutting time before the last resume, for ``progress``
 
     # -- Motion protocol ------------------------------------------------------------------
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -83,9 +117,17 @@ class CutTask:
             self.observe(self.sim.data.site_xpos[self._tip_site])
         if not self._started and not self.finished:
             self._begin_approach()
+        if self.monitor is not None and self.phase in (Phase.HOLD_BRAKE, Phase.HELD):
+            self.monitor.force_n = self.monitor.cutting_force_n()  # what the blade feels while it holds
         if self.finished or self._motion is None:
+            if self.phase == Phase.HELD:
+                self.elapsed_s += dt_s
             return self._q_hold.copy(), np.zeros(N_JOINTS)
         self.elapsed_s += dt_s
+        if self.monitor is not None and self.phase == Phase.CUTTING and self._tip_m is not None:
+            anomaly = self.monitor.check(self._tip_m, dt_s)
+            if anomaly is not None:
+                self._hold_for(anomaly)
         q, qdot = self._motion.step(dt_s)
         self._q_hold, self._qdot_last = q, qdot
         self._advance_phase()
@@ -109,7 +151,10 @@ class CutTask:
             return False
         self._aborting = True
         self._progress_frozen = self.progress
-        if not self._started or self._motion is None:
+        if self.phase in (Phase.HOLD_BRAKE, Phase.HELD):
+            self.hold, self.anomaly = None, None
+            self._start_abort_retract()
+        elif not self._started or self._motion is None:
             self._enter(Phase.ABORTED, TaskState.ABORTED, "aborted before the approach began")
             self._motion = None
         elif self.phase == Phase.APPROACH and isinstance(self._motion, JointPathMotion):
@@ -123,6 +168,28 @@ class CutTask:
             self._start_abort_retract()
         return True
 
+    def resume(self, hold_id: int) -> str:
+        """Go on along the rest of the line after the hold ``hold_id`` (the ground's answer); returns
+        what happens. Raises ``Rejected`` with the reason when no hold with that id is waiting."""
+        hold = self.hold
+        if hold is None:
+            raise Rejected(f"no hold is waiting (the cut is {self.state}); hold {hold_id} is not current")
+        if hold_id != hold.hold:
+            raise Rejected(f"hold {hold_id} is not the current one: the cut waits on hold {hold.hold}")
+        if self.phase != Phase.HELD:
+            raise Rejected(f"hold {hold_id}: the arm is still braking; resume once it holds")
+        base_T_tool = forward_kinematics_and_jacobian(self._q_hold)[0]
+        p_now = base_T_tool[:3, 3]
+        self.monitor.band.accept(self.anomaly)
+        self.monitor.restart()
+        self.hold, self.anomaly = None, None
+        self._progress_frozen = None
+        self._enter(Phase.CUTTING, TaskState.CUTTING, f"resumed after hold {hold_id}: cutting on to the end")
+        # ``progress`` counts the cutting time already spent as done.
+        self._phase_start_s -= self._cut_offset_s
+        self._motion = self._line(p_now, self.plan.end_m, self.plan.speed_mps)
+        return f"hold {hold_id} resumed: cutting the last {np.linalg.norm(self.plan.end_m - p_now):.3f} m"
+
     def fail(self, reason: str) -> None:
         """Hold the current setpoint at once (state ``failed``, ``message`` = ``reason``)."""
         self._end_now(TaskState.FAILED, reason)
@@ -132,7 +199,34 @@ class CutTask:
         if not self.finished:
             self._end_now(TaskState.ABORTED, reason)
 
+    def _hold_for(self, anomaly: ForceAnomaly) -> None:
+        """Hold on a force anomaly: brake the tip to rest on the line, then wait for the ground."""
+        sensor = self.monitor.sensor
+        hold = CutHold(
+            hold=next(self._hold_ids),
+            reason=anomaly.reason,
+            message=f"{anomaly.describe()}; proposing {PROPOSALS[anomaly.reason]}",
+            proposal=PROPOSALS[anomaly.reason],
+            since=time.time(),
+            along_m=float(anomaly.along_m),
+            force_n=float(anomaly.force_n),
+            expected_n=float(anomaly.expected_n),
+            band_n=(float(max(0.0, anomaly.low_n)), float(anomaly.high_n)),
+            wrench=sensor.reading(),
+        )
+        self.hold, self.anomaly = hold, anomaly
+        self.holds.append(hold)
+        self._cut_offset_s = self.elapsed_s - self._phase_start_s
+        self._progress_frozen = self.progress
+        q = self._q_hold
+        base_T_tool, jac = forward_kinematics_and_jacobian(q)
+        v0 = jac[:3] @ self._qdot_last
+        brake = hold_brake_mps2(q, self.plan.direction, self.accel_limit_radps2)
+        self._enter(Phase.HOLD_BRAKE, TaskState.HELD, f"hold {hold.hold}: {hold.message}")
+        self._motion = BrakeMotion(base_T_tool[:3, 3], v0, self.plan.world_R_tool, q, brake_mps2=brake)
+
     def _end_now(self, state: TaskState, reason: str) -> None:
+        self.hold, self.anomaly = None, None
         if self._progress_frozen is None:
             self._progress_frozen = self.progress
         self._enter(Phase(state), state, reason)
@@ -176,7 +270,20 @@ class CutTask:
             depth_error_max_m=float(q.depth_error_max_m),
             duration_s=float(self.elapsed_s),
             planned_duration_s=float(self.plan.duration_s),
+            hold=self.hold,
+            **self._force_fields(),
         )
+
+    def _force_fields(self) -> dict:
+        """The cutting force and its band, while the monitor checks them."""
+        if self.monitor is None or self.phase not in (Phase.CUTTING, Phase.HOLD_BRAKE, Phase.HELD):
+            return {}
+        band = self.monitor.band
+        return {
+            "cut_force_n": float(self.monitor.force_n),
+            "cut_force_expected_n": float(band.expected_n),
+            "cut_force_band_n": (float(max(0.0, band.low_n)), float(band.high_n)),
+        }
 
     def result(self) -> dict:
         """Summary for the ``cut_done`` / ``cut_aborted`` / ``cut_failed`` event (m, s)."""
@@ -207,6 +314,7 @@ class CutTask:
             "cutting_duration_s": cutting_s,
             "planned_cutting_duration_s": planned_cutting_s,
             "cutting_duration_ratio": cutting_s / planned_cutting_s if planned_cutting_s > 0 else None,
+            "holds": [h.hold for h in self.holds],
         }
 
     # -- internals ------------------------------------------------------------------------
@@ -286,6 +394,9 @@ class CutTask:
                 self._motion = None
         elif self.phase in (Phase.ABORT_STOP, Phase.ABORT_RETRACT):
             self._finish_abort()
+        elif self.phase == Phase.HOLD_BRAKE:
+            self._enter(Phase.HELD, TaskState.HELD, f"hold {self.hold.hold}: {self.hold.message}")
+            self._motion = None
 
     def _start_brake(self) -> None:
         """Abort a Cartesian approach move (depart, descend): brake the tip to rest on its line."""
