@@ -481,6 +481,9 @@ class CutPlots(_RateLimited):
       (its accepted ``P/tc/cut`` start) or, for a cut sent by someone else, the one the cut's end
       event reports; until then only RMS and maximum are shown.
     * Completion: the fraction of the line cut, and the planned time of the task passed (progress).
+    * Force: the cutting force the onboard detector measured (``P/tm/task`` ``cut_force``: in the
+      blanket plane, the tool's weight and inertia compensated), its band (``cut_force_band``, dashed:
+      wide while it learns over the first 2 cm) and expectation, while cutting or held.
 
     Everything is cleared when a new cut starts; after a cut ends its plots stay until the next.
 
@@ -498,6 +501,8 @@ class CutPlots(_RateLimited):
         self._deviation = StripHistory(5, CUT_SAMPLE_PERIOD_S, CUT_HISTORY)
         # Completion samples (the whole task): x, completion, progress (0..1).
         self._completion = StripHistory(2, CUT_SAMPLE_PERIOD_S, CUT_HISTORY)
+        # Force samples (cutting, held): x, measured, expected, band low, band high (N).
+        self._force = StripHistory(4, CUT_SAMPLE_PERIOD_S, CUT_HISTORY)
         self._running = False
         self._task: dict | None = None  # the latest task sample of the current cut
         self._last_joint: tuple[float, float] | None = None  # (stamp, sim_time) of the latest joint sample
@@ -532,6 +537,23 @@ class CutPlots(_RateLimited):
             blank_x=(0.0, 1.0),
             time_x=False,
             title="Cut: completion",
+            aspect=2.0,
+        )
+        self.force_plot = _Plot(
+            gui,
+            (
+                {"label": "since start (s)"},
+                {"label": "cutting force (N)", "stroke": NORM_STROKE, "width": 1.5},
+                {"label": "expected (N)", "stroke": COMPLETION_STROKE, "width": 1.0},
+                {"label": "band low (N)", "stroke": LIMIT_STROKE, "width": 1.0, "dash": (4.0, 4.0)},
+                {"label": "band high (N)", "stroke": LIMIT_STROKE, "width": 1.0, "dash": (4.0, 4.0)},
+            ),
+            _x_axis("s since the cut started"),
+            "N",
+            _from_zero_ticks(FORCE_MIN_SPAN_N),
+            blank_x=(0.0, 1.0),
+            time_x=False,
+            title="Cut: force and the detector's band",
             aspect=2.0,
         )
         client.add_listener(self._on_telemetry)
@@ -576,11 +598,16 @@ class CutPlots(_RateLimited):
                 self._t0_sim = self._last_joint[1] - float(duration)
             values = [body.get("completion") or 0.0, body.get("progress", 0.0)]
             self._completion.add(float(duration), values, force=not running)  # the final sample is kept
+            band = body.get("cut_force_band")
+            if body.get("cut_force") is not None and band is not None:
+                force = [body["cut_force"], body.get("cut_force_expected") or 0.0, band[0], band[1]]
+                self._force.add(float(duration), force)
 
     def _start_cut(self, body: dict) -> None:
         """A new cut: forget the last one (lock held)."""
         self._deviation.clear()
         self._completion.clear()
+        self._force.clear()
         self._cut_count += 1
         self._cut_stamp = float(body["stamp"])
         self._line = None
@@ -638,12 +665,19 @@ class CutPlots(_RateLimited):
         with self._lock:
             if count == self._cut_count and line is not None:
                 self._line = line
-            shown = (self._cut_count, self._deviation.version, self._completion.version, line is not None)
+            shown = (
+                self._cut_count,
+                self._deviation.version,
+                self._completion.version,
+                self._force.version,
+                line is not None,
+            )
             if shown == self._shown:
                 return 0
             self._shown = shown
             xd, dev = self._deviation.window()
             xc, comp = self._completion.window()
+            xf, force = self._force.window()
         if line is not None and len(dev):
             lateral_m = lateral_deviation_m(dev[:, :3], line[0], line[1], self.blanket.normal)
         else:
@@ -656,8 +690,9 @@ class CutPlots(_RateLimited):
         k = unit.per_m
         deviation = _thinned((xd, k * lateral_m, k * dev[:, 3], k * dev[:, 4]), CUT_MAX_SENT_POINTS)
         completion = _thinned((xc, 100.0 * comp[:, 0], 100.0 * comp[:, 1]), CUT_MAX_SENT_POINTS)
+        forces = _thinned((xf, *force.T), CUT_MAX_SENT_POINTS)
         sent = self.deviation_plot.show(deviation, self._deviation_label())
-        return int(sent) + int(self.completion_plot.show(completion))
+        return int(sent) + int(self.completion_plot.show(completion)) + int(self.force_plot.show(forces))
 
     @property
     def line_known(self) -> bool:
@@ -669,6 +704,7 @@ class CutPlots(_RateLimited):
         self.client.remove_listener(self._on_telemetry)
         self.deviation_plot.remove()
         self.completion_plot.remove()
+        self.force_plot.remove()
 
 
 #: One wrench sample per this many seconds of onboard time is plotted: the one of largest force

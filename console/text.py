@@ -127,7 +127,39 @@ def task_markdown(task: Mapping | None) -> str:
             f"blade path {1000 * task['cut_length_m']:.0f} mm · deviation RMS "
             f"{rms:.{digits}f} {unit.symbol}, max {most:.{digits}f} {unit.symbol}"
         )
+    band = task.get("cut_force_band")
+    if task.get("cut_force") is not None and isinstance(band, list | tuple) and len(band) == 2:
+        lines.append(f"cutting force {task['cut_force']:.2f} N · detector's band {band[0]:.2f}–{band[1]:.2f} N")
     return "  \n".join(lines)
+
+
+#: What the console calls each reason a cut holds for (``P/tm/task`` ``hold`` ``reason``).
+HOLD_REASONS = {"force_high": "force above its band", "force_low": "force below its band"}
+#: What each proposal means on this page.
+HOLD_PROPOSALS = {
+    "abort": "<b>Abort cut</b> (retract along the normal and hold)",
+    "resume": "<b>Resume cut</b> (go on along the line)",
+}
+
+
+def hold_html(hold: Mapping, braking: bool) -> str:
+    """The prompt for a held cut (``P/tm/task`` ``hold``): what was felt and where, what the arm proposes,
+    and what each answer does. ``braking``: the arm is still coming to rest (Resume waits for it)."""
+    reason = str(hold.get("reason", ""))
+    proposal = str(hold.get("proposal", ""))
+    title = f"Cut held · hold {int(hold['hold'])} · {html.escape(HOLD_REASONS.get(reason, reason))}"
+    state = "braking to rest on the line" if braking else "holding on the line, waiting for you"
+    proposed = HOLD_PROPOSALS.get(proposal, f"<b>{html.escape(proposal)}</b>")
+    return (
+        "<div class='era-hold' style='border:2px solid #f0a030;border-radius:6px;padding:6px 8px;"
+        "margin:4px 8px;color:#f5d9a8;font-size:13px'>"
+        "<div style='font-weight:600;color:#f0a030'><span style='background:#f0a030;color:#202020;"
+        f"border-radius:3px;padding:0 4px;margin-right:6px'>HELD</span>{title}</div>"
+        f"<div>{html.escape(str(hold.get('message', '')))}</div>"
+        f"<div style='margin-top:4px'>The arm is {state}. It proposes {proposed}. <b>Resume cut</b> goes "
+        "on along the line; a hard point, climbing on, holds again.</div>"
+        "</div>"
+    )
 
 
 def feasibility_markdown(feasible: bool | None, length_m: float, duration_s: float, reason: str) -> str:

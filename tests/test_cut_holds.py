@@ -1,6 +1,6 @@
 """The cut's force anomaly holds: the band (``era_common.cut.force_band``), the onboard monitor on a
 real cut through a hard point, a seam and plain blanket (``sim_server.cut_monitor``, ``CutTask``), and
-the hold answered over the wire (``P/tc/cut`` resume and abort), by the holder and by others.
+the hold answered; over the wire and in the console: tests/test_console_holds.py.
 """
 
 from __future__ import annotations
@@ -8,19 +8,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from era_client import TeleopClient
 from era_common.cut import Phase, plan_cut
 from era_common.cut.force_band import ForceBand, ForceBandSettings
-from era_common.model import Blanket
 from era_common.wrench_settings import WrenchSettings
-from era_common.zenoh_session import ZenohOptions
 from sim_server.arm import ArmSimulation
 from sim_server.blanket_features import HardPoint, Seam
 from sim_server.cut import CutTask
 from sim_server.cut.task import hold_brake_mps2
 from sim_server.cut_monitor import CutForceMonitor
 from sim_server.wrist_sensor import WristSensor
-from tests.helpers import running_server
 
 SIGMA_N = 0.02
 EPS_MPS = 0.0035
@@ -179,49 +175,3 @@ def test_plain_blanket_never_holds_and_a_seam_holds_once_then_resumes_to_the_end
     assert task.state == "done" and len(task.holds) == 1 and task.holds[0].reason == "force_high"
     assert task.result()["completion"] == pytest.approx(1.0, abs=1e-3)
     assert abs(held[0]) <= 0.015 + 0.01  # held on the seam's tape
-
-
-def answered(client: TeleopClient, seq: int) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20)
-
-
-@pytest.mark.realtime
-def test_a_hold_over_the_wire_is_answered_by_its_holder_only_and_names_its_id():
-    with running_server(speed=3.0, cameras=False, blanket_features=(HARD_POINT,)) as (_server, endpoint):
-        options = ZenohOptions(mode="peer", connect=[endpoint])
-        with TeleopClient(options, operator="alice") as alice, TeleopClient(options, operator="bob") as bob:
-            for c in (alice, bob):
-                c.wait_for(lambda c: c.state() is not None and c.task() is not None, timeout=20)
-            blanket = Blanket.from_json(alice.info()["blanket"])
-            seq = alice.resume_cut(1)
-            assert "no cut is running: hold 1 is not current" in answered(alice, seq)["message"]
-            assert alice.claim_authority()["granted"]
-            (u0, v0), (u1, v1) = LINE_UV
-            seq = alice.start_cut(blanket.from_plane([u0, v0, 0.0]), blanket.from_plane([u1, v1, 0.0]))
-            assert answered(alice, seq)["code"] == "accepted"
-            event = alice.wait_for_event("cut_hold", timeout=60)
-            hold = event["hold"]
-            assert hold["reason"] == "force_high" and hold["proposal"] == "abort" and event["level"] == "warning"
-            alice.wait_for(lambda c: c.task()["phase"] == "held", timeout=10)
-            task = alice.task()
-            assert task["state"] == "held" and task["hold"]["hold"] == hold["hold"]
-            assert task["cut_force_band"][1] == pytest.approx(hold["band"][1])
-            for client, hold_id, reason in (
-                (bob, hold["hold"], "command authority is held by 'alice', not 'bob'"),
-                (alice, hold["hold"] + 1, f"hold {hold['hold'] + 1} is not the current one"),
-            ):
-                seq = client.resume_cut(hold_id)
-                event = answered(client, seq)
-                assert event["code"] == "rejected" and reason in event["message"], event
-            assert alice.task()["phase"] == "held"  # nothing moved
-            count = alice.event_count
-            seq = alice.resume_cut(hold["hold"])
-            assert "hold 1 resumed" in answered(alice, seq)["message"]
-            again = alice.wait_for_event("cut_hold", timeout=30, after=count)
-            assert again["hold"]["hold"] == hold["hold"] + 1  # the hard point climbs on: held again
-            alice.wait_for(lambda c: c.task()["phase"] == "held", timeout=10)
-            assert answered(alice, alice.abort_cut())["code"] == "accepted"
-            alice.wait_for(lambda c: c.task()["state"] == "aborted", timeout=30)
-            seq = alice.resume_cut(again["hold"]["hold"])
-            assert "no cut is running" in answered(alice, seq)["message"]
-            alice.release_authority()

@@ -49,6 +49,17 @@ class OperatePanel(Panel):
         self._preview_stop = threading.Event()
         self.task_status = gui.add_markdown(text.task_markdown(None))
         self.task_progress = gui.add_progress_bar(0.0, color="yellow")
+        # A held cut's prompt and its answers (Abort cut below is the other one).
+        self.hold_prompt = gui.add_html("", visible=False)
+        self.resume_button = gui.add_button(
+            "Resume cut",
+            icon=viser.Icon.PLAYER_PLAY,
+            color="yellow",
+            visible=False,
+            hint="go on along the rest of the line: tc/cut resume naming the hold shown",
+        )
+        self.resume_button.on_click(lambda _e: self.resume_cut())
+        self.resume_note = gui.add_html("", visible=False)
         self.cut_status = gui.add_markdown(text.CUT_LINE_HINT)
         self._confirm_until = -np.inf  # monotonic time until which a second Start click confirms
         self._cut_already: tuple = (None, False)  # (line and cuts, lies along them) last worked out
@@ -100,6 +111,8 @@ class OperatePanel(Panel):
         if reason is not None:
             return reason
         task = self.ctx.client.task()
+        if task is not None and task.get("state") == "held":
+            return "the cut is held: answer it with Resume cut or Abort cut"
         if task is not None and str(task.get("state")) not in ENDED_STATES:
             return f"a cut is running ({task.get('state')}): Abort is the way"
         return None
@@ -141,6 +154,45 @@ class OperatePanel(Panel):
         """Send ``tc/cut`` abort (nothing while ``command_block`` holds)."""
         if self.ctx.command_block() is None:
             self.ctx.client.abort_cut()
+
+    def current_hold(self) -> dict | None:
+        """The hold the cut waits on (``P/tm/task`` state ``held``), or None."""
+        task = self.ctx.client.task()
+        if task is None or task.get("state") != "held" or not isinstance(task.get("hold"), dict):
+            return None
+        return {**task["hold"], "braking": task.get("phase") == "hold_brake"}
+
+    def resume_block(self, hold: dict | None) -> str | None:
+        """Why Resume may not be sent now: no hold, the console's ``command_block``, the arm still braking."""
+        if hold is None:
+            return "no cut is held"
+        reason = self.ctx.command_block()
+        if reason is not None:
+            return reason
+        return "the arm is still braking; Resume once it holds" if hold["braking"] else None
+
+    def resume_cut(self) -> None:
+        """Send ``tc/cut`` resume naming the hold shown (nothing while ``resume_block`` holds)."""
+        hold = self.current_hold()
+        reason = self.resume_block(hold)
+        if reason is not None:
+            log.info("tc/cut resume not sent: %s", reason)
+            return
+        seq = self.ctx.client.resume_cut(hold["hold"])
+        log.info("sent tc/cut resume of hold %d, seq %d", hold["hold"], seq)
+
+    def _show_hold(self) -> None:
+        """The hold prompt and Resume while a cut is held; hidden otherwise (each set only on change)."""
+        hold = self.current_hold()
+        shown = hold is not None
+        set_content(self.hold_prompt, text.hold_html(hold, hold["braking"]) if shown else "")
+        for handle in (self.hold_prompt, self.resume_button):
+            if handle.visible != shown:
+                handle.visible = shown
+        if shown:
+            gate((self.resume_button,), self.resume_note, self.resume_block(hold))
+        elif self.resume_note.visible:
+            self.resume_note.visible = False
 
     def _show_start_note(self) -> None:
         """Start enabled only for a feasible line with nothing blocking it; the reason (or the
@@ -269,6 +321,7 @@ class OperatePanel(Panel):
         if self.gizmo is not None:
             self._show_start_note()
         gate((self.abort_button,), self.abort_note, ctx.command_block())
+        self._show_hold()
         self._predict()
         self.cut_plots.update(snapshot.wall_s)
         for name, handle in (("start", self.cut_start_uv), ("end", self.cut_end_uv)):

@@ -222,8 +222,14 @@ class CutTask:
         base_T_tool, jac = forward_kinematics_and_jacobian(q)
         v0 = jac[:3] @ self._qdot_last
         brake = hold_brake_mps2(q, self.plan.direction, self.accel_limit_radps2)
-        self._enter(Phase.HOLD_BRAKE, TaskState.HELD, f"hold {hold.hold}: {hold.message}")
+        self._enter(Phase.HOLD_BRAKE, TaskState.HELD, self._held_message("braking to rest on the line"))
         self._motion = BrakeMotion(base_T_tool[:3, 3], v0, self.plan.world_R_tool, q, brake_mps2=brake)
+
+    def _held_message(self, doing: str) -> str:
+        hold = self.hold
+        what = "above" if hold.reason == "force_high" else "below"
+        where = f"{hold.along_m * 1e3:.0f} mm"
+        return f"hold {hold.hold}: cutting force {hold.force_n:.2f} N {what} its band at {where}; {doing}"
 
     def _end_now(self, state: TaskState, reason: str) -> None:
         self.hold, self.anomaly = None, None
@@ -395,7 +401,7 @@ class CutTask:
         elif self.phase in (Phase.ABORT_STOP, Phase.ABORT_RETRACT):
             self._finish_abort()
         elif self.phase == Phase.HOLD_BRAKE:
-            self._enter(Phase.HELD, TaskState.HELD, f"hold {self.hold.hold}: {self.hold.message}")
+            self._enter(Phase.HELD, TaskState.HELD, self._held_message("waiting for resume or abort"))
             self._motion = None
 
     def _start_brake(self) -> None:
