@@ -62,6 +62,11 @@ from era_common.wire import (
     Event,
     JointsCommand,
     Keys,
+    ProcedureAbortCommand,
+    ProcedureGoCommand,
+    ProcedureLoadCommand,
+    ProcedureSkipCommand,
+    ProcedureStartCommand,
     SimInfo,
     StopCommand,
     TelecommandMessage,
@@ -656,6 +661,32 @@ class TeleopClient:
     def resume_cut(self, hold: int) -> int:
         """Go on with the cut held by the hold ``hold`` (its id, ``task()["hold"]["hold"]``); return the ``seq``."""
         return self._send(CutResumeCommand, hold=int(hold))
+
+    # -- the servicing procedure (P/tc/procedure; its state: ``procedure()``) -----------------------
+    def load_procedure(self, name: str, steps: Iterable[dict], autonomy: str = "anomaly") -> int:
+        """Upload a procedure; return the ``seq``. ``steps`` as docs/protocol.md writes them (``{"kind":
+        "cut", "start": [..], "end": [..]}``, ``{"kind": "wait"}``, …); ``autonomy``: step, contact or anomaly."""
+        return self._send(ProcedureLoadCommand, name=name, steps_json=[dict(s) for s in steps], autonomy=autonomy)
+
+    def start_procedure(self) -> int:
+        """Run the loaded procedure from its first step; return the ``seq``."""
+        return self._send(ProcedureStartCommand)
+
+    def go(self, hold: int) -> int:
+        """Answer the procedure's hold ``hold`` with go (past a gate, on, or the step again); return the ``seq``."""
+        return self._send(ProcedureGoCommand, hold=int(hold))
+
+    def skip(self, hold: int) -> int:
+        """Answer the procedure's hold ``hold`` by leaving its step out; return the ``seq``."""
+        return self._send(ProcedureSkipCommand, hold=int(hold))
+
+    def abort_procedure(self) -> int:
+        """Abort the running step and drop the rest of the procedure; return the ``seq``."""
+        return self._send(ProcedureAbortCommand)
+
+    def procedure(self) -> dict | None:
+        """The latest ``P/tm/procedure`` (None before the first)."""
+        return self.latest("procedure")
 
     def sent_commands(self, in_flight_only: bool = False) -> list[SentCommand]:
         """Commands sent by this client (oldest first); ``in_flight_only``: not yet answered."""

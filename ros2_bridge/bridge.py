@@ -22,7 +22,8 @@ in two namespaces do not mix; ``--frame-prefix`` names their frames apart):
 * ``wrench`` (``geometry_msgs/msg/WrenchStamped``, depth 10): ``P/tm/wrench``, the wrist sensor's force
   and torque as they came, ``frame_id`` the sensor frame ``wrist_ft`` (on ``/tf_static``), header stamp =
   the onboard ``stamp``;
-* ``era/task`` and ``era/events`` (``std_msgs/msg/String``, the JSON bodies; events depth 100);
+* ``era/task``, ``era/procedure`` and ``era/events`` (``std_msgs/msg/String``, the JSON bodies; events
+  depth 100);
 * ``joint_command``, a subscription (``sensor_msgs/msg/JointState``): to ``P/tc/joints``;
 * ``tool_pose_command``, a subscription (``geometry_msgs/msg/PoseStamped``): the blade tip's pose in
   the base frame (``header.frame_id`` = the ``/tf`` root, ``base_link`` with ``--frame-prefix``), to
@@ -69,6 +70,7 @@ TOPIC_GROUPS = (
     "cameras",
     "wrench",
     "task",
+    "procedure",
     "events",
     "joint_command",
     "tool_pose_command",
@@ -177,6 +179,7 @@ class Ros2Bridge:
             node.publisher("robot_description", ros_messages.STRING, LATCHED).publish(ros_messages.string(urdf))
         self._wrench = node.publisher("wrench", ros_messages.WRENCH_STAMPED) if "wrench" in topics else None
         self._task = node.publisher("era/task", ros_messages.STRING) if "task" in topics else None
+        self._procedure = node.publisher("era/procedure", ros_messages.STRING) if "procedure" in topics else None
         self._events = node.publisher("era/events", ros_messages.STRING, EVENTS_QOS) if "events" in topics else None
         self._command_cond = threading.Condition()
         self._pending_command: PendingCommand | None = None
@@ -221,6 +224,8 @@ class Ros2Bridge:
             self._wrench.publish(ros_messages.wrench_stamped(Wrench.from_json(body), self.frames.wrench_frame))
         elif kind == "task" and self._task is not None:
             self._task.publish(ros_messages.string(dumps(body).decode()))
+        elif kind == "procedure" and self._procedure is not None:
+            self._procedure.publish(ros_messages.string(dumps(body).decode()))
         elif kind == "events":
             if self._events is not None:
                 self._events.publish(ros_messages.string(dumps(body).decode()))

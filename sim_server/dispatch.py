@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from era_common.cut import CutInfeasible, plan_cut
+from era_common.cut import CutInfeasible, CutPlan, plan_cut
 from era_common.cut.force_band import ForceBandSettings
 from era_common.model import SceneModel
 from era_common.wire import (
@@ -20,6 +20,11 @@ from era_common.wire import (
     CutResumeCommand,
     CutStartCommand,
     JointsCommand,
+    ProcedureAbortCommand,
+    ProcedureGoCommand,
+    ProcedureLoadCommand,
+    ProcedureSkipCommand,
+    ProcedureStartCommand,
     Rejected,
     StopCommand,
     ToolPoseCommand,
@@ -29,6 +34,8 @@ from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
 from sim_server.cut import CutTask
 from sim_server.cut_monitor import CutForceMonitor
+from sim_server.downlink import Downlink
+from sim_server.procedure import ProcedureRunner
 from sim_server.task_slot import TaskSlot
 from sim_server.tool_pose import ToolPoseMoves
 from sim_server.wrist_sensor import WristSensor
@@ -52,10 +59,11 @@ class CommandDispatcher:
         sim: the arm the commands move.
         tasks: the slot the cut task runs in.
         answers: where a planned command's answer goes once its planning ends.
+        downlink: the servicing procedure's telemetry and events (``procedure``, a ``ProcedureRunner``).
         wrist: the wrist sensor the cut's force monitor reads (None: no monitor).
         cut_monitor: the monitor's tuning (None: cuts are not monitored, nothing holds them).
 
-    Hold ids (``CutHold.hold``) come from one counter for the server's run: a reset does not restart
+    Hold ids (``Hold.hold``) come from one counter for the server's run: a reset does not restart
     it, so an answer to a hold from before a reset names no current hold.
     """
 
@@ -65,6 +73,7 @@ class CommandDispatcher:
         sim: ArmSimulation,
         tasks: TaskSlot,
         answers: Answers,
+        downlink: Downlink,
         wrist: WristSensor | None = None,
         cut_monitor: ForceBandSettings | None = None,
     ):
@@ -78,10 +87,26 @@ class CommandDispatcher:
         self._wrist = wrist
         self._cut_monitor = cut_monitor if wrist is not None else None
         self._hold_ids = itertools.count(1)
+        #: The servicing procedure: while one runs, the commands that would move the arm are its.
+        self.procedure = ProcedureRunner(scene, sim, tasks, answers, downlink, self._hold_ids, self.new_cut_task)
 
     def shutdown(self) -> None:
         """Cancel the planning in progress, if any; no cut is planned after this."""
         self._planner.shutdown(wait=False, cancel_futures=True)
+        self.procedure.shutdown()
+
+    def new_cut_task(self, plan: CutPlan) -> CutTask:
+        """The task of a planned cut, with the force monitor when the sensor and the monitor are on."""
+        monitor = None
+        if self._cut_monitor is not None:
+            monitor = CutForceMonitor(self._scene, self._wrist, plan, self._cut_monitor)
+        return CutTask(plan, sim=self._sim, monitor=monitor, hold_ids=self._hold_ids)
+
+    def _free(self, cmd: Telecommand) -> None:
+        """``Rejected`` when a running procedure holds the arm against ``cmd``."""
+        reason = self.procedure.blocks(cmd)
+        if reason is not None:
+            raise Rejected(reason)
 
     @functools.singledispatchmethod
     def execute(self, cmd: Telecommand) -> str | None:
@@ -94,6 +119,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_joints(self, cmd: JointsCommand) -> str | None:
+        self._free(cmd)
         self._supersede_pending(cmd)
         self._tasks.cancel("cancelled by tc/joints")
         self._sim.set_goal(cmd.position_rad)
@@ -101,6 +127,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_tool_pose(self, cmd: ToolPoseCommand) -> str | None:
+        self._free(cmd)
         # Checked off the physics thread against a copy of the arm now (up to 0.1 s for a far joint
         # path), answered when done. It supersedes a plan pending now; a rejected one changes nothing
         # more (the running task runs on). A line needs the arm at rest: a running task moves it.
@@ -111,6 +138,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_stop(self, cmd: StopCommand) -> str | None:
+        self.procedure.on_stop()
         self._supersede_pending(cmd)
         self._tasks.cancel("cancelled by tc/stop")
         self._sim.brake()
@@ -118,6 +146,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_cut_abort(self, cmd: CutAbortCommand) -> str | None:
+        self._free(cmd)
         if self._supersede_pending(cmd):
             return "tc/cut abort accepted: the cut being planned was cancelled"
         if not self._tasks.running:
@@ -127,12 +156,14 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_cut_resume(self, cmd: CutResumeCommand) -> str | None:
+        self._free(cmd)
         if not self._tasks.running:
             raise Rejected(f"no cut is running: hold {cmd.hold} is not current")
         return f"tc/cut resume accepted: {self._tasks.task.resume(cmd.hold)}"
 
     @execute.register
     def _execute_cut_start(self, cmd: CutStartCommand) -> str | None:
+        self._free(cmd)
         if self._tasks.running:
             raise Rejected(f"a cut is already running (state {self._tasks.task.state}); abort it first")
         if self._pending is not None and isinstance(self._pending.cmd, CutStartCommand):
@@ -146,8 +177,32 @@ class CommandDispatcher:
         self._pending = PendingPlan(cmd, future)
         return None
 
+    @execute.register
+    def _execute_procedure_load(self, cmd: ProcedureLoadCommand) -> str | None:
+        return self.procedure.load(cmd)
+
+    @execute.register
+    def _execute_procedure_start(self, cmd: ProcedureStartCommand) -> str | None:
+        if self._pending is not None:
+            raise Rejected(f"a {self._pending.cmd.label} is being planned: wait for its answer")
+        return self.procedure.start(cmd)
+
+    @execute.register
+    def _execute_procedure_go(self, cmd: ProcedureGoCommand) -> str | None:
+        return f"tc/procedure go accepted: {self.procedure.go(cmd)}"
+
+    @execute.register
+    def _execute_procedure_skip(self, cmd: ProcedureSkipCommand) -> str | None:
+        return f"tc/procedure skip accepted: {self.procedure.skip(cmd)}"
+
+    @execute.register
+    def _execute_procedure_abort(self, cmd: ProcedureAbortCommand) -> str | None:
+        return f"tc/procedure abort accepted: {self.procedure.abort(cmd)}"
+
     def finish_pending(self) -> None:
-        """On the physics thread: start the planned cut or tool pose, or reject it, once its planning is done."""
+        """On the physics thread: start the planned cut or tool pose, or reject it, once its planning is done;
+        then one step of the servicing procedure."""
+        self.procedure.tick()
         pending = self._pending
         if pending is None or not pending.future.done():
             return
@@ -176,10 +231,7 @@ class CommandDispatcher:
         cmd = pending.cmd
         try:
             plan = pending.future.result()
-            monitor = None
-            if self._cut_monitor is not None:
-                monitor = CutForceMonitor(self._scene, self._wrist, plan, self._cut_monitor)
-            task = CutTask(plan, sim=self._sim, monitor=monitor, hold_ids=self._hold_ids)
+            task = self.new_cut_task(plan)
         except CutInfeasible as exc:
             self._answers.rejected_command(cmd, f"cut infeasible, {exc}")
             return

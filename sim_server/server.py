@@ -110,7 +110,9 @@ class SimServer:
         self._tasks = TaskSlot(self._downlink)
         answers = Answers(self.keys, self._downlink.event)
         monitor = None if self.wrist is None else self.config.cut_monitor
-        self._dispatcher = CommandDispatcher(self.scene, self.sim, self._tasks, answers, self.wrist, monitor)
+        self._dispatcher = CommandDispatcher(
+            self.scene, self.sim, self._tasks, answers, self._downlink, self.wrist, monitor
+        )
         self._uplink = CommandUplink(self.keys, self.link, self.scene, self.authority, self._dispatcher, answers)
         self._control = ControlPlane(
             self.config,
@@ -401,6 +403,7 @@ class SimServer:
             message = self.safety.check_wrench(self.wrist.force_n, self.wrist.torque_nm)
         if message is None:
             return
+        self._dispatcher.procedure.on_safety_stop(message)
         self._tasks.fail(f"safety stop: {message}")
         wrench = {} if self.wrist is None else {"wrench": self.wrist.reading()}
         self.event("error", "safety_stop", message, **wrench)
@@ -408,6 +411,7 @@ class SimServer:
     def _reset(self) -> None:
         """``P/sim/reset``, on the physics thread: arm home, blanket uncut, no task, the link's queues empty."""
         self._dispatcher.drop_pending("the simulation was reset")
+        self._dispatcher.procedure.on_reset()
         dropped = self.link.clear()
         self._tasks.clear()
         self.sim.reset()

@@ -159,7 +159,7 @@ class ToolPoseMoves:
         try:
             if cmd.path == "joint":
                 move = solve_joint_move(world_T_goal, now.goal_rad, cmd.joints_rad)
-                self._check_joint_path(now, move.q_goal_rad)
+                self.check_joint_path(now, move.q_goal_rad)
                 return ToolPosePlan(cmd, joint=move)
             if now.moving is not None:
                 raise Rejected(f"a line starts from rest and the arm is moving: {now.moving}; stop or wait first")
@@ -171,7 +171,8 @@ class ToolPoseMoves:
         except ToolMoveInfeasible as exc:
             raise Rejected(str(exc)) from None
 
-    def _check_joint_path(self, now: ArmNow, q_goal: np.ndarray) -> None:
+    def check_joint_path(self, now: ArmNow, q_goal: np.ndarray) -> None:
+        """Raise ``ToolMoveInfeasible`` where the joint path the shaper drives from ``now`` to ``q_goal`` clashes."""
         path = shaper_path(now, q_goal)
         for k in range(len(path) - 1):
             hit = self._checker.first_clash_on_segment(path[k], path[k + 1])

@@ -71,6 +71,32 @@ MALFORMED = [
     ("cut", b'{"action": "start", "start": [0, 0, 0]}', "missing field 'end'"),
     ("cut", b'{"action": "start", "start": [0, 0], "end": [0, 0, 0]}', "list of 3 numbers"),
     ("cut", b'{"action": "start", "start": [0, 0, 0], "end": [0, 0, 0], "speed": "slow"}', "'speed' must be a number"),
+    # tc/procedure (docs/protocol.md): the load's fields, then each step as the command it stands for.
+    ("procedure", b'{"action": "start", "x": NaN}', "'x' holds NaN or infinity"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step"}', "missing field 'steps'"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": []}', "'steps' must hold 1..32 steps"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "full", "steps": [{"kind": "wait"}]}',
+     "'autonomy' must be one of step, contact, anomaly"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [' + b'{"kind": "wait"}, ' * 32
+     + b'{"kind": "wait"}]}', "'steps' holds 33 items, more than 32"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "zap"}]}',
+     "steps[0]: unknown kind 'zap'; valid: cut, move, wait, tool_change, fold"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "wait", "gate": 1}]}',
+     "steps[0]: 'gate' must be true or false"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "wait", "x": 1}]}',
+     "steps[0]: a wait takes no fields, got x"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "cut", "start": [0, 0, 0]}]}',
+     "steps[0]: missing field 'end'"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "move", "joints": '
+     b'[2, 0, 0, 0, 0, 0]}]}', "steps[0]: joint target outside the limits (rad): joint1=2 not in"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "move", "position": '
+     b'[1, 2, 3], "wxyz": [1, 0, 0, 0], "path": "line"}]}', "steps[0]: 'speed' is required for path 'line'"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "fold", "flap": 1, '
+     b'"angle_deg": 270}]}', "steps[0]: 'angle_deg' must be a number of degrees in (0, 180]"),
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "tool_change"}]}',
+     "steps[0]: a tool_change takes 'tool'"),
+    ("procedure", b'{"action": "go"}', "missing field 'hold'"),
+    ("procedure", b'{"action": "skip", "hold": 0}', "'hold' must be an integer in 1.."),
     # tc/tool_pose (docs/protocol.md): each bad input names its field.
     ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [1, 0, 0, 0.1], "path": "joint"}', "'wxyz' must be a unit quat"),
     ("tool_pose", b'{"position": [1, 2, 3], "wxyz": [0, 0, 0, 0], "path": "joint"}', "its norm is 0"),

@@ -49,6 +49,7 @@ TOPICS = {
     "/camera/base/camera_info": "sensor_msgs/msg/CameraInfo",
     "/wrench": "geometry_msgs/msg/WrenchStamped",
     "/era/task": "std_msgs/msg/String",
+    "/era/procedure": "std_msgs/msg/String",
     "/era/events": "std_msgs/msg/String",
     "/joint_command": "sensor_msgs/msg/JointState",
     "/tool_pose_command": "geometry_msgs/msg/PoseStamped",

@@ -6,6 +6,7 @@
 * ``validate``: the one validator, derived from the field types (``check``, ``read``);
 * ``telemetry``: ``P/tm/**`` messages and the checks a receiver runs (``parse_json_sample``);
 * ``telecommands``: ``P/tc/**`` messages, their registry and the sim's parsing (``parse_telecommand``);
+* ``procedure``: ``P/tc/procedure`` (a servicing procedure's load, start, go, skip, abort) and its steps;
 * ``control``: ``P/sim/**`` payloads and replies (``SimInfo``, authority, link; ``read_reply``).
 """
 
@@ -27,6 +28,14 @@ from era_common.wire.control import (
     read_reply,
 )
 from era_common.wire.keys import PROTOCOL_VERSION, Keys
+from era_common.wire.procedure import (
+    PROCEDURE_COMMANDS,
+    ProcedureAbortCommand,
+    ProcedureGoCommand,
+    ProcedureLoadCommand,
+    ProcedureSkipCommand,
+    ProcedureStartCommand,
+)
 from era_common.wire.telecommands import (
     TELECOMMANDS,
     CutAbortCommand,
@@ -46,10 +55,12 @@ from era_common.wire.telemetry import (
     BadSample,
     BlanketState,
     CameraAttachment,
-    CutHold,
     Event,
     EventRef,
+    Hold,
     JointStates,
+    ProcedureStatus,
+    StepStatus,
     TaskStatus,
     Telemetry,
     ToolPose,
@@ -63,6 +74,7 @@ from era_common.wire.validate import Invalid, check, read
 
 __all__ = [
     "JSON_KINDS",
+    "PROCEDURE_COMMANDS",
     "PROTOCOL_VERSION",
     "TELECOMMANDS",
     "TELEMETRY",
@@ -76,12 +88,12 @@ __all__ = [
     "CameraAttachment",
     "CameraInfo",
     "CutAbortCommand",
-    "CutHold",
     "CutResumeCommand",
     "CutStartCommand",
     "DHRow",
     "Event",
     "EventRef",
+    "Hold",
     "Invalid",
     "JointInfo",
     "JointStates",
@@ -90,9 +102,16 @@ __all__ = [
     "LinkSettings",
     "Message",
     "Noun",
+    "ProcedureAbortCommand",
+    "ProcedureGoCommand",
+    "ProcedureLoadCommand",
+    "ProcedureSkipCommand",
+    "ProcedureStartCommand",
+    "ProcedureStatus",
     "Rejected",
     "RenderInfo",
     "SimInfo",
+    "StepStatus",
     "StopCommand",
     "TaskStatus",
     "TelecommandMessage",

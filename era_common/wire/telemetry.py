@@ -163,19 +163,23 @@ ForceBand2 = Annotated[tuple[float, ...], Bounds(length=2)]
 
 
 @dataclass(frozen=True, kw_only=True)
-class CutHold(Message):
-    """A hold of the cut on a force anomaly (``P/tm/task`` ``hold``; the ``cut_hold`` event's ``hold``)."""
+class Hold(Message):
+    """A hold: the arm waits for the ground (the ``cut_hold`` and ``procedure_hold`` events' ``hold``,
+    ``P/tm/task``'s and ``P/tm/procedure``'s). A cut's force hold adds where and what was felt."""
 
-    hold: HoldId = wire(doc="the hold's id: the resume that answers it names it")
-    reason: Name = wire(doc="force_high (a hard point, a seam much tougher than expected) or force_low (no material)")
-    message: Text = wire(doc="what was felt, where, and what the arm proposes")
-    proposal: Name = wire(doc="what the arm proposes: abort (retract) or resume")
+    hold: HoldId = wire(doc="the hold's id: the answer (resume, go, skip) names it")
+    reason: Name = wire(
+        doc="force_high (a hard point, a seam much tougher than expected), force_low (no material under the blade), "
+        "gate, step_failed, stop, …"
+    )
+    message: Text = wire(doc="what happened, where, and what the arm proposes")
+    proposal: Name = wire(doc="what the arm proposes: abort, resume (a cut); go, skip, abort (a procedure)")
     since: Stamp = wire(doc="onboard Unix time when the hold began (s)")
-    along_m: float = wire("along", "the blade tip's distance along the line from its start (m)")
-    force_n: float = wire("force", "the measured cutting force in the blanket plane (N)")
-    expected_n: float = wire("expected", "the force the detector expected (N)")
-    band_n: ForceBand2 = wire("band", "the band it left [low, high] (N)")
-    wrench: WrenchReading = wire(doc="the wrist sensor's measured wrench on the tick it held")
+    along_m: float | None = wire("along", "a cut's: the blade tip's distance along the line (m)", required=False)
+    force_n: float | None = wire("force", "a cut's: the measured force in the blanket plane (N)", required=False)
+    expected_n: float | None = wire("expected", "a cut's: the force the detector expected (N)", required=False)
+    band_n: ForceBand2 | None = wire("band", "a cut's: the band it left [low, high] (N)", required=False)
+    wrench: WrenchReading | None = wire(doc="a cut's: the measured wrench on the tick it held", required=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -198,7 +202,7 @@ class TaskStatus(Telemetry):
     depth_error_max_m: float | None = wire(doc="largest blade depth error (m)", required=False)
     duration_s: float | None = wire(doc="time since the task started (s)", required=False)
     planned_duration_s: float | None = wire(doc="planned duration of the task (s)", required=False)
-    hold: CutHold | None = wire(doc="state held: the hold the task waits on", required=False)
+    hold: Hold | None = wire(doc="state held: the hold the task waits on", required=False)
     cut_force_n: float | None = wire(
         "cut_force", "cutting: the measured cutting force in the blanket plane (N)", required=False
     )
@@ -214,6 +218,44 @@ class TaskStatus(Telemetry):
         """No task yet (or since a reset)."""
         zero = {"progress": 0.0, "cut_length_m": 0.0, "deviation_rms_m": 0.0, "deviation_max_m": 0.0}
         return cls(task="cut", state="idle", message="", **zero)
+
+
+#: A procedure's steps on the wire: at most this many (``era_common.wire.procedure.MAX_STEPS``).
+MAX_PROCEDURE_STEPS = 32
+MAX_PROCEDURE_BYTES = 32 * 1024
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepStatus(Message):
+    """One step of ``P/tm/procedure``: its kind, a few words, its state and times."""
+
+    kind: Name = wire(doc="cut, move, wait, tool_change, fold")
+    what: Text = wire(doc="a few words: 'cut 0.350 m at 0.1 m/s', 'move (line)'")
+    state: Name = wire(doc="pending, held, planning, running, done, skipped, failed, aborted")
+    gated: bool = wire(doc="the arm holds before it (the sender's gate, a wait, or the autonomy level)")
+    planned_s: float = wire(doc="its planned duration from the check at load or start (s)")
+    actual_s: float | None = wire(doc="how long it has run (s); null before it starts", required=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProcedureStatus(Telemetry):
+    """``P/tm/procedure``: the servicing procedure loaded or running (on change and at 1 Hz)."""
+
+    kind: ClassVar[str] = "procedure"
+    max_bytes: ClassVar[int] = MAX_PROCEDURE_BYTES
+
+    name: Name | None = wire(doc="the procedure's name; null when none is loaded")
+    state: Name = wire(doc="none, loaded, running, held, done, aborted, failed")
+    autonomy: Name | None = wire(doc="step, contact or anomaly; null when none is loaded")
+    step: int | None = wire(doc="the index of the step running or held before (from 0); null when none")
+    steps: Annotated[list[StepStatus], Bounds(max_items=MAX_PROCEDURE_STEPS)] = wire(doc="every step, in order")
+    hold: Hold | None = wire(doc="state held: what it waits for", required=False)
+    message: Text = wire(doc="what happened last")
+
+    @classmethod
+    def none(cls) -> ProcedureStatus:
+        """No procedure loaded (at start and after a reset)."""
+        return cls(name=None, state="none", autonomy=None, step=None, steps=[], message="")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -288,7 +330,7 @@ class Event(Telemetry):
     wrench: WrenchReading | None = wire(
         doc="safety_stop: the wrist sensor's measured wrench on the tick it stopped", required=False
     )
-    hold: CutHold | None = wire(doc="cut_hold: the hold", required=False)
+    hold: Hold | None = wire(doc="cut_hold, procedure_hold: the hold", required=False)
 
     @staticmethod
     def wire_checks(obj: dict, path: str) -> str | None:
@@ -303,7 +345,7 @@ class Event(Telemetry):
 
 #: Every telemetry message, by its key after ``P/tm/``.
 TELEMETRY: dict[str, type[Telemetry]] = {
-    cls.kind: cls for cls in (JointStates, CameraAttachment, TaskStatus, BlanketState, Event, Wrench)
+    cls.kind: cls for cls in (JointStates, CameraAttachment, TaskStatus, BlanketState, Event, Wrench, ProcedureStatus)
 }
 
 

@@ -30,7 +30,7 @@ from era_common.kinematics import (
     N_JOINTS,
     forward_kinematics_and_jacobian,
 )
-from era_common.wire import CutHold, Rejected, TaskStatus
+from era_common.wire import Hold, Rejected, TaskStatus
 from sim_server.control import LineMotion
 from sim_server.cut.quality import CutQuality
 from sim_server.motions import BrakeMotion, JointPathMotion, RetractMotion
@@ -68,7 +68,7 @@ class CutTask:
     cutting phase is checked; an anomaly holds the task (state ``held``): the tip brakes to rest on
     the line (phase ``hold_brake``, ``hold_brake_mps2``), then holds (phase ``held``) until
     ``resume(hold_id)`` goes on along the rest of the line or ``abort()`` retracts. ``hold`` is the
-    ``CutHold`` waited on.
+    ``Hold`` waited on.
 
     Args:
         plan: the plan (from ``plan_cut``).
@@ -105,9 +105,9 @@ class CutTask:
         self._tip_site = sim.scene.tool_site if sim is not None else None
         self.monitor = monitor
         self._hold_ids = hold_ids if hold_ids is not None else itertools.count(1)
-        self.hold: CutHold | None = None
+        self.hold: Hold | None = None
         self.anomaly: ForceAnomaly | None = None
-        self.holds: list[CutHold] = []  # every hold of this cut, answered or not
+        self.holds: list[Hold] = []  # every hold of this cut, answered or not
         self._cut_offset_s = 0.0  # cutting time before the last resume, for ``progress``
 
     # -- Motion protocol ------------------------------------------------------------------
@@ -202,7 +202,7 @@ class CutTask:
     def _hold_for(self, anomaly: ForceAnomaly) -> None:
         """Hold on a force anomaly: brake the tip to rest on the line, then wait for the ground."""
         sensor = self.monitor.sensor
-        hold = CutHold(
+        hold = Hold(
             hold=next(self._hold_ids),
             reason=anomaly.reason,
             message=f"{anomaly.describe()}; proposing {PROPOSALS[anomaly.reason]}",

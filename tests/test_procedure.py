@@ -1,0 +1,132 @@
+"""The servicing procedure onboard, through a real sim server over Zenoh: checked whole before anything
+moves, gates and holds answered by id (go, skip), stop and reset, the holder's and the others' answers,
+and a cut's force hold inside a procedure answered through the procedure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from era_client import TeleopClient
+from era_common.zenoh_session import ZenohOptions
+from tests.helpers import running_server
+from tests.test_console_holds import server_above_the_line
+
+pytestmark = [pytest.mark.realtime]
+
+HOME = [0.0] * 6
+
+
+def answer(client: TeleopClient, seq: int) -> dict:
+    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=30)
+
+
+def rejected(client: TeleopClient, seq: int, reason: str) -> dict:
+    event = answer(client, seq)
+    assert event["code"] == "rejected" and reason in event["message"], event
+    return event
+
+
+def procedure(client: TeleopClient, after_seq: int | None = None) -> dict:
+    """The latest ``P/tm/procedure`` (one sent after the answer to ``after_seq``, when given)."""
+    if after_seq is not None:
+        stamp = answer(client, after_seq)["stamp"]
+        client.wait_for(lambda c: (c.procedure() or {}).get("stamp", 0) >= stamp, timeout=10)
+    return client.procedure()
+
+
+def held(client: TeleopClient, after_hold: int = 0) -> dict:
+    """Wait for the procedure to hold on a hold newer than ``after_hold``; return its status."""
+    client.wait_for(
+        lambda c: (p := c.procedure()) is not None and p["state"] == "held" and p["hold"]["hold"] > after_hold,
+        timeout=60,
+    )
+    return client.procedure()
+
+
+def test_a_procedure_is_checked_whole_stops_at_its_gates_and_answers_only_its_current_hold():
+    with running_server(speed=3.0, cameras=False) as (_server, endpoint):
+        options = ZenohOptions(mode="peer", connect=[endpoint])
+        with TeleopClient(options, operator="alice") as alice, TeleopClient(options, operator="bob") as bob:
+            for c in (alice, bob):
+                c.wait_for(lambda c: c.state() is not None and c.procedure() is not None, timeout=20)
+            assert alice.procedure()["state"] == "none"
+            rejected(alice, alice.start_procedure(), "no procedure is loaded")
+            rejected(alice, alice.go(1), "no hold is waiting (procedure none): hold 1 is not current")
+            rejected(alice, alice.abort_procedure(), "no procedure is running (state none)")
+            far = {"kind": "move", "position": [6.0, 0.0, 0.0], "wxyz": [1, 0, 0, 0], "path": "joint"}
+            a, b = [0.1, -0.1, 0.1, 0.0, 0.0, 0.0], [0.0, 0.1, 0.0, 0.1, 0.0, 0.0]
+            steps = [{"kind": "move", "joints": a, "gate": True}, {"kind": "wait"}, {"kind": "move", "joints": b}]
+            seq = alice.load_procedure("far", [steps[0], far])
+            rejected(alice, seq, "step 1 (move (joint)): 'position' is out of reach")
+            assert procedure(alice)["state"] == "none"  # nothing loaded, nothing moved
+            for bad, reason in (
+                ([{"kind": "tool_change", "tool": "gripper"}], "step 0 (tool_change to gripper): this servicer"),
+                ([{"kind": "fold", "flap": 0, "angle_deg": 90}], "step 0 (fold to 90°): folding needs the blanket"),
+            ):
+                rejected(alice, alice.load_procedure("bad", bad), reason)
+            seq = alice.load_procedure("two moves", steps, autonomy="anomaly")
+            event = answer(alice, seq)
+            assert event["code"] == "accepted" and "3 steps" in event["message"]
+            assert "gates before steps 0, 1" in event["message"]
+            status = procedure(alice, seq)
+            assert status["state"] == "loaded" and [s["gated"] for s in status["steps"]] == [True, True, False]
+            assert status["steps"][0]["planned_s"] > 0.3 and status["steps"][1]["planned_s"] == 0.0
+            assert alice.claim_authority()["granted"]
+            try:
+                assert answer(alice, alice.start_procedure())["code"] == "accepted"
+                gate = held(alice)
+                assert gate["step"] == 0 and gate["hold"]["reason"] == "gate" and gate["hold"]["proposal"] == "go"
+                assert np.abs(alice.state()["velocity"]).max() < 1e-3  # held before it: nothing moved
+                # The other side: someone else's answer, a stale or wrong id, a cut resume: all refused.
+                rejected(bob, bob.go(gate["hold"]["hold"]), "command authority is held by 'alice', not 'bob'")
+                rejected(alice, alice.go(gate["hold"]["hold"] + 1), "is not the current one")
+                rejected(alice, alice.resume_cut(gate["hold"]["hold"]), "no cut is running")
+                assert answer(alice, alice.go(gate["hold"]["hold"]))["code"] == "accepted"
+                rejected(alice, alice.move_joints(HOME), "procedure 'two moves' is running at step 0 of 3")
+                wait = held(alice, gate["hold"]["hold"])
+                assert wait["step"] == 1 and wait["steps"][0]["state"] == "done"
+                assert np.allclose(alice.state()["target"], a)
+                rejected(alice, alice.go(gate["hold"]["hold"]), "is not the current one")  # the answered one
+                assert answer(alice, alice.skip(wait["hold"]["hold"]))["code"] == "accepted"
+                alice.wait_for(lambda c: c.procedure()["steps"][2]["state"] == "running", timeout=20)
+                assert answer(alice, alice.stop())["code"] == "accepted"
+                stopped = held(alice, wait["hold"]["hold"])
+                assert stopped["hold"]["reason"] == "stop" and stopped["step"] == 2
+                assert answer(alice, alice.go(stopped["hold"]["hold"]))["code"] == "accepted"
+                alice.wait_for(lambda c: c.procedure()["state"] == "done", timeout=30)
+                done = alice.procedure()
+                assert [s["state"] for s in done["steps"]] == ["done", "skipped", "done"]
+                assert all(s["actual_s"] is not None for s in done["steps"][::2])
+                assert np.allclose(alice.state()["target"], b)
+                codes = [e["code"] for e in alice.events() if e["code"].startswith("procedure_")]
+                assert codes[0] == "procedure_started" and codes[-1] == "procedure_done"
+                assert codes.count("procedure_hold") == 3
+            finally:
+                alice.release_authority()
+            alice.reset()
+            alice.wait_for(lambda c: c.procedure()["state"] == "none", timeout=20)
+
+
+@pytest.mark.browser  # with the clock tiers: its sim keeps 3x real time
+def test_a_cut_hold_inside_a_procedure_is_answered_through_the_procedure(scene):
+    with server_above_the_line(scene) as (_server, endpoint, line), TeleopClient(
+        ZenohOptions(mode="peer", connect=[endpoint]), operator="alice"
+    ) as alice:
+        alice.wait_for(lambda c: c.state() is not None and c.procedure() is not None, timeout=20)
+        start, end = (np.asarray(p).tolist() for p in line)
+        seq = alice.load_procedure("one cut", [{"kind": "cut", "start": start, "end": end}], autonomy="anomaly")
+        assert answer(alice, seq)["code"] == "accepted"
+        assert answer(alice, alice.start_procedure())["code"] == "accepted"
+        first = held(alice)
+        hold = first["hold"]
+        assert hold["reason"] == "force_high" and hold["hold"] == alice.task()["hold"]["hold"]
+        alice.wait_for(lambda c: c.task()["phase"] == "held", timeout=10)
+        rejected(alice, alice.resume_cut(hold["hold"]), f"answer hold {hold['hold']} with P/tc/procedure")
+        rejected(alice, alice.abort_cut(), "the cut is step 0 of procedure 'one cut'")
+        assert answer(alice, alice.go(hold["hold"]))["code"] == "accepted"
+        again = held(alice, hold["hold"])  # the hard point climbs on: held again, a new id
+        alice.wait_for(lambda c: c.task()["phase"] == "held", timeout=10)
+        assert answer(alice, alice.skip(again["hold"]["hold"]))["code"] == "accepted"
+        alice.wait_for(lambda c: c.procedure()["state"] == "done", timeout=60)
+        assert alice.procedure()["steps"][0]["state"] == "skipped" and alice.task()["state"] == "aborted"
