@@ -85,7 +85,8 @@ MALFORMED = [
      "steps[0]: 'gate' must be true or false"),
     ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "wait", "x": 1}]}',
      "steps[0]: a wait takes no fields, got x"),
-    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "cut", "start": [0, 0, 0]}]}',
+    ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "cut", "start": '
+     b'[0, 0, 0]}]}',
      "steps[0]: missing field 'end'"),
     ("procedure", b'{"action": "load", "name": "p", "autonomy": "step", "steps": [{"kind": "move", "joints": '
      b'[2, 0, 0, 0, 0, 0]}]}', "steps[0]: joint target outside the limits (rad): joint1=2 not in"),
