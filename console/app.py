@@ -11,7 +11,8 @@ each (``console/panels/``), in the order of ``ConsoleApp.PANELS``:
       (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
       follows them at once: the predictive display), **Tool** (Cartesian jogs, keys and a handle that
       move the ghost's blade tip in the tool camera's, the tool's, the blanket's or the world's
-      frame; a virtual fixture on the blanket; send as a joint move or a straight line), **Link**
+      frame; a virtual fixture on the blanket; send as a joint move or a straight line), **Procedure**
+      (build, check, upload and supervise a servicing procedure: ``ProcedurePanel``), **Link**
       (editable delays, telemetry age, commands in flight, telemetry dropped as malformed),
       **Events** (and the flight recorder: ``console.record_panel``), **Authority**.
 
@@ -44,6 +45,7 @@ from console.panels.in_flight import InFlightPanel
 from console.panels.joints import JointsPanel
 from console.panels.link import LinkPanel
 from console.panels.operate import OperatePanel
+from console.panels.procedure import ProcedurePanel
 from console.panels.replay import ReplayPanel
 from console.panels.tool import ToolPanel
 from console.panels.wrench import WrenchPanel
@@ -94,6 +96,7 @@ class ConsoleApp:
         WrenchPanel,
         JointsPanel,
         ToolPanel,
+        ProcedurePanel,
         LinkPanel,
         EventsPanel,
         AuthorityPanel,
@@ -148,6 +151,7 @@ class ConsoleApp:
         self.operate: OperatePanel = self.panel(OperatePanel)
         self.joints: JointsPanel = self.panel(JointsPanel)
         self.tool: ToolPanel = self.panel(ToolPanel)
+        self.procedure: ProcedurePanel = self.panel(ProcedurePanel)
         self.wrench: WrenchPanel = self.panel(WrenchPanel)
         self.link: LinkPanel = self.panel(LinkPanel)
         self.events: EventsPanel = self.panel(EventsPanel)

@@ -45,12 +45,21 @@ def command_words(holder: str | None, operator: str) -> str:
     return "Command: you" if holder == operator else f"Command: {holder} (yours are rejected)"
 
 
-def banner_html(age_s: float | None, since_s: float | None, command: str, replay: Mapping | None = None) -> str:
+def banner_html(
+    age_s: float | None,
+    since_s: float | None,
+    command: str,
+    replay: Mapping | None = None,
+    waiting: str | None = None,
+) -> str:
     """The banner: telemetry live (its age, s) or lost (None; ``since_s``: since the last joint
     state, None if none came yet), and ``command`` (``command_words``). In a replay (``replay``: the
     sim info's ``replay``, with the last ``R/replay/status`` under ``"status"`` once one came) a
-    REPLAY line first: the file, the time in the recording, the speed, playing or paused."""
+    REPLAY line first: the file, the time in the recording, the speed, playing or paused. ``waiting``
+    (``waiting_words``): what the arm waits for the ground on, a line of its own under the command."""
     command = html.escape(command)
+    if waiting is not None:
+        command += f"<div id='era-waiting' style='font-weight:600;color:#ffd27a'>{html.escape(waiting)}</div>"
     top = "" if replay is None else replay_line(replay)
     if age_s is None:
         detail = "no telemetry yet" if since_s is None else f"no telemetry for {since_s:.1f} s"
@@ -158,6 +167,64 @@ def hold_html(hold: Mapping, braking: bool) -> str:
         f"<div>{html.escape(str(hold.get('message', '')))}</div>"
         f"<div style='margin-top:4px'>The arm is {state}. It proposes {proposed}. <b>Resume cut</b> goes "
         "on along the line; a hard point, climbing on, holds again.</div>"
+        "</div>"
+    )
+
+
+
+
+def procedure_markdown(status: Mapping | None) -> str:
+    """``P/tm/procedure`` as the Procedure tab shows it: name, state and autonomy, then each step with its
+    state and its planned and actual times (s)."""
+    if status is None:
+        return "**Procedure:** no procedure telemetry yet"
+    if status.get("name") is None:
+        return "**Procedure:** none loaded"
+    head = (
+        f"**Procedure:** {html.escape(str(status['name']))} · `{html.escape(str(status['state']))}` · autonomy "
+        f"`{html.escape(str(status.get('autonomy')))}`"
+    )
+    rows = ["| # | step | state | planned | actual |", "|---|---|---|---|---|"]
+    for i, step in enumerate(status.get("steps") or []):
+        state = str(step.get("state", ""))
+        here = " ◀" if i == status.get("step") and status.get("state") in ("running", "held") else ""
+        gate = " (gate)" if step.get("gated") else ""
+        actual = step.get("actual_s")
+        rows.append(
+            f"| {i} | {html.escape(str(step.get('what', '')))}{gate} | {html.escape(state)}{here} | "
+            f"{float(step.get('planned_s', 0.0)):.1f} s | {'' if actual is None else f'{float(actual):.1f} s'} |"
+        )
+    message = f"  \n{html.escape(str(status['message']))}" if status.get("message") else ""
+    return head + message + "\n\n" + "\n".join(rows)
+
+
+def waiting_words(procedure: Mapping | None, task: Mapping | None, now_s: float) -> str | None:
+    """What the arm waits for the ground on (the banner's line), or None: a held procedure, else a held cut."""
+    if procedure is not None and procedure.get("state") == "held" and isinstance(procedure.get("hold"), Mapping):
+        hold = procedure["hold"]
+        what = f"procedure '{procedure.get('name')}' held at step {procedure.get('step')} (hold {hold.get('hold')})"
+    elif task is not None and task.get("state") == "held" and isinstance(task.get("hold"), Mapping):
+        hold = task["hold"]
+        what = f"cut held (hold {hold.get('hold')})"
+    else:
+        return None
+    since = max(0.0, now_s - float(hold.get("since", now_s)))
+    return f"The arm waits for the ground: {what} since {since:.1f} s — {hold.get('reason')}"
+
+
+def procedure_hold_html(hold: Mapping, now_s: float, round_trip_s: float) -> str:
+    """The Procedure tab's prompt: why it waits and since when, what the arm proposes, what an answer costs."""
+    since = max(0.0, now_s - float(hold.get("since", now_s)))
+    proposal = html.escape(str(hold.get("proposal", "")))
+    return (
+        "<div class='era-procedure-hold' style='border:2px solid #f0a030;border-radius:6px;padding:6px 8px;"
+        "margin:4px 8px;color:#f5d9a8;font-size:13px'>"
+        "<div style='font-weight:600;color:#f0a030'><span style='background:#f0a030;color:#202020;"
+        f"border-radius:3px;padding:0 4px;margin-right:6px'>WAITING</span>hold {int(hold['hold'])} · "
+        f"{html.escape(str(hold.get('reason', '')))} · waiting for the ground since {since:.1f} s</div>"
+        f"<div>{html.escape(str(hold.get('message', '')))}</div>"
+        f"<div style='margin-top:4px'>The arm proposes <b>{proposal}</b>. Each answer costs one round trip "
+        f"({round_trip_s:.1f} s) before the arm acts on it.</div>"
         "</div>"
     )
 

@@ -101,3 +101,36 @@ def test_events_speak_the_pages_unit_and_keep_the_sims_words_in_the_tooltip():
         "joint2 at 70.7°, within 2.9° of its limit"
     )
     assert text.angles_in("a radial 5 radians, joint1 stuck", DEGREES) == "a radial 5 radians, joint1 stuck"
+
+
+@pytest.mark.unit
+def test_holds_and_procedures_read_right_and_escape_what_the_wire_says():
+    evil = "<b>x</b>"
+    hold = {"hold": 7, "reason": evil, "proposal": evil, "since": 100.0, "message": evil}
+    procedure = {
+        "name": evil,
+        "state": "held",
+        "autonomy": "contact",
+        "step": 1,
+        "steps": [
+            {"kind": "wait", "what": "wait", "state": "done", "gated": True, "planned_s": 0.0, "actual_s": 2.04},
+            {"kind": "cut", "what": evil, "state": "held", "gated": True, "planned_s": 14.96, "actual_s": None},
+        ],
+        "hold": hold,
+        "message": evil,
+    }
+    shown = text.procedure_markdown(procedure)
+    assert evil not in shown and "| 1 | &lt;b&gt;x&lt;/b&gt; (gate) | held ◀ | 15.0 s |  |" in shown
+    assert "| 0 | wait (gate) | done | 0.0 s | 2.0 s |" in shown
+    assert text.procedure_markdown({"name": None}) == "**Procedure:** none loaded"
+    waiting = text.waiting_words(procedure, None, now_s=103.25)
+    assert waiting.startswith("The arm waits for the ground: procedure '<b>x</b>' held at step 1 (hold 7) since 3.2 s")
+    assert evil not in text.banner_html(0.1, 0.1, "Command: open", None, waiting)  # escaped there
+    cut = {"state": "held", "hold": {**hold, "reason": "force_high"}}
+    assert "cut held (hold 7) since 0.0 s — force_high" in text.waiting_words(None, cut, now_s=99.0)
+    assert text.waiting_words({"state": "running"}, {"state": "cutting"}, now_s=0.0) is None
+    prompt = text.procedure_hold_html(hold, now_s=105.0, round_trip_s=5.0)
+    assert evil not in prompt and "since 5.0 s" in prompt and "one round trip (5.0 s)" in prompt
+    held_cut = {**hold, "reason": "force_high", "proposal": "abort"}
+    assert "It proposes <b>Abort cut</b>" in text.hold_html(held_cut, braking=False)
+    assert evil not in text.hold_html(hold, braking=True) and "braking to rest" in text.hold_html(hold, braking=True)

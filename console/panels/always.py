@@ -8,6 +8,7 @@ settings and draws the telemetered arm in the 3D view.
 from __future__ import annotations
 
 import logging
+import time
 
 import numpy as np
 import viser
@@ -67,7 +68,8 @@ class AlwaysInView(Panel):
         ctx = self.ctx
         command = text.command_words(ctx.authority.holder, ctx.client.operator)
         replay = None if ctx.replay is None else ctx.replay | {"status": ctx.replay_status}
-        return text.banner_html(age_s, since_s, command, replay)
+        waiting = text.waiting_words(ctx.client.procedure(), ctx.client.task(), time.time())
+        return text.banner_html(age_s, since_s, command, replay, waiting)
 
     def refresh_info(self, info: SimInfo) -> None:
         ctx = self.ctx

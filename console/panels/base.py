@@ -66,6 +66,8 @@ class ConsoleContext:
     ghost_wanted: bool = True  # the operator wants the ghost arm shown (Joints)
     previewing: bool = False  # the ghost plays the cut plan (Operate)
     cuts_m: list[list] = field(default_factory=list)  # the cuts so far, world frame, m (Operate)
+    #: The cut line as last checked by the local planner: (start, end) world m, speed m/s, feasible (Operate).
+    cut_line: tuple[tuple[float, ...], tuple[float, ...], float, bool | None] | None = None
     round_trip_s: float = 0.0  # the link delays shown, up + down (s) (Link)
     authority: AuthorityState = field(default_factory=lambda: AuthorityState(holder=None, since=None))  # (Authority)
     on_stop: list[Callable[[], None]] = field(default_factory=list)  # run after a Stop is sent

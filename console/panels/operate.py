@@ -235,6 +235,7 @@ class OperatePanel(Panel):
         self.gizmo.request_check()
 
     def _on_feasibility(self, result: Feasibility) -> None:
+        self.ctx.cut_line = (tuple(result.start_m), tuple(result.end_m), result.speed_mps, result.feasible)
         self._show_start_note()
         self.preview_button.disabled = not result.feasible
         self._send_overlay()

@@ -1,0 +1,254 @@
+"""The Procedure tab: build a servicing procedure, check it on the ground, upload it, and supervise it.
+
+* **Build**: steps added one at a time (the Operate tab's checked cut line, a move to the ghost's
+  joints, a wait; "Gate the next step" gates the one added next), or the standard flap in one click:
+  three cuts around the cut line (the line is the flap's free edge, the two sides run ``FLAP_DEPTH_M``
+  from its ends towards the blanket's centre, the fourth side stays as the hinge). The steps are the
+  wire's (``era_common.wire.procedure``); nothing is sent while building.
+* **Check and upload**: every cut planned on the ground with the onboard planner, each from where
+  the previous step leaves the arm (from the telemetered arm), as the arm will check it again; only a
+  procedure that passes is sent (``P/tc/procedure`` load).
+* **Run**: Start, then the steps with their state and times from ``P/tm/procedure``; a hold as a
+  prompt (why, since when, what the arm proposes, what an answer costs) with Go, Skip and Abort, each
+  naming the hold shown.
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+import threading
+import time
+
+import numpy as np
+import viser
+
+from console import text
+from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
+from era_common.cut import CutInfeasible, plan_cut
+
+log = logging.getLogger("era.console")
+
+#: The standard flap's sides run this far from the free edge's ends (m): a 15 cm flap, room for a hand tool.
+FLAP_DEPTH_M = 0.15
+NAME = "flap"
+
+
+class ProcedurePanel(Panel):
+    TAB = "Procedure"
+
+    def __init__(self, ctx: ConsoleContext):
+        super().__init__(ctx)
+        gui = ctx.gui
+        self.steps: list[dict] = []  # the procedure being built, as the wire's steps
+        self._checking: threading.Thread | None = None
+        self._check_note = ""
+        with gui.add_folder("Run"):
+            self.status = gui.add_markdown(text.procedure_markdown(None))
+            self.hold_prompt = gui.add_html("", visible=False)
+            self.start_button = gui.add_button("Start procedure", icon=viser.Icon.PLAYER_PLAY, color="green")
+            self.start_button.on_click(lambda _e: self._send(self.ctx.client.start_procedure))
+            self.go_button = gui.add_button("Go", icon=viser.Icon.PLAYER_TRACK_NEXT, color="yellow", visible=False)
+            self.go_button.on_click(lambda _e: self._answer(self.ctx.client.go))
+            self.skip_button = gui.add_button("Skip step", icon=viser.Icon.PLAYER_SKIP_FORWARD, visible=False)
+            self.skip_button.on_click(lambda _e: self._answer(self.ctx.client.skip))
+            self.abort_button = gui.add_button("Abort procedure", icon=viser.Icon.PLAYER_STOP, color="orange")
+            self.abort_button.on_click(lambda _e: self._send(self.ctx.client.abort_procedure))
+            self.run_note = gui.add_html("", visible=False)
+        with gui.add_folder("Build"):
+            self.name = gui.add_text("Name", NAME)
+            self.autonomy = gui.add_dropdown(
+                "Autonomy",
+                ("contact", "step", "anomaly"),
+                initial_value="contact",
+                hint="where the arm holds for the ground by itself: before steps that touch the client or a tool "
+                "(contact), before every step (step), only on anomalies (anomaly)",
+            )
+            self.gate_next = gui.add_checkbox("Gate the next step", False, hint="the arm holds before it for a Go")
+            for label, action in (
+                ("Add cut: the Operate tab's line", self.add_cut),
+                ("Add move: to the ghost's joints", self.add_move),
+                ("Add wait", self.add_wait),
+                ("Standard flap: three cuts", self.add_flap),
+                ("Remove last step", self.remove_last),
+                ("Clear", self.clear),
+            ):
+                button = gui.add_button(label)
+                button.on_click(lambda _e, action=action: action())
+            self.built = gui.add_markdown(self._built_markdown())
+            self.upload_button = gui.add_button("Check and upload", icon=viser.Icon.UPLOAD, color="blue")
+            self.upload_button.on_click(lambda _e: self.upload())
+            self.upload_note = gui.add_html("", visible=False)
+
+    # -- building --------------------------------------------------------------------------
+    def _add(self, step: dict) -> None:
+        if self.gate_next.value:
+            step["gate"] = True
+            self.gate_next.value = False
+        self.steps.append(step)
+        self._check_note = ""
+        set_content(self.built, self._built_markdown())
+
+    def add_cut(self) -> bool:
+        """The Operate tab's line as a cut step (False, with a note, while it is not a feasible line)."""
+        line = self.ctx.cut_line
+        if line is None or not line[3]:
+            self._note("the Operate tab's line is not feasible (or not checked yet): set it there first")
+            return False
+        start, end, speed, _ = line
+        self._add({"kind": "cut", "start": _rounded(start), "end": _rounded(end), "speed": float(speed)})
+        return True
+
+    def add_move(self) -> None:
+        self._add({"kind": "move", "joints": [round(float(q), 6) for q in self.ctx.ghost_q]})
+
+    def add_wait(self) -> None:
+        self._add({"kind": "wait"})
+
+    def add_flap(self) -> bool:
+        """Three cuts: the Operate tab's line as the flap's free edge, its two sides towards the blanket's
+        centre (``FLAP_DEPTH_M``), the far side left as the hinge."""
+        line = self.ctx.cut_line
+        if line is None or line[3] is None:
+            self._note("set the flap's free edge as the Operate tab's cut line first")
+            return False
+        blanket = self.ctx.scene_model.blanket
+        a, b = (np.array(blanket.plane_point(p)[:2]) for p in line[:2])
+        along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+        side = np.array([-along[1], along[0]])
+        if float(side @ -(a + b) / 2) < 0:  # towards the centre
+            side = -side
+        a2, b2 = a + FLAP_DEPTH_M * side, b + FLAP_DEPTH_M * side
+        speed = float(line[2])
+        for p, q in ((a2, a), (a, b), (b, b2)):
+            self._add(
+                {
+                    "kind": "cut",
+                    "start": _rounded(blanket.from_plane([*p, 0.0])),
+                    "end": _rounded(blanket.from_plane([*q, 0.0])),
+                    "speed": speed,
+                }
+            )
+        return True
+
+    def remove_last(self) -> None:
+        if self.steps:
+            self.steps.pop()
+            set_content(self.built, self._built_markdown())
+
+    def clear(self) -> None:
+        self.steps.clear()
+        set_content(self.built, self._built_markdown())
+
+    def _built_markdown(self) -> str:
+        if not self.steps:
+            return "*No steps yet.*"
+        lines = []
+        for i, step in enumerate(self.steps):
+            gate_words = " (gate)" if step.get("gate") else ""
+            if step["kind"] == "cut":
+                length = float(np.linalg.norm(np.subtract(step["end"], step["start"])))
+                words = f"cut {length:.3f} m at {step['speed']:g} m/s"
+            elif step["kind"] == "move":
+                words = "move to " + ", ".join(f"{q:.2f}" for q in step["joints"]) + " rad"
+            else:
+                words = step["kind"]
+            lines.append(f"{i}. {words}{gate_words}")
+        return "  \n".join(lines)
+
+    def _note(self, words: str) -> None:
+        """A line under the build buttons (shown on the next refresh)."""
+        self._check_note = words
+
+    # -- check and upload --------------------------------------------------------------------
+    def upload_block(self) -> str | None:
+        reason = self.ctx.command_block()
+        if reason is not None:
+            return reason
+        if not self.steps:
+            return "no steps: build the procedure first"
+        if self._checking is not None and self._checking.is_alive():
+            return "being checked on the ground…"
+        procedure = self.ctx.client.procedure() or {}
+        if procedure.get("state") in ("running", "held"):
+            return f"procedure '{procedure.get('name')}' is {procedure.get('state')}: abort it first"
+        return None
+
+    def upload(self) -> None:
+        """Check the steps on the ground (in a thread), then send them as ``tc/procedure`` load."""
+        if self.upload_block() is not None:
+            return
+        steps, name, autonomy = [dict(s) for s in self.steps], str(self.name.value), str(self.autonomy.value)
+        q = self.ctx.telemetered_q()
+        self._checking = threading.Thread(
+            target=self._check_and_send, args=(steps, name, autonomy, q), name="procedure-check", daemon=True
+        )
+        self._check_note = "Checking on the ground…"
+        self._checking.start()
+
+    def _check_and_send(self, steps: list[dict], name: str, autonomy: str, q) -> None:
+        model = self.ctx.scene_model
+        q = model.home_qpos if q is None else np.asarray(q, float)
+        for index, step in enumerate(steps):
+            if step["kind"] == "cut":
+                try:
+                    q = plan_cut(step["start"], step["end"], step["speed"], model, q_current=q).q_standoff_end
+                except CutInfeasible as exc:
+                    self._check_note = f"Not sent: step {index} (cut) is infeasible on the ground: {exc}"
+                    return
+            elif step["kind"] == "move":
+                q = np.asarray(step["joints"], float)
+        seq = self.ctx.client.load_procedure(name, steps, autonomy)
+        self._check_note = f"Checked on the ground: {len(steps)} steps; sent as tc/procedure load (seq {seq})"
+        log.info("sent tc/procedure load %r seq %d", name, seq)
+
+    # -- running -------------------------------------------------------------------------------
+    def _send(self, send) -> None:
+        if self.ctx.command_block() is None:
+            send()
+
+    def _answer(self, send) -> None:
+        """Go or Skip naming the hold shown (nothing while commands are blocked or none is shown)."""
+        hold = self.current_hold()
+        if hold is not None and self.ctx.command_block() is None:
+            send(hold["hold"])
+
+    def current_hold(self) -> dict | None:
+        procedure = self.ctx.client.procedure()
+        if procedure is None or procedure.get("state") != "held" or not isinstance(procedure.get("hold"), dict):
+            return None
+        return procedure["hold"]
+
+    def refresh(self, snapshot: Snapshot) -> None:
+        if not snapshot.text:
+            return
+        ctx = self.ctx
+        procedure = ctx.client.procedure()
+        set_content(self.status, text.procedure_markdown(procedure))
+        hold = self.current_hold()
+        shown = hold is not None
+        set_content(self.hold_prompt, text.procedure_hold_html(hold, time.time(), ctx.round_trip_s) if shown else "")
+        for handle in (self.hold_prompt, self.go_button, self.skip_button):
+            if handle.visible != shown:
+                handle.visible = shown
+        state = (procedure or {}).get("state")
+        block = ctx.command_block()
+        gate((self.go_button, self.skip_button), self.run_note, block if shown else None)
+        for button, why in (
+            (self.start_button, block or (None if state in ("loaded", "done", "aborted", "failed") else "load one")),
+            (self.abort_button, block or (None if state in ("running", "held") else "none running")),
+        ):
+            if button.disabled != (why is not None):
+                button.disabled = why is not None
+        why_not = self.upload_block()
+        if self.upload_button.disabled != (why_not is not None):
+            self.upload_button.disabled = why_not is not None
+        note = self._check_note or (why_not if why_not and self.steps else "")
+        set_content(self.upload_note, f"<div style='font-size:13px;padding:0 8px'>{html.escape(note)}</div>")
+        if self.upload_note.visible != bool(note):
+            self.upload_note.visible = bool(note)
+
+
+def _rounded(point) -> list[float]:
+    """A world point (m) for a step, to 0.1 mm."""
+    return [round(float(x), 4) for x in point]

@@ -1,0 +1,70 @@
+"""The Procedure tab on a real sim (a hard point under the line) in real Chromium: a procedure built
+with the buttons from the Operate tab's line, checked on the ground and uploaded, started, its gate
+answered with Go and its cut's force hold with Skip, the banner saying when the arm waits."""
+
+from __future__ import annotations
+
+import pytest
+
+from console.app import ConsoleApp
+from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes
+from tests.helpers import client_for, eventually, free_port
+from tests.test_console_holds import server_above_the_line
+from tests.test_cut_holds import LINE_UV
+
+pytestmark = [pytest.mark.realtime]
+
+
+@pytest.mark.browser
+def test_a_procedure_built_with_the_buttons_runs_and_its_holds_are_answered_from_the_page(scene):
+    require_chromium()
+    with (
+        server_above_the_line(scene) as (_server, ep, _line),
+        client_for(ep) as console_client,
+        client_for(ep) as other,
+    ):
+        app = ConsoleApp(console_client, port=free_port())
+        try:
+            eventually(lambda: app.ctx.telemetry_live and other.procedure() is not None, 30, "telemetry")
+            for name, uv in zip(("start", "end"), LINE_UV, strict=True):
+                app.operate.gizmo.set_uv(name, uv)
+            app.operate.gizmo.request_check()
+            eventually(lambda: app.ctx.cut_line is not None and app.ctx.cut_line[3], 60, "the line checked")
+            with chromium_page(app.url, 1366, 768) as page:
+                show_tab(page, "Procedure")
+
+                def press(name: str, done, what: str | None = None) -> None:
+                    button = page.get_by_role("button", name=name, exact=True)
+                    until_it_takes(lambda: button.click(force=True), done, what or f"what {name!r} does")
+
+                press("Add wait", lambda: len(app.procedure.steps) == 1)
+                press("Add cut: the Operate tab's line", lambda: len(app.procedure.steps) == 2)
+                app.procedure.autonomy.value = "anomaly"
+                page.wait_for_selector("text=cut 0.350 m at 0.1 m/s", timeout=20_000)
+                press("Check and upload", lambda: (other.procedure() or {}).get("state") == "loaded")
+                loaded = other.procedure()
+                assert [s["kind"] for s in loaded["steps"]] == ["wait", "cut"]
+                assert [s["gated"] for s in loaded["steps"]] == [True, False]
+                page.wait_for_selector("text=Checked on the ground: 2 steps", timeout=20_000)
+                press("Start procedure", lambda: (other.procedure() or {}).get("state") == "held")
+                gate = other.procedure()["hold"]
+                assert gate["reason"] == "gate"
+                page.wait_for_selector(f".era-procedure-hold >> text=hold {gate['hold']} · gate", timeout=30_000)
+                page.wait_for_selector("#era-waiting >> text=The arm waits for the ground: procedure", timeout=30_000)
+                press("Go", lambda: (other.procedure() or {}).get("state") == "running")
+                eventually(
+                    lambda: (other.procedure() or {}).get("state") == "held"
+                    and other.procedure()["hold"]["reason"] == "force_high",
+                    60,
+                    "the cut held at the hard point, the procedure with it",
+                )
+                hard = other.procedure()["hold"]
+                page.wait_for_selector(f".era-procedure-hold >> text=hold {hard['hold']} · force_high", timeout=30_000)
+                eventually(lambda: other.task()["phase"] == "held", 20, "at rest on the line")
+                press("Skip step", lambda: (other.procedure() or {}).get("state") != "held")
+                eventually(lambda: other.procedure()["state"] == "done", 60, "the procedure done")
+                assert [s["state"] for s in other.procedure()["steps"]] == ["done", "skipped"]
+                page.wait_for_selector("#era-waiting", state="detached", timeout=30_000)
+                page.wait_for_selector("text=skipped", timeout=20_000)
+        finally:
+            app.close()
