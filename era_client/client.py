@@ -60,6 +60,7 @@ from era_common.wire import (
     CutResumeCommand,
     CutStartCommand,
     Event,
+    HeartbeatCommand,
     JointsCommand,
     Keys,
     ProcedureAbortCommand,
@@ -97,6 +98,8 @@ Reply = TypeVar("Reply")
 log = logging.getLogger("era.console.client")
 
 EVENT_HISTORY = 1000
+#: While it holds command authority a client sends a heartbeat this often (s): ``P/tc/heartbeat``.
+HEARTBEAT_PERIOD_S = 1.0
 #: Distinct camera names kept (frames of further names are bad samples: a stranger could invent many).
 MAX_CAMERAS = 16
 #: Distinct keys counted in ``bad_samples()``; bad samples on further keys count under ``OTHER_KEYS``.
@@ -212,6 +215,8 @@ class TeleopClient:
         self._link_cache: dict | None = None
         self._subscriber = self._session.declare_subscriber(self.keys.telemetry, self._on_sample)
         self._closed = False
+        self._heartbeat: threading.Thread | None = None  # while this client holds command authority
+        self._heartbeat_stop = threading.Event()
 
     # -- lifecycle ---------------------------------------------------------------------------
     @property
@@ -227,6 +232,7 @@ class TeleopClient:
         if self._closed:
             return
         self._closed = True
+        self._stop_heartbeat()
         self._subscriber.undeclare()
         if self._own_session:
             self._session.close()
@@ -545,7 +551,42 @@ class TeleopClient:
         self, action: Literal["claim", "release"], force: bool, timeout: float
     ) -> tuple[dict, AuthorityReply]:
         request = AuthorityRequest(action=action, operator=self.operator, force=force if action == "claim" else None)
-        return self._checked_query(AuthorityReply, self.keys.sim_authority, timeout, request.to_json())
+        body, reply = self._checked_query(AuthorityReply, self.keys.sim_authority, timeout, request.to_json())
+        if reply.holder == self.operator:
+            self._start_heartbeat()
+        else:
+            self._stop_heartbeat()
+        return body, reply
+
+    # -- the holder's heartbeat (P/tc/heartbeat: a running procedure holds when it stops) ---------
+    def _start_heartbeat(self) -> None:
+        if self._heartbeat is not None and self._heartbeat.is_alive():
+            return
+        self._heartbeat_stop.clear()
+        self._heartbeat = threading.Thread(target=self._beat, name="era-heartbeat", daemon=True)
+        self._heartbeat.start()
+
+    def _stop_heartbeat(self) -> None:
+        self._heartbeat_stop.set()
+        if self._heartbeat is not None and self._heartbeat is not threading.current_thread():
+            self._heartbeat.join(timeout=2.0)
+        self._heartbeat = None
+
+    def _beat(self) -> None:
+        """One ``P/tc/heartbeat`` every ``HEARTBEAT_PERIOD_S`` while this client holds authority (not
+        tracked as a sent command: nobody answers it)."""
+        key = self.keys.tc(HeartbeatCommand)
+        while not self._heartbeat_stop.is_set():
+            with self._cond:
+                self._seq += 1
+                seq = self._seq
+            payload = HeartbeatCommand(seq=seq, stamp=time.time(), operator=self.operator).to_json()
+            try:
+                self._session.put(key, dumps(payload))
+            except Exception as exc:  # a closing session: the heartbeat ends with it
+                log.debug("heartbeat not sent: %s", exc)
+                return
+            self._heartbeat_stop.wait(HEARTBEAT_PERIOD_S)
 
     # -- a replay's controls (era-replay, under its own prefix) ----------------------------------
     def replay_status(self, timeout: float = 2.0) -> dict:

@@ -79,6 +79,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="the cut's force anomaly detector: holds a cut whose force leaves its band (default on; off: no holds, "
         "the force limit stays)",
     )
+    sim.add_argument(
+        "--lost-ground",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="a running procedure holds when the authority holder's heartbeat has not come for S seconds "
+        "(3..600, default 5)",
+    )
     add_wrench_arguments(parser)
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
@@ -151,6 +159,7 @@ def config_from_args(args: argparse.Namespace):
         wrench=wrench_from_args(args),
         blanket_features=blanket_features_from_args(args.blanket_feature),
         cut_monitor=ForceBandSettings() if args.cut_monitor == "on" else None,
+        lost_ground_s=args.lost_ground,
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )

@@ -14,8 +14,11 @@ from era_common.wrench_settings import WrenchSettings
 from era_common.zenoh_session import ZenohOptions
 from sim_server.blanket_features import BlanketFeature
 from sim_server.cutting_force import DEFAULT_MATERIAL, BlanketMaterial
+from sim_server.procedure import LOST_GROUND_S
 
-MAX_JOINT_OFFSET_RAD = np.radians(10.0)  # a model error to study, not a different arm
+MAX_JOINT_OFFSET_RAD = np.radians(10.0)
+#: ``--lost-ground`` (s): at least three heartbeats of one a second; at most ten minutes.
+MIN_LOST_GROUND_S, MAX_LOST_GROUND_S = 3.0, 600.0  # a model error to study, not a different arm
 
 
 @dataclass
@@ -49,12 +52,18 @@ class ServerConfig:
     #: holds a cut whose force leaves its band. None (``era-sim --cut-monitor off``): no holds. Needs
     #: the wrist sensor (``wrench``).
     cut_monitor: ForceBandSettings | None = field(default_factory=ForceBandSettings)
+    #: A running procedure holds when the authority holder's heartbeat has not come for this long (s;
+    #: ``era-sim --lost-ground``; ``sim_server.procedure``).
+    lost_ground_s: float = LOST_GROUND_S
 
     def __post_init__(self):
         if not self.speed > 0:
             raise ValueError(f"speed must be > 0, got {self.speed}")
         if not 0 < self.state_rate_hz <= 500:
             raise ValueError(f"state rate must be within (0, 500] Hz, got {self.state_rate_hz}")
+        if not MIN_LOST_GROUND_S <= self.lost_ground_s <= MAX_LOST_GROUND_S:
+            low, high = MIN_LOST_GROUND_S, MAX_LOST_GROUND_S
+            raise ValueError(f"--lost-ground must be within {low:g}..{high:g} s, got {self.lost_ground_s:g}")
         if not 0 < self.camera_fps <= 60:
             raise ValueError(f"camera fps must be within (0, 60], got {self.camera_fps}")
         offset = np.asarray(self.joint_offset_rad, dtype=float)

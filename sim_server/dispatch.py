@@ -19,6 +19,7 @@ from era_common.wire import (
     CutAbortCommand,
     CutResumeCommand,
     CutStartCommand,
+    HeartbeatCommand,
     JointsCommand,
     ProcedureAbortCommand,
     ProcedureGoCommand,
@@ -32,10 +33,11 @@ from era_common.wire import (
 from era_common.wire.telecommands import Telecommand
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
+from sim_server.authority import CommandAuthority
 from sim_server.cut import CutTask
 from sim_server.cut_monitor import CutForceMonitor
 from sim_server.downlink import Downlink
-from sim_server.procedure import ProcedureRunner
+from sim_server.procedure import LOST_GROUND_S, ProcedureRunner
 from sim_server.task_slot import TaskSlot
 from sim_server.tool_pose import ToolPoseMoves
 from sim_server.wrist_sensor import WristSensor
@@ -62,6 +64,7 @@ class CommandDispatcher:
         downlink: the servicing procedure's telemetry and events (``procedure``, a ``ProcedureRunner``).
         wrist: the wrist sensor the cut's force monitor reads (None: no monitor).
         cut_monitor: the monitor's tuning (None: cuts are not monitored, nothing holds them).
+        authority, lost_ground_s: the procedure's view of the ground (``ProcedureRunner``).
 
     Hold ids (``Hold.hold``) come from one counter for the server's run: a reset does not restart
     it, so an answer to a hold from before a reset names no current hold.
@@ -76,6 +79,8 @@ class CommandDispatcher:
         downlink: Downlink,
         wrist: WristSensor | None = None,
         cut_monitor: ForceBandSettings | None = None,
+        authority: CommandAuthority | None = None,
+        lost_ground_s: float = LOST_GROUND_S,
     ):
         self._scene = scene
         self._sim = sim
@@ -88,7 +93,9 @@ class CommandDispatcher:
         self._cut_monitor = cut_monitor if wrist is not None else None
         self._hold_ids = itertools.count(1)
         #: The servicing procedure: while one runs, the commands that would move the arm are its.
-        self.procedure = ProcedureRunner(scene, sim, tasks, answers, downlink, self._hold_ids, self.new_cut_task)
+        self.procedure = ProcedureRunner(
+            scene, sim, tasks, answers, downlink, self._hold_ids, self.new_cut_task, authority, lost_ground_s
+        )
 
     def shutdown(self) -> None:
         """Cancel the planning in progress, if any; no cut is planned after this."""
@@ -176,6 +183,11 @@ class CommandDispatcher:
         )
         self._pending = PendingPlan(cmd, future)
         return None
+
+    @execute.register
+    def _execute_heartbeat(self, cmd: HeartbeatCommand) -> str | None:
+        self.procedure.on_heartbeat(cmd.operator)
+        return "tc/heartbeat"
 
     @execute.register
     def _execute_procedure_load(self, cmd: ProcedureLoadCommand) -> str | None:

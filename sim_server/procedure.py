@@ -60,6 +60,7 @@ from era_common.wire.procedure import Step, gated, steps_of
 from era_common.wire.telecommands import JointLimits, Telecommand
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
+from sim_server.authority import CommandAuthority
 from sim_server.cut import CutTask
 from sim_server.downlink import Downlink
 from sim_server.task_slot import TaskSlot
@@ -69,6 +70,9 @@ log = logging.getLogger("era.sim")
 
 #: ``P/tm/procedure`` is sent on every change and at least this often (Hz).
 PUBLISH_HZ = 1.0
+#: No heartbeat from the authority holder for this long (s) is a lost ground (``era-sim --lost-ground``).
+#: Chosen here: five missed heartbeats of one a second; the link's delay does not count (the gap does).
+LOST_GROUND_S = 5.0
 ACTIVE = ("running", "held")
 
 
@@ -113,6 +117,9 @@ class ProcedureRunner:
         downlink: ``P/tm/procedure`` and the procedure's events.
         hold_ids: the server's one counter of hold ids (a cut's holds share it).
         new_cut_task: makes the ``CutTask`` of a cut step's plan (with the server's force monitor).
+        authority: who holds command: a forced change holds the procedure until the new holder answers.
+        lost_ground_s: a running procedure holds when the holder's heartbeat (``P/tc/heartbeat``) has not
+            come for this long (wall-clock s, measured onboard: the gap between arrivals, whatever the delay).
     """
 
     def __init__(
@@ -124,10 +131,16 @@ class ProcedureRunner:
         downlink: Downlink,
         hold_ids: Iterator[int],
         new_cut_task: Callable[[CutPlan], CutTask],
+        authority: CommandAuthority | None = None,
+        lost_ground_s: float = LOST_GROUND_S,
     ):
         self._scene, self._sim, self._tasks = scene, sim, tasks
         self._answers, self._downlink, self._hold_ids = answers, downlink, hold_ids
         self._new_cut_task = new_cut_task
+        self._authority = authority if authority is not None else CommandAuthority()
+        self.lost_ground_s = float(lost_ground_s)
+        self._holder_seen: str | None = None  # the authority holder the procedure last answered to
+        self._heard_s = time.monotonic()  # when the holder's ground was last heard (a heartbeat, an answer)
         self._limits = JointLimits(scene.joint_lower_rad, scene.joint_upper_rad)
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="procedure-planner")
         self._moves = ToolPoseMoves(scene, sim)  # its own clearance checker, on the planner thread
@@ -148,6 +161,7 @@ class ProcedureRunner:
         self._load: ProcedureLoadCommand | None = None
         self._task: CutTask | None = None
         self._ending: str | None = None  # "skip" or "abort": the running step is being ended so
+        self._waiting_after_step = False  # held by the ground's absence: the step runs on, the next waits
         self._changed = True
 
     @property
@@ -213,10 +227,14 @@ class ProcedureRunner:
     def go(self, cmd: ProcedureGoCommand) -> str:
         hold = self._answered(cmd.hold)
         run = self.runs[self.index]
+        self._heard_from_the_holder()
         if hold.reason in ("force_high", "force_low") and self._task is not None:
             message = self._task.resume(hold.hold)  # Rejected while the arm still brakes: nothing changes
             self._set_running()
             return f"procedure go on hold {hold.hold}: {message}"
+        if self._waiting_after_step and run.state in ("planning", "running"):
+            self._set_running()  # the step under way goes on
+            return f"procedure go on hold {hold.hold}: {step_label(self.index, run.step)} goes on"
         if hold.reason == "gate":
             run.gate_passed = True
         self._set_running()
@@ -225,16 +243,20 @@ class ProcedureRunner:
 
     def skip(self, cmd: ProcedureSkipCommand) -> str:
         hold = self._answered(cmd.hold)
-        index = self.index
+        index, run = self.index, self.runs[self.index]
+        self._heard_from_the_holder()
         if self._task is not None and not self._task.finished:
             self._task.abort()  # a held cut retracts first; the step is skipped once it has
             self._ending = "skip"
             self._set_running()
             return f"procedure skip on hold {hold.hold}: retracting, then step {index + 1}"
+        if run.state == "running":
+            self._sim.brake()  # a move under way stops where it is
+        self._cancel_pending("skipped")
         self._end_step("skipped")
         self._set_running()
         self._next()
-        return f"procedure skip on hold {hold.hold}: {step_label(index, self.runs[index].step)} skipped"
+        return f"procedure skip on hold {hold.hold}: {step_label(index, run.step)} skipped"
 
     def abort(self, cmd: ProcedureAbortCommand) -> str:
         if not self.active:
@@ -273,6 +295,38 @@ class ProcedureRunner:
             run.state, run.ended_s = "held", float(self._sim.data.time)
         self._hold("stop", "go", f"stopped by tc/stop during {step_label(self.index, run.step)}: go runs it again")
 
+    def on_heartbeat(self, operator: str | None) -> None:
+        """A ``P/tc/heartbeat`` reached the arm: the holder's ground is there (others' do not count)."""
+        if operator is not None and operator == self._authority.holder:
+            self._heard_s = time.monotonic()
+
+    def _heard_from_the_holder(self) -> None:
+        """An answer (or a start) from the holder: heard now, and the holder the procedure answers to."""
+        self._holder_seen = self._authority.holder
+        self._heard_s = time.monotonic()
+
+    def _watch_ground(self) -> None:
+        """While running: a forced change of authority, or the holder's ground silent too long, holds it."""
+        holder = self._authority.holder
+        if holder != self._holder_seen:
+            previous, self._holder_seen = self._holder_seen, holder
+            self._heard_s = time.monotonic()
+            if previous is not None and holder is not None:
+                self._hold_in_step(
+                    "authority", "go", f"command authority passed from '{previous}' to '{holder}': '{holder}' answers"
+                )
+                return
+        if holder is not None and time.monotonic() - self._heard_s > self.lost_ground_s:
+            silent = time.monotonic() - self._heard_s
+            words = f"no heartbeat from '{holder}' for {silent:.1f} s: the ground is lost"
+            self._hold_in_step("lost_ground", "go", words)
+
+    def _hold_in_step(self, reason: str, proposal: str, message: str) -> None:
+        """Hold where the procedure is: a running cut or move goes on to its end (a cut holds on its own
+        anomalies), and the next step waits; go carries on."""
+        self._hold(reason, proposal, message)
+        self._waiting_after_step = True
+
     def on_safety_stop(self, message: str) -> None:
         """The safety monitor stopped the arm: the step fails and the procedure holds."""
         if self.active and self.runs[self.index].state in ("planning", "running"):
@@ -292,6 +346,8 @@ class ProcedureRunner:
     def tick(self) -> None:
         self._finish_pending()
         if self.state == "running":
+            self._watch_ground()
+        if self.state == "running" or (self.state == "held" and self._waiting_after_step):
             self._watch_step()
         now = time.monotonic()
         if self._changed or now - self._last_sent_s >= 1.0 / PUBLISH_HZ:
@@ -299,14 +355,14 @@ class ProcedureRunner:
             self._downlink.send(self._downlink.keys.tm(ProcedureStatus.kind), self.status())
 
     def _set_running(self) -> None:
-        self.state, self.hold = "running", None
+        self.state, self.hold, self._waiting_after_step = "running", None, False
         self._changed = True
 
     def _hold(self, reason: str, proposal: str, message: str, hold: Hold | None = None) -> None:
         if hold is None:
             hold_id = next(self._hold_ids)
             hold = Hold(hold=hold_id, reason=reason, message=message, proposal=proposal, since=time.time())
-        self.state, self.hold = "held", hold
+        self.state, self.hold, self._waiting_after_step = "held", hold, False
         words = f"procedure '{self.name}' held (hold {hold.hold}): {message}"
         self._event("warning", "procedure_hold", words, hold=hold)
 
@@ -376,10 +432,13 @@ class ProcedureRunner:
         self._hold("step_failed", "skip", f"{step_label(self.index, run.step)} failed: {reason}")
 
     def _next(self) -> None:
-        if self.index + 1 < len(self.runs):
-            self._begin(self.index + 1)
-        else:
+        if self.index + 1 >= len(self.runs):
             self._finish("done", f"procedure '{self.name}' done: {len(self.runs)} steps")
+        elif self.state == "held":  # held by the ground's absence: the next step waits for go
+            self.index += 1
+            self._changed = True
+        else:
+            self._begin(self.index + 1)
 
     def _finish(self, state: str, message: str) -> None:
         self.state, self.hold, self._task, self._ending = state, None, None, None
@@ -481,6 +540,7 @@ class ProcedureRunner:
             run.planned_s, run.state, run.gate_passed = seconds, "pending", False
             run.started_s = run.ended_s = None
         self.state = "running"
+        self._heard_from_the_holder()
         self._answers.accepted(cmd, f"tc/procedure start accepted: '{self.name}', {len(self.runs)} steps")
         self._event("info", "procedure_started", f"procedure '{self.name}' started")
         self._begin(0)

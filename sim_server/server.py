@@ -111,7 +111,15 @@ class SimServer:
         answers = Answers(self.keys, self._downlink.event)
         monitor = None if self.wrist is None else self.config.cut_monitor
         self._dispatcher = CommandDispatcher(
-            self.scene, self.sim, self._tasks, answers, self._downlink, self.wrist, monitor
+            self.scene,
+            self.sim,
+            self._tasks,
+            answers,
+            self._downlink,
+            self.wrist,
+            monitor,
+            self.authority,
+            self.config.lost_ground_s,
         )
         self._uplink = CommandUplink(self.keys, self.link, self.scene, self.authority, self._dispatcher, answers)
         self._control = ControlPlane(

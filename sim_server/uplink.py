@@ -76,8 +76,9 @@ class CommandUplink:
             self.apply(item)
 
     def apply(self, item: Uplinked) -> None:
-        """Answer one telecommand that reached the arm: exactly one ``accepted`` or ``rejected`` event
-        (a cut start's comes when its planning ends). Nothing a payload holds escapes this method."""
+        """Answer one telecommand that reached the arm: exactly one ``accepted`` or ``rejected`` event (a cut
+        start's comes when its planning ends; a heartbeat's acceptance is silent). Nothing a payload holds
+        escapes this method."""
         key = item.key
         label = shown(key) if item.name is None else f"tc/{shown(item.name)}"
         cmd = None
@@ -101,4 +102,5 @@ class CommandUplink:
             reason = f"internal error ({type(exc).__name__}), see the sim server log"
             self.answers.rejected(f"{label} rejected: {reason}", key, None if cmd is None else cmd.seq, cmd)
             return
-        self.answers.accepted(cmd, message, key)
+        if cmd.answered:
+            self.answers.accepted(cmd, message, key)

@@ -130,3 +130,38 @@ def test_a_cut_hold_inside_a_procedure_is_answered_through_the_procedure(scene):
         assert answer(alice, alice.skip(again["hold"]["hold"]))["code"] == "accepted"
         alice.wait_for(lambda c: c.procedure()["state"] == "done", timeout=60)
         assert alice.procedure()["steps"][0]["state"] == "skipped" and alice.task()["state"] == "aborted"
+
+
+def test_a_silent_ground_and_a_forced_change_of_authority_hold_the_procedure_until_the_holder_answers():
+    with running_server(cameras=False, lost_ground_s=3.0) as (_server, endpoint):
+        options = ZenohOptions(mode="peer", connect=[endpoint])
+        with TeleopClient(options, operator="alice") as alice, TeleopClient(options, operator="bob") as bob:
+            for c in (alice, bob):
+                c.wait_for(lambda c: c.state() is not None and c.procedure() is not None, timeout=20)
+            out, back = [0.6, 0.0, 0.0, 0.0, 0.0, 0.0], HOME
+            steps = [{"kind": "move", "joints": out}, {"kind": "move", "joints": back}, {"kind": "move", "joints": out}]
+            assert alice.claim_authority()["granted"]  # and its heartbeat starts
+            try:
+                assert answer(alice, alice.load_procedure("there and back", steps, "anomaly"))["code"] == "accepted"
+                assert answer(alice, alice.start_procedure())["code"] == "accepted"
+                alice._stop_heartbeat()  # the ground goes silent (the console died), authority still held
+                lost = held(alice)
+                assert lost["hold"]["reason"] == "lost_ground" and lost["hold"]["proposal"] == "go"
+                assert "no heartbeat from 'alice' for 3." in lost["hold"]["message"]
+                alice.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-3, timeout=30)
+                assert np.allclose(alice.state()["target"], out)  # the step under way ended, the next waits
+                assert alice.procedure()["steps"][1]["state"] == "pending"
+                assert alice.claim_authority()["granted"]  # back: its heartbeat again
+                assert answer(alice, alice.go(lost["hold"]["hold"]))["code"] == "accepted"
+                alice.wait_for(lambda c: c.procedure()["steps"][1]["state"] == "running", timeout=20)
+                assert bob.claim_authority(force=True)["granted"]
+                taken = held(alice, lost["hold"]["hold"])
+                assert taken["hold"]["reason"] == "authority"
+                assert "passed from 'alice' to 'bob': 'bob' answers" in taken["hold"]["message"]
+                rejected(alice, alice.go(taken["hold"]["hold"]), "command authority is held by 'bob', not 'alice'")
+                assert answer(bob, bob.go(taken["hold"]["hold"]))["code"] == "accepted"
+                bob.wait_for(lambda c: c.procedure()["state"] == "done", timeout=60)
+                assert [s["state"] for s in bob.procedure()["steps"]] == ["done"] * 3
+            finally:
+                bob.release_authority()
+                alice.release_authority()

@@ -11,6 +11,7 @@ import pytest
 from era_common.wire import (
     CutAbortCommand,
     CutStartCommand,
+    HeartbeatCommand,
     JointsCommand,
     Keys,
     Rejected,
@@ -149,17 +150,22 @@ def test_rejection_carries_the_seq_when_it_could_be_read():
     assert info.value.seq == 12
 
 
-def test_every_telecommand_carries_its_operator_and_only_a_stop_needs_no_authority():
+def test_every_telecommand_carries_its_operator_and_only_a_stop_and_a_heartbeat_need_no_authority():
     for name, body in (
         ("joints", {"position": [0.0] * 6}),
         ("cut", {"action": "start", "start": [0, 0, 0], "end": [1, 0, 0]}),
         ("cut", {"action": "abort"}),
+        ("cut", {"action": "resume", "hold": 1}),
         ("stop", {}),
+        ("heartbeat", {}),
         ("tool_pose", {"position": [1, 2, 3], "wxyz": [1, 0, 0, 0], "path": "joint"}),
+        ("procedure", {"action": "start"}),
+        ("procedure", {"action": "go", "hold": 1}),
     ):
         cmd = parse_telecommand(name, json.dumps({"operator": "alice", **body}).encode(), LOWER, UPPER)
         assert cmd.operator == "alice"
-        assert cmd.needs_authority is not isinstance(cmd, StopCommand)
+        assert cmd.needs_authority is not isinstance(cmd, StopCommand | HeartbeatCommand)
+        assert cmd.answered is not isinstance(cmd, HeartbeatCommand)  # a heartbeat is accepted silently
 
 
 def test_valid_telecommands_parse():

@@ -113,6 +113,8 @@ class TelecommandMessage(Message):
     action: ClassVar[str | None] = None
     label: ClassVar[str]
     needs_authority: ClassVar[bool] = True
+    #: False: accepted silently (only a rejection is an event): a heartbeat, sent every second.
+    answered: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -294,6 +296,17 @@ class StopCommand(TelecommandMessage):
     needs_authority: ClassVar[bool] = False
 
 
+@dataclass(frozen=True, kw_only=True)
+class HeartbeatCommand(TelecommandMessage):
+    """``P/tc/heartbeat``: the authority holder's ground is there (``TeleopClient`` sends one a second
+    while it holds authority). A running procedure holds when the holder's stop for ``--lost-ground``
+    seconds. Accepted silently from anyone (only the holder's count); a malformed one is rejected."""
+
+    key: ClassVar[str] = "heartbeat"
+    needs_authority: ClassVar[bool] = False
+    answered: ClassVar[bool] = False
+
+
 class TelecommandRegistry:
     """The telecommands a server understands, by key name (and action, for keys shared by several)."""
 
@@ -343,7 +356,15 @@ class TelecommandRegistry:
 
 #: The contract's telecommands (docs/protocol.md).
 TELECOMMANDS = TelecommandRegistry(
-    [JointsCommand, CutStartCommand, CutAbortCommand, CutResumeCommand, StopCommand, ToolPoseCommand]
+    [
+        JointsCommand,
+        CutStartCommand,
+        CutAbortCommand,
+        CutResumeCommand,
+        StopCommand,
+        ToolPoseCommand,
+        HeartbeatCommand,
+    ]
 )
 CUT_ACTIONS = TELECOMMANDS.actions("cut")
 
