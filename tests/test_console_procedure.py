@@ -41,6 +41,10 @@ def test_a_procedure_built_with_the_buttons_runs_and_its_holds_are_answered_from
                 press("Add cut: the Operate tab's line", lambda: len(app.procedure.steps) == 2)
                 app.procedure.autonomy.value = "anomaly"
                 page.wait_for_selector("text=cut 0.350 m at 0.1 m/s", timeout=20_000)
+                # The whole procedure on the ghost first (nothing sent): the wait, then the cut's phases.
+                press("Preview on the ghost", lambda: app.ctx.previewing)
+                page.wait_for_selector("text=step 1: plunge", timeout=30_000)
+                assert other.procedure()["state"] == "none"
                 press("Check and upload", lambda: (other.procedure() or {}).get("state") == "loaded")
                 loaded = other.procedure()
                 assert [s["kind"] for s in loaded["steps"]] == ["wait", "cut"]

@@ -78,6 +78,9 @@ class ConsoleContext:
     pose_ghost: Callable[[np.ndarray], None] = lambda _q: None
     #: Send the ghost's joints as ``tc/joints``; its ``seq``, None while commands are blocked (Joints).
     send_ghost: Callable[[], int | None] = lambda: None
+    #: Play keyframes ((t s, phase, q rad), ...) on the ghost at a speed-up, a markdown handle for the
+    #: progress; False when a preview already plays (Operate: the one player of the ghost's previews).
+    play_on_ghost: Callable[..., bool] = lambda _frames, _speedup, _status=None: False
 
     def __post_init__(self) -> None:
         if self.ghost_q is None:

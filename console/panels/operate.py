@@ -98,6 +98,7 @@ class OperatePanel(Panel):
             self.cut_speed = gui.add_slider("Speed (m/s)", min=0.01, max=0.1, step=0.01, initial_value=0.1)
             self.cut_speed.on_update(self._on_cut_speed)
         self.gizmo = CutGizmo(ctx.server, ctx.scene_model, self._on_feasibility, ctx.telemetered_q)
+        ctx.play_on_ghost = self.play_on_ghost
         self._send_overlay()
 
     @property
@@ -277,22 +278,34 @@ class OperatePanel(Panel):
     # -- preview of the onboard plan on the ghost ----------------------------------------------
     def toggle_preview(self) -> None:
         """Play the checked plan on the ghost arm, or stop playing it."""
-        if self._preview is not None and self._preview.is_alive():
+        if self.playing():
             self._preview_stop.set()
             return
         plan = self.gizmo.checked.plan
-        if plan is None:
-            return
-        self._preview_stop.clear()
-        speedup = float(self.preview_speedup.value)
-        self._preview = threading.Thread(target=self._play_preview, args=(plan, speedup), daemon=True)
-        self._preview.start()
+        if plan is not None:
+            self.play_on_ghost(plan.keyframes(), float(self.preview_speedup.value))
 
-    def _play_preview(self, plan, speedup: float) -> None:
-        """Step the ghost along the plan's keyframes (joint interpolation) at ``speedup``; then put
-        it back on the sliders. Nothing is sent: Start sends this plan's line."""
+    def playing(self) -> bool:
+        """A preview plays on the ghost now."""
+        return self._preview is not None and self._preview.is_alive()
+
+    def play_on_ghost(self, frames, speedup: float, status=None) -> bool:
+        """Play ``frames`` ((t s, phase, q rad) in time order: ``CutPlan.keyframes``) on the ghost at
+        ``speedup``, then put it back on the sliders; nothing is sent. ``status``: a markdown handle for
+        the progress (default the Operate preview's). False when a preview already plays.
+        (``ConsoleContext.play_on_ghost``: the Procedure tab previews a whole procedure through it.)"""
+        if self.playing():
+            return False
+        self._preview_stop.clear()
+        args = (list(frames), float(speedup), status or self.preview_status)
+        self._preview = threading.Thread(target=self._play_frames, args=args, daemon=True)
+        self._preview.start()
+        return True
+
+    def _play_frames(self, frames, speedup: float, status) -> None:
+        """Step the ghost along the keyframes (joint interpolation) at ``speedup``; then put it back on
+        the sliders. Nothing is sent: Start sends the checked plan's line."""
         ctx = self.ctx
-        frames = plan.keyframes()
         times = np.array([t for t, _phase, _q in frames])
         qs = np.array([q for _t, _phase, q in frames])
         self.preview_button.label = "Stop preview"
@@ -309,10 +322,10 @@ class OperatePanel(Panel):
                 q = qs[k - 1] + (qs[k] - qs[k - 1]) * float(np.clip((t - times[k - 1]) / span, 0.0, 1.0))
                 ctx.scene.set_ghost(q)
                 ctx.scene.set_ghost_visible(True)
-                set_content(self.preview_status, text.preview_markdown(frames[k][1], t, times[-1], speedup))
+                set_content(status, text.preview_markdown(frames[k][1], t, times[-1], speedup))
         finally:
             self.preview_button.label = "Preview cut"
-            set_content(self.preview_status, "")
+            set_content(status, "")
             ctx.scene.set_ghost(ctx.ghost_q)
             ctx.scene.set_ghost_visible(was_visible)
             ctx.previewing = False  # last: whoever reads it false sees the ghost back on the sliders

@@ -5,6 +5,8 @@
   three cuts around the cut line (the line is the flap's free edge, the two sides run ``FLAP_DEPTH_M``
   from its ends towards the blanket's centre, the fourth side stays as the hinge). The steps are the
   wire's (``era_common.wire.procedure``); nothing is sent while building.
+* **Preview on the ghost**: the same plans played on the ghost (``ConsoleContext.play_on_ghost``), so the
+  predicted tool view shows the procedure too.
 * **Check and upload**: every cut planned on the ground with the onboard planner, each from where
   the previous step leaves the arm (from the telemetered arm), as the arm will check it again; only a
   procedure that passes is sent (``P/tc/procedure`` load).
@@ -26,12 +28,19 @@ import viser
 from console import text
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
 from era_common.cut import CutInfeasible, plan_cut
+from era_common.kinematics import DEFAULT_VELOCITY_LIMIT_RADPS
 
 log = logging.getLogger("era.console")
 
 #: The standard flap's sides run this far from the free edge's ends (m): a 15 cm flap, room for a hand tool.
 FLAP_DEPTH_M = 0.15
 NAME = "flap"
+#: The preview plays the procedure this much faster than planned.
+PREVIEW_SPEEDUP = 5.0
+#: A joint move's two speed ramps (s) on top of its largest joint's travel at its rate limit, and how
+#: long the preview shows a wait (or a step the ghost cannot show): estimates for the ghost only.
+MOVE_RAMPS_S = 1.0
+WAIT_SHOWN_S = 2.0
 
 
 class ProcedurePanel(Panel):
@@ -76,6 +85,14 @@ class ProcedurePanel(Panel):
                 button = gui.add_button(label)
                 button.on_click(lambda _e, action=action: action())
             self.built = gui.add_markdown(self._built_markdown())
+            self.preview_button = gui.add_button(
+                "Preview on the ghost",
+                icon=viser.Icon.PLAYER_PLAY,
+                hint=f"the whole procedure planned on the ground and played on the ghost {PREVIEW_SPEEDUP:g}x; "
+                "sends nothing",
+            )
+            self.preview_button.on_click(lambda _e: self.preview())
+            self.preview_status = gui.add_markdown("")
             self.upload_button = gui.add_button("Check and upload", icon=viser.Icon.UPLOAD, color="blue")
             self.upload_button.on_click(lambda _e: self.upload())
             self.upload_note = gui.add_html("", visible=False)
@@ -187,20 +204,53 @@ class ProcedurePanel(Panel):
         self._checking.start()
 
     def _check_and_send(self, steps: list[dict], name: str, autonomy: str, q) -> None:
-        model = self.ctx.scene_model
-        q = model.home_qpos if q is None else np.asarray(q, float)
-        for index, step in enumerate(steps):
-            if step["kind"] == "cut":
-                try:
-                    q = plan_cut(step["start"], step["end"], step["speed"], model, q_current=q).q_standoff_end
-                except CutInfeasible as exc:
-                    self._check_note = f"Not sent: step {index} (cut) is infeasible on the ground: {exc}"
-                    return
-            elif step["kind"] == "move":
-                q = np.asarray(step["joints"], float)
+        error = self.ground_plan(steps, q)[1]
+        if error is not None:
+            self._check_note = f"Not sent: {error}"
+            return
         seq = self.ctx.client.load_procedure(name, steps, autonomy)
         self._check_note = f"Checked on the ground: {len(steps)} steps; sent as tc/procedure load (seq {seq})"
         log.info("sent tc/procedure load %r seq %d", name, seq)
+
+    def ground_plan(self, steps: list[dict], q) -> tuple[list, str | None]:
+        """The steps planned on the ground from ``q`` (rad; None: home), each from where the previous
+        leaves the arm, as the arm will plan them: the keyframes of the whole procedure ((t s, phase,
+        q rad), for the ghost), or the first step that fails and why."""
+        model = self.ctx.scene_model
+        q = model.home_qpos if q is None else np.asarray(q, float)
+        frames, t = [(0.0, "start", q)], 0.0
+        for index, step in enumerate(steps):
+            if step["kind"] == "cut":
+                try:
+                    plan = plan_cut(step["start"], step["end"], step["speed"], model, q_current=q)
+                except CutInfeasible as exc:
+                    return frames, f"step {index} (cut) is infeasible on the ground: {exc}"
+                frames += [(t + dt, f"step {index}: {phase}", qk) for dt, phase, qk in plan.keyframes()[1:]]
+                t, q = frames[-1][0], plan.q_standoff_end
+            elif step["kind"] == "move":
+                goal = np.asarray(step["joints"], float)
+                t += float(np.max(np.abs(goal - q) / DEFAULT_VELOCITY_LIMIT_RADPS)) + MOVE_RAMPS_S
+                frames.append((t, f"step {index}: move", goal))
+                q = goal
+            else:
+                t += WAIT_SHOWN_S
+                frames.append((t, f"step {index}: {step['kind']} (the arm waits)", q))
+        return frames, None
+
+    def preview(self) -> None:
+        """Plan the steps on the ground (in a thread) and play the whole procedure on the ghost."""
+        if not self.steps:
+            return
+        steps, q = [dict(s) for s in self.steps], self.ctx.telemetered_q()
+
+        def plan_and_play() -> None:
+            frames, error = self.ground_plan(steps, q)
+            if error is not None:
+                self._check_note = f"Preview stopped: {error}"
+            if len(frames) > 1:
+                self.ctx.play_on_ghost(frames, PREVIEW_SPEEDUP, self.preview_status)
+
+        threading.Thread(target=plan_and_play, name="procedure-preview", daemon=True).start()
 
     # -- running -------------------------------------------------------------------------------
     def _send(self, send) -> None:
