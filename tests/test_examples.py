@@ -45,6 +45,14 @@ def test_frame_grabber_saves_decodable_jpegs(tmp_path):
         assert cv2.imread(str(f)).shape == (240, 320, 3)
 
 
+def test_a_procedure_runs_and_its_gate_is_answered_with_go():
+    with running_server(LinkSettings(0.2, 0.2), speed=2.0, cameras=False) as (_server, ep):
+        out = run_example("05_procedure.py", "--connect", ep)
+    assert "held at step 1 (hold 1, gate)" in out and out.count(": accepted:") == 3, out
+    assert "procedure done in" in out and "move (joints): done, wait: done, move (joints): done" in out, out
+    assert out.strip().endswith("done")
+
+
 def test_tool_moves_go_down_a_line_back_and_turn_about_the_tip():
     with running_server(LinkSettings(0.2, 0.2), cameras=False) as (_server, ep):
         out = run_example("04_tool_moves.py", "--connect", ep)
