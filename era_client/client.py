@@ -57,10 +57,17 @@ from era_common.wire import (
     BadReply,
     CameraAttachment,
     CutAbortCommand,
+    CutResumeCommand,
     CutStartCommand,
     Event,
+    HeartbeatCommand,
     JointsCommand,
     Keys,
+    ProcedureAbortCommand,
+    ProcedureGoCommand,
+    ProcedureLoadCommand,
+    ProcedureSkipCommand,
+    ProcedureStartCommand,
     SimInfo,
     StopCommand,
     TelecommandMessage,
@@ -92,6 +99,8 @@ Reply = TypeVar("Reply")
 log = logging.getLogger("era.console.client")
 
 EVENT_HISTORY = 1000
+#: While it holds command authority a client sends a heartbeat this often (s): ``P/tc/heartbeat``.
+HEARTBEAT_PERIOD_S = 1.0
 #: Distinct camera names kept (frames of further names are bad samples: a stranger could invent many).
 MAX_CAMERAS = 16
 #: Distinct keys counted in ``bad_samples()``; bad samples on further keys count under ``OTHER_KEYS``.
@@ -207,6 +216,8 @@ class TeleopClient:
         self._link_cache: dict | None = None
         self._subscriber = self._session.declare_subscriber(self.keys.telemetry, self._on_sample)
         self._closed = False
+        self._heartbeat: threading.Thread | None = None  # while this client holds command authority
+        self._heartbeat_stop = threading.Event()
 
     # -- lifecycle ---------------------------------------------------------------------------
     @property
@@ -222,6 +233,7 @@ class TeleopClient:
         if self._closed:
             return
         self._closed = True
+        self._stop_heartbeat()
         self._subscriber.undeclare()
         if self._own_session:
             self._session.close()
@@ -540,7 +552,42 @@ class TeleopClient:
         self, action: Literal["claim", "release"], force: bool, timeout: float
     ) -> tuple[dict, AuthorityReply]:
         request = AuthorityRequest(action=action, operator=self.operator, force=force if action == "claim" else None)
-        return self._checked_query(AuthorityReply, self.keys.sim_authority, timeout, request.to_json())
+        body, reply = self._checked_query(AuthorityReply, self.keys.sim_authority, timeout, request.to_json())
+        if reply.holder == self.operator:
+            self._start_heartbeat()
+        else:
+            self._stop_heartbeat()
+        return body, reply
+
+    # -- the holder's heartbeat (P/tc/heartbeat: a running procedure holds when it stops) ---------
+    def _start_heartbeat(self) -> None:
+        if self._heartbeat is not None and self._heartbeat.is_alive():
+            return
+        self._heartbeat_stop.clear()
+        self._heartbeat = threading.Thread(target=self._beat, name="era-heartbeat", daemon=True)
+        self._heartbeat.start()
+
+    def _stop_heartbeat(self) -> None:
+        self._heartbeat_stop.set()
+        if self._heartbeat is not None and self._heartbeat is not threading.current_thread():
+            self._heartbeat.join(timeout=2.0)
+        self._heartbeat = None
+
+    def _beat(self) -> None:
+        """One ``P/tc/heartbeat`` every ``HEARTBEAT_PERIOD_S`` while this client holds authority (not
+        tracked as a sent command: nobody answers it)."""
+        key = self.keys.tc(HeartbeatCommand)
+        while not self._heartbeat_stop.is_set():
+            with self._cond:
+                self._seq += 1
+                seq = self._seq
+            payload = HeartbeatCommand(seq=seq, stamp=time.time(), operator=self.operator).to_json()
+            try:
+                self._session.put(key, dumps(payload))
+            except Exception as exc:  # a closing session: the heartbeat ends with it
+                log.debug("heartbeat not sent: %s", exc)
+                return
+            self._heartbeat_stop.wait(HEARTBEAT_PERIOD_S)
 
     # -- a replay's controls (era-replay, under its own prefix) ----------------------------------
     def replay_status(self, timeout: float = 2.0) -> dict:
@@ -650,12 +697,43 @@ class TeleopClient:
         )
 
     def abort_cut(self) -> int:
-        """Abort the running task (a cut retracts; a tool change backs out along the slot's axis); the ``seq``."""
+        """Abort the running cut (retract and hold; also the answer to a hold); return the ``seq``."""
         return self._send(CutAbortCommand)
+
+    def resume_cut(self, hold: int) -> int:
+        """Go on with the cut held by the hold ``hold`` (its id, ``task()["hold"]["hold"]``); return the ``seq``."""
+        return self._send(CutResumeCommand, hold=int(hold))
+
+    # -- the servicing procedure (P/tc/procedure; its state: ``procedure()``) -----------------------
+    def load_procedure(self, name: str, steps: Iterable[dict], autonomy: str = "anomaly") -> int:
+        """Upload a procedure; return the ``seq``. ``steps`` as docs/protocol.md writes them (``{"kind":
+        "cut", "start": [..], "end": [..]}``, ``{"kind": "wait"}``, …); ``autonomy``: step, contact or anomaly."""
+        return self._send(ProcedureLoadCommand, name=name, steps_json=[dict(s) for s in steps], autonomy=autonomy)
+
+    def start_procedure(self) -> int:
+        """Run the loaded procedure from its first step; return the ``seq``."""
+        return self._send(ProcedureStartCommand)
+
+    def go(self, hold: int) -> int:
+        """Answer the procedure's hold ``hold`` with go (past a gate, on, or the step again); return the ``seq``."""
+        return self._send(ProcedureGoCommand, hold=int(hold))
+
+    def skip(self, hold: int) -> int:
+        """Answer the procedure's hold ``hold`` by leaving its step out; return the ``seq``."""
+        return self._send(ProcedureSkipCommand, hold=int(hold))
+
+    def abort_procedure(self) -> int:
+        """Abort the running step and drop the rest of the procedure; return the ``seq``."""
+        return self._send(ProcedureAbortCommand)
+
+    def procedure(self) -> dict | None:
+        """The latest ``P/tm/procedure`` (None before the first)."""
+        return self.latest("procedure")
 
     def change_tool(self, tool: str) -> int:
         """Change tools onboard (``P/tc/tool`` change): stow the tool in hand, take ``tool``; the ``seq``.
-        Progress on ``P/tm/task`` (``task`` ``tool_change``), the result on ``P/tm/tool``."""
+        Progress on ``P/tm/task`` (``task`` ``tool_change``; ``abort_cut`` backs it out), the result on
+        ``P/tm/tool``."""
         return self._send(ToolChangeCommand, tool=tool)
 
     def sent_commands(self, in_flight_only: bool = False) -> list[SentCommand]:

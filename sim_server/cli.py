@@ -80,6 +80,21 @@ def build_parser() -> argparse.ArgumentParser:
         "nominal pose (directions drawn per slot from SEED, default 0); the ground does not know. The capture "
         "envelope is 5 mm and 2 degrees (era_common/tools.py)",
     )
+    sim.add_argument(
+        "--cut-monitor",
+        choices=["on", "off"],
+        default="on",
+        help="the cut's force anomaly detector: holds a cut whose force leaves its band (default on; off: no holds, "
+        "the force limit stays)",
+    )
+    sim.add_argument(
+        "--lost-ground",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="a running procedure holds when the authority holder's heartbeat has not come for S seconds "
+        "(3..600, default 5)",
+    )
     add_wrench_arguments(parser)
     parser.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_zenoh_arguments(parser, default_listen=[DEFAULT_ENDPOINT])
@@ -145,6 +160,7 @@ def camera_render_from_args(args: argparse.Namespace) -> RenderSettings:
 
 
 def config_from_args(args: argparse.Namespace):
+    from era_common.cut.force_band import ForceBandSettings
     from sim_server.config import ServerConfig
 
     return ServerConfig(
@@ -160,6 +176,8 @@ def config_from_args(args: argparse.Namespace):
         wrench=wrench_from_args(args),
         blanket_features=blanket_features_from_args(args.blanket_feature),
         tool_misalign=tool_misalign_from_args(args.tool_misalign),
+        cut_monitor=ForceBandSettings() if args.cut_monitor == "on" else None,
+        lost_ground_s=args.lost_ground,
         prefix=args.prefix,
         zenoh=options_from_args(args),
     )

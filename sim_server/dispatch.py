@@ -5,20 +5,29 @@ supersede that plan."""
 from __future__ import annotations
 
 import functools
+import itertools
 import logging
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
-from era_common.cut import CutInfeasible, plan_cut
+from era_common.cut import CutInfeasible, CutPlan, plan_cut
+from era_common.cut.force_band import ForceBandSettings
 from era_common.model import SceneModel
 from era_common.tool_change import ToolChangeInfeasible, plan_tool_change
 from era_common.tools import CUT, TOOLS
 from era_common.wire import (
     CutAbortCommand,
+    CutResumeCommand,
     CutStartCommand,
+    HeartbeatCommand,
     JointsCommand,
+    ProcedureAbortCommand,
+    ProcedureGoCommand,
+    ProcedureLoadCommand,
+    ProcedureSkipCommand,
+    ProcedureStartCommand,
     Rejected,
     StopCommand,
     ToolChangeCommand,
@@ -27,10 +36,15 @@ from era_common.wire import (
 from era_common.wire.telecommands import Telecommand
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
+from sim_server.authority import CommandAuthority
 from sim_server.cut import CutTask
+from sim_server.cut_monitor import CutForceMonitor
+from sim_server.downlink import Downlink
+from sim_server.procedure import LOST_GROUND_S, ProcedureRunner
 from sim_server.task_slot import TaskSlot
 from sim_server.tool_change import ToolChangeTask
 from sim_server.tool_pose import ToolPoseMoves
+from sim_server.wrist_sensor import WristSensor
 
 log = logging.getLogger("era.sim")
 
@@ -53,9 +67,27 @@ class CommandDispatcher:
         sim: the arm the commands move.
         tasks: the slot the cut task runs in.
         answers: where a planned command's answer goes once its planning ends.
+        downlink: the servicing procedure's telemetry and events (``procedure``, a ``ProcedureRunner``).
+        wrist: the wrist sensor the cut's force monitor reads (None: no monitor).
+        cut_monitor: the monitor's tuning (None: cuts are not monitored, nothing holds them).
+        authority, lost_ground_s: the procedure's view of the ground (``ProcedureRunner``).
+
+    Hold ids (``Hold.hold``) come from one counter for the server's run: a reset does not restart
+    it, so an answer to a hold from before a reset names no current hold.
     """
 
-    def __init__(self, scene: SceneModel, sim: ArmSimulation, tasks: TaskSlot, answers: Answers):
+    def __init__(
+        self,
+        scene: SceneModel,
+        sim: ArmSimulation,
+        tasks: TaskSlot,
+        answers: Answers,
+        downlink: Downlink,
+        wrist: WristSensor | None = None,
+        cut_monitor: ForceBandSettings | None = None,
+        authority: CommandAuthority | None = None,
+        lost_ground_s: float = LOST_GROUND_S,
+    ):
         self._scene = scene
         self._sim = sim
         self._tasks = tasks
@@ -63,10 +95,31 @@ class CommandDispatcher:
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cut-planner")
         self._pending: PendingPlan | None = None
         self._tool_moves = ToolPoseMoves(scene, sim)
+        self._wrist = wrist
+        self._cut_monitor = cut_monitor if wrist is not None else None
+        self._hold_ids = itertools.count(1)
+        #: The servicing procedure: while one runs, the commands that would move the arm are its.
+        self.procedure = ProcedureRunner(
+            scene, sim, tasks, answers, downlink, self._hold_ids, self.new_cut_task, authority, lost_ground_s
+        )
 
     def shutdown(self) -> None:
         """Cancel the planning in progress, if any; no cut is planned after this."""
         self._planner.shutdown(wait=False, cancel_futures=True)
+        self.procedure.shutdown()
+
+    def new_cut_task(self, plan: CutPlan) -> CutTask:
+        """The task of a planned cut, with the force monitor when the sensor and the monitor are on."""
+        monitor = None
+        if self._cut_monitor is not None:
+            monitor = CutForceMonitor(self._scene, self._wrist, plan, self._cut_monitor)
+        return CutTask(plan, sim=self._sim, monitor=monitor, hold_ids=self._hold_ids)
+
+    def _free(self, cmd: Telecommand) -> None:
+        """``Rejected`` when a running procedure holds the arm against ``cmd``."""
+        reason = self.procedure.blocks(cmd)
+        if reason is not None:
+            raise Rejected(reason)
 
     @functools.singledispatchmethod
     def execute(self, cmd: Telecommand) -> str | None:
@@ -79,6 +132,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_joints(self, cmd: JointsCommand) -> str | None:
+        self._free(cmd)
         self._supersede_pending(cmd)
         self._tasks.cancel("cancelled by tc/joints")
         self._sim.set_goal(cmd.position_rad)
@@ -86,6 +140,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_tool_pose(self, cmd: ToolPoseCommand) -> str | None:
+        self._free(cmd)
         # Checked off the physics thread against a copy of the arm now (up to 0.1 s for a far joint
         # path), answered when done. It supersedes a plan pending now; a rejected one changes nothing
         # more (the running task runs on). A line needs the arm at rest: a running task moves it.
@@ -96,6 +151,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_stop(self, cmd: StopCommand) -> str | None:
+        self.procedure.on_stop()
         self._supersede_pending(cmd)
         self._tasks.cancel("cancelled by tc/stop")
         self._sim.brake()
@@ -103,6 +159,7 @@ class CommandDispatcher:
 
     @execute.register
     def _execute_cut_abort(self, cmd: CutAbortCommand) -> str | None:
+        self._free(cmd)
         if self._supersede_pending(cmd):
             return "tc/cut abort accepted: the cut being planned was cancelled"
         if not self._tasks.running:
@@ -125,6 +182,7 @@ class CommandDispatcher:
     def _execute_tool_change(self, cmd: ToolChangeCommand) -> str | None:
         # Checked and planned off the physics thread (unknown tool, already in hand, a slot out of reach:
         # era_common.tool_change), from rest, answered when the planning ends.
+        self._free(cmd)
         self._check_no_task()
         moving = self._tool_moves.moving()
         if moving is not None:
@@ -145,7 +203,15 @@ class CommandDispatcher:
         return None
 
     @execute.register
+    def _execute_cut_resume(self, cmd: CutResumeCommand) -> str | None:
+        self._free(cmd)
+        if not self._tasks.running or isinstance(self._tasks.task, ToolChangeTask):
+            raise Rejected(f"no cut is running: hold {cmd.hold} is not current")
+        return f"tc/cut resume accepted: {self._tasks.task.resume(cmd.hold)}"
+
+    @execute.register
     def _execute_cut_start(self, cmd: CutStartCommand) -> str | None:
+        self._free(cmd)
         self._check_no_task()
         in_hand = self._sim.tools.in_hand
         cutters = [t.name for t in TOOLS if CUT in t.capabilities]
@@ -160,8 +226,37 @@ class CommandDispatcher:
         self._pending = PendingPlan(cmd, future)
         return None
 
+    @execute.register
+    def _execute_heartbeat(self, cmd: HeartbeatCommand) -> str | None:
+        self.procedure.on_heartbeat(cmd.operator)
+        return "tc/heartbeat"
+
+    @execute.register
+    def _execute_procedure_load(self, cmd: ProcedureLoadCommand) -> str | None:
+        return self.procedure.load(cmd)
+
+    @execute.register
+    def _execute_procedure_start(self, cmd: ProcedureStartCommand) -> str | None:
+        if self._pending is not None:
+            raise Rejected(f"a {self._pending.cmd.label} is being planned: wait for its answer")
+        return self.procedure.start(cmd)
+
+    @execute.register
+    def _execute_procedure_go(self, cmd: ProcedureGoCommand) -> str | None:
+        return f"tc/procedure go accepted: {self.procedure.go(cmd)}"
+
+    @execute.register
+    def _execute_procedure_skip(self, cmd: ProcedureSkipCommand) -> str | None:
+        return f"tc/procedure skip accepted: {self.procedure.skip(cmd)}"
+
+    @execute.register
+    def _execute_procedure_abort(self, cmd: ProcedureAbortCommand) -> str | None:
+        return f"tc/procedure abort accepted: {self.procedure.abort(cmd)}"
+
     def finish_pending(self) -> None:
-        """On the physics thread: start the planned cut or tool pose, or reject it, once its planning is done."""
+        """On the physics thread: start the planned cut or tool pose, or reject it, once its planning is done;
+        then one step of the servicing procedure."""
+        self.procedure.tick()
         pending = self._pending
         if pending is None or not pending.future.done():
             return
@@ -217,7 +312,7 @@ class CommandDispatcher:
         cmd = pending.cmd
         try:
             plan = pending.future.result()
-            task = CutTask(plan, sim=self._sim)
+            task = self.new_cut_task(plan)
         except CutInfeasible as exc:
             self._answers.rejected_command(cmd, f"cut infeasible, {exc}")
             return

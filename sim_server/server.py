@@ -110,7 +110,18 @@ class SimServer:
         self._downlink = Downlink(self.keys, self.link)
         self._tasks = TaskSlot(self._downlink)
         answers = Answers(self.keys, self._downlink.event)
-        self._dispatcher = CommandDispatcher(self.scene, self.sim, self._tasks, answers)
+        monitor = None if self.wrist is None else self.config.cut_monitor
+        self._dispatcher = CommandDispatcher(
+            self.scene,
+            self.sim,
+            self._tasks,
+            answers,
+            self._downlink,
+            self.wrist,
+            monitor,
+            self.authority,
+            self.config.lost_ground_s,
+        )
         self._uplink = CommandUplink(self.keys, self.link, self.scene, self.authority, self._dispatcher, answers)
         self._control = ControlPlane(
             self.config,
@@ -412,6 +423,7 @@ class SimServer:
             message = self.safety.check_wrench(self.wrist.force_n, self.wrist.torque_nm)
         if message is None:
             return
+        self._dispatcher.procedure.on_safety_stop(message)
         self._tasks.fail(f"safety stop: {message}")
         wrench = {} if self.wrist is None else {"wrench": self.wrist.reading()}
         self.event("error", "safety_stop", message, **wrench)
@@ -419,6 +431,7 @@ class SimServer:
     def _reset(self) -> None:
         """``P/sim/reset``, on the physics thread: arm home, blanket uncut, no task, the link's queues empty."""
         self._dispatcher.drop_pending("the simulation was reset")
+        self._dispatcher.procedure.on_reset()
         dropped = self.link.clear()
         self._tasks.clear()
         self.sim.reset()

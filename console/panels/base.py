@@ -66,6 +66,8 @@ class ConsoleContext:
     ghost_wanted: bool = True  # the operator wants the ghost arm shown (Joints)
     previewing: bool = False  # the ghost plays the cut plan (Operate)
     cuts_m: list[list] = field(default_factory=list)  # the cuts so far, world frame, m (Operate)
+    #: The cut line as last checked by the local planner: (start, end) world m, speed m/s, feasible (Operate).
+    cut_line: tuple[tuple[float, ...], tuple[float, ...], float, bool | None] | None = None
     round_trip_s: float = 0.0  # the link delays shown, up + down (s) (Link)
     authority: AuthorityState = field(default_factory=lambda: AuthorityState(holder=None, since=None))  # (Authority)
     on_stop: list[Callable[[], None]] = field(default_factory=list)  # run after a Stop is sent
@@ -76,6 +78,9 @@ class ConsoleContext:
     pose_ghost: Callable[[np.ndarray], None] = lambda _q: None
     #: Send the ghost's joints as ``tc/joints``; its ``seq``, None while commands are blocked (Joints).
     send_ghost: Callable[[], int | None] = lambda: None
+    #: Play keyframes ((t s, phase, q rad), ...) on the ghost at a speed-up, a markdown handle for the
+    #: progress; False when a preview already plays (Operate: the one player of the ghost's previews).
+    play_on_ghost: Callable[..., bool] = lambda _frames, _speedup, _status=None: False
 
     def __post_init__(self) -> None:
         if self.ghost_q is None:

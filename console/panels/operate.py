@@ -49,6 +49,17 @@ class OperatePanel(Panel):
         self._preview_stop = threading.Event()
         self.task_status = gui.add_markdown(text.task_markdown(None))
         self.task_progress = gui.add_progress_bar(0.0, color="yellow")
+        # A held cut's prompt and its answers (Abort cut below is the other one).
+        self.hold_prompt = gui.add_html("", visible=False)
+        self.resume_button = gui.add_button(
+            "Resume cut",
+            icon=viser.Icon.PLAYER_PLAY,
+            color="yellow",
+            visible=False,
+            hint="go on along the rest of the line: tc/cut resume naming the hold shown",
+        )
+        self.resume_button.on_click(lambda _e: self.resume_cut())
+        self.resume_note = gui.add_html("", visible=False)
         self.cut_status = gui.add_markdown(text.CUT_LINE_HINT)
         self._confirm_until = -np.inf  # monotonic time until which a second Start click confirms
         self._cut_already: tuple = (None, False)  # (line and cuts, lies along them) last worked out
@@ -87,6 +98,7 @@ class OperatePanel(Panel):
             self.cut_speed = gui.add_slider("Speed (m/s)", min=0.01, max=0.1, step=0.01, initial_value=0.1)
             self.cut_speed.on_update(self._on_cut_speed)
         self.gizmo = CutGizmo(ctx.server, ctx.scene_model, self._on_feasibility, ctx.telemetered_q)
+        ctx.play_on_ghost = self.play_on_ghost
         self._send_overlay()
 
     @property
@@ -100,6 +112,8 @@ class OperatePanel(Panel):
         if reason is not None:
             return reason
         task = self.ctx.client.task()
+        if task is not None and task.get("state") == "held":
+            return "the cut is held: answer it with Resume cut or Abort cut"
         if task is not None and str(task.get("state")) not in ENDED_STATES:
             return f"a cut is running ({task.get('state')}): Abort is the way"
         return None
@@ -142,6 +156,45 @@ class OperatePanel(Panel):
         if self.ctx.command_block() is None:
             self.ctx.client.abort_cut()
 
+    def current_hold(self) -> dict | None:
+        """The hold the cut waits on (``P/tm/task`` state ``held``), or None."""
+        task = self.ctx.client.task()
+        if task is None or task.get("state") != "held" or not isinstance(task.get("hold"), dict):
+            return None
+        return {**task["hold"], "braking": task.get("phase") == "hold_brake"}
+
+    def resume_block(self, hold: dict | None) -> str | None:
+        """Why Resume may not be sent now: no hold, the console's ``command_block``, the arm still braking."""
+        if hold is None:
+            return "no cut is held"
+        reason = self.ctx.command_block()
+        if reason is not None:
+            return reason
+        return "the arm is still braking; Resume once it holds" if hold["braking"] else None
+
+    def resume_cut(self) -> None:
+        """Send ``tc/cut`` resume naming the hold shown (nothing while ``resume_block`` holds)."""
+        hold = self.current_hold()
+        reason = self.resume_block(hold)
+        if reason is not None:
+            log.info("tc/cut resume not sent: %s", reason)
+            return
+        seq = self.ctx.client.resume_cut(hold["hold"])
+        log.info("sent tc/cut resume of hold %d, seq %d", hold["hold"], seq)
+
+    def _show_hold(self) -> None:
+        """The hold prompt and Resume while a cut is held; hidden otherwise (each set only on change)."""
+        hold = self.current_hold()
+        shown = hold is not None
+        set_content(self.hold_prompt, text.hold_html(hold, hold["braking"]) if shown else "")
+        for handle in (self.hold_prompt, self.resume_button):
+            if handle.visible != shown:
+                handle.visible = shown
+        if shown:
+            gate((self.resume_button,), self.resume_note, self.resume_block(hold))
+        elif self.resume_note.visible:
+            self.resume_note.visible = False
+
     def _show_start_note(self) -> None:
         """Start enabled only for a feasible line with nothing blocking it; the reason (or the
         confirmation asked, or that the line is cut already) beside it. Each widget is set only
@@ -183,6 +236,7 @@ class OperatePanel(Panel):
         self.gizmo.request_check()
 
     def _on_feasibility(self, result: Feasibility) -> None:
+        self.ctx.cut_line = (tuple(result.start_m), tuple(result.end_m), result.speed_mps, result.feasible)
         self._show_start_note()
         self.preview_button.disabled = not result.feasible
         self._send_overlay()
@@ -224,22 +278,34 @@ class OperatePanel(Panel):
     # -- preview of the onboard plan on the ghost ----------------------------------------------
     def toggle_preview(self) -> None:
         """Play the checked plan on the ghost arm, or stop playing it."""
-        if self._preview is not None and self._preview.is_alive():
+        if self.playing():
             self._preview_stop.set()
             return
         plan = self.gizmo.checked.plan
-        if plan is None:
-            return
-        self._preview_stop.clear()
-        speedup = float(self.preview_speedup.value)
-        self._preview = threading.Thread(target=self._play_preview, args=(plan, speedup), daemon=True)
-        self._preview.start()
+        if plan is not None:
+            self.play_on_ghost(plan.keyframes(), float(self.preview_speedup.value))
 
-    def _play_preview(self, plan, speedup: float) -> None:
-        """Step the ghost along the plan's keyframes (joint interpolation) at ``speedup``; then put
-        it back on the sliders. Nothing is sent: Start sends this plan's line."""
+    def playing(self) -> bool:
+        """A preview plays on the ghost now."""
+        return self._preview is not None and self._preview.is_alive()
+
+    def play_on_ghost(self, frames, speedup: float, status=None) -> bool:
+        """Play ``frames`` ((t s, phase, q rad) in time order: ``CutPlan.keyframes``) on the ghost at
+        ``speedup``, then put it back on the sliders; nothing is sent. ``status``: a markdown handle for
+        the progress (default the Operate preview's). False when a preview already plays.
+        (``ConsoleContext.play_on_ghost``: the Procedure tab previews a whole procedure through it.)"""
+        if self.playing():
+            return False
+        self._preview_stop.clear()
+        args = (list(frames), float(speedup), status or self.preview_status)
+        self._preview = threading.Thread(target=self._play_frames, args=args, daemon=True)
+        self._preview.start()
+        return True
+
+    def _play_frames(self, frames, speedup: float, status) -> None:
+        """Step the ghost along the keyframes (joint interpolation) at ``speedup``; then put it back on
+        the sliders. Nothing is sent: Start sends the checked plan's line."""
         ctx = self.ctx
-        frames = plan.keyframes()
         times = np.array([t for t, _phase, _q in frames])
         qs = np.array([q for _t, _phase, q in frames])
         self.preview_button.label = "Stop preview"
@@ -256,10 +322,10 @@ class OperatePanel(Panel):
                 q = qs[k - 1] + (qs[k] - qs[k - 1]) * float(np.clip((t - times[k - 1]) / span, 0.0, 1.0))
                 ctx.scene.set_ghost(q)
                 ctx.scene.set_ghost_visible(True)
-                set_content(self.preview_status, text.preview_markdown(frames[k][1], t, times[-1], speedup))
+                set_content(status, text.preview_markdown(frames[k][1], t, times[-1], speedup))
         finally:
             self.preview_button.label = "Preview cut"
-            set_content(self.preview_status, "")
+            set_content(status, "")
             ctx.scene.set_ghost(ctx.ghost_q)
             ctx.scene.set_ghost_visible(was_visible)
             ctx.previewing = False  # last: whoever reads it false sees the ghost back on the sliders
@@ -269,6 +335,7 @@ class OperatePanel(Panel):
         if self.gizmo is not None:
             self._show_start_note()
         gate((self.abort_button,), self.abort_note, ctx.command_block())
+        self._show_hold()
         self._predict()
         self.cut_plots.update(snapshot.wall_s)
         for name, handle in (("start", self.cut_start_uv), ("end", self.cut_end_uv)):

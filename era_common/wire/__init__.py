@@ -6,6 +6,7 @@
 * ``validate``: the one validator, derived from the field types (``check``, ``read``);
 * ``telemetry``: ``P/tm/**`` messages and the checks a receiver runs (``parse_json_sample``);
 * ``telecommands``: ``P/tc/**`` messages, their registry and the sim's parsing (``parse_telecommand``);
+* ``procedure``: ``P/tc/procedure`` (a servicing procedure's load, start, go, skip, abort) and its steps;
 * ``control``: ``P/sim/**`` payloads and replies (``SimInfo``, authority, link; ``read_reply``).
 """
 
@@ -28,10 +29,20 @@ from era_common.wire.control import (
     read_reply,
 )
 from era_common.wire.keys import PROTOCOL_VERSION, Keys
+from era_common.wire.procedure import (
+    PROCEDURE_COMMANDS,
+    ProcedureAbortCommand,
+    ProcedureGoCommand,
+    ProcedureLoadCommand,
+    ProcedureSkipCommand,
+    ProcedureStartCommand,
+)
 from era_common.wire.telecommands import (
     TELECOMMANDS,
     CutAbortCommand,
+    CutResumeCommand,
     CutStartCommand,
+    HeartbeatCommand,
     JointsCommand,
     Rejected,
     StopCommand,
@@ -49,7 +60,10 @@ from era_common.wire.telemetry import (
     CameraAttachment,
     Event,
     EventRef,
+    Hold,
     JointStates,
+    ProcedureStatus,
+    StepStatus,
     TaskStatus,
     Telemetry,
     ToolMisalignment,
@@ -65,6 +79,7 @@ from era_common.wire.validate import Invalid, check, read
 
 __all__ = [
     "JSON_KINDS",
+    "PROCEDURE_COMMANDS",
     "PROTOCOL_VERSION",
     "TELECOMMANDS",
     "TELEMETRY",
@@ -78,10 +93,13 @@ __all__ = [
     "CameraAttachment",
     "CameraInfo",
     "CutAbortCommand",
+    "CutResumeCommand",
     "CutStartCommand",
     "DHRow",
     "Event",
     "EventRef",
+    "HeartbeatCommand",
+    "Hold",
     "Invalid",
     "JointInfo",
     "JointStates",
@@ -90,9 +108,16 @@ __all__ = [
     "LinkSettings",
     "Message",
     "Noun",
+    "ProcedureAbortCommand",
+    "ProcedureGoCommand",
+    "ProcedureLoadCommand",
+    "ProcedureSkipCommand",
+    "ProcedureStartCommand",
+    "ProcedureStatus",
     "Rejected",
     "RenderInfo",
     "SimInfo",
+    "StepStatus",
     "StopCommand",
     "TaskStatus",
     "TelecommandMessage",

@@ -24,7 +24,7 @@ import numpy as np
 from era_common.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
 from era_common.tip_speed import MAX_SPEED_MPS, MIN_SPEED_MPS
 from era_common.wire.codec import Bounds, Message, wire, wire_fields
-from era_common.wire.common import MAX_NAME_CHARS, UNIT_QUATERNION_TOL, Name, QuaternionWxyz, Seq, Stamp
+from era_common.wire.common import MAX_NAME_CHARS, UNIT_QUATERNION_TOL, HoldId, Name, QuaternionWxyz, Seq, Stamp
 from era_common.wire.validate import Invalid, UplinkReasons, check, check_value, shown
 
 #: Largest telecommand payload accepted (bytes); larger ones are rejected unread.
@@ -113,6 +113,8 @@ class TelecommandMessage(Message):
     action: ClassVar[str | None] = None
     label: ClassVar[str]
     needs_authority: ClassVar[bool] = True
+    #: False: accepted silently (only a rejection is an event): a heartbeat, sent every second.
+    answered: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -184,6 +186,21 @@ class CutAbortCommand(TelecommandMessage):
     action: ClassVar[str] = "abort"
 
     action_name: Literal["abort"] = wire("action", default="abort")
+
+
+@dataclass(frozen=True, kw_only=True)
+class CutResumeCommand(TelecommandMessage):
+    """``P/tc/cut`` resume: go on with the cut held by the hold ``hold`` (``P/tm/task`` ``hold``)."""
+
+    key: ClassVar[str] = "cut"
+    action: ClassVar[str] = "resume"
+
+    action_name: Literal["resume"] = wire("action", default="resume")
+    hold: HoldId = wire(doc="the id of the hold it answers (the cut_hold event's, P/tm/task's)")
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> CutResumeCommand:
+        return cls(**header, hold=int(obj["hold"]))
 
 
 #: Rotation rate of a ``tool_pose`` line (deg/s): its range, and what a line that names none turns at.
@@ -295,6 +312,17 @@ class StopCommand(TelecommandMessage):
     needs_authority: ClassVar[bool] = False
 
 
+@dataclass(frozen=True, kw_only=True)
+class HeartbeatCommand(TelecommandMessage):
+    """``P/tc/heartbeat``: the authority holder's ground is there (``TeleopClient`` sends one a second
+    while it holds authority). A running procedure holds when the holder's stop for ``--lost-ground``
+    seconds. Accepted silently from anyone (only the holder's count); a malformed one is rejected."""
+
+    key: ClassVar[str] = "heartbeat"
+    needs_authority: ClassVar[bool] = False
+    answered: ClassVar[bool] = False
+
+
 class TelecommandRegistry:
     """The telecommands a server understands, by key name (and action, for keys shared by several)."""
 
@@ -344,7 +372,16 @@ class TelecommandRegistry:
 
 #: The contract's telecommands (docs/protocol.md).
 TELECOMMANDS = TelecommandRegistry(
-    [JointsCommand, CutStartCommand, CutAbortCommand, StopCommand, ToolPoseCommand, ToolChangeCommand]
+    [
+        JointsCommand,
+        CutStartCommand,
+        CutAbortCommand,
+        CutResumeCommand,
+        StopCommand,
+        ToolPoseCommand,
+        HeartbeatCommand,
+        ToolChangeCommand,
+    ]
 )
 CUT_ACTIONS = TELECOMMANDS.actions("cut")
 
