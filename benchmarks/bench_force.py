@@ -37,6 +37,7 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 from pathlib import Path
 
@@ -45,16 +46,21 @@ import mujoco
 import numpy as np
 
 from era_common.assets import SCENE_XML
-from era_common.cut import plan_cut
-from era_common.cut.params import CUT_DEPTH_N_M, Phase
+from era_common.cut import CutInfeasible, plan_cut
+from era_common.cut.params import CUT_DEPTH_N_M, HOLD_BRAKE_MAX_MPS2, Phase
+from era_common.kinematics import forward_kinematics_and_jacobian
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel
 from era_common.wrench_settings import WrenchSettings
 from era_common.zenoh_session import ZenohOptions
 from sim_server.arm import ArmSimulation
+from sim_server.blanket_features import HardPoint
 from sim_server.config import ServerConfig
 from sim_server.cut import CutTask
+from sim_server.cut.task import hold_brake_mps2
+from sim_server.cut_monitor import CutForceMonitor
 from sim_server.cutting_force import DEFAULT_MATERIAL, cutting_force_uvn
+from sim_server.safety import SafetyMonitor
 from sim_server.server import SimServer
 from sim_server.wrist_sensor import WristSensor
 
@@ -282,6 +288,461 @@ def write_plot(scene: SceneModel, lines: dict, speeds: tuple, runs: dict, path: 
     print(f"plot written to {path}")
 
 
+# -- (d) detection: the onboard force anomaly detector on seeded lines through a hard point -----------------
+
+#: The cut speed of the detection lines (m/s) and the speeds of its per-speed subset.
+DETECT_SPEED_MPS = 0.1
+HOLD_SPEEDS_MPS = (0.1, 0.05, 0.02)
+#: Issue 23's targets: the blade at rest at most this far past the hard point's edge (m) at 0.1 m/s, and
+#: the crossing detected within this (s, sim time).
+TARGET_PAST_EDGE_M = 0.005
+TARGET_DETECT_S = 0.020
+#: Hard points: radius uniform in this range (m), centre within half the radius of the line, the line
+#: entering the radius at least ``HARD_POINT_AFTER_START_M`` after the start and leaving it at least
+#: ``HARD_POINT_BEFORE_END_M`` before the end.
+HARD_POINT_RADIUS_M = (0.01, 0.03)
+HARD_POINT_AFTER_START_M = 0.06
+HARD_POINT_BEFORE_END_M = 0.02
+#: After the hold comes to rest (phase ``held``), how long the tip is watched for where it settles (s).
+HELD_WATCH_S = 0.2
+DETECT_SEED = 20261221
+
+
+def hard_point_line(blanket, rng: np.random.Generator, max_length_m: float = 0.8) -> dict:
+    """A random line (``tests.lines.random_line``, 0.2 m to ``max_length_m``) and a hard point on it:
+    radius in ``HARD_POINT_RADIUS_M``, centre ``offset`` (|offset| <= radius / 2) beside the line, the line
+    entering its radius (``edge_m`` along the line) at least ``HARD_POINT_AFTER_START_M`` after the start
+    and leaving it ``HARD_POINT_BEFORE_END_M`` before the end; the centre on the blanket."""
+    from tests.lines import random_line
+
+    while True:
+        start, end = random_line(blanket, rng, max_length_m=max_length_m)
+        uv0, uv1 = np.array(blanket.plane_point(start)[:2]), np.array(blanket.plane_point(end)[:2])
+        length = float(np.linalg.norm(uv1 - uv0))
+        along_uv = (uv1 - uv0) / length
+        across_uv = np.array([-along_uv[1], along_uv[0]])
+        for _ in range(20):
+            radius = rng.uniform(*HARD_POINT_RADIUS_M)
+            offset = rng.uniform(-radius / 2, radius / 2)
+            half_chord = float(np.sqrt(radius**2 - offset**2))
+            room = length - HARD_POINT_BEFORE_END_M - 2 * half_chord - HARD_POINT_AFTER_START_M
+            if room <= 0:
+                continue
+            edge = HARD_POINT_AFTER_START_M + rng.uniform(0, room)
+            centre = uv0 + (edge + half_chord) * along_uv + offset * across_uv
+            if blanket.in_outline(*centre):
+                hard_point = HardPoint(float(centre[0]), float(centre[1]), float(radius))
+                return {"start": start, "end": end, "uv0": uv0.tolist(), "uv1": uv1.tolist(), "length_m": length,
+                        "hard_point": hard_point, "offset_m": float(offset), "edge_m": float(edge),
+                        "chord_m": 2 * half_chord}  # fmt: skip
+
+
+def in_plane_n(blanket, force_world) -> float:
+    """The magnitude of a world force's component in the blanket plane (N)."""
+    u, v, _ = blanket.plane_vector(force_world)
+    return float(np.hypot(u, v))
+
+
+class Cut:
+    """One cut from home with the wrist sensor and the monitor, stepped to the first tick of its cutting
+    phase (``to_cutting``); ``fork`` copies the whole state there (MuJoCo's data, the controller, the
+    task, the monitor, the sensor's noise generator), so the variants of a line (clean, through its hard
+    point, the monitor off) cut the same line from the same state with the same noise samples."""
+
+    def __init__(self, scene: SceneModel, plan, features, seed: int):
+        self.scene, self.plan = scene, plan
+        self.sim = ArmSimulation(scene, blanket_features=features)
+        self.sensor = WristSensor(scene, self.sim.data, WrenchSettings(), seed=seed)
+        self.task = CutTask(plan, self.sim, monitor=CutForceMonitor(scene, self.sensor, plan))
+        self.sim.start_motion(self.task)
+
+    def to_cutting(self) -> Cut:
+        while self.task.phase != Phase.CUTTING:
+            if self.task.finished:
+                raise RuntimeError(f"the cut ended before cutting: {self.task.message}")
+            self.tick()
+        return self
+
+    def tick(self) -> None:
+        """One physics tick as the server's: step, then the sensor's reading."""
+        self.sim.step()
+        self.sensor.read()
+
+    def along_m(self) -> float:
+        """The blade tip's distance along the line from its start (m)."""
+        return float((self.sim.data.site_xpos[self.scene.tool_site] - self.plan.start_m) @ self.plan.direction)
+
+    def fork(self, features=None, monitor: bool = True) -> Cut:
+        """A copy of this cut; ``features`` replaces the blanket's (None: the same); ``monitor=False``: the
+        task goes on without its monitor (as ``CutTask(plan, sim)``: before cutting it only waits)."""
+        twin = copy.deepcopy(self)
+        if features is not None:
+            twin.sim.resistance.features = tuple(features)
+        if not monitor:
+            twin.task.monitor = None
+        return twin
+
+
+def ground_band(cut: Cut) -> CutForceMonitor:
+    """The same detector run on the ground: a fresh monitor on the cut's sensor, to be fed every
+    ``ground_every`` tick's reading (``P/tm/wrench``)."""
+    return CutForceMonitor(cut.scene, cut.sensor, cut.plan)
+
+
+def ground_every(sim: ArmSimulation) -> int:
+    return max(1, round(1.0 / (WrenchSettings().rate_hz * sim.dt_s)))
+
+
+def hold_run(cut: Cut, line: dict, max_s: float = 60.0) -> dict:
+    """Cut ``line`` through its hard point with the monitor, from the first cutting tick, until the hold
+    has rested ``HELD_WATCH_S`` (or the line ends). A hold before the tip reaches the edge is false: it is
+    resumed, and counted."""
+    sim, task, monitor, b = cut.sim, cut.task, cut.task.monitor, cut.scene.blanket
+    dt, edge = sim.dt_s, line["edge_m"]
+    t_cross = t_true_out = t_hold = t_held = None
+    out_since_true = out_since_measured = None
+    false_holds, r = [], {}
+    rest_along = -np.inf
+    t_end = sim.data.time + max_s
+    while sim.data.time < t_end:
+        was = task.phase
+        q_prev, qdot_prev = sim.q_target.copy(), sim.qdot_target.copy()
+        cut.tick()
+        t, along = sim.data.time, cut.along_m()
+        if t_cross is None and along >= edge:
+            t_cross = t
+        if was == Phase.CUTTING:  # the monitor checked this tick's sample (the reading of the last tick)
+            band = monitor.band
+            true_out = in_plane_n(b, sim.resistance.force_world_n) > band.high_n
+            measured_out = not band.low_n <= monitor.force_n <= band.high_n
+            out_since_true = (out_since_true if out_since_true is not None else t) if true_out else None
+            out_since_measured = (out_since_measured if out_since_measured is not None else t) if measured_out else None
+            if task.phase == Phase.HOLD_BRAKE:
+                anomaly = task.anomaly
+                if t_cross is None:
+                    false_holds.append({"t_s": t, "along_m": float(anomaly.along_m), "reason": anomaly.reason,
+                                        "force_n": float(anomaly.force_n),
+                                        "high_n": float(anomaly.high_n)})  # fmt: skip
+                else:
+                    # What ``CutTask._hold_for`` brakes from: the last tick's setpoint and its rate.
+                    base_T_tool, jac = forward_kinematics_and_jacobian(q_prev)
+                    v0 = float(np.linalg.norm(jac[:3] @ qdot_prev))
+                    brake = hold_brake_mps2(q_prev, cut.plan.direction, task.accel_limit_radps2)
+                    lead = float((base_T_tool[:3, 3] - cut.plan.start_m) @ cut.plan.direction) - along
+                    t_hold, t_true_out = t, out_since_true
+                    r = {"reason": anomaly.reason, "learning": anomaly.learning, "hold_along_m": along,
+                         "force_n": float(anomaly.force_n), "expected_n": float(anomaly.expected_n),
+                         "high_n": float(anomaly.high_n), "v0_mps": v0, "brake_mps2": brake, "lead_m": lead,
+                         "measured_out_s": t - out_since_measured + dt}  # fmt: skip
+        if task.phase == Phase.HELD:
+            if task.hold is not None and t_hold is None:  # false: before the hard point
+                task.resume(task.hold.hold)
+                continue
+            if t_held is None:
+                t_held, r["held_along_m"] = t, along
+            rest_along = max(rest_along, along)
+            if t - t_held >= HELD_WATCH_S:
+                break
+        elif task.finished or task.phase == Phase.RETRACT:
+            break
+    held = t_held is not None
+    r |= {"held": held, "false_holds": false_holds, "t_cross_s": t_cross, "end_phase": str(task.phase)}
+    if held:
+        v, a, detect = r["v0_mps"], r["brake_mps2"], t_hold - t_cross
+        r |= {"past_edge_m": rest_along - edge, "detect_s": detect,
+              "band_to_hold_s": t_hold - t_true_out if t_true_out is not None else float("nan"),
+              "budget_m": v * detect + v * v / (2 * a), "target_budget_m": v * TARGET_DETECT_S + v * v / (2 * a),
+              "stop_m": v * v / (2 * a)}  # fmt: skip
+    return r
+
+
+def ground_run(cut: Cut, line: dict, delay_s: float, max_s: float = 60.0) -> dict:
+    """The line through its hard point with the monitor off; the same band on the ground, fed every
+    ``ground_every`` tick's reading, and the server's safety monitor (contacts, the wrist limit) every
+    tick. The ground's stop lands ``delay_s`` (down + up) after the sample it detects on."""
+    sim, task, b = cut.sim, cut.task, cut.scene.blanket
+    band, every = ground_band(cut), ground_every(sim)
+    safety = SafetyMonitor(cut.scene, sim, WrenchSettings())
+    edge = line["edge_m"]
+    t_cross = t_ground = t_safety = None
+    r: dict = {"stopped_by": None}
+    peak_n, n, rest_along = 0.0, 0, -np.inf
+    t_end = sim.data.time + max_s
+    while sim.data.time < t_end:
+        was = task.phase
+        cut.tick()
+        n += 1
+        t, along = sim.data.time, cut.along_m()
+        if t_cross is None and along >= edge:
+            t_cross = t
+        peak_n = max(peak_n, in_plane_n(b, sim.resistance.force_world_n))
+        if was == Phase.CUTTING and n % every == 0 and t_ground is None:
+            anomaly = band.check(sim.data.site_xpos[cut.scene.tool_site], every * sim.dt_s)
+            if anomaly is not None:
+                t_ground = t
+                r |= {"ground_along_m": along, "ground_reason": anomaly.reason, "ground_false": t_cross is None}
+        message = safety.check()
+        if message is None:
+            message = safety.check_wrench(cut.sensor.force_n, cut.sensor.torque_nm)
+        if message is not None and t_safety is None:
+            task.fail(f"safety stop: {message}")
+            t_safety = t
+            over = " and ".join(w for w in ("force", "torque") if f"{w} " in message.split(": ", 1)[-1])
+            r |= {"stopped_by": f"wrist limit ({over})" if "wrench" in message else "contact",
+                  "safety_message": message, "safety_torque_nm": float(np.linalg.norm(cut.sensor.torque_nm)),
+                  "safety_along_m": along, "safety_force_n": float(np.linalg.norm(cut.sensor.force_n))}  # fmt: skip
+        if t_safety is not None:
+            rest_along = max(rest_along, along)
+            if t - t_safety >= HELD_WATCH_S:
+                break
+        elif t_ground is not None and t >= t_ground + delay_s:
+            r |= {"stopped_by": "the ground's stop", "at_stop_along_m": along}
+            break
+        elif was == Phase.CUTTING and task.phase != Phase.CUTTING:
+            r |= {"stopped_by": "the line's end", "at_end_along_m": along}
+            break
+    r |= {"t_cross_s": t_cross, "peak_in_plane_n": peak_n, "end_phase": str(task.phase)}
+    if t_safety is not None:
+        r |= {"safety_past_edge_m": rest_along - edge, "safety_after_cross_s": t_safety - t_cross}
+    if t_ground is not None and t_cross is not None:
+        r["ground_detect_s"] = t_ground - t_cross
+        # Had the blade gone on at the cut's speed: where the ground's stop would land, past the edge.
+        r["ground_stop_past_edge_m"] = cut.plan.speed_mps * (t_ground + delay_s - t_cross)
+    return r
+
+
+def clean_run(cut: Cut, twin: Cut, max_s: float = 60.0) -> dict:
+    """The clean line with the monitor (``cut``) and without (``twin``), stepped in lockstep over the
+    cutting phase, the order swapped every tick; each tick's CPU (``time.thread_time_ns``: ``sim.step``
+    and the sensor's reading). Every hold is false (resumed, counted); the ground's band is fed too."""
+    band, every = ground_band(cut), ground_every(cut.sim)
+    on_ns, off_ns = [], []
+    holds, ground_false, n = [], [], 0
+    t_end = cut.sim.data.time + max_s
+    paired = True
+    while cut.sim.data.time < t_end:
+        was = cut.task.phase
+        pair = (cut, twin) if n % 2 == 0 else (twin, cut)
+        for c in pair:
+            if c is twin and not paired:
+                continue
+            t0 = time.thread_time_ns()
+            c.tick()
+            (on_ns if c is cut else off_ns).append(time.thread_time_ns() - t0)
+        n += 1
+        if paired and twin.task.phase != Phase.CUTTING:
+            paired = False
+        if was == Phase.CUTTING and n % every == 0:
+            anomaly = band.check(cut.sim.data.site_xpos[cut.scene.tool_site], every * cut.sim.dt_s)
+            if anomaly is not None:
+                ground_false.append(float(anomaly.along_m))
+        if cut.task.phase == Phase.HOLD_BRAKE and was == Phase.CUTTING:
+            a = cut.task.anomaly
+            holds.append({"along_m": float(a.along_m), "reason": a.reason, "force_n": float(a.force_n)})
+            paired = False
+        if cut.task.phase == Phase.HELD:
+            cut.task.resume(cut.task.hold.hold)
+        elif was == Phase.CUTTING and cut.task.phase not in (Phase.CUTTING, Phase.HOLD_BRAKE):
+            break
+    n_paired = min(len(on_ns), len(off_ns))
+    on_us, off_us = np.array(on_ns[:n_paired]) / 1e3, np.array(off_ns[:n_paired]) / 1e3
+    return {"holds": holds, "ground_false": ground_false, "end_phase": str(cut.task.phase),
+            "completion": cut.task.quality.completion, "ticks": n_paired,
+            "tick_on_us": float(np.median(on_us)), "tick_off_us": float(np.median(off_us)),
+            "mean_on_us": float(np.mean(on_us)), "mean_off_us": float(np.mean(off_us))}  # fmt: skip
+
+
+def line_record(line: dict) -> dict:
+    """What the JSON keeps of a detection line (blanket coordinates, m)."""
+    hp = line["hard_point"]
+    keep = ("uv0", "uv1", "length_m", "offset_m", "edge_m", "chord_m")
+    return {k: line[k] for k in keep} | {"hard_point_uvr": [hp.u_m, hp.v_m, hp.radius_m]}
+
+
+def mm(x: float) -> float:
+    return 1e3 * x
+
+
+def count_within(values, bound: float) -> int:
+    return sum(1 for v in values if v == v and v <= bound)
+
+
+def detection_section(out: harness.Report, args) -> None:
+    scene = SceneModel()
+    b = scene.blanket
+    rng = np.random.default_rng(args.seed)
+    link = LinkSettings()
+    delay_s = link.down_delay_s + link.up_delay_s
+    n_lines = args.lines if args.lines is not None else 50
+    runs, rejected = [], []
+    t0 = time.monotonic()
+    while len(runs) < n_lines:
+        line = hard_point_line(b, rng, args.max_length)
+        try:
+            plan = plan_cut(line["start"], line["end"], DETECT_SPEED_MPS, scene)
+        except CutInfeasible as exc:
+            rejected.append(exc.check)
+            continue
+        k = len(runs)
+        base = Cut(scene, plan, [line["hard_point"]], seed=k).to_cutting()
+        hold = hold_run(base.fork(), line)
+        ground = ground_run(base.fork(monitor=False), line, delay_s)
+        clean = clean_run(base.fork(features=()), base.fork(features=(), monitor=False))
+        runs.append({"line": line, "hold": hold, "ground": ground, "clean": clean})
+        h = hold
+        print(
+            f"  {k:>2} {line['length_m']:.2f} m, r {mm(line['hard_point'].radius_m):.0f} mm: "
+            + (f"held {mm(h['past_edge_m']):.2f} mm past the edge, {1e3 * h['detect_s']:.0f} ms, "
+               f"{h['brake_mps2']:.2f} m/s²" if h["held"] else f"NOT held ({h['end_phase']})")
+            + f"; clean: {len(clean['holds'])} holds; monitor off: {ground['stopped_by']}"
+            f" [{time.monotonic() - t0:.0f} s]",
+            flush=True,
+        )  # fmt: skip
+    speeds = [DETECT_SPEED_MPS] + [s for s in args.hold_speeds if s != DETECT_SPEED_MPS]
+    subset = runs[: args.speed_lines]
+    by_speed = {DETECT_SPEED_MPS: [r["hold"] for r in subset]}
+    for speed in speeds[1:]:
+        by_speed[speed] = []
+        for k, r in enumerate(subset):
+            line = r["line"]
+            plan = plan_cut(line["start"], line["end"], speed, scene)
+            cut = Cut(scene, plan, [line["hard_point"]], seed=k).to_cutting()
+            by_speed[speed].append(hold_run(cut, line, max_s=line["length_m"] / speed + 10.0))
+            h = by_speed[speed][-1]
+            print(f"  {k:>2} at {speed:g} m/s: " + (f"held {mm(h['past_edge_m']):.2f} mm past the edge"
+                  if h["held"] else "NOT held"), flush=True)  # fmt: skip
+    out.data["detection"] = {
+        "seed": args.seed,
+        "rejected": rejected,
+        "lines": [{"line": line_record(r["line"]), **{k: r[k] for k in ("hold", "ground", "clean")}} for r in runs],
+        "by_speed": {str(s): v for s, v in by_speed.items()},
+    }
+    detection_tables(out, runs, rejected, by_speed, delay_s)
+
+
+def detection_tables(out: harness.Report, runs: list, rejected: list, by_speed: dict, delay_s: float) -> None:
+    n = len(runs)
+    holds = [r["hold"] for r in runs]
+    held = [h for h in holds if h["held"]]
+    early = sum(len(h["false_holds"]) for h in holds)
+    clean_holds = sum(len(r["clean"]["holds"]) for r in runs)
+    past = [mm(h["past_edge_m"]) for h in held]
+    detect = [1e3 * h["detect_s"] for h in held]
+    band_hold = [1e3 * h["band_to_hold_s"] for h in held]
+    budget = [mm(h["budget_m"]) for h in held]
+    within_budget = sum(1 for h in held if h["past_edge_m"] <= h["budget_m"])
+    excess = [mm(h["past_edge_m"] - h["budget_m"]) for h in held]
+    target_budget = [mm(h["target_budget_m"]) for h in held]
+    brake = [h["brake_mps2"] for h in held]
+    radii = [mm(r["line"]["hard_point"].radius_m) for r in runs]
+    lengths = [r["line"]["length_m"] for r in runs]
+
+    def mx(values, fmt):
+        return format(max(values), fmt) if values else "-"
+
+    rows = [
+        ["hard points held (force_high, after the edge)", f"{len(held)} / {n}", "", "every one",
+         "yes" if len(held) == n else "NO"],
+        ["false holds: clean lines / hard-point lines before the edge", f"{clean_holds} / {early}", "", "0",
+         "yes" if clean_holds + early == 0 else "NO"],
+        ["blade at rest past the hard point's edge (mm)", harness.spread(past, ".2f"), mx(past, ".2f"),
+         f"≤ {mm(TARGET_PAST_EDGE_M):g}", f"{count_within(past, mm(TARGET_PAST_EDGE_M))} / {len(held)}"],
+        ["crossing the edge → hold (ms, sim time)", harness.spread(detect, ".0f"), mx(detect, ".0f"),
+         f"≤ {1e3 * TARGET_DETECT_S:g}", f"{count_within(detect, 1e3 * TARGET_DETECT_S)} / {len(held)}"],
+        ["the force leaving the band → hold (ms)", harness.spread(band_hold, ".0f"), mx(band_hold, ".0f"), "", ""],
+        ["deceleration of the hold (m/s²)", harness.spread(brake, ".2f"), "", f"≤ {HOLD_BRAKE_MAX_MPS2:g}", ""],
+        ["budget v·t + v²/2a, t measured (mm)", harness.spread(budget, ".2f"), mx(budget, ".2f"),
+         "rest ≤ budget", f"{within_budget} / {len(held)}"],
+        ["rest − budget (mm)", harness.spread(excess, ".2f"), mx(excess, ".2f"), "", ""],
+        ["budget with t = 20 ms (mm)", harness.spread(target_budget, ".2f"), mx(target_budget, ".2f"),
+         f"≤ {mm(TARGET_PAST_EDGE_M):g}", f"{count_within(target_budget, mm(TARGET_PAST_EDGE_M))} / {len(held)}"],
+    ]  # fmt: skip
+    out.table(
+        ["figure", "median (min..max)", "max", "target", "met"],
+        rows,
+        title=f"(d) detection at {DETECT_SPEED_MPS:g} m/s: {n} lines through a hard point and the same {n} lines "
+        f"clean ({len(rejected)} rejected by the planner: {sorted(set(rejected)) or 'none'}); lengths "
+        f"{min(lengths):.2f}..{max(lengths):.2f} m, radii {min(radii):.0f}..{max(radii):.0f} mm",
+    )  # fmt: skip
+
+    speed_rows = []
+    for speed, hs in by_speed.items():
+        ok = [h for h in hs if h["held"]]
+        p = [mm(h["past_edge_m"]) for h in ok]
+        d = [1e3 * h["detect_s"] for h in ok]
+        speed_rows.append([
+            f"{speed:g}", f"{len(ok)} / {len(hs)}", harness.spread(p, ".2f"),
+            f"{count_within(p, mm(TARGET_PAST_EDGE_M))} / {len(ok)}", harness.spread(d, ".0f"),
+            f"{count_within(d, 1e3 * TARGET_DETECT_S)} / {len(ok)}",
+            harness.spread([h["brake_mps2"] for h in ok], ".2f"),
+            harness.spread([mm(h["stop_m"]) for h in ok], ".2f"),
+            f"{sum(len(h['false_holds']) for h in hs)}",
+        ])  # fmt: skip
+    out.table(
+        ["speed (m/s)", "held", "past the edge at rest (mm)", "≤ 5 mm", "crossing → hold (ms)", "≤ 20 ms",
+         "deceleration (m/s²)", "braking v²/2a (mm)", "false holds"],
+        speed_rows,
+        title=f"(d) per speed: the first {len(next(iter(by_speed.values())))} hard-point lines, planned again at each "
+        "speed; median (min..max)",
+    )  # fmt: skip
+
+    grounds = [r["ground"] for r in runs]
+    detected = [g for g in grounds if "ground_detect_s" in g]
+    stops: dict[str, int] = {}
+    for g in grounds:
+        stops[str(g["stopped_by"])] = stops.get(str(g["stopped_by"]), 0) + 1
+    by_limit = [g for g in grounds if str(g["stopped_by"]).startswith("wrist limit")]
+    ground_false = sum(len(r["clean"]["ground_false"]) for r in runs) + sum(1 for g in grounds if g.get("ground_false"))
+    to_end = [g for g in grounds if g["stopped_by"] == "the line's end"]
+    end_past = [
+        mm(g["at_end_along_m"] - r["line"]["edge_m"]) for g, r in zip(grounds, runs, strict=True) if g in to_end
+    ]
+    ground_rows = [
+        ["the ground's band (same detector, every 5th reading: 100 Hz) sees the crossing after (ms)",
+         harness.spread([1e3 * g["ground_detect_s"] for g in detected], ".0f"),
+         f"{len(detected)} / {len(grounds)} detected"],
+        ["its false detections (clean lines, hard-point lines before the edge)", f"{ground_false}", ""],
+        [f"it knows {delay_s / 2:g} s later; its stop lands {delay_s:g} s after the sample: past the edge by then, at "
+         f"{DETECT_SPEED_MPS:g} m/s (computed from the speed, mm)",
+         harness.spread([mm(g["ground_stop_past_edge_m"]) for g in detected], ".0f"), ""],
+        ["with the monitor off, what stops the blade", ", ".join(f"{k}: {v}" for k, v in sorted(stops.items())), ""],
+        ["… the wrist limit (40 N, 8 N·m): the blade at rest past the edge (mm)",
+         harness.spread([mm(g["safety_past_edge_m"]) for g in by_limit], ".2f"), f"{len(by_limit)} lines"],
+        ["… the wrist limit: after the crossing (ms)",
+         harness.spread([1e3 * g["safety_after_cross_s"] for g in by_limit], ".0f"), ""],
+        ["… the measured force and torque at the stop (N, N·m)",
+         harness.spread([g["safety_force_n"] for g in by_limit], ".1f") + ", "
+         + harness.spread([g["safety_torque_nm"] for g in by_limit], ".2f"), ""],
+        ["… the line's end, first: the blade through the hard point and on to the end, past the edge (mm)",
+         harness.spread(end_past, ".0f"), f"{len(to_end)} lines"],
+        ["the blanket's force in the plane, peak (N)", harness.spread([g["peak_in_plane_n"] for g in grounds], ".1f"),
+         ""],
+    ]  # fmt: skip
+    out.table(
+        ["ground comparison", "median (min..max)", "note"],
+        ground_rows,
+        title=f"(d) the same lines from the ground: link {delay_s / 2:g} s + {delay_s / 2:g} s, the monitor off",
+    )
+
+    cleans = [r["clean"] for r in runs]
+    on = [c["tick_on_us"] for c in cleans]
+    off = [c["tick_off_us"] for c in cleans]
+    diff = [a - b for a, b in zip(on, off, strict=True)]
+    mean_on, mean_off = [c["mean_on_us"] for c in cleans], [c["mean_off_us"] for c in cleans]
+    out.table(
+        ["variant", "tick CPU, median per line (µs): median (min..max) over lines", "mean per line (µs)", "/ off"],
+        [
+            ["monitor off (`CutTask(plan, sim)`)", harness.spread(off, ".1f"), harness.spread(mean_off, ".1f"), "1.00"],
+            ["monitor on", harness.spread(on, ".1f"), harness.spread(mean_on, ".1f"),
+             harness.ratio(harness.med(on), harness.med(off), ".3f")],
+            ["on − off, per line", harness.spread(diff, ".1f"), "", ""],
+        ],
+        title=f"(d) cost: the physics tick (`sim.step` + the sensor's reading) over the cutting phase of the {n} "
+        f"clean lines, monitor on and off in lockstep (order swapped every tick), {sum(c['ticks'] for c in cleans)} "
+        "tick pairs",
+    )  # fmt: skip
+
+
 def static_section(out: harness.Report, args) -> None:
     scene = SceneModel()
     static = {name: static_reading(scene, q, args.samples, args.settle, seed=i) for i, (name, q) in
@@ -345,14 +806,26 @@ def main() -> None:
     parser.add_argument("--settle", type=float, default=2.0, help="settling time before reading (s)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--window", type=float, default=6.0, help="measured seconds per cost run")
-    parser.add_argument("--only", choices=["static", "cost", "cutting"], action="append", help="run these sections")
-    parser.add_argument("--lines", type=int, default=len(CUT_LINES), help="cut lines of (c), the first N")
+    parser.add_argument(
+        "--only", choices=["static", "cost", "cutting", "detection"], action="append", help="run these sections"
+    )
+    parser.add_argument(
+        "--lines", type=int, help=f"(c): the first N of its {len(CUT_LINES)} lines (default all); (d): N lines through "
+        "a hard point, and the same N clean (default 50)"
+    )  # fmt: skip
     parser.add_argument("--speeds", type=float, nargs="+", default=list(SPEEDS_MPS), help="cut speeds of (c), m/s")
     parser.add_argument("--no-feedforward", action="store_true", help="(c) without the wrist sensor's feed-forward")
     parser.add_argument("--plot", type=Path, metavar="PNG", help="(c): the force against speed as a PNG (matplotlib)")
-    quick = {"samples": 50, "settle": 0.2, "repeats": 1, "window": 1.0, "lines": 1, "speeds": [0.1]}
-    args = harness.parse_args(parser, quick=quick, timeout_s=1200.0)
-    sections = set(args.only or ["static", "cost", "cutting"])
+    parser.add_argument("--seed", type=int, default=DETECT_SEED, help="(d): the lines' and hard points' seed")
+    parser.add_argument(
+        "--hold-speeds", type=float, nargs="+", default=list(HOLD_SPEEDS_MPS), help="(d): the per-speed subset's speeds"
+    )
+    parser.add_argument("--speed-lines", type=int, default=10, help="(d): the per-speed subset, the first N lines")
+    parser.add_argument("--max-length", type=float, default=0.8, help="(d): the lines' longest length (m)")
+    quick = {"samples": 50, "settle": 0.2, "repeats": 1, "window": 1.0, "lines": 1, "speeds": [0.1],
+             "hold_speeds": [0.1], "speed_lines": 1, "max_length": 0.3}  # fmt: skip
+    args = harness.parse_args(parser, quick=quick, timeout_s=3600.0)
+    sections = set(args.only or ["static", "cost", "cutting", "detection"])
     out = harness.Report("bench_force", args.json)
     harness.ensure_mujoco_gl()
     with harness.bounded(args.timeout):
@@ -361,8 +834,10 @@ def main() -> None:
         if "cost" in sections:
             cost_section(out, args)
         if "cutting" in sections:
-            chosen = dict(list(CUT_LINES.items())[: args.lines])
+            chosen = dict(list(CUT_LINES.items())[: args.lines or len(CUT_LINES)])
             cutting_section(out, chosen, tuple(args.speeds), not args.no_feedforward, args.plot)
+        if "detection" in sections:
+            detection_section(out, args)
     out.finish()
 
 
