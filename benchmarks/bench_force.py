@@ -27,17 +27,44 @@
     inertial load and the tick's lag), and the cut's lateral deviation. ``--plot PATH`` writes a PNG
     (matplotlib). ``--no-feedforward``: the controller without the wrist sensor's feed-forward.
 
+(d) Detection: the onboard force anomaly detector (``sim_server.cut_monitor.CutForceMonitor`` in
+    ``CutTask``) on ``--lines`` seeded random lines (``tests.lines.random_line``, ``--seed``), planned from
+    home at 0.1 m/s (lines the planner rejects are skipped and counted), each with one ``HardPoint`` on it
+    (radius 1-3 cm, centre within half its radius of the line, the line entering it at least 6 cm after
+    its start and leaving it 2 cm before its end). Each line is cut to the first tick of its cutting phase
+    once; that whole state (MuJoCo's data, controller, task, monitor, the sensor's noise generator) is
+    then copied for its variants, so they cut the same line with the same noise samples:
+
+    * through the hard point with the monitor: held? (a hold before the tip reaches the edge is false,
+      resumed and counted); the tip's rest past the edge (the point where the line enters the radius,
+      the most it reaches in ``HELD_WATCH_S`` of phase ``held``), crossing -> hold and the noise-free force
+      leaving the band -> hold (sim time, to the 2 ms tick), the deceleration the hold brakes at
+      (``hold_brake_mps2`` from the setpoint it brakes from) and the budget v·t + v²/2a;
+    * the same line clean (the hard point taken off the copy), with the monitor, to the end of its
+      cutting phase: every hold is false (resumed, counted); stepped in lockstep with a copy without the
+      monitor (``task.monitor = None``: as ``CutTask(plan, sim)``), the order swapped every tick, each
+      tick's CPU (``time.thread_time_ns``) over the cutting phase: the monitor's cost;
+    * the ground comparison: through the hard point with the monitor off, the server's safety monitor
+      (contacts, the wrist limit) every tick, and the same detector on the ground's samples (a fresh
+      ``CutForceMonitor`` fed every 5th tick's reading: ``P/tm/wrench`` at 100 Hz); its stop lands the
+      link's delay (2.5 s down + 2.5 s up) after the sample it detects on. Reported: what stops the blade
+      first (the wrist limit, the line's end, or the ground's stop) and where.
+
+    Then the first ``--speed-lines`` lines again at each of ``--hold-speeds`` (planned at that speed).
+
 Run from the repository root::
 
     MUJOCO_GL=egl python benchmarks/bench_force.py
     MUJOCO_GL=egl python benchmarks/bench_force.py --quick
     MUJOCO_GL=egl python benchmarks/bench_force.py --only cutting --plot /tmp/cutting_force.png
+    MUJOCO_GL=egl python benchmarks/bench_force.py --only detection --lines 50
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import json
 import time
 from pathlib import Path
 
@@ -559,6 +586,11 @@ def line_record(line: dict) -> dict:
     return {k: line[k] for k in keep} | {"hard_point_uvr": [hp.u_m, hp.v_m, hp.radius_m]}
 
 
+def nan_if_none(x):
+    """A figure that JSON wrote as null (NaN) back as NaN."""
+    return float("nan") if x is None else x
+
+
 def mm(x: float) -> float:
     return 1e3 * x
 
@@ -613,52 +645,53 @@ def detection_section(out: harness.Report, args) -> None:
                   if h["held"] else "NOT held"), flush=True)  # fmt: skip
     out.data["detection"] = {
         "seed": args.seed,
+        "delay_s": delay_s,
         "rejected": rejected,
         "lines": [{"line": line_record(r["line"]), **{k: r[k] for k in ("hold", "ground", "clean")}} for r in runs],
         "by_speed": {str(s): v for s, v in by_speed.items()},
     }
-    detection_tables(out, runs, rejected, by_speed, delay_s)
+    detection_tables(out, out.data["detection"])
 
 
-def detection_tables(out: harness.Report, runs: list, rejected: list, by_speed: dict, delay_s: float) -> None:
+def detection_tables(out: harness.Report, det: dict) -> None:
+    """(d)'s tables from its raw numbers (``Report.data["detection"]``, or the same read back from ``--json``)."""
+    runs, rejected, delay_s = det["lines"], det["rejected"], det["delay_s"]
+    by_speed = {float(s): hs for s, hs in det["by_speed"].items()}
     n = len(runs)
     holds = [r["hold"] for r in runs]
     held = [h for h in holds if h["held"]]
     early = sum(len(h["false_holds"]) for h in holds)
     clean_holds = sum(len(r["clean"]["holds"]) for r in runs)
+    high = sum(1 for h in held if h["reason"] == "force_high")
     past = [mm(h["past_edge_m"]) for h in held]
     detect = [1e3 * h["detect_s"] for h in held]
-    band_hold = [1e3 * h["band_to_hold_s"] for h in held]
+    band_hold = [1e3 * nan_if_none(h["band_to_hold_s"]) for h in held]
     budget = [mm(h["budget_m"]) for h in held]
     within_budget = sum(1 for h in held if h["past_edge_m"] <= h["budget_m"])
     excess = [mm(h["past_edge_m"] - h["budget_m"]) for h in held]
     target_budget = [mm(h["target_budget_m"]) for h in held]
     brake = [h["brake_mps2"] for h in held]
-    radii = [mm(r["line"]["hard_point"].radius_m) for r in runs]
+    radii = [mm(r["line"]["hard_point_uvr"][2]) for r in runs]
     lengths = [r["line"]["length_m"] for r in runs]
-
-    def mx(values, fmt):
-        return format(max(values), fmt) if values else "-"
-
+    target_mm, target_ms = mm(TARGET_PAST_EDGE_M), 1e3 * TARGET_DETECT_S
     rows = [
-        ["hard points held (force_high, after the edge)", f"{len(held)} / {n}", "", "every one",
-         "yes" if len(held) == n else "NO"],
-        ["false holds: clean lines / hard-point lines before the edge", f"{clean_holds} / {early}", "", "0",
+        ["hard points held (`force_high`, after the edge)", f"{high} / {n}", "every one", "yes" if high == n else "NO"],
+        ["false holds: clean lines / hard-point lines before the edge", f"{clean_holds} / {early}", "0",
          "yes" if clean_holds + early == 0 else "NO"],
-        ["blade at rest past the hard point's edge (mm)", harness.spread(past, ".2f"), mx(past, ".2f"),
-         f"≤ {mm(TARGET_PAST_EDGE_M):g}", f"{count_within(past, mm(TARGET_PAST_EDGE_M))} / {len(held)}"],
-        ["crossing the edge → hold (ms, sim time)", harness.spread(detect, ".0f"), mx(detect, ".0f"),
-         f"≤ {1e3 * TARGET_DETECT_S:g}", f"{count_within(detect, 1e3 * TARGET_DETECT_S)} / {len(held)}"],
-        ["the force leaving the band → hold (ms)", harness.spread(band_hold, ".0f"), mx(band_hold, ".0f"), "", ""],
-        ["deceleration of the hold (m/s²)", harness.spread(brake, ".2f"), "", f"≤ {HOLD_BRAKE_MAX_MPS2:g}", ""],
-        ["budget v·t + v²/2a, t measured (mm)", harness.spread(budget, ".2f"), mx(budget, ".2f"),
-         "rest ≤ budget", f"{within_budget} / {len(held)}"],
-        ["rest − budget (mm)", harness.spread(excess, ".2f"), mx(excess, ".2f"), "", ""],
-        ["budget with t = 20 ms (mm)", harness.spread(target_budget, ".2f"), mx(target_budget, ".2f"),
-         f"≤ {mm(TARGET_PAST_EDGE_M):g}", f"{count_within(target_budget, mm(TARGET_PAST_EDGE_M))} / {len(held)}"],
+        ["blade at rest past the hard point's edge (mm)", harness.spread(past, ".2f"), f"≤ {target_mm:g}",
+         f"{count_within(past, target_mm)} / {len(held)}"],
+        ["crossing the edge → hold (ms, sim time)", harness.spread(detect, ".0f"), f"≤ {target_ms:g}",
+         f"{count_within(detect, target_ms)} / {len(held)}"],
+        ["the force leaving the band → hold (ms)", harness.spread(band_hold, ".0f"), "", ""],
+        ["deceleration of the hold (m/s²)", harness.spread(brake, ".2f"), f"≤ {HOLD_BRAKE_MAX_MPS2:g}", ""],
+        ["budget v·t + v²/2a, t measured (mm)", harness.spread(budget, ".2f"), "rest ≤ budget",
+         f"{within_budget} / {len(held)}"],
+        ["rest − budget (mm)", harness.spread(excess, ".2f"), "", ""],
+        ["budget with t = 20 ms (mm)", harness.spread(target_budget, ".2f"), f"≤ {target_mm:g}",
+         f"{count_within(target_budget, target_mm)} / {len(held)}"],
     ]  # fmt: skip
     out.table(
-        ["figure", "median (min..max)", "max", "target", "met"],
+        ["figure", "median (min..max)", "target", "met"],
         rows,
         title=f"(d) detection at {DETECT_SPEED_MPS:g} m/s: {n} lines through a hard point and the same {n} lines "
         f"clean ({len(rejected)} rejected by the planner: {sorted(set(rejected)) or 'none'}); lengths "
@@ -674,13 +707,14 @@ def detection_tables(out: harness.Report, runs: list, rejected: list, by_speed: 
             f"{speed:g}", f"{len(ok)} / {len(hs)}", harness.spread(p, ".2f"),
             f"{count_within(p, mm(TARGET_PAST_EDGE_M))} / {len(ok)}", harness.spread(d, ".0f"),
             f"{count_within(d, 1e3 * TARGET_DETECT_S)} / {len(ok)}",
+            harness.spread([mm(h["v0_mps"] * h["detect_s"]) for h in ok], ".2f"),
             harness.spread([h["brake_mps2"] for h in ok], ".2f"),
             harness.spread([mm(h["stop_m"]) for h in ok], ".2f"),
             f"{sum(len(h['false_holds']) for h in hs)}",
         ])  # fmt: skip
     out.table(
         ["speed (m/s)", "held", "past the edge at rest (mm)", "≤ 5 mm", "crossing → hold (ms)", "≤ 20 ms",
-         "deceleration (m/s²)", "braking v²/2a (mm)", "false holds"],
+         "v·t (mm)", "deceleration (m/s²)", "braking v²/2a (mm)", "false holds"],
         speed_rows,
         title=f"(d) per speed: the first {len(next(iter(by_speed.values())))} hard-point lines, planned again at each "
         "speed; median (min..max)",
@@ -697,6 +731,9 @@ def detection_tables(out: harness.Report, runs: list, rejected: list, by_speed: 
     end_past = [
         mm(g["at_end_along_m"] - r["line"]["edge_m"]) for g, r in zip(grounds, runs, strict=True) if g in to_end
     ]
+    landed = [g for g in grounds if g["stopped_by"] == "the ground's stop"]
+    landed_past = [mm(g["at_stop_along_m"] - r["line"]["edge_m"]) for g, r in zip(grounds, runs, strict=True)
+                   if g in landed]  # fmt: skip
     ground_rows = [
         ["the ground's band (same detector, every 5th reading: 100 Hz) sees the crossing after (ms)",
          harness.spread([1e3 * g["ground_detect_s"] for g in detected], ".0f"),
@@ -715,6 +752,8 @@ def detection_tables(out: harness.Report, runs: list, rejected: list, by_speed: 
          + harness.spread([g["safety_torque_nm"] for g in by_limit], ".2f"), ""],
         ["… the line's end, first: the blade through the hard point and on to the end, past the edge (mm)",
          harness.spread(end_past, ".0f"), f"{len(to_end)} lines"],
+        ["… the ground's stop, while the blade still cuts: past the edge when it lands (mm)",
+         harness.spread(landed_past, ".0f"), f"{len(landed)} lines"],
         ["the blanket's force in the plane, peak (N)", harness.spread([g["peak_in_plane_n"] for g in grounds], ".1f"),
          ""],
     ]  # fmt: skip
@@ -822,10 +861,18 @@ def main() -> None:
     )
     parser.add_argument("--speed-lines", type=int, default=10, help="(d): the per-speed subset, the first N lines")
     parser.add_argument("--max-length", type=float, default=0.8, help="(d): the lines' longest length (m)")
+    parser.add_argument(
+        "--tables-from", type=Path, metavar="JSON", help="(d): print its tables from a run's --json file, run nothing"
+    )
     quick = {"samples": 50, "settle": 0.2, "repeats": 1, "window": 1.0, "lines": 1, "speeds": [0.1],
              "hold_speeds": [0.1], "speed_lines": 1, "max_length": 0.3}  # fmt: skip
     args = harness.parse_args(parser, quick=quick, timeout_s=3600.0)
     sections = set(args.only or ["static", "cost", "cutting", "detection"])
+    if args.tables_from is not None:
+        out = harness.Report("bench_force", None, tables_from=str(args.tables_from))
+        detection_tables(out, json.loads(args.tables_from.read_text())["data"]["detection"])
+        out.finish()
+        return
     out = harness.Report("bench_force", args.json)
     harness.ensure_mujoco_gl()
     with harness.bounded(args.timeout):
