@@ -15,7 +15,8 @@ onboard model of a plain blanket, no seams or hard points) at the plan's depth a
 magnitude over the cut's speeds, fitted with the band's two parameters, is the fit's prior. The speed
 along the line is the blade tip's, differenced tick to tick (MuJoCo's positions carry no noise).
 
-Runs on the physics thread, one ``check`` per tick of the cutting phase (about 15 µs).
+Runs on the physics thread, one ``check`` per tick of the cutting phase: 6-10 µs alone, about 35 µs
+inside the real tick (x1.12 of a cutting tick; benchmarks/README.md, bench_force.py (d)).
 """
 
 from __future__ import annotations

@@ -95,8 +95,11 @@ class BlanketMaterial:
     * ``seam_factor = 2.5``: where blankets are joined they overlap (twice the layers) under Kapton
       tape (50 µm and its adhesive, on both faces): 2.5 times plain blanket.
     * ``hard_point_peak_factor = 50``: a fastener or harness is not cut; at its centre the resistance
-      is 50 times the blanket's (about 50 N at the cut depth: over the onboard limit of 40 N, so the
-      safety stop is the last line; the anomaly detector should hold well before).
+      is 50 times the blanket's (about 50 N at rest at the cut depth, over the onboard limit of 40 N).
+      At 0.1 m/s the regularization's damper cap halves what the blade meets (26-46 N in the plane,
+      median 30, on 50 seeded lines): the 40 N force limit then rarely trips and the wrist's 8 N·m
+      torque limit only on some lines, so the anomaly detector is the line of defence that holds
+      every time (benchmarks/README.md, bench_force.py (d)).
     * ``max_damping_ns_per_m = 600`` N·s/m, ``min_regularization_mps = 1e-3`` m/s: the regularization
       at rest (module docstring): the force's slope at rest is at most 600 N·s/m, ε never below 1 mm/s.
     """

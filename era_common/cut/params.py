@@ -131,7 +131,8 @@ class Phase(enum.StrEnum):
 #: A force anomaly holds the cut (state ``held``): the tip brakes to rest on the line at up to this
 #: deceleration (m/s^2), or less where a joint would pass its acceleration limit
 #: (``era_common.kinematics.DEFAULT_ACCEL_LIMIT_RADPS2``). Chosen here: 2 m/s^2 stops 0.1 m/s in 2.5 mm;
-#: the arm's joint limits allow 0.5 to 1.6 m/s^2 at the tip on the blanket (3 to 10 mm).
+#: on 50 seeded lines the joint limits allowed 0.36 to 1.90 m/s^2 at the tip (2.6 to 14 mm at 0.1 m/s),
+#: so the cap never bound there (benchmarks/README.md, bench_force.py (d)).
 HOLD_BRAKE_MAX_MPS2 = 2.0
 
 #: The phases a plan times (``CutPlan.durations_s``), in the order they run.
