@@ -483,7 +483,8 @@ class CutPlots(_RateLimited):
     * Completion: the fraction of the line cut, and the planned time of the task passed (progress).
     * Force: the cutting force the onboard detector measured (``P/tm/task`` ``cut_force``: in the
       blanket plane, the tool's weight and inertia compensated), its band (``cut_force_band``, dashed:
-      wide while it learns over the first 2 cm) and expectation, while cutting or held.
+      wide while it learns over the first 2 cm) and expectation, while cutting or held; a hold's force (felt
+      on a tick between two samples) is drawn as it was felt.
 
     Everything is cleared when a new cut starts; after a cut ends its plots stay until the next.
 
@@ -503,6 +504,7 @@ class CutPlots(_RateLimited):
         self._completion = StripHistory(2, CUT_SAMPLE_PERIOD_S, CUT_HISTORY)
         # Force samples (cutting, held): x, measured, expected, band low, band high (N).
         self._force = StripHistory(4, CUT_SAMPLE_PERIOD_S, CUT_HISTORY)
+        self._hold_plotted = None  # the last hold whose force was drawn
         self._running = False
         self._task: dict | None = None  # the latest task sample of the current cut
         self._last_joint: tuple[float, float] | None = None  # (stamp, sim_time) of the latest joint sample
@@ -600,8 +602,13 @@ class CutPlots(_RateLimited):
             self._completion.add(float(duration), values, force=not running)  # the final sample is kept
             band = body.get("cut_force_band")
             if body.get("cut_force") is not None and band is not None:
-                force = [body["cut_force"], body.get("cut_force_expected") or 0.0, band[0], band[1]]
-                self._force.add(float(duration), force)
+                measured, expected = float(body["cut_force"]), body.get("cut_force_expected") or 0.0
+                hold = body.get("hold")
+                new_hold = isinstance(hold, dict) and hold.get("force") is not None
+                new_hold = new_hold and hold["hold"] != self._hold_plotted
+                if new_hold:  # the force the hold was felt at (a tick between two 10 Hz samples): drawn
+                    self._hold_plotted, measured = hold["hold"], max(measured, float(hold["force"]))
+                self._force.add(float(duration), [measured, expected, *band], force=new_hold)
 
     def _start_cut(self, body: dict) -> None:
         """A new cut: forget the last one (lock held)."""

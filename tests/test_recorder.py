@@ -352,8 +352,11 @@ def test_replay_plays_the_cut_to_done_with_ages_as_live_and_never_executes_a_tel
             replay.proc.wait(timeout=60)
     assert replay.proc.returncode == 0, replay.output()
     assert "era-replay: finished" in replay.output()
-    assert [key for key, _ in shown_commands] == ["replay/replay/tc/cut"]
-    assert json.loads(shown_commands[0][1])["seq"] == session["cut_seq"]
+    # The recorded telecommands: the cut, and the heartbeats its holder sent (one a second).
+    cuts = [payload for key, payload in shown_commands if key == "replay/replay/tc/cut"]
+    others = {key for key, _ in shown_commands} - {"replay/replay/tc/cut", "replay/replay/tc/heartbeat"}
+    assert len(cuts) == 1 and not others, shown_commands
+    assert json.loads(cuts[0])["seq"] == session["cut_seq"]
 
 
 def wait_status(client, state: str, timeout_s: float = 10.0) -> dict:
