@@ -110,6 +110,15 @@ def tool_spec(name: str) -> ToolSpec:
     raise ValueError(f"unknown tool {name!r}; valid: {', '.join(TOOL_NAMES)}")
 
 
+def needs(capability: str, task: str, in_hand: str | None) -> str | None:
+    """Why ``task`` (``"the cut"``) cannot run with ``in_hand`` (a tool's name or None): it needs a tool that
+    can ``capability``; None when the tool in hand can. E.g. ``the cut needs the cutter; in hand: gripper``."""
+    able = [t.name for t in TOOLS if capability in t.capabilities]
+    if in_hand in able:
+        return None
+    return f"{task} needs the {' or the '.join(able)}; in hand: {in_hand or 'none'}"
+
+
 def tool_length_m(name: str | None) -> float:
     """``tool_length_m`` of the kinematics with ``name`` in hand (m); 0 (frame n on the flange) with none."""
     return 0.0 if name is None else tool_spec(name).length_m

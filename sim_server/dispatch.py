@@ -16,7 +16,7 @@ from era_common.cut import CutInfeasible, CutPlan, plan_cut
 from era_common.cut.force_band import ForceBandSettings
 from era_common.model import SceneModel
 from era_common.tool_change import ToolChangeInfeasible, plan_tool_change
-from era_common.tools import CUT, TOOLS
+from era_common.tools import CUT, needs
 from era_common.wire import (
     CutAbortCommand,
     CutResumeCommand,
@@ -213,10 +213,9 @@ class CommandDispatcher:
     def _execute_cut_start(self, cmd: CutStartCommand) -> str | None:
         self._free(cmd)
         self._check_no_task()
-        in_hand = self._sim.tools.in_hand
-        cutters = [t.name for t in TOOLS if CUT in t.capabilities]
-        if in_hand not in cutters:
-            raise Rejected(f"the cut needs the {' or the '.join(cutters)}; in hand: {in_hand or 'none'}")
+        missing = needs(CUT, "the cut", self._sim.tools.in_hand)
+        if missing is not None:
+            raise Rejected(missing)
         self._supersede_pending(cmd)  # a tool pose being checked
         # Planning takes a few tenths of a second: off the physics thread, answered when done.
         q_now = self._sim.q

@@ -39,7 +39,9 @@ import numpy as np
 
 from era_common.cut import CutInfeasible, CutPlan, plan_cut
 from era_common.model import SceneModel
+from era_common.tool_change import ToolChangeInfeasible, ToolChangePlan, plan_tool_change
 from era_common.tool_move import ToolMoveInfeasible
+from era_common.tools import CUT, needs
 from era_common.wire import (
     CutAbortCommand,
     CutResumeCommand,
@@ -64,6 +66,7 @@ from sim_server.authority import CommandAuthority
 from sim_server.cut import CutTask
 from sim_server.downlink import Downlink
 from sim_server.task_slot import TaskSlot
+from sim_server.tool_change import ToolChangeTask
 from sim_server.tool_pose import PATH_SIM_STEP_S, ArmNow, ToolPoseMoves, shaper_path
 
 log = logging.getLogger("era.sim")
@@ -194,7 +197,8 @@ class ProcedureRunner:
         where = f"procedure '{self.name}' is {self.state} at step {self.index} of {len(self.runs)}"
         if isinstance(cmd, CutResumeCommand | CutAbortCommand) and self._task is not None:
             hold = f"hold {self.hold.hold}" if self.hold is not None else "its hold"
-            return f"the cut is step {self.index} of procedure '{self.name}': answer {hold} with P/tc/procedure"
+            what = "tool change" if isinstance(self._task, ToolChangeTask) else "cut"
+            return f"the {what} is step {self.index} of procedure '{self.name}': answer {hold} with P/tc/procedure"
         if self.state == "running":
             return f"{where}: abort it, or move the arm while it is held"
         if isinstance(cmd, CutStartCommand):
@@ -208,7 +212,8 @@ class ProcedureRunner:
         if self._pending is not None:
             raise Rejected("another procedure is being checked")
         steps = steps_of(cmd.steps_json, self._limits)
-        self._pending = ("load", cmd, self._planner.submit(self._check, steps, self._arm_now()))
+        in_hand = self._sim.tools.in_hand
+        self._pending = ("load", cmd, self._planner.submit(self._check, steps, self._arm_now(), in_hand))
         return None
 
     def start(self, cmd: ProcedureStartCommand) -> str | None:
@@ -220,11 +225,8 @@ class ProcedureRunner:
             raise Rejected("a procedure is being checked")
         if self._tasks.running:
             raise Rejected(f"a cut is running (state {self._tasks.task.state}): abort it first")
-        in_hand = self._sim.tools.in_hand  # the tool interface (issue 24): a procedure's cuts need the cutter
-        if in_hand != "cutter" and any(isinstance(run.step.command, CutStartCommand) for run in self.runs):
-            raise Rejected(f"the procedure's cuts need the cutter; in hand: {in_hand or 'none'}")
-        steps = tuple(run.step for run in self.runs)
-        self._pending = ("start", cmd, self._planner.submit(self._check, steps, self._arm_now()))
+        steps, in_hand = tuple(run.step for run in self.runs), self._sim.tools.in_hand
+        self._pending = ("start", cmd, self._planner.submit(self._check, steps, self._arm_now(), in_hand))
         return None
 
     def go(self, cmd: ProcedureGoCommand) -> str:
@@ -394,6 +396,9 @@ class ProcedureRunner:
             future = self._planner.submit(
                 plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self._scene, q_current=self._sim.q
             )
+        elif step.kind == "tool_change":
+            q_now = np.array(self._sim.q_target, dtype=float)
+            future = self._planner.submit(self._plan_tool_change, step.fields["tool"], self._sim.tools.in_hand, q_now)
         else:
             future = self._planner.submit(self._moves.plan, cmd, self._moves.snapshot())
         self._pending = ("step", None, future)
@@ -404,8 +409,9 @@ class ProcedureRunner:
             return
         task = self._task
         if task is not None:
-            if task.state == "held" and task.hold is not None and self._ending is None:
-                self._hold(task.hold.reason, task.hold.proposal, task.hold.message, hold=task.hold)
+            hold = getattr(task, "hold", None)  # a cut's force hold (a tool change has none)
+            if task.state == "held" and hold is not None and self._ending is None:
+                self._hold(hold.reason, hold.proposal, hold.message, hold=hold)
             elif task.finished:
                 self._task = None
                 ending, self._ending = self._ending, None
@@ -429,10 +435,13 @@ class ProcedureRunner:
         self._downlink.event("info", "procedure_step", f"{step_label(self.index, run.step)} {state}")
 
     def _fail_step(self, reason: str) -> None:
+        """The step failed: hold (``capture_failed`` for a tool change whose task failed, else
+        ``step_failed``), proposing to skip it."""
         run = self.runs[self.index]
         run.state, run.ended_s = "failed", float(self._sim.data.time)
+        why = "capture_failed" if isinstance(self._task, ToolChangeTask) else "step_failed"
         self._task = None
-        self._hold("step_failed", "skip", f"{step_label(self.index, run.step)} failed: {reason}")
+        self._hold(why, "skip", f"{step_label(self.index, run.step)} failed: {reason}")
 
     def _next(self) -> None:
         if self.index + 1 >= len(self.runs):
@@ -452,9 +461,10 @@ class ProcedureRunner:
     def _arm_now(self) -> ArmNow:
         return self._moves.snapshot()
 
-    def _check(self, steps: tuple[Step, ...], now: ArmNow) -> list[float]:
-        """Every step planned from where the previous one leaves the arm (from rest at ``now``'s goal);
-        returns each step's planned duration (s). ``Rejected`` naming the first step that fails."""
+    def _check(self, steps: tuple[Step, ...], now: ArmNow, in_hand: str | None) -> list[float]:
+        """Every step planned from where the previous one leaves the arm (from rest at ``now``'s goal,
+        ``in_hand`` the tool held then); returns each step's planned duration (s). ``Rejected`` naming
+        the first step that fails."""
         q = np.array(now.goal_rad, dtype=float)
         planned = []
         for index, step in enumerate(steps):
@@ -463,6 +473,9 @@ class ProcedureRunner:
             cmd = step.command
             try:
                 if step.kind == "cut":
+                    missing = needs(CUT, "the cut", in_hand)
+                    if missing is not None:
+                        raise Rejected(missing)
                     plan = plan_cut(cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self._scene, q_current=q)
                     planned.append(plan.duration_s)
                     q = np.array(plan.q_standoff_end, dtype=float)
@@ -481,14 +494,24 @@ class ProcedureRunner:
                 elif step.kind == "wait":
                     planned.append(0.0)
                 elif step.kind == "tool_change":
-                    raise Rejected("this servicer carries no tool box: no tool to change to")
+                    plan = self._plan_tool_change(step.fields["tool"], in_hand, q)
+                    planned.append(plan.duration_s)  # it ends where it began
+                    in_hand = plan.tool_to
                 else:
-                    raise Rejected("folding needs the blanket tool and a flap: this servicer has neither")
+                    raise Rejected("folding needs a flap cut free and the blanket tool: not built on this servicer yet")
             except CutInfeasible as exc:
                 raise Rejected(f"{label}: cut infeasible, {exc}") from None
+            except ToolChangeInfeasible as exc:
+                raise Rejected(f"{label}: tool change infeasible: {exc}") from None
             except (Rejected, ToolMoveInfeasible) as exc:
                 raise Rejected(f"{label}: {exc}") from None
         return planned
+
+    def _plan_tool_change(self, tool: str, in_hand: str | None, q) -> ToolChangePlan:
+        shaper = self._sim.shaper
+        return plan_tool_change(
+            self._scene, tool, in_hand, q, shaper.velocity_limit_radps.copy(), shaper.accel_limit_radps2.copy()
+        )
 
     def _finish_pending(self) -> None:
         pending = self._pending
@@ -506,6 +529,9 @@ class ProcedureRunner:
             return
         except CutInfeasible as exc:  # a step's plan from where the arm is now
             self._fail_step(f"cut infeasible, {exc}")
+            return
+        except ToolChangeInfeasible as exc:
+            self._fail_step(f"tool change infeasible: {exc}")
             return
         except Exception as exc:  # a planner bug: rejected, nothing moves
             log.exception("procedure: the check failed")
@@ -553,8 +579,10 @@ class ProcedureRunner:
         if self.state != "running" or run.state != "planning":
             return  # stopped or aborted while it was planned
         try:
-            if isinstance(plan, CutPlan):
-                task = self._new_cut_task(plan)
+            if isinstance(plan, CutPlan | ToolChangePlan):
+                if isinstance(plan, ToolChangePlan) and plan.tool_from != self._sim.tools.in_hand:
+                    raise Rejected("the tool in hand changed while the change was planned")
+                task = self._new_cut_task(plan) if isinstance(plan, CutPlan) else ToolChangeTask(plan, self._sim)
                 self._sim.start_motion(task)
                 self._tasks.start(task)
                 self._task = task

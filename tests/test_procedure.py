@@ -60,9 +60,11 @@ def test_a_procedure_is_checked_whole_stops_at_its_gates_and_answers_only_its_cu
             seq = alice.load_procedure("far", [steps[0], far])
             rejected(alice, seq, "step 1 (move (joint)): 'position' is out of reach")
             assert procedure(alice)["state"] == "none"  # nothing loaded, nothing moved
+            cut = {"kind": "cut", "start": [0.0] * 3, "end": [0.1, 0.0, 0.0]}
             for bad, reason in (
-                ([{"kind": "tool_change", "tool": "gripper"}], "step 0 (tool_change to gripper): this servicer"),
-                ([{"kind": "fold", "flap": 0, "angle_deg": 90}], "step 0 (fold to 90°): folding needs the blanket"),
+                ([{"kind": "tool_change", "tool": "wrench"}], "step 0 (tool_change to wrench): tool change infeasible"),
+                ([{"kind": "tool_change", "tool": "gripper"}, cut], "step 1 (cut 0.100 m at 0.1 m/s): the cut needs"),
+                ([{"kind": "fold", "flap": 0, "angle_deg": 90}], "step 0 (fold to 90°): folding needs a flap"),
             ):
                 rejected(alice, alice.load_procedure("bad", bad), reason)
             seq = alice.load_procedure("two moves", steps, autonomy="anomaly")
@@ -165,3 +167,22 @@ def test_a_silent_ground_and_a_forced_change_of_authority_hold_the_procedure_unt
             finally:
                 bob.release_authority()
                 alice.release_authority()
+
+
+def test_a_tool_change_step_takes_the_tool_and_the_procedure_then_cuts_only_with_the_cutter():
+    with (
+        running_server(speed=4.0, cameras=False) as (_server, endpoint),
+        TeleopClient(ZenohOptions(mode="peer", connect=[endpoint]), operator="alice") as alice,
+    ):
+        alice.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=20)
+        assert alice.latest("tool")["in_hand"] == "cutter"
+        steps = [{"kind": "tool_change", "tool": "inspector"}]
+        assert answer(alice, alice.load_procedure("look", steps, "anomaly"))["code"] == "accepted"
+        assert answer(alice, alice.start_procedure())["code"] == "accepted"
+        alice.wait_for(lambda c: c.task()["task"] == "tool_change", timeout=20)
+        rejected(alice, alice.abort_cut(), "the tool change is step 0 of procedure 'look'")
+        alice.wait_for(lambda c: c.procedure()["state"] == "done", timeout=60)
+        assert alice.latest("tool")["in_hand"] == "inspector" and alice.task()["state"] == "done"
+        center = alice.info()["blanket"]["center"]
+        line = [{"kind": "cut", "start": center, "end": np.add(center, [0, 0.1, 0]).tolist()}]
+        rejected(alice, alice.load_procedure("cut", line), "the cut needs the cutter; in hand: inspector")
