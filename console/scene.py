@@ -25,6 +25,7 @@ import viser
 from era_common.kinematics import N_JOINTS, as_joint_angles, frame_transforms
 from era_common.model import ARM_BODIES, SceneModel
 from era_common.rotations import matrix_to_wxyz
+from era_common.tools import DEFAULT_TOOL, TOOL_NAMES
 
 #: Geom groups drawn by the console: 1 = spacecraft, 2 = arm visual meshes (3 = collision, skipped).
 VISUAL_GROUPS: tuple[int, ...] = (1, 2)
@@ -243,10 +244,12 @@ class ArmPoser:
         self.world_T_base[:3, :3] = self._data.site_xmat[site].reshape(3, 3)
         self.world_T_base[:3, 3] = self._data.site_xpos[site]
 
-    def body_poses(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """``(positions (7, 3), wxyz (7, 4))`` of the arm bodies in the world frame, in ``ARM_BODIES`` order."""
+    def body_poses(self, q, tool_in_hand: str | None = DEFAULT_TOOL) -> tuple[np.ndarray, np.ndarray]:
+        """``(positions, wxyz)`` of the arm bodies in the world frame, in ``ARM_BODIES`` order: the links at
+        ``q`` (rad), ``tool_in_hand`` (None: none) on the flange, every other tool in its slot."""
         q = as_joint_angles(q)
-        self._scene.set_joint_positions(self._data, q)
+        self._data.qpos[:] = self._model.qpos0  # every tool in its slot, then the one in hand on the flange
+        self._scene.set_joint_positions(self._data, q, tool_in_hand)
         mujoco.mj_kinematics(self._model, self._data)
         return self._data.xpos[self.body_ids].copy(), self._data.xquat[self.body_ids].copy()
 
@@ -308,6 +311,7 @@ class ConsoleScene:
         self._arm_q = scene_model.home_qpos.copy()
         self._ghost_q = scene_model.home_qpos.copy()
         self._ghost_visible = True
+        self._tool_in_hand: str | None = DEFAULT_TOOL  # as P/tm/tool says (the console's AlwaysInView)
         self._dh_visible = False
         self._cuts_handle: viser.LineSegmentsHandle | None = None
         self._tool_path_handle: viser.LineSegmentsHandle | None = None
@@ -323,6 +327,8 @@ class ConsoleScene:
             self.dh_frame_handles = self._add_dh_frames()
         self.set_arm(self._arm_q)
         self.set_ghost(self._ghost_q)
+        with self._lock:
+            self._show_ghost_bodies()
 
     # ---------------------------------------------------------------- construction
 
@@ -437,7 +443,7 @@ class ConsoleScene:
     # ---------------------------------------------------------------- updates
 
     def _pose_nodes(self, handles: dict, q: np.ndarray) -> None:
-        positions, quats = self._poser.body_poses(q)
+        positions, quats = self._poser.body_poses(q, self._tool_in_hand)
         for name, position, wxyz in zip(self._poser.body_names, positions, quats, strict=True):
             if name in handles:
                 handles[name].position = position
@@ -468,8 +474,29 @@ class ConsoleScene:
         """Show or hide the ghost arm (it keeps following ``set_ghost`` while hidden)."""
         with self._lock, self.server.atomic():
             self._ghost_visible = bool(visible)
-            for handle in self.ghost_handles.values():
-                handle.visible = bool(visible)
+            self._show_ghost_bodies()
+
+    def _show_ghost_bodies(self) -> None:
+        """The ghost's links and the tool in hand only (a stowed tool has no ghost: it does not move)."""
+        for name, handle in self.ghost_handles.items():
+            shown = self._ghost_visible and (name not in TOOL_NAMES or name == self._tool_in_hand)
+            if handle.visible != shown:
+                handle.visible = shown
+
+    @property
+    def tool_in_hand(self) -> str | None:
+        return self._tool_in_hand
+
+    def set_tool_in_hand(self, tool: str | None) -> None:
+        """Draw ``tool`` (a tool's name, None: none) on the flange of the arm and its ghost, the others in
+        their slots (``P/tm/tool`` ``in_hand``)."""
+        with self._lock, self.server.atomic():
+            if tool == self._tool_in_hand:
+                return
+            self._tool_in_hand = tool
+            self._pose_nodes(self.arm_handles, self._arm_q)
+            self._pose_nodes(self.ghost_handles, self._ghost_q)
+            self._show_ghost_bodies()
 
     def set_dh_frames_visible(self, visible: bool) -> None:
         """Show or hide the D-H frames 0..n of the telemetered arm, as small axes (x red, y green, z blue)."""

@@ -25,8 +25,9 @@ from console.scene import (
     framing_camera,
     project_ndc,
 )
-from era_common.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD, frame_transforms
+from era_common.kinematics import JOINT_LOWER_RAD, JOINT_UPPER_RAD, forward_kinematics, frame_transforms
 from era_common.model import ARM_BODIES, SPACECRAFT_BODIES
+from era_common.tools import TOOLS
 
 pytestmark = [pytest.mark.unit]
 
@@ -195,7 +196,24 @@ def test_ghost_visibility_toggle(console_scene):
     assert not any(h.visible for h in console_scene.ghost_handles.values())
     assert all(h.visible for h in console_scene.arm_handles.values())
     console_scene.set_ghost_visible(True)
-    assert all(h.visible for h in console_scene.ghost_handles.values())
+    shown = {name for name, h in console_scene.ghost_handles.items() if h.visible}
+    assert shown == {*(f"link{i}" for i in range(1, 7)), "cutter"} & set(console_scene.ghost_handles)
+
+
+def test_the_tool_in_hand_rides_the_flange_and_the_others_sit_in_their_slots(console_scene, scene):
+    q = np.array([0.3, -0.2, 0.4, 0.1, 0.5, -0.3])
+    console_scene.set_arm(q)
+    console_scene.set_ghost(q)
+    flange = forward_kinematics(q, tool_length_m=0.0)
+    adr = {t.name: scene.tools[t.name].qpos_adr for t in TOOLS}
+    slot_of = {name: scene.model.qpos0[a : a + 3] for name, a in adr.items()}
+    for tool in ("gripper", None, "cutter"):
+        console_scene.set_tool_in_hand(tool)
+        for t in TOOLS:
+            position = np.asarray(console_scene.arm_handles[t.name].position)
+            expected = flange[:3, 3] if t.name == tool else slot_of[t.name]
+            np.testing.assert_allclose(position, expected, atol=1e-6, err_msg=f"{t.name} with {tool} in hand")
+            assert console_scene.ghost_handles[t.name].visible == (t.name == tool)
 
 
 def assert_dh_frames_at(console_scene, q):

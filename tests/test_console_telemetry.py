@@ -70,6 +70,21 @@ def good(kind: str) -> dict:
     if kind == "wrench":
         force, torque = [0.01, -0.02, 0.05], [0.0, 0.002, 0.0]
         return header | {"sim_time": 12.5, "frame": "wrist_ft", "force": force, "torque": torque}
+    if kind == "procedure":
+        step = {"kind": "wait", "what": "wait", "state": "held", "gated": True, "planned_s": 0.0, "actual_s": None}
+        hold = {"hold": 4, "reason": "gate", "proposal": "go", "since": STAMP, "message": "gate before step 0"}
+        return header | {
+            "name": "flap",
+            "state": "held",
+            "autonomy": "contact",
+            "step": 0,
+            "steps": [step],
+            "hold": hold,
+            "message": "held",
+        }
+    if kind == "tool":
+        slots = {"slot_cutter": None, "slot_gripper": "gripper", "slot_inspector": "inspector"}
+        return header | {"in_hand": "cutter", "slots": slots, "misalignment": None}
     if kind == "camera":
         return {"seq": 7, "stamp": STAMP, "sim_time": 12.5, "width": 16, "height": 12}
     raise KeyError(kind)

@@ -17,6 +17,7 @@ from console import text
 from console.page import BOOTSTRAP_HTML
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
 from console.prediction import camera_settings
+from era_common.tools import TOOL_NAMES
 from era_common.wire import SimInfo
 
 log = logging.getLogger("era.console")
@@ -67,6 +68,7 @@ class AlwaysInView(Panel):
     def _banner_html(self, age_s: float | None, since_s: float | None = None) -> str:
         ctx = self.ctx
         command = text.command_words(ctx.authority.holder, ctx.client.operator)
+        command += f" · tool in hand: {ctx.tool_in_hand or 'none (changing)'}"
         replay = None if ctx.replay is None else ctx.replay | {"status": ctx.replay_status}
         waiting = text.waiting_words(ctx.client.procedure(), ctx.client.task(), time.time())
         return text.banner_html(age_s, since_s, command, replay, waiting)
@@ -84,6 +86,12 @@ class AlwaysInView(Panel):
 
     def refresh(self, snapshot: Snapshot) -> None:
         ctx, since = self.ctx, snapshot.since_joint_states_s
+        tool = ctx.client.latest("tool")
+        in_hand = None if tool is None else tool.get("in_hand")
+        # Only a tool this console's model has (a stranger's P/tm/tool may name anything).
+        if tool is not None and in_hand != ctx.tool_in_hand and (in_hand is None or in_hand in TOOL_NAMES):
+            ctx.tool_in_hand = in_hand
+            ctx.scene.set_tool_in_hand(in_hand)  # drawn on the flange, the others in their slots
         lost = snapshot.state is None or since is None or since > TELEMETRY_LOST_S
         ctx.telemetry_live = not lost
         if snapshot.text or lost != self._lost:

@@ -74,6 +74,7 @@ class ConsoleContext:
     replay: dict | None = None  # the sim info's ``replay`` (file, original_prefix): a replay's prefix (Replay)
     replay_status: dict | None = None  # the replay's last R/replay/status, None before one (Replay)
     telemetry_live: bool = False  # joint states arrive (AlwaysInView)
+    tool_in_hand: str | None = "cutter"  # the tool on the flange, as P/tm/tool says; None: none (AlwaysInView)
     #: Put the ghost (and the sliders) on joint angles, rad, as an edit not sent yet (Joints).
     pose_ghost: Callable[[np.ndarray], None] = lambda _q: None
     #: Send the ghost's joints as ``tc/joints``; its ``seq``, None while commands are blocked (Joints).
