@@ -33,7 +33,7 @@ import logging
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -73,6 +73,9 @@ log = logging.getLogger("era.sim")
 
 #: ``P/tm/procedure`` is sent on every change and at least this often (Hz).
 PUBLISH_HZ = 1.0
+#: A cut's hold proposes a cut's answer; inside a procedure it is answered with the procedure's: the cut's
+#: abort (retract and hold) is a skip (retract, then the next step), its resume a go.
+CUT_PROPOSALS = {"abort": "skip", "resume": "go"}
 #: No heartbeat from the authority holder for this long (s) is a lost ground (``era-sim --lost-ground``).
 #: Chosen here: five missed heartbeats of one a second; the link's delay does not count (the gap does).
 LOST_GROUND_S = 5.0
@@ -148,6 +151,7 @@ class ProcedureRunner:
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="procedure-planner")
         self._moves = ToolPoseMoves(scene, sim)  # its own clearance checker, on the planner thread
         self._pending: tuple[str, Telecommand | None, Future] | None = None
+        self._checking_from = None  # the arm a load being checked was checked from
         self._drop_loaded()
         self._last_sent_s = -np.inf
 
@@ -162,6 +166,7 @@ class ProcedureRunner:
         self.hold: Hold | None = None
         self.message = ""
         self._load: ProcedureLoadCommand | None = None
+        self._checked_from = None  # (goal rad, tool in hand, why moving) the loaded procedure was checked from
         self._task: CutTask | None = None
         self._ending: str | None = None  # "skip" or "abort": the running step is being ended so
         self._waiting_after_step = False  # held by the ground's absence: the step runs on, the next waits
@@ -212,8 +217,9 @@ class ProcedureRunner:
         if self._pending is not None:
             raise Rejected("another procedure is being checked")
         steps = steps_of(cmd.steps_json, self._limits)
-        in_hand = self._sim.tools.in_hand
-        self._pending = ("load", cmd, self._planner.submit(self._check, steps, self._arm_now(), in_hand))
+        now, in_hand = self._arm_now(), self._sim.tools.in_hand
+        self._checking_from = (np.array(now.goal_rad, dtype=float), in_hand, now.moving)
+        self._pending = ("load", cmd, self._planner.submit(self._check, steps, now, in_hand))
         return None
 
     def start(self, cmd: ProcedureStartCommand) -> str | None:
@@ -225,9 +231,19 @@ class ProcedureRunner:
             raise Rejected("a procedure is being checked")
         if self._tasks.running:
             raise Rejected(f"a cut is running (state {self._tasks.task.state}): abort it first")
-        steps, in_hand = tuple(run.step for run in self.runs), self._sim.tools.in_hand
-        self._pending = ("start", cmd, self._planner.submit(self._check, steps, self._arm_now(), in_hand))
+        steps, now, in_hand = tuple(run.step for run in self.runs), self._arm_now(), self._sim.tools.in_hand
+        if self.state == "loaded" and self._unchanged_since_the_load(now, in_hand):
+            self._started(cmd, [run.planned_s for run in self.runs])  # the load's check stands: no round again
+            return None
+        self._pending = ("start", cmd, self._planner.submit(self._check, steps, now, in_hand))
         return None
+
+    def _unchanged_since_the_load(self, now: ArmNow, in_hand: str | None) -> bool:
+        """The arm at rest where the load's check began, with the same tool: that check holds for a start."""
+        if self._checked_from is None or now.moving is not None:
+            return False
+        q, tool, moving = self._checked_from
+        return moving is None and tool == in_hand and float(np.max(np.abs(now.goal_rad - q))) <= 1e-9
 
     def go(self, cmd: ProcedureGoCommand) -> str:
         hold = self._answered(cmd.hold)
@@ -411,7 +427,9 @@ class ProcedureRunner:
         if task is not None:
             hold = getattr(task, "hold", None)  # a cut's force hold (a tool change has none)
             if task.state == "held" and hold is not None and self._ending is None:
-                self._hold(hold.reason, hold.proposal, hold.message, hold=hold)
+                # The cut's own proposal in the procedure's answers: its abort (retract) is a skip here.
+                proposal = CUT_PROPOSALS.get(hold.proposal, hold.proposal)
+                self._hold(hold.reason, proposal, hold.message, hold=replace(hold, proposal=proposal))
             elif task.finished:
                 self._task = None
                 ending, self._ending = self._ending, None
@@ -550,6 +568,7 @@ class ProcedureRunner:
 
     def _loaded(self, cmd: ProcedureLoadCommand, planned: list[float]) -> None:
         self._drop_loaded()
+        self._checked_from = self._checking_from
         steps = steps_of(cmd.steps_json, self._limits)
         self._load, self.name, self.autonomy, self.state = cmd, cmd.name, cmd.autonomy, "loaded"
         self.runs = [

@@ -123,6 +123,7 @@ def test_a_cut_hold_inside_a_procedure_is_answered_through_the_procedure(scene):
         first = held(alice)
         hold = first["hold"]
         assert hold["reason"] == "force_high" and hold["hold"] == alice.task()["hold"]["hold"]
+        assert hold["proposal"] == "skip" and alice.task()["hold"]["proposal"] == "abort"  # each its own answers
         alice.wait_for(lambda c: c.task()["phase"] == "held", timeout=10)
         rejected(alice, alice.resume_cut(hold["hold"]), f"answer hold {hold['hold']} with P/tc/procedure")
         rejected(alice, alice.abort_cut(), "the cut is step 0 of procedure 'one cut'")

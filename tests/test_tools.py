@@ -287,14 +287,9 @@ def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_
         )
         answer = _answer(arm, arm.start_cut(*_line(scene)))
         assert answer["code"] == "rejected" and "the cut needs the cutter; in hand: gripper" in answer["message"]
-        start, end = _line(scene)  # nor does a procedure's cut (sim_server/procedure.py)
-        assert _answer(arm, arm.load_procedure("one cut", [{"kind": "cut", "start": start, "end": end}]))["code"] == (
-            "accepted"
-        )
-        answer = _answer(arm, arm.start_procedure())
-        assert answer["code"] == "rejected" and "the procedure's cuts need the cutter; in hand: gripper" in answer[
-            "message"
-        ]
+        start, end = _line(scene)  # nor does a procedure's cut: its check follows the tool in hand
+        answer = _answer(arm, arm.load_procedure("one cut", [{"kind": "cut", "start": start, "end": end}]))
+        assert answer["code"] == "rejected" and "the cut needs the cutter; in hand: gripper" in answer["message"]
         print(f"change to the gripper: {task['duration_s']:.1f} s onboard ({task['planned_duration_s']:.1f} s "
               f"planned), {wall_s:.1f} s wall")
 
