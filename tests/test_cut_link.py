@@ -28,6 +28,11 @@ REPO = Path(__file__).resolve().parent.parent
 UP, DOWN = 0.2, 0.2
 DEBUG_DIR = os.environ.get("ERA_TEST_IMAGE_DIR")  # set to keep the camera test's images
 CAMERA = {"camera_width": 320, "camera_height": 240, "camera_fps": 10}
+#: The module's sim runs 3x real time: a cut from home (about 22 s of sim time, 19 of them the fixed
+#: approach, descent, plunge and retract) takes a third of the wall time. The physics is the same
+#: step for step; only the link's delays (wall time) are shorter in sim time. The example's test keeps
+#: real time: its timings are what it checks.
+SPEED = 3.0
 
 
 def test_example_cut_runs_through_the_default_link():
@@ -57,8 +62,11 @@ def test_example_cut_runs_through_the_default_link():
 
 @pytest.fixture(scope="module")
 def link_session():
-    """A server behind a 0.2 s + 0.2 s link with small cameras, and a client."""
-    with running_server(LinkSettings(UP, DOWN), **CAMERA) as (server, endpoint), client_for(endpoint) as client:
+    """A server behind a 0.2 s + 0.2 s link with small cameras, at ``SPEED`` x real time, and a client."""
+    with (
+        running_server(LinkSettings(UP, DOWN), speed=SPEED, **CAMERA) as (server, endpoint),
+        client_for(endpoint) as client,
+    ):
         client.wait_for(lambda c: c.state() is not None, timeout=20)
         info = client.info()
         yield server, client, Blanket.from_json(info["blanket"]), info
