@@ -19,6 +19,10 @@ from tests.helpers import client_for, eventually, free_port, running_server
 
 pytestmark = [pytest.mark.browser, pytest.mark.realtime]
 
+#: The sim runs 3x real time: the cut's approach, descent and plunge (16 s of sim time before the
+#: deviation plot has its first point) take a third of the wall time. What is read here is the page.
+SPEED = 3.0
+
 #: A page function (arg: a plot's title): what uPlot holds for it (viser's test point), or null.
 CHART = """(title) => {
     const entry = Object.values(window.__viserTestpoints?.uplots || {})
@@ -47,7 +51,7 @@ def chart(page, title: str):
 def test_plots_read_right_events_speak_degrees_and_the_small_things(tmp_path):
     require_chromium()
     with (
-        running_server(LinkSettings(0.0, 0.0), cameras=False) as (_sim, endpoint),
+        running_server(LinkSettings(0.0, 0.0), cameras=False, speed=SPEED) as (_sim, endpoint),
         client_for(endpoint) as console_client,
         client_for(endpoint) as operator,
     ):
