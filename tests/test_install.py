@@ -9,11 +9,13 @@ to connect nowhere.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -66,16 +68,35 @@ def wheel_venv(tmp_path_factory) -> Path:
         if (ROOT / name).is_file():  # (a file deleted but not yet committed is skipped)
             (source / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / name, source / name)
+    venv = base / "venv"
+    making_venv = subprocess.Popen([sys.executable, "-m", "venv", str(venv)])  # while the wheel builds
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(source)],
         check=True,
         capture_output=True,
     )
     (wheel,) = dist.glob("era_teleop-*.whl")
-    venv = base / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    assert making_venv.wait(timeout=300) == 0, "python -m venv failed"
     subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", str(wheel)], check=True)
     return venv
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless Chromium for the module's two pages (each test opens its own tab)."""
+    with chromium_page("about:blank") as page:
+        yield page.context
+
+
+@contextlib.contextmanager
+def new_tab(browser, url: str) -> Iterator:
+    """A new tab of ``browser`` at ``url``."""
+    page = browser.new_page()
+    try:
+        page.goto(url, wait_until="domcontentloaded", timeout=60_000)
+        yield page
+    finally:
+        page.close()
 
 
 def test_the_wheel_ships_the_model_and_only_its_dependencies(wheel_venv, tmp_path):
@@ -110,7 +131,7 @@ def test_the_wheel_ships_the_model_and_only_its_dependencies(wheel_venv, tmp_pat
 
 @pytest.mark.browser
 @pytest.mark.realtime
-def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_file(wheel_venv, tmp_path):
+def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_file(wheel_venv, browser, tmp_path):
     zenoh_port, web_port = free_port(), free_port()
     config = tmp_path / "zenoh.json5"
     config.write_text(
@@ -143,7 +164,7 @@ def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_fil
     )
     with teleop:
         teleop.wait_line("era-teleop ready")
-        with chromium_page(f"http://127.0.0.1:{web_port}") as page:
+        with new_tab(browser, f"http://127.0.0.1:{web_port}") as page:
             page.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
             buttons = {"Operate": "Start autonomous cut", "Joints": "Apply joint targets", "Authority": "Take command"}
             for tab, name in buttons.items():
@@ -158,7 +179,7 @@ def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_fil
 
 @pytest.mark.browser
 @pytest.mark.realtime
-def test_era_sim_and_era_console_from_the_wheel_serve_a_live_console(wheel_venv, tmp_path):
+def test_era_sim_and_era_console_from_the_wheel_serve_a_live_console(wheel_venv, browser, tmp_path):
     endpoint, web_port = f"tcp/127.0.0.1:{free_port()}", free_port()
     zero_delay = ("--up-delay", "0", "--down-delay", "0")
     with (
@@ -167,7 +188,7 @@ def test_era_sim_and_era_console_from_the_wheel_serve_a_live_console(wheel_venv,
     ):
         sim.wait_line("sim server up")
         console.wait_line("era-console ready")
-        with chromium_page(f"http://127.0.0.1:{web_port}") as page:
+        with new_tab(browser, f"http://127.0.0.1:{web_port}") as page:
             page.wait_for_selector("#era-banner[data-state=live]", timeout=90_000)
             assert page.get_by_role("button", name="Start autonomous cut", exact=True).count() == 1
         assert sim.proc.poll() is None and console.proc.poll() is None
