@@ -73,14 +73,19 @@ def sample_marker(app, panel, stop, samples: list, counts: list) -> None:
         time.sleep(0.05)
 
 
-def start_console(endpoint: str, web_port: int) -> Program:
+def launch_console(endpoint: str, web_port: int) -> Program:
+    """``era-console`` on ``web_port``, started (wait for its ready line before use)."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "console", "--connect", endpoint, "--port", str(web_port)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )
-    program = Program(proc, "era-console")
+    return Program(proc, "era-console")
+
+
+def start_console(endpoint: str, web_port: int) -> Program:
+    program = launch_console(endpoint, web_port)
     program.wait_line("era-console ready", timeout_s=90)
     return program
 
@@ -94,11 +99,15 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
         client_for(endpoint) as console_client,
         client_for(endpoint) as mover,
     ):
-        sim.wait_line("sim server up", timeout_s=90)
+        # The sim, the era-console program of the second part, this console and Chromium all come up
+        # at once (a console before its sim waits for it: tests/test_faults.py).
+        web_port = free_port()
+        console = launch_console(endpoint, web_port)
         app = ConsoleApp(console_client, port=free_port())
         try:
             in_flight = app.panel(InFlightPanel)
             with chromium_page(app.url, 1366, 768) as page:
+                sim.wait_line("sim server up", timeout_s=90)
                 page.wait_for_selector("text=Telemetry live", timeout=90_000)
                 mover.wait_for(lambda c: c.state() is not None, timeout=30)
                 for client in (console_client, mover):  # the delays, known to both
@@ -160,8 +169,7 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
                 look(page, "era-in-flight-after")
 
                 # era-console as a program: killed, the page says so; started again, the page recovers.
-                web_port = free_port()
-                console = start_console(endpoint, web_port)
+                console.wait_line("era-console ready", timeout_s=90)
                 try:
                     page.goto(f"http://127.0.0.1:{web_port}", wait_until="domcontentloaded", timeout=60_000)
                     page.wait_for_selector("text=Telemetry live", timeout=90_000)
@@ -194,4 +202,5 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
                 finally:
                     console.kill()
         finally:
+            console.kill()
             app.close()
