@@ -26,8 +26,9 @@ LINE_RGBS = [list(FEASIBLE_RGB), list(INFEASIBLE_RGB), list(PENDING_RGB)]  # the
 
 
 @pytest.fixture(scope="module")
-def teleop():
-    """``era-teleop`` as a user runs it, on free ports, 0.2 s + 0.2 s link, small cameras."""
+def launched():
+    """``era-teleop`` as a user runs it, on free ports, 0.2 s + 0.2 s link, small cameras: started, not
+    yet awaited (``teleop`` waits for it; ``page`` starts Chromium meanwhile)."""
     require_chromium()
     web_port, zenoh_port = free_port(), free_port()
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
@@ -56,13 +57,8 @@ def teleop():
     )
     lines: list[str] = []
     threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True).start()
-    deadline = time.monotonic() + 60
-    while not any("era-teleop ready" in line for line in lines):
-        assert proc.poll() is None, "".join(lines)
-        assert time.monotonic() < deadline, "era-teleop did not come up:\n" + "".join(lines)
-        time.sleep(0.2)
     try:
-        yield f"http://127.0.0.1:{web_port}", endpoint, lines
+        yield proc, f"http://127.0.0.1:{web_port}", endpoint, lines
     finally:
         proc.send_signal(signal.SIGINT)
         try:
@@ -72,9 +68,22 @@ def teleop():
 
 
 @pytest.fixture(scope="module")
-def page(teleop):
-    url, _endpoint, _lines = teleop
-    with chromium_page(url) as page:
+def teleop(launched):
+    """The ``era-teleop`` of ``launched`` once it says it is ready: (url, endpoint, output lines)."""
+    proc, url, endpoint, lines = launched
+    deadline = time.monotonic() + 60
+    while not any("era-teleop ready" in line for line in lines):
+        assert proc.poll() is None, "".join(lines)
+        assert time.monotonic() < deadline, "era-teleop did not come up:\n" + "".join(lines)
+        time.sleep(0.2)
+    return url, endpoint, lines
+
+
+@pytest.fixture(scope="module")
+def page(launched, request):
+    with chromium_page("about:blank") as page:  # Chromium starts while era-teleop does
+        url, _endpoint, _lines = request.getfixturevalue("teleop")
+        page.goto(url, wait_until="domcontentloaded", timeout=60_000)
         page.wait_for_selector("text=Telemetry live", timeout=60_000)
         yield page
 
@@ -116,7 +125,7 @@ def test_moving_a_slider_sends_tc_joints_and_the_arm_follows(page, teleop):
 def set_vector2(page, label: str, values) -> None:
     inputs = page.locator(".mantine-NumberInput-input")
     first = page.locator("label", has_text=label).first.get_attribute("for")
-    ids = [inputs.nth(i).get_attribute("id") for i in range(inputs.count())]
+    ids = inputs.evaluate_all("(fields) => fields.map((f) => f.id)")  # one round trip to a busy page
     k = ids.index(first)
     for offset, value in enumerate(values):
         field = inputs.nth(k + offset)
