@@ -17,6 +17,9 @@ from tests.helpers import running_server
 pytestmark = [pytest.mark.process, pytest.mark.realtime]
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+#: The moving examples' sims run 3x real time: their moves settle in a third of the wall time; what
+#: they print of the link (its round trip, each answer after it) is wall time, as it was.
+SPEED = 3.0
 
 
 def run_example(name: str, *args: str, timeout: float = 240) -> str:
@@ -28,7 +31,7 @@ def run_example(name: str, *args: str, timeout: float = 240) -> str:
 
 
 def test_joint_move_sequence_waits_out_the_link():
-    with running_server(LinkSettings(0.3, 0.3), cameras=False) as (server, ep):
+    with running_server(LinkSettings(0.3, 0.3), cameras=False, speed=SPEED) as (server, ep):
         out = run_example("01_joint_moves.py", "--connect", ep)
         assert out.count("accepted after") == 3
         assert "round trip 0.6 s" in out and out.strip().endswith("done")
@@ -46,7 +49,7 @@ def test_frame_grabber_saves_decodable_jpegs(tmp_path):
 
 
 def test_tool_moves_go_down_a_line_back_and_turn_about_the_tip():
-    with running_server(LinkSettings(0.2, 0.2), cameras=False) as (_server, ep):
+    with running_server(LinkSettings(0.2, 0.2), cameras=False, speed=SPEED) as (_server, ep):
         out = run_example("04_tool_moves.py", "--connect", ep)
     assert out.count(": accepted:") == 4 and out.count("line of 0.0300 m") == 2, out
     moved_mm = float(out.split("tip moved ")[1].split(" mm")[0])
