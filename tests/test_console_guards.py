@@ -5,6 +5,7 @@ Zenoh on loopback, the console in real headless Chromium."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import threading
@@ -55,42 +56,44 @@ def test_a_line_lies_along_a_cut_within_the_tolerance_and_a_parallel_one_does_no
 def test_a_replay_says_replay_commands_nothing_and_the_page_pauses_and_seeks_it(tmp_path):
     require_chromium()
     path = tmp_path / "short.mcap"
-    with running_server(LinkSettings(0.1, 0.1), cameras=False) as (_server, ep), client_for(ep) as client:
-        client.wait_for(lambda c: c.state() is not None, timeout=30)
-        with recorder("record", "-o", str(path), "--connect", ep, "--duration", "6") as rec:
-            rec.wait_line("era-record: recording")
-            client.move_joints([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
-            rec.proc.wait(timeout=60)
-    replay_ep = f"tcp/127.0.0.1:{free_port()}"
-    with (
-        recorder("replay", str(path), "--listen", replay_ep, "--loop") as replay,
-        client_for(replay_ep, prefix="replay") as wire,
-    ):
-        replay.wait_line("era-replay: playing")
-        # On the wire: speed and seek through the SDK; a bad value is logged and changes nothing.
-        status = eventually(lambda: _status(wire), 10, "a replay status")
-        assert status["speed"] == 1 and status["file"] == str(path)
-        wire.set_replay_speed(2)
-        eventually(lambda: wire.replay_status()["speed"] == 2, 10, "speed 2")
-        wire.set_replay_speed(-1)
-        replay.wait_line("ignored speed on replay/replay/control: speed must be a number within 0..1000")
-        assert wire.replay_status()["speed"] == 2
-        wire.wait_for(lambda c: c.state() is not None and c.state()["original_stamp"] - _first_stamp(path) > 3, 20)
-        seq_before, stamp_before = wire.state()["seq"], wire.state()["stamp"]
-        wire.seek_replay(0.5)
-        eventually(lambda: wire.replay_status()["position_s"] < 2.0, 10, "the playhead back near 0.5 s")
-        # After a seek backwards seq goes back, stamps go on (shifted to the replay's clock): the
-        # client takes the samples by arrival, so it shows them (nothing dropped as old).
-        wire.wait_for(lambda c: c.state()["seq"] < seq_before, 10)
-        assert wire.state()["stamp"] > stamp_before
-        wire.seek_replay(99.0)
-        replay.wait_line("ignored seek on replay/replay/control: position_s must be a number within 0.000..")
+    with contextlib.ExitStack() as stack:  # holds the browser, started while the recording runs
+        with running_server(LinkSettings(0.1, 0.1), cameras=False) as (_server, ep), client_for(ep) as client:
+            client.wait_for(lambda c: c.state() is not None, timeout=30)
+            with recorder("record", "-o", str(path), "--connect", ep, "--duration", "6") as rec:
+                rec.wait_line("era-record: recording")
+                client.move_joints([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
+                page = stack.enter_context(chromium_page("about:blank", 1366, 768))
+                rec.proc.wait(timeout=60)
+        replay_ep = f"tcp/127.0.0.1:{free_port()}"
+        with (
+            recorder("replay", str(path), "--listen", replay_ep, "--loop") as replay,
+            client_for(replay_ep, prefix="replay") as wire,
+        ):
+            replay.wait_line("era-replay: playing")
+            # On the wire: speed and seek through the SDK; a bad value is logged and changes nothing.
+            status = eventually(lambda: _status(wire), 10, "a replay status")
+            assert status["speed"] == 1 and status["file"] == str(path)
+            wire.set_replay_speed(2)
+            eventually(lambda: wire.replay_status()["speed"] == 2, 10, "speed 2")
+            wire.set_replay_speed(-1)
+            replay.wait_line("ignored speed on replay/replay/control: speed must be a number within 0..1000")
+            assert wire.replay_status()["speed"] == 2
+            wire.wait_for(lambda c: c.state() is not None and c.state()["original_stamp"] - _first_stamp(path) > 3, 20)
+            seq_before, stamp_before = wire.state()["seq"], wire.state()["stamp"]
+            wire.seek_replay(0.5)
+            eventually(lambda: wire.replay_status()["position_s"] < 2.0, 10, "the playhead back near 0.5 s")
+            # After a seek backwards seq goes back, stamps go on (shifted to the replay's clock): the
+            # client takes the samples by arrival, so it shows them (nothing dropped as old).
+            wire.wait_for(lambda c: c.state()["seq"] < seq_before, 10)
+            assert wire.state()["stamp"] > stamp_before
+            wire.seek_replay(99.0)
+            replay.wait_line("ignored seek on replay/replay/control: position_s must be a number within 0.000..")
 
-        console_client = client_for(replay_ep, prefix="replay")
-        app = ConsoleApp(console_client, port=free_port())
-        try:
-            eventually(lambda: app.ctx.replay is not None, 20, "the console sees the replay")
-            with chromium_page(app.url, 1366, 768) as page:
+            console_client = client_for(replay_ep, prefix="replay")
+            app = ConsoleApp(console_client, port=free_port())
+            try:
+                eventually(lambda: app.ctx.replay is not None, 20, "the console sees the replay")
+                page.goto(app.url, wait_until="domcontentloaded", timeout=60_000)
                 banner = page.locator("#era-replay-banner")
                 banner.wait_for(timeout=60_000)
                 eventually(
@@ -135,9 +138,9 @@ def test_a_replay_says_replay_commands_nothing_and_the_page_pauses_and_seeks_it(
                 button(page, "Resume replay").click()
                 eventually(lambda: wire.replay_status()["state"] == "playing", 10, "resumed from the page")
                 eventually(lambda: wire.replay_status()["position_s"] > 0.5, 10, "playing on")
-        finally:
-            app.close()
-            console_client.close()
+            finally:
+                app.close()
+                console_client.close()
 
 
 def _status(client: TeleopClient) -> dict | None:
