@@ -49,6 +49,22 @@ def run(*args: str, timeout_s: float = 90) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=timeout_s)
 
 
+def run_together(*commands: tuple[str, ...], timeout_s: float = 90) -> list[subprocess.CompletedProcess]:
+    """``run`` of each of ``commands``, all started at once (each one checks its start-up and exits)."""
+    procs = [
+        subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for args in commands
+    ]
+    try:
+        outputs = [proc.communicate(timeout=timeout_s) for proc in procs]
+        return [subprocess.CompletedProcess(p.args, p.returncode, *out) for p, out in zip(procs, outputs, strict=True)]
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=10)
+
+
 def assert_one_line_error(result: subprocess.CompletedProcess, prog: str, *says: str) -> str:
     """Exit code 2, one line on stderr starting ``prog:`` and containing each of ``says``, no
     traceback, no Rust source path, and nothing on stdout (no URL, no "serving on"); the line."""
@@ -199,8 +215,9 @@ def test_zenoh_errors_at_open_become_advice_that_fits_them():
 @pytest.mark.parametrize("program", ["era-sim", "era-console"])
 def test_a_missing_or_malformed_zenoh_config_is_one_line_from_the_shell(program, config_files):
     args = ["-m", "sim_server", "--no-cameras"] if program == "era-sim" else ["-m", "console", "--port", "0"]
-    for name, problem in (("missing", "no such file"), ("truncated", "not valid JSON5: line 1, column 25")):
-        result = run(*args, "--zenoh-config", config_files[name])
+    cases = (("missing", "no such file"), ("truncated", "not valid JSON5: line 1, column 25"))
+    results = run_together(*((*args, "--zenoh-config", config_files[name]) for name, _problem in cases))
+    for (name, problem), result in zip(cases, results, strict=True):
         assert_one_line_error(result, program, f"--zenoh-config {config_files[name]}: {problem}")
 
 
@@ -211,6 +228,9 @@ def test_a_second_era_sim_or_era_teleop_on_a_busy_endpoint_says_so_first_and_onl
     advice = (f"{endpoint} is in use", f"--connect {endpoint}", "--listen")
     with listening_on(endpoint), port_held(8080):
         wait_for_port(int(endpoint.rsplit(":", 1)[1]))
-        assert_one_line_error(run("-m", "sim_server", "--listen", endpoint, "--no-cameras"), "era-sim", *advice)
-        teleop = run("-m", "era_teleop", "--listen", endpoint, "--no-cameras")
+        sim, teleop = run_together(
+            ("-m", "sim_server", "--listen", endpoint, "--no-cameras"),
+            ("-m", "era_teleop", "--listen", endpoint, "--no-cameras"),
+        )
+        assert_one_line_error(sim, "era-sim", *advice)
         assert_one_line_error(teleop, "era-teleop", *advice)
