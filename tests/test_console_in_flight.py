@@ -73,19 +73,14 @@ def sample_marker(app, panel, stop, samples: list, counts: list) -> None:
         time.sleep(0.05)
 
 
-def launch_console(endpoint: str, web_port: int) -> Program:
-    """``era-console`` on ``web_port``, started (wait for its ready line before use)."""
+def start_console(endpoint: str, web_port: int) -> Program:
     proc = subprocess.Popen(
         [sys.executable, "-m", "console", "--connect", endpoint, "--port", str(web_port)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )
-    return Program(proc, "era-console")
-
-
-def start_console(endpoint: str, web_port: int) -> Program:
-    program = launch_console(endpoint, web_port)
+    program = Program(proc, "era-console")
     program.wait_line("era-console ready", timeout_s=90)
     return program
 
@@ -99,10 +94,9 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
         client_for(endpoint) as console_client,
         client_for(endpoint) as mover,
     ):
-        # The sim, the era-console program of the second part, this console and Chromium all come up
-        # at once (a console before its sim waits for it: tests/test_faults.py).
-        web_port = free_port()
-        console = launch_console(endpoint, web_port)
+        # The sim, this console and Chromium come up at once (a console before its sim waits for it:
+        # tests/test_faults.py). The era-console program starts with the second part: idle, it
+        # would still take a tenth of a core from the page measured here.
         app = ConsoleApp(console_client, port=free_port())
         try:
             in_flight = app.panel(InFlightPanel)
@@ -169,7 +163,8 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
                 look(page, "era-in-flight-after")
 
                 # era-console as a program: killed, the page says so; started again, the page recovers.
-                console.wait_line("era-console ready", timeout_s=90)
+                web_port = free_port()
+                console = start_console(endpoint, web_port)
                 try:
                     page.goto(f"http://127.0.0.1:{web_port}", wait_until="domcontentloaded", timeout=60_000)
                     page.wait_for_selector("text=Telemetry live", timeout=90_000)
@@ -202,5 +197,4 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
                 finally:
                     console.kill()
         finally:
-            console.kill()
             app.close()
