@@ -94,11 +94,14 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
         client_for(endpoint) as console_client,
         client_for(endpoint) as mover,
     ):
-        sim.wait_line("sim server up", timeout_s=90)
+        # The sim, this console and Chromium come up at once (a console before its sim waits for it:
+        # tests/test_faults.py). The era-console program starts with the second part: idle, it
+        # would still take a tenth of a core from the page measured here.
         app = ConsoleApp(console_client, port=free_port())
         try:
             in_flight = app.panel(InFlightPanel)
             with chromium_page(app.url, 1366, 768) as page:
+                sim.wait_line("sim server up", timeout_s=90)
                 page.wait_for_selector("text=Telemetry live", timeout=90_000)
                 mover.wait_for(lambda c: c.state() is not None, timeout=30)
                 for client in (console_client, mover):  # the delays, known to both
