@@ -645,8 +645,8 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
         def flood():
             while not stop.is_set():
                 for kind, payload, meta in HOSTILE:
+                    sent[f"era/tm/{kind}"] += 1  # counted before it goes: the client may count it first
                     hostile.put(kind, payload, attachment=meta)
-                    sent[f"era/tm/{kind}"] += 1
                 stop.wait(0.2)
 
         flooder = threading.Thread(target=flood, daemon=True)
@@ -681,7 +681,8 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
             wait_until(lambda: app.rejected_log.content.count("era-rejected-key") == len(HOSTILE_KEYS), 5, "lines")
             assert app.rejected_log.visible and "Telemetry rejected" in app.rejected_log.content
             counts = console_client.bad_samples()
-            assert all(2 <= counts[key].count <= sent[key] for key in HOSTILE_KEYS), (counts, sent)
+            off = {key: (counts[key].count, sent[key]) for key in HOSTILE_KEYS if not 2 <= counts[key].count <= sent[key]}
+            assert not off, f"(counted, sent) out of 2..sent: {off}"
             for key in HOSTILE_KEYS:
                 assert f"{key}: " in app.rejected_log.content
         finally:
