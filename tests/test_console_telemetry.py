@@ -681,7 +681,7 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
             wait_until(lambda: app.rejected_log.content.count("era-rejected-key") == len(HOSTILE_KEYS), 5, "lines")
             assert app.rejected_log.visible and "Telemetry rejected" in app.rejected_log.content
             counts = console_client.bad_samples()
-            off = {key: (counts[key].count, sent[key]) for key in HOSTILE_KEYS if not 2 <= counts[key].count <= sent[key]}
+            off = {k: (counts[k].count, sent[k]) for k in HOSTILE_KEYS if not 2 <= counts[k].count <= sent[k]}
             assert not off, f"(counted, sent) out of 2..sent: {off}"
             for key in HOSTILE_KEYS:
                 assert f"{key}: " in app.rejected_log.content
