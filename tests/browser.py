@@ -95,3 +95,11 @@ def show_tab(page, name: str) -> None:
     tab = page.get_by_role("tab", name=name)
     selected = page.get_by_role("tab", name=name, selected=True)
     until_it_takes(lambda: tab.click(force=True), lambda: selected.count() > 0, f"the {name} tab shown")
+
+
+def wait_enabled(page, name: str, timeout_ms: int = 60_000) -> None:
+    """Wait until a button whose text holds ``name`` is enabled in the page (its state reached the DOM)."""
+    page.wait_for_function(
+        f"() => [...document.querySelectorAll('button')].some(b => b.textContent.includes({name!r}) && !b.disabled)",
+        timeout=timeout_ms,
+    )

@@ -16,7 +16,7 @@ import pytest
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB
 from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
-from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider, until_it_takes
+from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider, until_it_takes, wait_enabled
 from tests.helpers import client_for, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.process, pytest.mark.realtime]
@@ -272,13 +272,6 @@ def test_stop_holds_the_arm(page, teleop):
         time.sleep(1.5)
         np.testing.assert_allclose(watcher.state()["target"], hold)
         np.testing.assert_allclose(watcher.state()["position"], hold, atol=2e-4)
-
-
-def wait_enabled(page, name: str) -> None:
-    page.wait_for_function(
-        f"() => [...document.querySelectorAll('button')].some(b => b.textContent.includes({name!r}) && !b.disabled)",
-        timeout=60_000,
-    )
 
 
 def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(page, teleop):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from console.app import ConsoleApp
-from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes
+from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes, wait_enabled
 from tests.helpers import client_for, eventually, free_port
 from tests.test_console_holds import server_above_the_line
 from tests.test_cut_holds import LINE_UV
@@ -50,6 +50,7 @@ def test_a_procedure_built_with_the_buttons_runs_and_its_holds_are_answered_from
                 assert [s["kind"] for s in loaded["steps"]] == ["wait", "cut"]
                 assert [s["gated"] for s in loaded["steps"]] == [True, False]
                 page.wait_for_selector("text=Checked on the ground: 2 steps", timeout=20_000)
+                wait_enabled(page, "Start procedure")  # the load's state reached the page
                 press("Start procedure", lambda: (other.procedure() or {}).get("state") == "held")
                 gate = other.procedure()["hold"]
                 assert gate["reason"] == "gate"

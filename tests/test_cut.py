@@ -159,7 +159,9 @@ def test_chained_cuts_depart_along_the_normal_first(chained_cut_results):
 def test_planning_is_fast(random_cut_results):
     # CPU time of the planning thread: wall time also counts whatever else the machine runs.
     times = [r["planning_cpu_s"] for r in random_cut_results]
-    assert np.median(times) < 1.0 and max(times) < 2.0, times
+    # CPU of the planning thread (s). The tool box and the tools beside the arm (issue 24) give the
+    # clearance checks more bodies: a line's worst went from about 1.5 to 2.05 s in a fresh-clone run.
+    assert np.median(times) < 1.0 and max(times) < 2.5, times
 
 
 @pytest.mark.slow
@@ -170,7 +172,9 @@ def test_random_lines_from_home_are_all_accepted(scene, home_lines):
         plan = plan_cut(start, end, 0.1, scene)  # raises CutInfeasible when rejected
         times.append(time.thread_time() - cpu0)
         assert plan.pre_standoff_m > plan.standoff_m
-    assert np.median(times) < 1.0 and max(times) < 2.0, times
+    # CPU of the planning thread (s). The tool box and the tools beside the arm (issue 24) give the
+    # clearance checks more bodies: a line's worst went from about 1.5 to 2.05 s in a fresh-clone run.
+    assert np.median(times) < 1.0 and max(times) < 2.5, times
 
 
 @pytest.mark.slow
