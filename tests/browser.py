@@ -103,3 +103,14 @@ def wait_enabled(page, name: str, timeout_ms: int = 60_000) -> None:
         f"() => [...document.querySelectorAll('button')].some(b => b.textContent.includes({name!r}) && !b.disabled)",
         timeout=timeout_ms,
     )
+
+
+def click(page, name: str) -> None:
+    """Click the button ``name``. ``force``: skip Playwright's wait for a layout stable over two animation
+    frames (seconds on software WebGL); the click itself is a real one."""
+    page.get_by_role("button", name=name, exact=True).click(force=True)
+
+
+def click_until(page, name: str, done) -> None:
+    """Click the button ``name`` until ``done()``: again only while nothing took (a dropped click)."""
+    until_it_takes(lambda: click(page, name), done, f"what {name!r} does")

@@ -16,7 +16,17 @@ import pytest
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB
 from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
-from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab, slider, until_it_takes, wait_enabled
+from tests.browser import (
+    PANES_DRAWN,
+    chromium_page,
+    click,
+    click_until,
+    require_chromium,
+    show_tab,
+    slider,
+    until_it_takes,
+    wait_enabled,
+)
 from tests.helpers import client_for, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.process, pytest.mark.realtime]
@@ -234,17 +244,6 @@ def test_the_planned_line_is_drawn_over_the_camera_frames_with_their_own_pose(pa
             )
         finally:
             button.click(force=True)
-
-
-def click(page, name: str) -> None:
-    # force: skip Playwright's wait for a layout stable over two animation frames (seconds on
-    # software WebGL); the click itself is a real one.
-    page.get_by_role("button", name=name, exact=True).click(force=True)
-
-
-def click_until(page, name: str, done) -> None:
-    """Click the idempotent button ``name`` until ``done()``."""
-    until_it_takes(lambda: click(page, name), done, f"what {name!r} does")
 
 
 def test_stop_holds_the_arm(page, teleop):

@@ -15,7 +15,7 @@ from era_common.model import SceneModel
 from era_common.zenoh_session import ZenohOptions
 from sim_server.config import ServerConfig
 from sim_server.server import SimServer
-from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes
+from tests.browser import chromium_page, click_until, require_chromium, show_tab
 from tests.helpers import client_for, eventually, free_port
 from tests.test_cut_holds import HARD_POINT, LINE_UV
 
@@ -109,17 +109,14 @@ def test_a_hold_is_answered_by_its_holder_only_with_resume_then_abort_from_the_p
                 page.wait_for_selector("text=the cut is held: answer it with Resume cut or Abort cut", timeout=20_000)
                 assert page.get_by_role("button", name="Start autonomous cut", exact=True).is_disabled()
 
-                def press(name: str, done) -> None:
-                    button = page.get_by_role("button", name=name, exact=True)
-                    until_it_takes(lambda: button.click(force=True), done, f"what {name!r} does")
 
-                press("Resume cut", lambda: (other.task() or {}).get("state") == "cutting")
+                click_until(page, "Resume cut", lambda: (other.task() or {}).get("state") == "cutting")
                 resumed = [e for e in other.events() if e["code"] == "accepted"][-1]
                 assert f"hold {first['hold']} resumed" in resumed["message"], resumed
                 assert resumed["ref"]["operator"] == console_operator
                 second = eventually(lambda: held(other, first["hold"]), 60, "held again: the hard point climbs")
                 page.wait_for_selector(f".era-hold >> text=hold {second['hold']}", timeout=30_000)
-                press("Abort cut", lambda: (other.task() or {}).get("state") in ("retract", "aborted"))
+                click_until(page, "Abort cut", lambda: (other.task() or {}).get("state") in ("retract", "aborted"))
                 eventually(lambda: (other.task() or {}).get("state") == "aborted", 60, "aborted: retracted")
                 page.wait_for_selector(".era-hold", state="hidden", timeout=30_000)
                 assert not app.operate.resume_button.visible

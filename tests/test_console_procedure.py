@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from console.app import ConsoleApp
-from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes, wait_enabled
+from tests.browser import chromium_page, click_until, require_chromium, show_tab, wait_enabled
 from tests.helpers import client_for, eventually, free_port
 from tests.test_console_holds import server_above_the_line
 from tests.test_cut_holds import LINE_UV
@@ -33,30 +33,27 @@ def test_a_procedure_built_with_the_buttons_runs_and_its_holds_are_answered_from
             with chromium_page(app.url, 1366, 768) as page:
                 show_tab(page, "Procedure")
 
-                def press(name: str, done, what: str | None = None) -> None:
-                    button = page.get_by_role("button", name=name, exact=True)
-                    until_it_takes(lambda: button.click(force=True), done, what or f"what {name!r} does")
 
-                press("Add wait", lambda: len(app.procedure.steps) == 1)
-                press("Add cut: the Operate tab's line", lambda: len(app.procedure.steps) == 2)
+                click_until(page, "Add wait", lambda: len(app.procedure.steps) == 1)
+                click_until(page, "Add cut: the Operate tab's line", lambda: len(app.procedure.steps) == 2)
                 app.procedure.autonomy.value = "anomaly"
                 page.wait_for_selector("text=cut 0.350 m at 0.1 m/s", timeout=20_000)
                 # The whole procedure on the ghost first (nothing sent): the wait, then the cut's phases.
-                press("Preview on the ghost", lambda: app.ctx.previewing)
+                click_until(page, "Preview on the ghost", lambda: app.ctx.previewing)
                 page.wait_for_selector("text=step 1: plunge", timeout=30_000)
                 assert other.procedure()["state"] == "none"
-                press("Check and upload", lambda: (other.procedure() or {}).get("state") == "loaded")
+                click_until(page, "Check and upload", lambda: (other.procedure() or {}).get("state") == "loaded")
                 loaded = other.procedure()
                 assert [s["kind"] for s in loaded["steps"]] == ["wait", "cut"]
                 assert [s["gated"] for s in loaded["steps"]] == [True, False]
                 page.wait_for_selector("text=Checked on the ground: 2 steps", timeout=20_000)
                 wait_enabled(page, "Start procedure")  # the load's state reached the page
-                press("Start procedure", lambda: (other.procedure() or {}).get("state") == "held")
+                click_until(page, "Start procedure", lambda: (other.procedure() or {}).get("state") == "held")
                 gate = other.procedure()["hold"]
                 assert gate["reason"] == "gate"
                 page.wait_for_selector(f".era-procedure-hold >> text=hold {gate['hold']} · gate", timeout=30_000)
                 page.wait_for_selector("#era-waiting >> text=The arm waits for the ground: procedure", timeout=30_000)
-                press("Go", lambda: (other.procedure() or {}).get("state") == "running")
+                click_until(page, "Go", lambda: (other.procedure() or {}).get("state") == "running")
                 eventually(
                     lambda: (other.procedure() or {}).get("state") == "held"
                     and other.procedure()["hold"]["reason"] == "force_high",
@@ -66,7 +63,7 @@ def test_a_procedure_built_with_the_buttons_runs_and_its_holds_are_answered_from
                 hard = other.procedure()["hold"]
                 page.wait_for_selector(f".era-procedure-hold >> text=hold {hard['hold']} · force_high", timeout=30_000)
                 eventually(lambda: other.task()["phase"] == "held", 20, "at rest on the line")
-                press("Skip step", lambda: (other.procedure() or {}).get("state") != "held")
+                click_until(page, "Skip step", lambda: (other.procedure() or {}).get("state") != "held")
                 eventually(lambda: other.procedure()["state"] == "done", 60, "the procedure done")
                 assert [s["state"] for s in other.procedure()["steps"]] == ["done", "skipped"]
                 page.wait_for_selector("#era-waiting", state="detached", timeout=30_000)
