@@ -66,15 +66,25 @@ def group_for_workers(items: list[pytest.Item]) -> None:
     module stays whole on one worker (its module fixtures are made once). ``clock`` goes first: it
     is the longest, so it starts at once.
 
+    A clock-tier module marked ``beside_clock`` (``pytestmark``) is a group of its own instead, run
+    by the other worker before the computation: it drives no browser and bounds nothing on the
+    wall clock tighter than a loaded machine keeps (its sim may run slower than asked and the test
+    still holds), so it is the one load beside the clock group, as the computation is. It takes
+    its load off the clock group, which sets the run's length.
+
     Without xdist the marks do nothing and only the order changes (clock modules first)."""
-    clock = {item.module.__name__ for item in items if any(item.get_closest_marker(t) for t in CLOCK_TIERS)}
+    beside = {item.module.__name__ for item in items if item.get_closest_marker("beside_clock")}
+    clock = {item.module.__name__ for item in items if any(item.get_closest_marker(t) for t in CLOCK_TIERS)} - beside
 
     def group(item: pytest.Item) -> str:
         return "clock" if item.module.__name__ in clock else item.module.__name__
 
+    def order(item: pytest.Item) -> int:
+        return 0 if group(item) == "clock" else 1 if item.module.__name__ in beside else 2
+
     for item in items:
         item.add_marker(pytest.mark.xdist_group(group(item)))
-    items.sort(key=lambda item: group(item) != "clock")  # stable: the files' own order within
+    items.sort(key=order)  # stable: the files' own order within
 
 
 def pytest_configure(config) -> None:

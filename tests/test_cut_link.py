@@ -22,7 +22,7 @@ from era_common.model import Blanket
 from sim_server.cameras import CameraRig
 from tests.helpers import client_for, running_server, skip_unless
 
-pytestmark = [pytest.mark.process, pytest.mark.realtime]
+pytestmark = [pytest.mark.process, pytest.mark.realtime, pytest.mark.beside_clock]
 
 REPO = Path(__file__).resolve().parent.parent
 UP, DOWN = 0.2, 0.2

@@ -14,7 +14,7 @@ from era_common.cameras import CAMERA_NAMES
 from era_common.link_settings import LinkSettings
 from tests.helpers import running_server
 
-pytestmark = [pytest.mark.process, pytest.mark.realtime]
+pytestmark = [pytest.mark.process, pytest.mark.realtime, pytest.mark.beside_clock]
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 #: The moving examples' sims run 3x real time: their moves settle in a third of the wall time; what

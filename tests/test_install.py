@@ -11,10 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
-import shutil
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -23,16 +20,10 @@ import pytest
 from era_common.cameras import CAMERA_NAMES
 from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab
 from tests.helpers import Program, free_port
+from tests.wheel import outside_env
+from tests.wheel import wheel_venv as shared_wheel_venv
 
 pytestmark = [pytest.mark.process]
-
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def outside_env() -> dict[str, str]:
-    """This environment with nothing of the checkout on the path (no ``PYTHONPATH``, no venv)."""
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    return env | {"PYTHONUNBUFFERED": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
 
 
 def installed(venv: Path, name: str, *args: str, cwd: Path) -> Program:
@@ -57,28 +48,8 @@ def assert_clean_exit(program: Program) -> None:
 
 @pytest.fixture(scope="module")
 def wheel_venv(tmp_path_factory) -> Path:
-    """A fresh venv (no system site-packages) with only the built wheel and its dependencies."""
     require_chromium()
-    base = tmp_path_factory.mktemp("install")
-    # Build from a copy of the tracked files: setuptools builds in the source tree (build/), and the
-    # wheel must hold what a clean clone holds, not what lies around in this checkout.
-    source, dist = base / "source", base / "dist"
-    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
-    for name in filter(None, tracked.decode().split("\0")):
-        if (ROOT / name).is_file():  # (a file deleted but not yet committed is skipped)
-            (source / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(ROOT / name, source / name)
-    venv = base / "venv"
-    making_venv = subprocess.Popen([sys.executable, "-m", "venv", str(venv)])  # while the wheel builds
-    subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(source)],
-        check=True,
-        capture_output=True,
-    )
-    (wheel,) = dist.glob("era_teleop-*.whl")
-    assert making_venv.wait(timeout=300) == 0, "python -m venv failed"
-    subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", str(wheel)], check=True)
-    return venv
+    return shared_wheel_venv(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
@@ -97,36 +68,6 @@ def new_tab(browser, url: str) -> Iterator:
         yield page
     finally:
         page.close()
-
-
-def test_the_wheel_ships_the_model_and_only_its_dependencies(wheel_venv, tmp_path):
-    probe = "\n".join(
-        [
-            "import importlib.util, json",
-            "from era_common.assets import ASSETS_DIR",
-            "from era_common.model import SceneModel",
-            "from era_client import TeleopClient",  # the SDK and the launcher ship as packages of their own
-            "import era_teleop.launcher",
-            "meshes = sorted(p.name for p in (ASSETS_DIR / 'meshes').iterdir())",
-            "has_pytest = importlib.util.find_spec('pytest') is not None",
-            "nbody = SceneModel().model.nbody",
-            "print(json.dumps({'assets': str(ASSETS_DIR), 'meshes': meshes, 'nbody': nbody, 'pytest': has_pytest}))",
-        ]
-    )
-    out = subprocess.run(
-        [str(wheel_venv / "bin" / "python"), "-c", probe],
-        cwd=tmp_path,
-        env=outside_env(),
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    found = json.loads(out.stdout)
-    assert Path(found["assets"]).is_relative_to(wheel_venv), found  # inside the installed package
-    assert not Path(found["assets"]).is_relative_to(ROOT)
-    assert "link1.stl" in found["meshes"] and "cutter.stl" in found["meshes"]
-    assert found["nbody"] > 8
-    assert not found["pytest"], "the test extra leaked into a plain install"
 
 
 @pytest.mark.browser

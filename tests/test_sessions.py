@@ -34,7 +34,7 @@ from era_common.zenoh_session import (
 from tests.helpers import START_TIMEOUT_S, Program, free_port, start_sim_process, wait_for_port
 
 #: What no message for a user may carry: where in Zenoh's Rust source the error was raised.
-pytestmark = [pytest.mark.process, pytest.mark.realtime]
+pytestmark = [pytest.mark.process, pytest.mark.realtime, pytest.mark.beside_clock]
 
 RUST_SOURCE = ".rs:"
 

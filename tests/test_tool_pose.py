@@ -26,6 +26,9 @@ from sim_server.arm import ArmSimulation
 from sim_server.tool_pose import ToolLineMotion, ToolPoseMoves
 from tests.helpers import client_for, running_server
 
+#: Its wire tests wait on the clock, but bound no time a loaded machine misses: beside the clock group.
+pytestmark = [pytest.mark.beside_clock]
+
 #: A working pose clear of the spacecraft and of singularities (home, straight up, is singular).
 Q_WORK = np.array([0.2, 0.3, -0.5, 0.4, 0.2, 0.1])
 ONE_DEG = math.radians(1.0)

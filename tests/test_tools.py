@@ -32,6 +32,9 @@ from tests.helpers import client_for, running_server
 from tests.tool_cases import Q_WORK, lateral_deviation_m, q_at_slot, tip_line
 from tests.tool_cases import wrist_forces as step
 
+#: Its wire tests wait on the clock, but bound no time a loaded machine misses: beside the clock group.
+pytestmark = [pytest.mark.beside_clock]
+
 #: The wire tests run the physics faster than real time (the clock is not their subject), but no faster
 #: than a loaded machine keeps up with: the server applies commands between its catch-up runs of up to
 #: 0.25 s x speed of sim time, and a stop must land within a phase of a few seconds.
