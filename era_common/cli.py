@@ -15,6 +15,7 @@ import time
 #: A shutdown slower than this (s) logs where its time went (the target is 1 s from the signal).
 SLOW_SHUTDOWN_S = 0.5
 
+
 def freeze_heap_for_exit() -> None:
     """Call last in a program's ``main``, once everything is closed: the interpreter's final garbage
     collections, full passes over every object (a second and more on a loaded machine, most of a

@@ -17,6 +17,7 @@ import numpy as np
 
 from era_common.assets import SCENE_XML
 from era_common.cameras import CAMERAS, CameraSpec
+from era_common.flap_slots import FlapSlots
 from era_common.kinematics import JOINT_NAMES, forward_kinematics
 from era_common.tools import DEFAULT_TOOL, TOOL_NAMES, TOOLS
 
@@ -215,6 +216,8 @@ class SceneModel:
         self.tools = {t.name: self._tool_ids(t) for t in TOOLS}
         self.home_qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")][self.qpos_adr].copy()
         self.blanket = self._read_blanket()
+        #: The flap slots (``era_common.flap_slots``): where flaps the cuts free go in the model.
+        self.flap_slots = FlapSlots(m)
 
     def _tool_ids(self, tool) -> ToolIds:
         m = self.model

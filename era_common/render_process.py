@@ -12,8 +12,9 @@ same model, not a reload of a file; its ``cameras`` are the ones rendered), make
 * child -> parent, once: ``("ready", RenderInfo)`` (the GL it found, its ``RenderSettings`` and what
   they resolved to: ``era_common.wire.RenderInfo``), or ``("error", reason)`` when it cannot render
   (no GL) and ends;
-* parent -> child: a ``RenderRequest`` (the joint positions and, only when they changed, the cut
-  polylines and the markings);
+* parent -> child: a ``RenderRequest`` (the model's ``qpos`` and, only when they changed, the cut
+  polylines, the markings and the blanket's flaps: placed in the child's own model,
+  ``era_common.flap_slots``, their angles in ``qpos``);
 * child -> parent: ``("frames", [RenderedCamera, ...])`` followed by one ``send_bytes`` per camera,
   the JPEGs in the same order; or ``("failed", reason)`` when rendering raised, and it ends.
 
@@ -66,11 +67,14 @@ class RenderRequest:
     ``polylines``: the cuts to draw (world frame, m, on the blanket's mid-plane: drawn lifted to
     its outer face), or None to draw the same as last time. ``markings``: further lines to draw,
     each in its own colour (the predicted view's planned cut line), or None for the same as last time.
+    ``flaps``: the flaps formed (``era_common.flaps.Flap``, each in its slot ``id``; their angles are in
+    ``qpos``), or None for the same as last time.
     """
 
     qpos: np.ndarray
     polylines: list[np.ndarray] | None
     markings: tuple[Marking, ...] | None = None
+    flaps: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -174,6 +178,8 @@ class Renderer:
             self.polylines = request.polylines
         if request.markings is not None:
             self.markings = request.markings
+        if request.flaps is not None:
+            self.scene.flap_slots.show(self.model, self.scene.blanket, request.flaps)
         self.data.qpos[:] = request.qpos
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)

@@ -177,7 +177,12 @@ def _leg(checker: ClearanceChecker, limits, box, action: str, tool: str, q_start
         )
         checker.tool_in_hand = leaving
         retract = plan_line_move(
-            world_T_pre, insert.q_samples_rad[-1], RETRACT_SPEED_MPS, LINE_TURN_RADPS, v_limits, checker,
+            world_T_pre,
+            insert.q_samples_rad[-1],
+            RETRACT_SPEED_MPS,
+            LINE_TURN_RADPS,
+            v_limits,
+            checker,
             tool_length_m=0.0,
         )
     except ToolMoveInfeasible as exc:

@@ -21,7 +21,8 @@ millimetres off the cut line.
 The tools (``sim_server.tool_interface``, ``tools``): free bodies welded to the flange or to their slot
 of the tool box; a reset puts every one in its slot but the cutter, in hand. ``world_T_tool`` is the
 tip of the tool in hand (the flange with none). ``tool_misalign`` (``era-sim --tool-misalign``) moves
-the slots on the sim's own copy of the model, a model error the ground does not know.
+the slots on the sim's own copy of the model, a model error the ground does not know. The blanket's
+flaps (``sim_server.flaps``, ``flaps``) are placed in ``model`` as the cuts free them; a reset clears them.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from era_common.model import SceneModel
 from sim_server.blanket_features import BlanketFeature
 from sim_server.control import JointPid, PidGains, SetpointShaper
 from sim_server.cutting_force import DEFAULT_MATERIAL, BlanketMaterial, BlanketResistance
+from sim_server.flaps import BlanketFlaps
 from sim_server.tool_interface import ToolInterface, ToolMisalign
 from sim_server.wrench_feedforward import WrenchFeedforward
 
@@ -76,6 +78,8 @@ class ArmSimulation:
         self.data = mujoco.MjData(self.model)
         #: The tool interface: which tool is held, which stowed, their welds.
         self.tools = ToolInterface(self.scene, self.model, self.data)
+        #: The blanket's flaps (``sim_server.flaps``): formed from the cuts, placed in ``model``.
+        self.flaps = BlanketFlaps(self.scene, self.model, self.data)
         self.dt_s = float(self.model.opt.timestep)
         self.pid = JointPid(self.scene.torque_limit_nm, gains or PidGains())
         self.shaper = SetpointShaper(np.asarray(velocity_limit_radps, float), np.asarray(accel_limit_radps2, float))
@@ -101,6 +105,7 @@ class ArmSimulation:
         q = self.scene.home_qpos if q is None else np.asarray(q, dtype=float)
         self.scene.set_joint_positions(self.data, q + self.joint_offset_rad)
         self.tools.reset()
+        self.flaps.reset()
         mujoco.mj_forward(self.model, self.data)
         if self.resistance is not None:
             self.resistance.reset()  # mj_resetData zeroed xfrc_applied

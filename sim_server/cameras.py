@@ -93,8 +93,10 @@ class CameraRig:
         polylines: callable returning the cut polylines to draw (world frame), or None.
         on_failure: called from the feeder thread, with the reason, if rendering fails after a
             successful start (the rig has then stopped; the caller runs on without cameras).
-        cuts_version: callable returning a number that changes whenever ``polylines`` would
-            (``BlanketCuts.version``); required with ``polylines``.
+        cuts_version: callable returning a number that changes whenever ``polylines`` (or ``flaps``)
+            would (``BlanketCuts.version``); required with ``polylines``.
+        flaps: callable returning the flaps formed (``era_common.flaps.Flap``), placed in the renderer's
+            model with the cuts (their angles come with ``qpos``), or None.
         min_change_rad: the joint motion since the last render (rad, any joint) that makes a new one.
     """
 
@@ -113,6 +115,7 @@ class CameraRig:
         on_failure: Callable[[str], None] | None = None,
         cuts_version: Callable[[], int] | None = None,
         min_change_rad: float = DEFAULT_MIN_CHANGE_RAD,
+        flaps: Callable[[], tuple] | None = None,
     ):
         self.scene = scene
         self.on_frame = on_frame
@@ -124,6 +127,7 @@ class CameraRig:
         self.render_info: RenderInfo | None = None
         self.polylines = polylines
         self.cuts_version = cuts_version
+        self.flaps = flaps
         self.min_change_rad = float(min_change_rad)
         if polylines is not None and cuts_version is None:
             raise ValueError("CameraRig: polylines need cuts_version (a number that changes with them)")
@@ -249,9 +253,9 @@ class CameraRig:
         if self._wake is not None and not (self._thread is not None and self._thread.is_alive()):
             self._wake.close()
 
-    def _render(self, qpos: np.ndarray, polylines) -> list[tuple[RenderedCamera, bytes]]:
+    def _render(self, qpos: np.ndarray, polylines, flaps=None) -> list[tuple[RenderedCamera, bytes]]:
         t0 = time.perf_counter()
-        rendered = self._renderer.render(RenderRequest(qpos, polylines), RENDER_TIMEOUT_S)
+        rendered = self._renderer.render(RenderRequest(qpos, polylines, flaps=flaps), RENDER_TIMEOUT_S)
         cameras = [camera for camera, _jpeg in rendered]
         self.ipc_time_s += time.perf_counter() - t0 - sum(c.render_s + c.encode_s for c in cameras)
         self.frames_rendered += len(cameras)
@@ -272,7 +276,8 @@ class CameraRig:
                 if request is None or self._stop.is_set() or self._failed:
                     continue
                 qpos, stamp, sim_time, version, cuts_changed = request
-                rendered = self._render(qpos, self.polylines() if cuts_changed else None)
+                flaps = tuple(self.flaps()) if cuts_changed and self.flaps is not None else None
+                rendered = self._render(qpos, self.polylines() if cuts_changed else None, flaps)
                 frames = {camera.camera: (camera, jpeg) for camera, jpeg in rendered}
                 self._hand_on(frames, stamp, sim_time, unchanged=False)
                 with self._lock:

@@ -14,13 +14,15 @@ import numpy as np
 
 from era_common.cut import CutInfeasible, CutPlan, plan_cut
 from era_common.cut.force_band import ForceBandSettings
+from era_common.fold import FoldInfeasible, plan_fold
 from era_common.model import SceneModel
 from era_common.tool_change import ToolChangeInfeasible, plan_tool_change
-from era_common.tools import CUT, needs
+from era_common.tools import CUT, GRASP, needs, tool_spec
 from era_common.wire import (
     CutAbortCommand,
     CutResumeCommand,
     CutStartCommand,
+    FoldCommand,
     HeartbeatCommand,
     JointsCommand,
     ProcedureAbortCommand,
@@ -40,6 +42,7 @@ from sim_server.authority import CommandAuthority
 from sim_server.cut import CutTask
 from sim_server.cut_monitor import CutForceMonitor
 from sim_server.downlink import Downlink
+from sim_server.fold import FoldTask
 from sim_server.procedure import LOST_GROUND_S, ProcedureRunner
 from sim_server.task_slot import TaskSlot
 from sim_server.tool_change import ToolChangeTask
@@ -54,9 +57,16 @@ class PendingPlan:
     """A valid cut start, tool pose or tool change whose plan is being computed off the physics thread;
     ``q_from``: the setpoint it was planned from (a task must start from there)."""
 
-    cmd: CutStartCommand | ToolPoseCommand | ToolChangeCommand
+    cmd: CutStartCommand | ToolPoseCommand | ToolChangeCommand | FoldCommand
     future: Future
     q_from: np.ndarray | None = None
+
+
+def task_kind(task) -> str:
+    """``a cut``, ``a tool change`` or ``a fold``: what a reason calls the task running."""
+    if isinstance(task, ToolChangeTask):
+        return "a tool change"
+    return "a fold" if isinstance(task, FoldTask) else "a cut"
 
 
 class CommandDispatcher:
@@ -163,19 +173,23 @@ class CommandDispatcher:
         if self._supersede_pending(cmd):
             return "tc/cut abort accepted: the cut being planned was cancelled"
         if not self._tasks.running:
-            raise Rejected("no cut is running (nor a tool change)")
+            raise Rejected("no cut is running (nor a tool change, nor a fold)")
         self._tasks.task.abort()
         if isinstance(self._tasks.task, ToolChangeTask):
             return "tc/cut abort accepted: the tool change backs out and holds"
+        if isinstance(self._tasks.task, FoldTask):
+            return "tc/cut abort accepted: the fold lets go of the flap, backs out and holds"
         return "tc/cut abort accepted: retracting"
 
     def _check_no_task(self) -> None:
         """A task (a cut, a tool change) starts only when none runs and none is being planned."""
         task = self._tasks.task
         if self._tasks.running:
-            kind = "a tool change" if isinstance(task, ToolChangeTask) else "a cut"
+            kind = task_kind(task)
             raise Rejected(f"{kind} is already running (state {task.state}, {task.phase}); abort it first")
-        if self._pending is not None and isinstance(self._pending.cmd, (CutStartCommand, ToolChangeCommand)):
+        if self._pending is not None and isinstance(
+            self._pending.cmd, (CutStartCommand, ToolChangeCommand, FoldCommand)
+        ):
             raise Rejected(f"another task is being planned ({self._pending.cmd.label})")
 
     @execute.register
@@ -203,9 +217,46 @@ class CommandDispatcher:
         return None
 
     @execute.register
+    def _execute_fold(self, cmd: FoldCommand) -> str | None:
+        # Checked here (the tool, the flap, a task, the arm at rest), then planned off the physics thread
+        # (the edge's reach, the arc to the angle: era_common.fold), answered when the planning ends.
+        self._free(cmd)
+        sim = self._sim
+        missing = needs(GRASP, "the fold", sim.tools.in_hand)
+        if missing is not None:
+            raise Rejected(missing)
+        try:
+            flap = sim.flaps.flap(cmd.flap) if cmd.flap is not None else sim.flaps.matching(cmd.edge)
+        except ValueError as exc:
+            raise Rejected(str(exc)) from None
+        self._check_no_task()
+        moving = self._tool_moves.moving()
+        if moving is not None:
+            raise Rejected(f"a fold starts from rest and the arm is moving: {moving}; stop or wait first")
+        self._supersede_pending(cmd)  # a tool pose being checked
+        q_now = np.array(sim.q_target, dtype=float)
+        future = self._planner.submit(
+            plan_fold,
+            self._scene,
+            flap,
+            cmd.angle_deg,
+            sim.tools.in_hand,
+            q_now,
+            sim.shaper.velocity_limit_radps.copy(),
+            sim.shaper.accel_limit_radps2.copy(),
+            float(np.degrees(sim.flaps.angle_rad(flap.id))),
+        )
+        self._pending = PendingPlan(cmd, future, q_now)
+        return None
+
+    def new_fold_task(self, plan) -> FoldTask:
+        """The task of a planned fold (the tool in hand's tip tracked)."""
+        return FoldTask(plan, self._sim, self._sim.flaps, tool_spec(self._sim.tools.in_hand).length_m)
+
+    @execute.register
     def _execute_cut_resume(self, cmd: CutResumeCommand) -> str | None:
         self._free(cmd)
-        if not self._tasks.running or isinstance(self._tasks.task, ToolChangeTask):
+        if not self._tasks.running or isinstance(self._tasks.task, ToolChangeTask | FoldTask):
             raise Rejected(f"no cut is running: hold {cmd.hold} is not current")
         return f"tc/cut resume accepted: {self._tasks.task.resume(cmd.hold)}"
 
@@ -264,6 +315,8 @@ class CommandDispatcher:
             self._finish_tool_pose(pending)
         elif isinstance(pending.cmd, ToolChangeCommand):
             self._finish_tool_change(pending)
+        elif isinstance(pending.cmd, FoldCommand):
+            self._finish_fold(pending)
         else:
             self._finish_cut(pending)
 
@@ -291,6 +344,28 @@ class CommandDispatcher:
         self._tasks.start(task)
         legs = ", then ".join(f"{leg.action} the {leg.tool}" for leg in plan.legs)
         self._answers.accepted(cmd, f"{cmd.label} accepted: {legs}, {plan.duration_s:.0f} s planned")
+
+    def _finish_fold(self, pending: PendingPlan) -> None:
+        cmd = pending.cmd
+        try:
+            plan = pending.future.result()
+        except FoldInfeasible as exc:
+            self._answers.rejected_command(cmd, f"fold infeasible: {exc}")
+            return
+        except Exception as exc:  # a planner bug: rejected, the arm holds what it was doing
+            log.exception("%s: the fold planner failed", cmd.label)
+            self._answers.rejected_command(cmd, f"internal error in the fold planner ({type(exc).__name__})")
+            return
+        moved = float(np.max(np.abs(self._sim.q_target - pending.q_from)))
+        if self._tasks.running or moved > 1e-6 or self._tool_moves.moving() is not None:
+            self._answers.rejected_command(cmd, "the arm moved while the fold was planned; send it again")
+            return
+        task = self.new_fold_task(plan)
+        self._sim.start_motion(task)
+        self._tasks.start(task)
+        self._answers.accepted(
+            cmd, f"{cmd.label} accepted: flap {plan.flap.id} to {plan.angle_to_deg:g}°, {plan.duration_s:.0f} s planned"
+        )
 
     def _finish_tool_pose(self, pending: PendingPlan) -> None:
         cmd = pending.cmd

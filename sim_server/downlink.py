@@ -31,6 +31,7 @@ from sim_server.arm import ArmSimulation
 from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame
 from sim_server.cut import CutTask
+from sim_server.flaps import BlanketFlaps
 from sim_server.link import DelayQueue, LatencyLink
 from sim_server.tool_interface import ToolInterface
 from sim_server.wrist_sensor import WristSensor
@@ -38,6 +39,8 @@ from sim_server.wrist_sensor import WristSensor
 log = logging.getLogger("era.sim")
 
 EVENT_LOG_LEVELS = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
+#: ``P/tm/blanket`` is sent again (at the task rate, 10 Hz) once a flap has turned this far (deg).
+FLAP_ANGLE_STEP_DEG = 0.5
 ENCODINGS = {"application/json": zenoh.Encoding.APPLICATION_JSON, "image/jpeg": zenoh.Encoding.IMAGE_JPEG}
 
 
@@ -55,6 +58,7 @@ class Downlink:
         self._seq: dict[str, int] = {}
         self._lock = threading.Lock()
         self._published_cuts_version = -1
+        self._published_flaps: tuple = (None, ())
         self._published_tool_version = -1
 
     def _numbered(self, key: str, message: Telemetry) -> bytes:
@@ -104,10 +108,12 @@ class Downlink:
         """Send the task status (idle without a task)."""
         self.send(self.keys.task, TaskStatus.idle() if task is None else task.telemetry())
 
-    def blanket(self, cuts: BlanketCuts) -> None:
-        """Send the cuts in the blanket."""
+    def blanket(self, cuts: BlanketCuts, flaps: BlanketFlaps | None = None) -> None:
+        """Send the cuts in the blanket and the flaps they freed."""
         self._published_cuts_version = cuts.version
-        self.send(self.keys.blanket, BlanketState(cuts_world_m=cuts.to_json()))
+        states = [] if flaps is None else flaps.telemetry()
+        self._published_flaps = (None, ()) if flaps is None else (flaps.version, flaps.angles_deg())
+        self.send(self.keys.blanket, BlanketState(cuts_world_m=cuts.to_json(), flaps=states))
 
     def tool(self, tools: ToolInterface) -> None:
         """Send the tool in hand and the slots (``P/tm/tool``)."""
@@ -118,9 +124,18 @@ class Downlink:
         """Whether the tools changed (a capture, a stow, a reset, a refusal) since they were last sent."""
         return tools.version != self._published_tool_version
 
-    def blanket_changed(self, cuts: BlanketCuts) -> bool:
-        """Whether the blanket was cut further since it was last sent."""
-        return cuts.version != self._published_cuts_version
+    def blanket_changed(self, cuts: BlanketCuts, flaps: BlanketFlaps | None = None) -> bool:
+        """Whether the blanket was cut further, a flap formed or turned by ``FLAP_ANGLE_STEP_DEG`` since it
+        was last sent."""
+        if cuts.version != self._published_cuts_version:
+            return True
+        if flaps is None:
+            return False
+        version, angles = self._published_flaps
+        now = flaps.angles_deg()
+        return version != flaps.version or any(
+            abs(a - b) >= FLAP_ANGLE_STEP_DEG for a, b in zip(now, angles, strict=False)
+        )
 
     def camera_frame(self, frame: CameraFrame) -> None:
         """Queue one camera frame on the camera downlink (the camera rig's callback)."""

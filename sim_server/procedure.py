@@ -571,9 +571,7 @@ class ProcedureRunner:
         self._checked_from = self._checking_from
         steps = steps_of(cmd.steps_json, self._limits)
         self._load, self.name, self.autonomy, self.state = cmd, cmd.name, cmd.autonomy, "loaded"
-        self.runs = [
-            StepRun(step, gated(steps, cmd.autonomy, i), planned_s=planned[i]) for i, step in enumerate(steps)
-        ]
+        self.runs = [StepRun(step, gated(steps, cmd.autonomy, i), planned_s=planned[i]) for i, step in enumerate(steps)]
         gates = ", ".join(str(i) for i, run in enumerate(self.runs) if run.gated) or "none"
         summary = f"{len(steps)} steps, {sum(planned):.1f} s planned, gates before steps {gates}"
         self.message = f"procedure '{cmd.name}' loaded: {summary}"

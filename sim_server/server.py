@@ -212,7 +212,9 @@ class SimServer:
             m = self.config.tool_misalign
             log.warning(
                 "model error on purpose: the tool box's slots %.1f mm and %.2f° off (seed %d; unknown to the ground)",
-                m.offset_m * 1e3, np.degrees(m.angle_rad), m.seed,
+                m.offset_m * 1e3,
+                np.degrees(m.angle_rad),
+                m.seed,
             )
 
     def _start_cameras(self) -> None:
@@ -226,7 +228,8 @@ class SimServer:
             render=c.camera_render,
             polylines=self.cuts.polylines,
             on_failure=self._on_camera_failure,
-            cuts_version=lambda: self.cuts.version,
+            cuts_version=lambda: (self.cuts.version, self.sim.flaps.version),
+            flaps=lambda: self.sim.flaps.formed,
         )
         if rig.start():
             self._camera_rig = rig
@@ -340,7 +343,7 @@ class SimServer:
         stepped_s = 0.0  # sim time actually simulated (a dropped backlog is not)
         rtf_wall0, rtf_sim0 = wall0, 0.0
         self._tasks.publish()
-        self._downlink.blanket(self.cuts)
+        self._downlink.blanket(self.cuts, self.sim.flaps)
         self._downlink.tool(self.sim.tools)
         while not self._stop.is_set():
             if self._control.take_reset_request():
@@ -366,12 +369,13 @@ class SimServer:
                 if tick % task_every == 0:
                     if self._tasks.running:
                         self._tasks.publish()
-                    if self._downlink.blanket_changed(self.cuts):
-                        self._downlink.blanket(self.cuts)
+                    self._form_flaps()
+                    if self._downlink.blanket_changed(self.cuts, self.sim.flaps):
+                        self._downlink.blanket(self.cuts, self.sim.flaps)
                     if self._downlink.tool_changed(self.sim.tools):
                         self._downlink.tool(self.sim.tools)
                 if tick % idle_every == 0:
-                    self._downlink.blanket(self.cuts)
+                    self._downlink.blanket(self.cuts, self.sim.flaps)
                     self._downlink.tool(self.sim.tools)
                     if not self._tasks.running:
                         self._tasks.publish()
@@ -415,6 +419,17 @@ class SimServer:
         self._tasks.report()
         self._check_safety()
 
+    def _form_flaps(self) -> None:
+        """Flaps the cuts freed since the last look (once a cut has ended): placed, and each an event."""
+        for flap in self.sim.flaps.update(self.cuts):
+            (u0, v0), (u1, v1) = flap.edge
+            self.event(
+                "info",
+                "flap_formed",
+                f"flap {flap.id} cut free: {flap.length_m:.3f} x {flap.width_m:.3f} m, its free edge "
+                f"[[{u0:.3f}, {v0:.3f}], [{u1:.3f}, {v1:.3f}]] (blanket u, v)",
+            )
+
     def _check_safety(self) -> None:
         """Run the safety monitor (contacts, then the measured wrench); a stop fails the task and is an
         event, carrying the wrench measured on that tick when the sensor is on."""
@@ -441,9 +456,9 @@ class SimServer:
         self.event(
             "info",
             "reset",
-            f"simulation reset: arm home, every tool in its slot but the cutter, in hand, blanket uncut, "
+            f"simulation reset: arm home, every tool in its slot but the cutter, in hand, blanket uncut, no flaps, "
             f"{dropped} queued messages dropped",
         )
         self._tasks.publish()
-        self._downlink.blanket(self.cuts)
+        self._downlink.blanket(self.cuts, self.sim.flaps)
         self._downlink.tool(self.sim.tools)

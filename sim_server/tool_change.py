@@ -240,6 +240,10 @@ class ToolChangeTask:
             return
         start = world_T_now[:3, 3]
         self._motion = LineMotion(
-            start, start + height * world_T_pre[:3, 0], RETRACT_SPEED_MPS, world_T_now[:3, :3], self._q_hold,
+            start,
+            start + height * world_T_pre[:3, 0],
+            RETRACT_SPEED_MPS,
+            world_T_now[:3, :3],
+            self._q_hold,
             tool_length_m=0.0,
         )

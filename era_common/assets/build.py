@@ -72,6 +72,7 @@ def weld_solref(tool: ToolSpec) -> tuple[float, float]:
     ``WELD_MIN_TIMECONST_S``; critically damped."""
     return max(WELD_MIN_TIMECONST_S, math.sqrt(tool.mass_kg * CAPTURE_TOL_M / WELD_PULL_N)), 1.0
 
+
 #: Reflected motor rotor inertia per joint (kg m^2): a BLDC rotor of ~1e-4 kg m^2 behind a
 #: 100:1 harmonic drive. Not in the seed; needed for its PID gains to be stable at a 2 ms step.
 ARMATURE_KGM2 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
@@ -170,6 +171,9 @@ def cutter_mesh() -> trimesh.Trimesh:
 GRIPPER_JAW_LENGTH_M = 0.10
 GRIPPER_JAW_GAP_M = 0.02
 GRIPPER_JAW_THICKNESS_M = 0.01
+#: How far short of its tip the blanket tool's collision capsule ends (m): its jaws' last 15 mm are
+#: visual only, so a grasp 2.5 mm above the blanket keeps the capsule 17.5 mm off it (clearance 10 mm).
+GRIPPER_CAPSULE_SHORT_M = 0.015
 
 
 def gripper_mesh() -> trimesh.Trimesh:
@@ -298,7 +302,10 @@ def tool_body_lines(tool: ToolSpec, inertial: Inertial, world_T_mount: np.ndarra
             f'zaxis="0 1 0"/>',
         ]
     else:
-        axis = fmt([-0.03, 0, 0, tip[0] + 0.04, 0, 0])
+        # The capsule's end stops short of the tip: the blanket tool's jaws pinch a flap's edge a few
+        # millimetres above the blanket (``era_common.flap_slots``) with the capsule clear of it and the hull.
+        end = tip[0] + (GRIPPER_CAPSULE_SHORT_M + 0.05 if tool.name == "gripper" else 0.04)
+        axis = fmt([-0.03, 0, 0, end, 0, 0])
         lines.append(f'{inner}<geom class="collision" type="capsule" size="0.05" fromto="{axis}"/>')
     lines += [
         f'{inner}<site name="{tool.mount_site}" size="0.008" rgba="0.2 0.8 0.2 1"/>',

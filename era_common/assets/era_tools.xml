@@ -32,7 +32,7 @@
         <freejoint name="gripper_free"/>
         <inertial pos="-0.0979328032 1.73472348e-18 -4.33680869e-19" mass="0.8" fullinertia="0.00128476074 0.00478775674 0.00478444181 3.01625015e-20 -4.04451724e-20 -8.22613676e-21"/>
         <geom class="visual" mesh="gripper" material="tool"/>
-        <geom class="collision" type="capsule" size="0.05" fromto="-0.03 0 0 -0.26 0 0"/>
+        <geom class="collision" type="capsule" size="0.05" fromto="-0.03 0 0 -0.235 0 0"/>
         <site name="gripper_mount" size="0.008" rgba="0.2 0.8 0.2 1"/>
         <site name="gripper_tip" pos="-0.3 0 0" size="0.01"/>
     </body>

@@ -27,6 +27,9 @@
       <!-- Satellite geoms collide with the arm (contype 1 of the arm's collision class), not with each other. -->
       <geom contype="0" conaffinity="1" group="1" density="0"/>
     </default>
+    <default class="flap">
+      <geom type="box" contype="0" conaffinity="0" group="1" density="0"/>
+    </default>
   </default>
 
   <asset>
@@ -64,7 +67,53 @@
         <geom name="blanket" type="box" size="0.003 0.5 0.3" material="mli"/>
       </body>
     </body>
+    <!-- Flap slots (era_common/flap_slots.py): four flaps the blanket's cuts may free, each a body on a
+         hinge with a thin box, and a dark "opening" patch on the blanket's face where the flap was. Until
+         a flap forms a slot is a 0.2 mm speck inside the blanket; at formation the sim (and every renderer
+         of the scene) sets its hinge's pose and its boxes' sizes through the model's fields. Visual only
+         (no contacts); a joint equality ("lock") holds each hinge at its angle, a connect ("grasp") pins the blanket tool's
+         tip to the free edge. -->
+    <body name="flap0">
+      <joint name="flap0_hinge" type="hinge" axis="1 0 0" limited="false" damping="0.01"/>
+      <inertial pos="0 0.1 0" mass="0.045" diaginertia="8.4e-5 3.4e-4 4.2e-4"/>
+      <geom name="flap0" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.86 0.68 0.22 1"/>
+      <site name="flap0_edge" pos="-3.503 0 1" size="0.004" group="5"/>
+    </body>
+    <geom name="flap0_opening" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.16 0.15 0.14 1"/>
+    <body name="flap1">
+      <joint name="flap1_hinge" type="hinge" axis="1 0 0" limited="false" damping="0.01"/>
+      <inertial pos="0 0.1 0" mass="0.045" diaginertia="8.4e-5 3.4e-4 4.2e-4"/>
+      <geom name="flap1" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.86 0.68 0.22 1"/>
+      <site name="flap1_edge" pos="-3.503 0 1" size="0.004" group="5"/>
+    </body>
+    <geom name="flap1_opening" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.16 0.15 0.14 1"/>
+    <body name="flap2">
+      <joint name="flap2_hinge" type="hinge" axis="1 0 0" limited="false" damping="0.01"/>
+      <inertial pos="0 0.1 0" mass="0.045" diaginertia="8.4e-5 3.4e-4 4.2e-4"/>
+      <geom name="flap2" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.86 0.68 0.22 1"/>
+      <site name="flap2_edge" pos="-3.503 0 1" size="0.004" group="5"/>
+    </body>
+    <geom name="flap2_opening" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.16 0.15 0.14 1"/>
+    <body name="flap3">
+      <joint name="flap3_hinge" type="hinge" axis="1 0 0" limited="false" damping="0.01"/>
+      <inertial pos="0 0.1 0" mass="0.045" diaginertia="8.4e-5 3.4e-4 4.2e-4"/>
+      <geom name="flap3" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.86 0.68 0.22 1"/>
+      <site name="flap3_edge" pos="-3.503 0 1" size="0.004" group="5"/>
+    </body>
+    <geom name="flap3_opening" class="flap" size="0.0001 0.0001 0.0001" pos="-3.503 0 1" rgba="0.16 0.15 0.14 1"/>
   </worldbody>
+
+  <!-- The flaps' hinges held at their angle (polycoef[0], set at run time), and the blanket tool's grasp. -->
+  <equality>
+    <joint name="flap0_lock" joint1="flap0_hinge" polycoef="0 0 0 0 0"/>
+    <connect name="flap0_grasp" site1="gripper_tip" site2="flap0_edge" active="false" solref="0.02 1"/>
+    <joint name="flap1_lock" joint1="flap1_hinge" polycoef="0 0 0 0 0"/>
+    <connect name="flap1_grasp" site1="gripper_tip" site2="flap1_edge" active="false" solref="0.02 1"/>
+    <joint name="flap2_lock" joint1="flap2_hinge" polycoef="0 0 0 0 0"/>
+    <connect name="flap2_grasp" site1="gripper_tip" site2="flap2_edge" active="false" solref="0.02 1"/>
+    <joint name="flap3_lock" joint1="flap3_hinge" polycoef="0 0 0 0 0"/>
+    <connect name="flap3_grasp" site1="gripper_tip" site2="flap3_edge" active="false" solref="0.02 1"/>
+  </equality>
 
   <!-- The cut model is geometric: the blade passes through the blanket without contact forces. -->
   <contact>

@@ -29,6 +29,7 @@ from typing import Annotated, Any, ClassVar, Literal
 from era_common.wire.codec import Bounds, wire
 from era_common.wire.common import HoldId, Name
 from era_common.wire.telecommands import (
+    MAX_FOLD_DEG,
     TELECOMMANDS,
     UPLINK,
     CutStartCommand,
@@ -48,8 +49,6 @@ AUTONOMY_LEVELS: tuple[str, ...] = ("step", "contact", "anomaly")
 #: The step kinds, and those that touch the client or a tool (``autonomy`` ``contact`` gates them).
 STEP_KINDS = ("cut", "move", "wait", "tool_change", "fold")
 CONTACT_KINDS = frozenset({"cut", "tool_change", "fold"})
-#: Fold angles (deg): a flap folds back up to flat against the blanket beside it.
-MAX_FOLD_DEG = 180.0
 
 
 @dataclass(frozen=True)

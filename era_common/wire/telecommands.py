@@ -23,7 +23,7 @@ import numpy as np
 
 from era_common.kinematics import MAX_TIP_SPEED_MPS, N_JOINTS
 from era_common.tip_speed import MAX_SPEED_MPS, MIN_SPEED_MPS
-from era_common.wire.codec import Bounds, Message, wire, wire_fields
+from era_common.wire.codec import Bounds, Message, Noun, wire, wire_fields
 from era_common.wire.common import MAX_NAME_CHARS, UNIT_QUATERNION_TOL, HoldId, Name, QuaternionWxyz, Seq, Stamp
 from era_common.wire.validate import Invalid, UplinkReasons, check, check_value, shown
 
@@ -230,7 +230,8 @@ class ToolPoseCommand(TelecommandMessage):
     world_q_tool_wxyz: QuaternionWxyz = wire("wxyz", "blade tip orientation, world frame: unit quaternion, w first")
     path: ToolPath = wire(doc="joint: in joint space; line: the blade tip on a straight line, from rest")
     speed_mps: LineSpeed | None = wire(
-        "speed", f"line only, and required there: blade-tip speed (m/s, {MIN_SPEED_MPS:g}..{MAX_SPEED_MPS:g})",
+        "speed",
+        f"line only, and required there: blade-tip speed (m/s, {MIN_SPEED_MPS:g}..{MAX_SPEED_MPS:g})",
         required=False,
     )
     angular_speed_dps: AngularSpeed | None = wire(
@@ -239,7 +240,8 @@ class ToolPoseCommand(TelecommandMessage):
         required=False,
     )
     joints_rad: JointTargets | None = wire(
-        "joints", "joint path only: an IK solution of the pose the sender computed (6 rad, within the limits)",
+        "joints",
+        "joint path only: an IK solution of the pose the sender computed (6 rad, within the limits)",
         required=False,
     )
 
@@ -302,6 +304,45 @@ class ToolChangeCommand(TelecommandMessage):
     @classmethod
     def parse(cls, obj: dict, header: dict, limits: JointLimits) -> ToolChangeCommand:
         return cls(**header, tool=obj["tool"])
+
+
+#: Fold angles (deg): a flap folds back up to flat against the blanket beside it.
+MAX_FOLD_DEG = 180.0
+FoldAngle = Annotated[float, Bounds(minimum=0.0, maximum=MAX_FOLD_DEG)]
+BlanketPoint = Annotated[tuple[float, ...], Bounds(length=2)]
+
+
+@dataclass(frozen=True, kw_only=True)
+class FoldCommand(TelecommandMessage):
+    """``P/tc/fold``: with the blanket tool in hand, grasp a flap's free edge and fold it about its hinge to
+    ``angle_deg``, onboard (``era_common.fold``). The flap is named by its id (``P/tm/blanket`` flaps) or by
+    its free edge in blanket coordinates (so a procedure can name it before the cuts free it)."""
+
+    key: ClassVar[str] = "fold"
+
+    flap: Annotated[int, Bounds(minimum=0, maximum=2**31 - 1)] | None = wire(
+        doc="the flap's id (P/tm/blanket flaps[].id); or give edge", required=False
+    )
+    edge: Annotated[list[BlanketPoint], Bounds(length=2), Noun("ends")] | None = wire(
+        doc="the flap's free edge [[u, v], [u, v]] in blanket coordinates (m), within 10 mm; or give flap",
+        required=False,
+    )
+    angle_deg: FoldAngle = wire(doc=f"the angle to fold it to (deg, (0, {MAX_FOLD_DEG:g}]; 0 = lying in the blanket)")
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> FoldCommand:
+        flap, edge = obj.get("flap"), obj.get("edge")
+        if (flap is None) == (edge is None):
+            raise Rejected("a fold names its 'flap' (an id) or its free 'edge' [[u, v], [u, v]], one of them")
+        angle = float(obj["angle_deg"])
+        if not 0.0 < angle <= MAX_FOLD_DEG:
+            raise Rejected(f"'angle_deg' must be a number of degrees in (0, {MAX_FOLD_DEG:g}], got {fmt(angle)}")
+        return cls(
+            **header,
+            flap=None if flap is None else int(flap),
+            edge=None if edge is None else [(float(p[0]), float(p[1])) for p in edge],
+            angle_deg=angle,
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -381,6 +422,7 @@ TELECOMMANDS = TelecommandRegistry(
         ToolPoseCommand,
         HeartbeatCommand,
         ToolChangeCommand,
+        FoldCommand,
     ]
 )
 CUT_ACTIONS = TELECOMMANDS.actions("cut")

@@ -259,9 +259,32 @@ class ProcedureStatus(Telemetry):
         return cls(name=None, state="none", autonomy=None, step=None, steps=[], message="")
 
 
+Point2 = Annotated[tuple[float, ...], Bounds(length=2)]
+#: Flaps listed at most (the sim's slots are fewer: ``era_common.flap_slots.FLAP_SLOTS``).
+MAX_FLAPS = 16
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlapState(Message):
+    """A flap the cuts freed (``era_common.flaps``), in blanket coordinates (m, ``(u, v)`` from its centre)."""
+
+    id: Annotated[int, Bounds(minimum=0, maximum=MAX_FLAPS)] = wire(doc="its id (P/tc/fold flap), from 0")
+    outline: Annotated[list[Point2], Bounds(length=4), Noun("corners")] = wire(
+        doc="its corners [[u, v] x 4] (m): the hinge's two, then the free edge's"
+    )
+    hinge: Annotated[list[Point2], Bounds(length=2), Noun("ends")] = wire(
+        doc="the uncut side it folds about [[u, v], [u, v]] (m); a positive angle turns the free edge out "
+        "about the direction from the first to the second"
+    )
+    edge: Annotated[list[Point2], Bounds(length=2), Noun("ends")] = wire(
+        doc="its free edge [[u, v], [u, v]] (m): what P/tc/fold edge names", optional_on_read=True
+    )
+    angle_deg: float = wire(doc="its angle about the hinge (deg): 0 lying in the blanket, 180 flat on it beside")
+
+
 @dataclass(frozen=True, kw_only=True)
 class BlanketState(Telemetry):
-    """``P/tm/blanket``: every cut so far as polylines, world frame (m)."""
+    """``P/tm/blanket``: every cut so far as polylines, world frame (m), and the flaps they freed."""
 
     kind: ClassVar[str] = "blanket"
     max_bytes: ClassVar[int] = MAX_BLANKET_BYTES
@@ -269,6 +292,11 @@ class BlanketState(Telemetry):
     cuts_world_m: Annotated[
         list[Annotated[list[Vector3], Noun("points")]], Bounds(max_items=MAX_CUTS), Noun("polylines")
     ] = wire("cuts", f"polylines [[[x, y, z], …], …]; at most {MAX_CUT_POINTS} points in all")
+    flaps: Annotated[list[FlapState], Bounds(max_items=MAX_FLAPS)] = wire(
+        doc="the flaps the cuts freed (three sides of a rectangle cut through), in blanket coordinates",
+        default=(),
+        optional_on_read=True,
+    )
 
     @staticmethod
     def wire_checks(obj: dict, path: str) -> str | None:
