@@ -81,6 +81,7 @@ class CommandDispatcher:
         wrist: the wrist sensor the cut's force monitor reads (None: no monitor).
         cut_monitor: the monitor's tuning (None: cuts are not monitored, nothing holds them).
         authority, lost_ground_s: the procedure's view of the ground (``ProcedureRunner``).
+        cuts: the blanket's cuts (``BlanketCuts``), for a procedure's fold steps.
 
     Hold ids (``Hold.hold``) come from one counter for the server's run: a reset does not restart
     it, so an answer to a hold from before a reset names no current hold.
@@ -97,6 +98,7 @@ class CommandDispatcher:
         cut_monitor: ForceBandSettings | None = None,
         authority: CommandAuthority | None = None,
         lost_ground_s: float = LOST_GROUND_S,
+        cuts=None,
     ):
         self._scene = scene
         self._sim = sim
@@ -110,7 +112,17 @@ class CommandDispatcher:
         self._hold_ids = itertools.count(1)
         #: The servicing procedure: while one runs, the commands that would move the arm are its.
         self.procedure = ProcedureRunner(
-            scene, sim, tasks, answers, downlink, self._hold_ids, self.new_cut_task, authority, lost_ground_s
+            scene,
+            sim,
+            tasks,
+            answers,
+            downlink,
+            self._hold_ids,
+            self.new_cut_task,
+            authority,
+            lost_ground_s,
+            new_fold_task=self.new_fold_task,
+            cuts=cuts,
         )
 
     def shutdown(self) -> None:

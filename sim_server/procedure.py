@@ -38,6 +38,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from era_common.cut import CutInfeasible, CutPlan, plan_cut
+from era_common.flaps import Flap, find_flaps
+from era_common.fold import FoldInfeasible, FoldPlan, plan_fold
 from era_common.model import SceneModel
 from era_common.tool_change import ToolChangeInfeasible, ToolChangePlan, plan_tool_change
 from era_common.tool_move import ToolMoveInfeasible
@@ -124,6 +126,8 @@ class ProcedureRunner:
         hold_ids: the server's one counter of hold ids (a cut's holds share it).
         new_cut_task: makes the ``CutTask`` of a cut step's plan (with the server's force monitor).
         authority: who holds command: a forced change holds the procedure until the new holder answers.
+        new_fold_task: makes the ``FoldTask`` of a fold step's plan.
+        cuts: the blanket's cuts (``BlanketCuts``): a fold step's flap may be freed by cuts made before the load.
         lost_ground_s: a running procedure holds when the holder's heartbeat (``P/tc/heartbeat``) has not
             come for this long (wall-clock s, measured onboard: the gap between arrivals, whatever the delay).
     """
@@ -139,10 +143,14 @@ class ProcedureRunner:
         new_cut_task: Callable[[CutPlan], CutTask],
         authority: CommandAuthority | None = None,
         lost_ground_s: float = LOST_GROUND_S,
+        new_fold_task: Callable[[FoldPlan], object] | None = None,
+        cuts=None,
     ):
         self._scene, self._sim, self._tasks = scene, sim, tasks
         self._answers, self._downlink, self._hold_ids = answers, downlink, hold_ids
         self._new_cut_task = new_cut_task
+        self._new_fold_task = new_fold_task
+        self._cuts = cuts  # the blanket's cuts (``BlanketCuts``): the flaps a fold step may find
         self._authority = authority if authority is not None else CommandAuthority()
         self.lost_ground_s = float(lost_ground_s)
         self._holder_seen: str | None = None  # the authority holder the procedure last answered to
@@ -203,6 +211,7 @@ class ProcedureRunner:
         if isinstance(cmd, CutResumeCommand | CutAbortCommand) and self._task is not None:
             hold = f"hold {self.hold.hold}" if self.hold is not None else "its hold"
             what = "tool change" if isinstance(self._task, ToolChangeTask) else "cut"
+            what = "fold" if self._task.telemetry().task == "fold" else what
             return f"the {what} is step {self.index} of procedure '{self.name}': answer {hold} with P/tc/procedure"
         if self.state == "running":
             return f"{where}: abort it, or move the arm while it is held"
@@ -415,9 +424,32 @@ class ProcedureRunner:
         elif step.kind == "tool_change":
             q_now = np.array(self._sim.q_target, dtype=float)
             future = self._planner.submit(self._plan_tool_change, step.fields["tool"], self._sim.tools.in_hand, q_now)
+        elif step.kind == "fold":
+            try:
+                flap = self._flap_now(cmd)
+            except ValueError as exc:
+                self._fail_step(str(exc))
+                return
+            flaps, shaper = self._sim.flaps, self._sim.shaper
+            future = self._planner.submit(
+                plan_fold,
+                self._scene,
+                flap,
+                cmd.angle_deg,
+                self._sim.tools.in_hand,
+                np.array(self._sim.q_target, dtype=float),
+                shaper.velocity_limit_radps.copy(),
+                shaper.accel_limit_radps2.copy(),
+                float(np.degrees(flaps.angle_rad(flap.id))),
+            )
         else:
             future = self._planner.submit(self._moves.plan, cmd, self._moves.snapshot())
         self._pending = ("step", None, future)
+
+    def _flap_now(self, cmd) -> Flap:
+        """The flap a fold step names, on the blanket now (ValueError: none)."""
+        flaps = self._sim.flaps
+        return flaps.flap(cmd.flap) if cmd.flap is not None else flaps.matching(cmd.edge)
 
     def _watch_step(self) -> None:
         run = self.runs[self.index]
@@ -485,6 +517,8 @@ class ProcedureRunner:
         the first step that fails."""
         q = np.array(now.goal_rad, dtype=float)
         planned = []
+        blanket = self._scene.blanket
+        cut_lines = [blanket.to_plane(line) for line in self._cuts_now()]  # the cuts so far and the steps'
         for index, step in enumerate(steps):
             label = step_label(index, step)
             at = _at_rest(now, q)
@@ -497,6 +531,7 @@ class ProcedureRunner:
                     plan = plan_cut(cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self._scene, q_current=q)
                     planned.append(plan.duration_s)
                     q = np.array(plan.q_standoff_end, dtype=float)
+                    cut_lines.append(np.array([blanket.to_plane(cmd.start_m), blanket.to_plane(cmd.end_m)]))
                 elif isinstance(cmd, JointsCommand):
                     self._moves.check_joint_path(at, cmd.position_rad)
                     planned.append(len(shaper_path(at, cmd.position_rad)) * PATH_SIM_STEP_S)
@@ -515,8 +550,23 @@ class ProcedureRunner:
                     plan = self._plan_tool_change(step.fields["tool"], in_hand, q)
                     planned.append(plan.duration_s)  # it ends where it began
                     in_hand = plan.tool_to
-                else:
-                    raise Rejected("folding needs a flap cut free and the blanket tool: not built on this servicer yet")
+                else:  # fold: the flap there is when the step comes (the cuts before it free it), as planned then
+                    flap, angle_deg = self._flap_at_step(cmd, cut_lines)
+                    shaper = self._sim.shaper
+                    plan = plan_fold(
+                        self._scene,
+                        flap,
+                        cmd.angle_deg,
+                        in_hand,
+                        q,
+                        shaper.velocity_limit_radps.copy(),
+                        shaper.accel_limit_radps2.copy(),
+                        angle_deg,
+                    )
+                    planned.append(plan.duration_s)
+                    q = np.array(plan.retract.q_samples_rad[-1], dtype=float)
+            except FoldInfeasible as exc:
+                raise Rejected(f"{label}: fold infeasible: {exc}") from None
             except CutInfeasible as exc:
                 raise Rejected(f"{label}: cut infeasible, {exc}") from None
             except ToolChangeInfeasible as exc:
@@ -524,6 +574,27 @@ class ProcedureRunner:
             except (Rejected, ToolMoveInfeasible) as exc:
                 raise Rejected(f"{label}: {exc}") from None
         return planned
+
+    def _cuts_now(self) -> list[np.ndarray]:
+        cuts = self._cuts
+        return [] if cuts is None else cuts.polylines()
+
+    def _flap_at_step(self, cmd, cut_lines: list) -> tuple[Flap, float]:
+        """The flap a fold step will find (one on the blanket now, or one the cuts before it free) and its
+        angle then (deg); ``Rejected`` when it names none."""
+        flaps = self._sim.flaps
+        try:
+            flap = self._flap_now(cmd)
+            return flap, float(np.degrees(flaps.angle_rad(flap.id)))
+        except ValueError as exc:
+            now = str(exc)
+        if cmd.flap is not None:
+            raise Rejected(f"{now}: a flap the procedure's cuts free is named by its free edge")
+        blanket = self._scene.blanket
+        for flap in find_flaps(cut_lines, blanket.size, first_id=len(flaps.formed)):
+            if flap.matches_edge(cmd.edge):
+                return flap, 0.0
+        raise Rejected(f"{now}, and the cuts before this step free no flap with that free edge")
 
     def _plan_tool_change(self, tool: str, in_hand: str | None, q) -> ToolChangePlan:
         shaper = self._sim.shaper
@@ -550,6 +621,9 @@ class ProcedureRunner:
             return
         except ToolChangeInfeasible as exc:
             self._fail_step(f"tool change infeasible: {exc}")
+            return
+        except FoldInfeasible as exc:
+            self._fail_step(f"fold infeasible: {exc}")
             return
         except Exception as exc:  # a planner bug: rejected, nothing moves
             log.exception("procedure: the check failed")
@@ -596,10 +670,15 @@ class ProcedureRunner:
         if self.state != "running" or run.state != "planning":
             return  # stopped or aborted while it was planned
         try:
-            if isinstance(plan, CutPlan | ToolChangePlan):
+            if isinstance(plan, CutPlan | ToolChangePlan | FoldPlan):
                 if isinstance(plan, ToolChangePlan) and plan.tool_from != self._sim.tools.in_hand:
                     raise Rejected("the tool in hand changed while the change was planned")
-                task = self._new_cut_task(plan) if isinstance(plan, CutPlan) else ToolChangeTask(plan, self._sim)
+                if isinstance(plan, CutPlan):
+                    task = self._new_cut_task(plan)
+                elif isinstance(plan, FoldPlan):
+                    task = self._new_fold_task(plan)
+                else:
+                    task = ToolChangeTask(plan, self._sim)
                 self._sim.start_motion(task)
                 self._tasks.start(task)
                 self._task = task

@@ -121,6 +121,7 @@ class SimServer:
             monitor,
             self.authority,
             self.config.lost_ground_s,
+            cuts=self.cuts,
         )
         self._uplink = CommandUplink(self.keys, self.link, self.scene, self.authority, self._dispatcher, answers)
         self._control = ControlPlane(

@@ -7,8 +7,9 @@ optionally ``"gate": true`` (hold before it until the ground says ``go``):
 * ``{"kind": "move", "position", "wxyz", "path", ...}``: a tool pose, fields as ``P/tc/tool_pose``;
   or ``{"kind": "move", "joints"}``: a joint move, as ``P/tc/joints`` (``position`` there);
 * ``{"kind": "wait"}``: a gate and nothing else;
-* ``{"kind": "tool_change", "tool"}`` and ``{"kind": "fold", "edge" | "flap", "angle_deg"}``: the
-  tools' and the blanket flaps' (checked onboard: a servicer without them rejects the procedure).
+* ``{"kind": "tool_change", "tool"}`` and ``{"kind": "fold", "edge" | "flap", "angle_deg"}`` (as
+  ``P/tc/fold``): the tools' and the blanket flaps'. A fold names a flap the procedure's own cuts free by
+  its free ``edge``: the load checks that the cuts before it free one with that edge.
 
 Each step is checked here as the command it stands for would be (its own field checks, the joint
 limits), so a step's reason reads as that command's, prefixed with the step (``steps[2]: 'speed' must
@@ -33,6 +34,7 @@ from era_common.wire.telecommands import (
     TELECOMMANDS,
     UPLINK,
     CutStartCommand,
+    FoldCommand,
     JointLimits,
     JointsCommand,
     Rejected,
@@ -54,7 +56,8 @@ CONTACT_KINDS = frozenset({"cut", "tool_change", "fold"})
 @dataclass(frozen=True)
 class Step:
     """One checked step: its ``kind``, whether the sender gated it, the command it stands for (``cut``:
-    ``CutStartCommand``; ``move``: ``ToolPoseCommand`` or ``JointsCommand``; None for the others) and its
+    ``CutStartCommand``; ``move``: ``ToolPoseCommand`` or ``JointsCommand``; ``fold``: ``FoldCommand``; None
+    for the others) and its
     raw fields (``tool_change``'s ``tool``, ``fold``'s edge and angle)."""
 
     kind: str
@@ -118,8 +121,9 @@ def parse_step(obj: Any, index: int, limits: JointLimits) -> Step:
         tool = fields.get("tool")
         if set(fields) != {"tool"} or not isinstance(tool, str) or not 0 < len(tool) <= 64 or not tool.isprintable():
             raise Rejected(f"{path}: a tool_change takes 'tool', a tool's name (1-64 printable characters)")
-    else:  # fold
+    else:  # fold: as P/tc/fold
         _check_fold(fields, path)
+        command = _command(FoldCommand, fields, path, limits)
     return Step(kind=kind, gate=gate, command=command, fields=fields)
 
 
