@@ -43,7 +43,7 @@ from era_common.fold import FoldInfeasible, FoldPlan, plan_fold
 from era_common.model import SceneModel
 from era_common.tool_change import ToolChangeInfeasible, ToolChangePlan, plan_tool_change
 from era_common.tool_move import ToolMoveInfeasible
-from era_common.tools import CUT, needs
+from era_common.tools import CUT, GRASP, needs
 from era_common.wire import (
     CutAbortCommand,
     CutResumeCommand,
@@ -551,6 +551,9 @@ class ProcedureRunner:
                     planned.append(plan.duration_s)  # it ends where it began
                     in_hand = plan.tool_to
                 else:  # fold: the flap there is when the step comes (the cuts before it free it), as planned then
+                    missing = needs(GRASP, "the fold", in_hand)
+                    if missing is not None:
+                        raise Rejected(missing)
                     flap, angle_deg = self._flap_at_step(cmd, cut_lines)
                     shaper = self._sim.shaper
                     plan = plan_fold(

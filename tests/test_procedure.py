@@ -64,7 +64,7 @@ def test_a_procedure_is_checked_whole_stops_at_its_gates_and_answers_only_its_cu
             for bad, reason in (
                 ([{"kind": "tool_change", "tool": "wrench"}], "step 0 (tool_change to wrench): tool change infeasible"),
                 ([{"kind": "tool_change", "tool": "gripper"}, cut], "step 1 (cut 0.100 m at 0.1 m/s): the cut needs"),
-                ([{"kind": "fold", "flap": 0, "angle_deg": 90}], "step 0 (fold to 90°): fold infeasible: the fold needs the gripper; in hand: cutter"),
+                ([{"kind": "fold", "flap": 0, "angle_deg": 90}], "step 0 (fold to 90°): the fold needs the gripper"),
             ):
                 rejected(alice, alice.load_procedure("bad", bad), reason)
             seq = alice.load_procedure("two moves", steps, autonomy="anomaly")
