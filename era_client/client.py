@@ -60,6 +60,7 @@ from era_common.wire import (
     CutResumeCommand,
     CutStartCommand,
     Event,
+    FoldCommand,
     HeartbeatCommand,
     JointsCommand,
     Keys,
@@ -735,6 +736,21 @@ class TeleopClient:
         Progress on ``P/tm/task`` (``task`` ``tool_change``; ``abort_cut`` backs it out), the result on
         ``P/tm/tool``."""
         return self._send(ToolChangeCommand, tool=tool)
+
+    def fold(self, angle_deg: float, flap: int | None = None, edge=None) -> int:
+        """Fold a flap back onboard (``P/tc/fold``) to ``angle_deg`` (deg, 0 = lying in the blanket), the blanket
+        tool in hand: name it by its id ``flap`` (``flaps()[i]["id"]``) or its free ``edge`` ``[[u, v], [u, v]]``
+        (blanket coordinates, m); the ``seq``. Progress on ``P/tm/task`` (``task`` ``fold``; ``abort_cut``
+        lets go and backs out), the flap's angle on ``P/tm/blanket`` (``flaps()``)."""
+        if (flap is None) == (edge is None):
+            raise ValueError("fold: give flap (an id) or edge ([[u, v], [u, v]]), one of them")
+        edge = None if edge is None else [[float(u), float(v)] for u, v in edge]
+        return self._send(FoldCommand, flap=flap, edge=edge, angle_deg=float(angle_deg))
+
+    def flaps(self) -> list[dict]:
+        """The flaps of the latest ``P/tm/blanket`` (``id``, ``outline``, ``hinge``, ``edge``, ``angle_deg``)."""
+        blanket = self.blanket()
+        return [] if blanket is None else list(blanket.get("flaps", []))
 
     def sent_commands(self, in_flight_only: bool = False) -> list[SentCommand]:
         """Commands sent by this client (oldest first); ``in_flight_only``: not yet answered."""
