@@ -370,9 +370,13 @@ class ConsoleScene:
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         arm_ids = set(self._poser.body_ids.tolist())
+        # The flap slots (era_common.flap_slots) are specks in the blanket until a flap forms: not drawn here.
+        slots = self.scene_model.flap_slots.slots
+        flap_ids, openings = {ids.body for ids in slots}, {ids.opening_geom for ids in slots}
         handles = {}
-        for body_id, geom_ids in visual_geoms_by_body(model).items():
-            if body_id in arm_ids:
+        for body_id, all_geom_ids in visual_geoms_by_body(model).items():
+            geom_ids = [g for g in all_geom_ids if g not in openings]
+            if body_id in arm_ids or body_id in flap_ids or not geom_ids:
                 continue
             name = self._body_name(body_id)
             if int(model.body_weldid[body_id]) != 0:
