@@ -9,9 +9,10 @@ each (``console/panels/``), in the order of ``ConsoleApp.PANELS``:
     * tabs: **Operate** (task state and phase, cut line, Start autonomous cut, Abort; the wrist
       force/torque sensor: ``WrenchPanel``), **Joints**
       (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
-      follows them at once: the predictive display), **Tool** (Cartesian jogs, keys and a handle that
-      move the ghost's blade tip in the tool camera's, the tool's, the blanket's or the world's
-      frame; a virtual fixture on the blanket; send as a joint move or a straight line), **Procedure**
+      follows them at once: the predictive display), **Tool** (the tool box and Change tool, with its
+      preview on the ghost: ``ToolsPanel``; Cartesian jogs, keys and a handle that move the ghost's
+      tool tip in the tool camera's, the tool's, the blanket's or the world's frame; a virtual fixture
+      on the blanket; send as a joint move or a straight line), **Procedure**
       (build, check, upload and supervise a servicing procedure: ``ProcedurePanel``), **Link**
       (editable delays, telemetry age, commands in flight, telemetry dropped as malformed),
       **Events** (and the flight recorder: ``console.record_panel``), **Authority**.
@@ -48,6 +49,7 @@ from console.panels.operate import OperatePanel
 from console.panels.procedure import ProcedurePanel
 from console.panels.replay import ReplayPanel
 from console.panels.tool import ToolPanel
+from console.panels.tools import ToolsPanel
 from console.panels.wrench import WrenchPanel
 from console.prediction import PREDICTED_NAME, PredictedView
 from console.scene import ConsoleScene
@@ -95,6 +97,7 @@ class ConsoleApp:
         OperatePanel,
         WrenchPanel,
         JointsPanel,
+        ToolsPanel,
         ToolPanel,
         ProcedurePanel,
         LinkPanel,
@@ -151,6 +154,7 @@ class ConsoleApp:
         self.operate: OperatePanel = self.panel(OperatePanel)
         self.joints: JointsPanel = self.panel(JointsPanel)
         self.tool: ToolPanel = self.panel(ToolPanel)
+        self.tools: ToolsPanel = self.panel(ToolsPanel)
         self.procedure: ProcedurePanel = self.panel(ProcedurePanel)
         self.wrench: WrenchPanel = self.panel(WrenchPanel)
         self.link: LinkPanel = self.panel(LinkPanel)

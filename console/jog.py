@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from era_common.cut.planning import blade_rotation
-from era_common.kinematics import forward_kinematics, solve_ik_near
+from era_common.kinematics import CUTTER_LENGTH_M, forward_kinematics, solve_ik_near
 from era_common.model import Blanket, SceneModel
 from era_common.rotations import axis_angle_matrix, rotation_angle, slerp_matrix
 
@@ -184,11 +184,18 @@ class Reach:
     at_limit: tuple[int, ...]
 
 
-def reach(world_T_from: np.ndarray, world_T_to: np.ndarray, q_from, partial: bool = True) -> Reach:
+def reach(
+    world_T_from: np.ndarray,
+    world_T_to: np.ndarray,
+    q_from,
+    partial: bool = True,
+    tool_length_m: float = CUTTER_LENGTH_M,
+) -> Reach:
     """Solve for ``world_T_to`` from the ghost at ``q_from`` (tip at ``world_T_from``), in steps of at
     most ``MAX_IK_STEP_M`` / ``MAX_IK_STEP_RAD`` along the straight line and the geodesic between
     them, each seeded from the last: the solution is continuous with the ghost, and a pose past the
-    reach stops it at the last reachable step (``partial``; else it stays at ``q_from``)."""
+    reach stops it at the last reachable step (``partial``; else it stays at ``q_from``). The poses are
+    the tip's of the tool in hand, ``tool_length_m`` beyond the flange (default the cutter's)."""
     distance_m = float(np.linalg.norm(world_T_to[:3, 3] - world_T_from[:3, 3]))
     angle_rad = rotation_angle(world_T_to[:3, :3], world_T_from[:3, :3])
     steps = max(1, math.ceil(distance_m / MAX_IK_STEP_M), math.ceil(angle_rad / MAX_IK_STEP_RAD))
@@ -198,10 +205,10 @@ def reach(world_T_from: np.ndarray, world_T_to: np.ndarray, q_from, partial: boo
         target = np.eye(4)
         target[:3, 3] = (1 - s) * world_T_from[:3, 3] + s * world_T_to[:3, 3]
         target[:3, :3] = slerp_matrix(world_T_from[:3, :3], world_T_to[:3, :3], s)
-        found = solve_ik_near(target, q)
+        found = solve_ik_near(target, q, tool_length_m=tool_length_m)
         if not found.reached:
             q = q if partial else np.asarray(q_from, dtype=float).copy()
-            at = forward_kinematics(q)
+            at = forward_kinematics(q, tool_length_m)
             short_m = float(np.linalg.norm(world_T_to[:3, 3] - at[:3, 3]))
             return Reach(q, False, short_m, rotation_angle(world_T_to[:3, :3], at[:3, :3]), found.at_limit)
         q = found.q_rad

@@ -9,7 +9,7 @@ process that runs the physics, which ``era-teleop`` shares with the console), wi
 anti-aliasing and JPEG quality once ``P/sim/info`` gives them (``render``: what the sim's renderer
 resolved them to, so both pictures compare whatever GL each side has; until then its own ``auto``).
 
-``PredictedView.update(q_rad, cuts_m, line_m)`` is cheap (a comparison and, when something changed
+``PredictedView.update(q_rad, cuts_m, line_m, tool_in_hand=...)`` is cheap (a comparison and, when something changed
 beyond ``min_change_rad`` / ``min_line_change_m``, a copy under a lock and a byte on a pipe); the
 view's thread renders the newest wanted state whenever the renderer is free (the latest request
 wins, nothing queues) and hands the JPEG to ``on_frame(meta, jpeg)``. While nothing changes it costs
@@ -43,6 +43,7 @@ from era_common.kinematics import as_joint_angles
 from era_common.model import SceneModel
 from era_common.render_client import RendererClient, RendererFailedError, RendererStoppingError, WakePipe
 from era_common.render_settings import RenderSettings
+from era_common.tools import DEFAULT_TOOL
 from era_common.wire import RenderInfo, SimInfo
 
 log = logging.getLogger("era.console.prediction")
@@ -78,6 +79,7 @@ class _Wanted:
     asked_s: float  # monotonic time of that update
     cuts_version: int
     line_version: int
+    tool_in_hand: str | None = DEFAULT_TOOL  # on the flange (None: none), the other tools in their slots
 
 
 def _as_points(points, what: str) -> np.ndarray:
@@ -210,15 +212,25 @@ class PredictedView:
         return self.ready
 
     def update(
-        self, q_rad, cuts_m=(), line_m=None, line_rgb: Sequence[int] | None = None, stamp: float | None = None
+        self,
+        q_rad,
+        cuts_m=(),
+        line_m=None,
+        line_rgb: Sequence[int] | None = None,
+        stamp: float | None = None,
+        tool_in_hand: str | None = DEFAULT_TOOL,
     ) -> bool:
         """Ask for the picture at joint angles ``q_rad`` (6, rad) with the cuts ``cuts_m`` (polylines,
         world frame, m, as ``P/tm/blanket`` gives them: on the blanket's mid-plane) and the planned line
         ``line_m`` (its points, world frame, m, on the mid-plane as the cut handles are; None: no line),
         drawn in ``line_rgb`` (0..255, as ``console.cut_gizmo``'s colours; default the view's).
         Cheap; True when it asked for a new picture (something changed beyond the thresholds), False
-        when the last one still shows it. ``stamp``: wall time to put in the picture's meta (default: now)."""
+        when the last one still shows it. ``stamp``: wall time to put in the picture's meta (default: now);
+        ``tool_in_hand``: the tool drawn on the flange (a name of ``era_common.tools``, None: none), the
+        others in their slots."""
         q = as_joint_angles(q_rad)
+        if tool_in_hand is not None and tool_in_hand not in self.scene_model.tools:
+            raise ValueError(f"unknown tool {tool_in_hand!r}; valid: {', '.join(self.scene_model.tools)} or None")
         line = None if line_m is None else _as_points(line_m, "line_m")
         rgb = self.line_rgb if line_rgb is None else _rgb(line_rgb)
         with self._lock:
@@ -231,6 +243,7 @@ class PredictedView:
                 self._cuts_given = cuts_m
             line_changed = last is None or self._line_moved(line, rgb, last)
             moved = last is None or float(np.max(np.abs(q - last.q_rad))) > self.min_change_rad
+            moved = moved or tool_in_hand != last.tool_in_hand
             if not (moved or cuts_changed or line_changed) or self._stop.is_set() or self.error is not None:
                 return False
             self._wanted = _Wanted(
@@ -242,6 +255,7 @@ class PredictedView:
                 time.monotonic(),
                 (0 if last is None else last.cuts_version) + (1 if cuts_changed else 0),
                 (0 if last is None else last.line_version) + (1 if line_changed else 0),
+                tool_in_hand,
             )
             wake = not self._pending
             self._pending = True
@@ -413,7 +427,7 @@ class PredictedView:
             renderer.end()
 
     def _render(self, wanted: _Wanted, send_cuts: bool, send_line: bool) -> None:
-        qpos = self.scene_model.qpos_for(wanted.q_rad)  # the cutter on the flange, the other tools stowed
+        qpos = self.scene_model.qpos_for(wanted.q_rad, wanted.tool_in_hand)  # the others in their slots
         markings = None
         if send_line:
             markings = ()

@@ -37,6 +37,8 @@ GHOST_ROOT = "/ghost"
 DH_ROOT = "/dh"
 CUTS_NODE = "/cuts"
 TOOL_PATH_NODE = "/tool_path"
+#: ``ConsoleScene.set_ghost_tool``'s "the tool in hand": the ghost carries what the arm carries.
+IN_HAND = object()
 COMMAND_MARKER_NODE = "/command_lands"  # where a command in flight will find the blade tip
 
 #: Line points farther than this from the world origin (m) are not drawn: the scene spans a few
@@ -312,6 +314,7 @@ class ConsoleScene:
         self._ghost_q = scene_model.home_qpos.copy()
         self._ghost_visible = True
         self._tool_in_hand: str | None = DEFAULT_TOOL  # as P/tm/tool says (the console's AlwaysInView)
+        self._ghost_tool: object = IN_HAND  # what a preview puts on the ghost's flange (set_ghost_tool)
         self._dh_visible = False
         self._cuts_handle: viser.LineSegmentsHandle | None = None
         self._tool_path_handle: viser.LineSegmentsHandle | None = None
@@ -442,8 +445,8 @@ class ConsoleScene:
 
     # ---------------------------------------------------------------- updates
 
-    def _pose_nodes(self, handles: dict, q: np.ndarray) -> None:
-        positions, quats = self._poser.body_poses(q, self._tool_in_hand)
+    def _pose_nodes(self, handles: dict, q: np.ndarray, tool_in_hand: str | None) -> None:
+        positions, quats = self._poser.body_poses(q, tool_in_hand)
         for name, position, wxyz in zip(self._poser.body_names, positions, quats, strict=True):
             if name in handles:
                 handles[name].position = position
@@ -459,7 +462,7 @@ class ConsoleScene:
         q = as_joint_angles(q)
         with self._lock, self.server.atomic():
             self._arm_q = q.copy()
-            self._pose_nodes(self.arm_handles, q)
+            self._pose_nodes(self.arm_handles, q, self._tool_in_hand)
             if self._dh_visible:
                 self._pose_dh_frames()
 
@@ -468,7 +471,7 @@ class ConsoleScene:
         q = as_joint_angles(q)
         with self._lock, self.server.atomic():
             self._ghost_q = q.copy()
-            self._pose_nodes(self.ghost_handles, q)
+            self._pose_nodes(self.ghost_handles, q, self.ghost_tool)
 
     def set_ghost_visible(self, visible: bool) -> None:
         """Show or hide the ghost arm (it keeps following ``set_ghost`` while hidden)."""
@@ -479,13 +482,28 @@ class ConsoleScene:
     def _show_ghost_bodies(self) -> None:
         """The ghost's links and the tool in hand only (a stowed tool has no ghost: it does not move)."""
         for name, handle in self.ghost_handles.items():
-            shown = self._ghost_visible and (name not in TOOL_NAMES or name == self._tool_in_hand)
+            shown = self._ghost_visible and (name not in TOOL_NAMES or name == self.ghost_tool)
             if handle.visible != shown:
                 handle.visible = shown
 
     @property
     def tool_in_hand(self) -> str | None:
         return self._tool_in_hand
+
+    @property
+    def ghost_tool(self) -> str | None:
+        """The tool the ghost carries: the tool in hand, unless a preview put another on it."""
+        return self._tool_in_hand if self._ghost_tool is IN_HAND else self._ghost_tool
+
+    def set_ghost_tool(self, tool) -> None:
+        """Draw ``tool`` (a tool's name, None: none) on the ghost's flange whatever the arm holds (a
+        preview of a tool change); ``IN_HAND``: the ghost carries the arm's tool in hand again."""
+        with self._lock, self.server.atomic():
+            if tool is self._ghost_tool or tool == self._ghost_tool:
+                return
+            self._ghost_tool = tool
+            self._pose_nodes(self.ghost_handles, self._ghost_q, self.ghost_tool)
+            self._show_ghost_bodies()
 
     def set_tool_in_hand(self, tool: str | None) -> None:
         """Draw ``tool`` (a tool's name, None: none) on the flange of the arm and its ghost, the others in
@@ -494,8 +512,8 @@ class ConsoleScene:
             if tool == self._tool_in_hand:
                 return
             self._tool_in_hand = tool
-            self._pose_nodes(self.arm_handles, self._arm_q)
-            self._pose_nodes(self.ghost_handles, self._ghost_q)
+            self._pose_nodes(self.arm_handles, self._arm_q, self._tool_in_hand)
+            self._pose_nodes(self.ghost_handles, self._ghost_q, self.ghost_tool)
             self._show_ghost_bodies()
 
     def set_dh_frames_visible(self, visible: bool) -> None:

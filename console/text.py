@@ -171,8 +171,6 @@ def hold_html(hold: Mapping, braking: bool) -> str:
     )
 
 
-
-
 def procedure_markdown(status: Mapping | None) -> str:
     """``P/tm/procedure`` as the Procedure tab shows it: name, state and autonomy, then each step with its
     state and its planned and actual times (s)."""
@@ -423,3 +421,56 @@ def wrench_markdown(body: Mapping | None, info) -> str:
         f"|τ| {t:.2f} N·m of {info.limit_torque_nm:g} (onboard limits) · {html.escape(str(body['frame']))}, "
         f"{info.rate_hz:g} Hz, noise σ {info.noise_force_n:g} N</div>"
     )
+
+
+def tool_option(name: str, label: str, capabilities: Sequence[str]) -> str:
+    """The Change tool dropdown's words for a tool: ``blanket tool (gripper): grasp``."""
+    return f"{label} ({name}): {', '.join(capabilities) or 'nothing'}"
+
+
+def tool_box_html(tool: Mapping | None, tools: Sequence[Mapping]) -> str:
+    """``P/tm/tool`` as the Change tool panel shows it: the tool in hand, each slot of the tool box and
+    what it holds, and the last capture's misalignment. ``tools``: ``{name, label, slot, mass_kg,
+    capabilities}`` of each tool (``P/sim/info`` ``tools``, the registry's labels)."""
+    if tool is None:
+        return "<div style='font-size:13px;padding:0 8px'><i>No tool telemetry yet (P/tm/tool).</i></div>"
+    by_name = {str(t["name"]): t for t in tools}
+
+    def what(name) -> str:
+        spec = by_name.get(str(name))
+        if spec is None:
+            return html.escape(str(name))
+        caps = ", ".join(spec["capabilities"]) or "nothing"
+        return f"<b>{html.escape(str(spec['label']))}</b> ({html.escape(str(name))}) · {html.escape(caps)}"
+
+    in_hand = tool.get("in_hand")
+    hand = what(in_hand) if in_hand is not None else "<i>none</i> (a change in progress, or the flange empty)"
+    rows = []
+    slots = tool.get("slots") if isinstance(tool.get("slots"), Mapping) else {}
+    for slot, held in slots.items():
+        owner = next((n for n, t in by_name.items() if t["slot"] == slot), None)
+        if held is not None:
+            cell = what(held)
+        elif owner is not None and owner == in_hand:
+            cell = f"<i>empty: the {html.escape(owner)} is in hand</i>"
+        else:
+            cell = "<i>empty</i>"
+        rows.append(f"<tr><td style='padding-right:8px'>{html.escape(str(slot))}</td><td>{cell}</td></tr>")
+    lines = [f"<div>In hand: {hand}</div>", f"<table style='font-size:13px'>{''.join(rows)}</table>"]
+    last = tool.get("misalignment")
+    if isinstance(last, Mapping):
+        verdict = "inside the envelope" if last.get("within") else "outside the envelope: refused"
+        lines.append(
+            f"<div style='color:#aaa'>Last {html.escape(str(last.get('action')))} of the "
+            f"{html.escape(str(last.get('tool')))}: {1e3 * float(last.get('position_m', 0.0)):.1f} mm, "
+            f"{float(last.get('angle_deg', 0.0)):.2f}°, {verdict}</div>"
+        )
+    return f"<div style='font-size:13px;padding:0 8px'>{''.join(lines)}</div>"
+
+
+def tool_change_markdown(task: Mapping | None) -> str:
+    """The last tool change as ``P/tm/task`` says it (``task`` ``tool_change``): state, phase, message and
+    the share of its planned time; "No tool change yet" while the last task was another."""
+    if task is None or task.get("task") != "tool_change":
+        return "*No tool change since the arm was heard from.*"
+    return task_markdown(task).replace("**Task:**", "**Tool change:**", 1)

@@ -28,6 +28,7 @@ World frame (= the arm base D-H frame 0), m, m/s, rad, s.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -109,6 +110,43 @@ class ToolChangePlan:
         """Planned time of the whole change (s)."""
         return sum(leg.duration_s for leg in self.legs) + self.return_s
 
+    def keyframes(self) -> list[tuple[float, str, np.ndarray, str | None]]:
+        """The plan's joint configurations in order, for a preview on the ground: each with the planned
+        time (s from the start) at which the arm reaches it, the phase that ends there (the onboard
+        task's names, ``P/tm/task`` ``phase``) and the tool on the flange on the way there (None: none).
+
+        Joint-space routes are timed in proportion to their joint distance (as ``CutPlan.keyframes``);
+        the lines by their checked samples, evenly in time (their ramps not shown); the align phase as
+        instant and each capture or release as its dwell, the arm still.
+        """
+        q0 = np.asarray(self.q_from, float)
+        frames: list[tuple[float, str, np.ndarray, str | None]] = [(0.0, "start", q0.copy(), self.tool_from)]
+        t, tool = 0.0, self.tool_from
+
+        def route(waypoints, duration_s: float, phase: str) -> None:
+            nonlocal t
+            steps = [float(np.abs(np.subtract(b, a)).max()) for a, b in itertools.pairwise(waypoints)]
+            for q, step in zip(waypoints[1:], steps, strict=True):
+                t += duration_s * step / max(sum(steps), 1e-12)
+                frames.append((t, phase, np.asarray(q, float).copy(), tool))
+
+        def line(move: LineMove, phase: str) -> None:
+            nonlocal t
+            samples = move.q_samples_rad
+            for k, q in enumerate(samples[1:], start=1):
+                frames.append((t + move.duration_s * k / (len(samples) - 1), phase, np.asarray(q, float).copy(), tool))
+            t += move.duration_s
+
+        for leg in self.legs:
+            route(leg.approach_waypoints, leg.approach_s, "approach")  # from where the last leg ended
+            line(leg.insert, "insert")
+            tool = None if leg.action == "stow" else leg.tool
+            t += DWELL_S
+            frames.append((t, "release" if leg.action == "stow" else "capture", frames[-1][2].copy(), tool))
+            line(leg.retract, "retract")
+        route(self.return_waypoints, self.return_s, "return")
+        return frames
+
 
 def world_T_pre_insert(slot: str, box: ToolBox = TOOL_BOX) -> np.ndarray:
     """The flange's pre-insert pose above ``slot`` (4x4, world): its frame raised ``INSERT_DEPTH_M`` along its axis."""
@@ -177,7 +215,12 @@ def _leg(checker: ClearanceChecker, limits, box, action: str, tool: str, q_start
         )
         checker.tool_in_hand = leaving
         retract = plan_line_move(
-            world_T_pre, insert.q_samples_rad[-1], RETRACT_SPEED_MPS, LINE_TURN_RADPS, v_limits, checker,
+            world_T_pre,
+            insert.q_samples_rad[-1],
+            RETRACT_SPEED_MPS,
+            LINE_TURN_RADPS,
+            v_limits,
+            checker,
             tool_length_m=0.0,
         )
     except ToolMoveInfeasible as exc:

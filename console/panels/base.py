@@ -25,6 +25,7 @@ from console.units import DEGREES, AngleUnit
 from console.workspace import WorkspaceCloud
 from era_client import TeleopClient
 from era_common.model import SceneModel
+from era_common.tools import tool_length_m
 from era_common.wire import AuthorityState, SimInfo
 
 REFRESH_HZ = 20.0  # scene updates (coalesced to the latest pose)
@@ -90,6 +91,12 @@ class ConsoleContext:
     @property
     def gui(self) -> viser.GuiApi:
         return self.server.gui
+
+    @property
+    def tool_length_m(self) -> float:
+        """``tool_length_m`` of the kinematics with the tool in hand (m): where the ghost's tip is, for
+        its inverse kinematics, the Tool tab's jogs and handle and what a ``tc/tool_pose`` names."""
+        return tool_length_m(self.tool_in_hand)
 
     def command_block(self) -> str | None:
         """Why no command may be sent from this console now (None: they may): every command control

@@ -202,7 +202,8 @@ class InFlightPanel(Panel):
         return tip + moved
 
     def _world_tip(self, q: np.ndarray) -> np.ndarray:
-        return self._world_R_base @ forward_kinematics(q)[:3, 3]  # (the base's offset cancels in a difference)
+        # The tip of the tool in hand (the base's offset cancels in a difference).
+        return self._world_R_base @ forward_kinematics(q, self.ctx.tool_length_m)[:3, 3]
 
     def _running_line(self) -> CutLine | None:
         """The line of the cut being run (the last ``tc/cut`` start this console sent), while its

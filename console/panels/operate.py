@@ -21,7 +21,8 @@ from console import text
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB, CutGizmo, Feasibility
 from console.panels.base import REFRESH_HZ, ConsoleContext, Panel, Snapshot, block_markdown, gate, set_content
 from console.plots import CutPlots
-from console.scene import MAX_DRAWN_DISTANCE_M
+from console.scene import IN_HAND, MAX_DRAWN_DISTANCE_M
+from era_common.tools import CUT, needs
 
 log = logging.getLogger("era.console")
 
@@ -107,7 +108,8 @@ class OperatePanel(Panel):
         return self.ctx.previewing
 
     def start_block(self) -> str | None:
-        """Why Start may not be sent now: the console's ``command_block``, else a task running."""
+        """Why Start may not be sent now: the console's ``command_block``, else a task running, else no
+        cutter in hand (``era_common.tools.needs``)."""
         reason = self.ctx.command_block()
         if reason is not None:
             return reason
@@ -115,8 +117,9 @@ class OperatePanel(Panel):
         if task is not None and task.get("state") == "held":
             return "the cut is held: answer it with Resume cut or Abort cut"
         if task is not None and str(task.get("state")) not in ENDED_STATES:
-            return f"a cut is running ({task.get('state')}): Abort is the way"
-        return None
+            what = "tool change" if task.get("task") == "tool_change" else "cut"
+            return f"a {what} is running ({task.get('state')}): Abort is the way"
+        return needs(CUT, "the cut", self.ctx.tool_in_hand)
 
     def line_cut_already(self) -> bool:
         """The planned line lies along a cut so far (``ALREADY_CUT_SHARE`` of it within
@@ -273,7 +276,7 @@ class OperatePanel(Panel):
         with the cuts so far and the planned line in its feasibility colour; renders only on change."""
         ctx, gizmo = self.ctx, self.gizmo
         line = [gizmo.point("start"), gizmo.point("end")]
-        ctx.prediction.update(ctx.scene.ghost_q, ctx.cuts_m, line, self._line_rgb())
+        ctx.prediction.update(ctx.scene.ghost_q, ctx.cuts_m, line, self._line_rgb(), tool_in_hand=ctx.scene.ghost_tool)
 
     # -- preview of the onboard plan on the ghost ----------------------------------------------
     def toggle_preview(self) -> None:
@@ -290,9 +293,10 @@ class OperatePanel(Panel):
         return self._preview is not None and self._preview.is_alive()
 
     def play_on_ghost(self, frames, speedup: float, status=None) -> bool:
-        """Play ``frames`` ((t s, phase, q rad) in time order: ``CutPlan.keyframes``) on the ghost at
-        ``speedup``, then put it back on the sliders; nothing is sent. ``status``: a markdown handle for
-        the progress (default the Operate preview's). False when a preview already plays.
+        """Play ``frames`` ((t s, phase, q rad) in time order: ``CutPlan.keyframes``; or (t s, phase, q rad,
+        tool) with the tool on the ghost's flange on the way to each: ``ToolChangePlan.keyframes``) on the
+        ghost at ``speedup``, then put it back on the sliders; nothing is sent. ``status``: a markdown handle
+        for the progress (default the Operate preview's). False when a preview already plays.
         (``ConsoleContext.play_on_ghost``: the Procedure tab previews a whole procedure through it.)"""
         if self.playing():
             return False
@@ -306,8 +310,8 @@ class OperatePanel(Panel):
         """Step the ghost along the keyframes (joint interpolation) at ``speedup``; then put it back on
         the sliders. Nothing is sent: Start sends the checked plan's line."""
         ctx = self.ctx
-        times = np.array([t for t, _phase, _q in frames])
-        qs = np.array([q for _t, _phase, q in frames])
+        times = np.array([frame[0] for frame in frames])
+        qs = np.array([frame[2] for frame in frames])
         self.preview_button.label = "Stop preview"
         was_visible = ctx.ghost_wanted
         ctx.previewing = True
@@ -320,12 +324,14 @@ class OperatePanel(Panel):
                 k = int(np.clip(np.searchsorted(times, t, side="right"), 1, len(times) - 1))
                 span = max(times[k] - times[k - 1], 1e-9)
                 q = qs[k - 1] + (qs[k] - qs[k - 1]) * float(np.clip((t - times[k - 1]) / span, 0.0, 1.0))
+                ctx.scene.set_ghost_tool(frames[k][3] if len(frames[k]) > 3 else IN_HAND)
                 ctx.scene.set_ghost(q)
                 ctx.scene.set_ghost_visible(True)
                 set_content(status, text.preview_markdown(frames[k][1], t, times[-1], speedup))
         finally:
             self.preview_button.label = "Preview cut"
             set_content(status, "")
+            ctx.scene.set_ghost_tool(IN_HAND)
             ctx.scene.set_ghost(ctx.ghost_q)
             ctx.scene.set_ghost_visible(was_visible)
             ctx.previewing = False  # last: whoever reads it false sees the ghost back on the sliders

@@ -1,7 +1,8 @@
 """The Procedure tab: build a servicing procedure, check it on the ground, upload it, and supervise it.
 
 * **Build**: steps added one at a time (the Operate tab's checked cut line, a move to the ghost's
-  joints, a wait; "Gate the next step" gates the one added next), or the standard flap in one click:
+  joints, a wait, a tool change; "Gate the next step" gates the one added next; the cuts only while
+  the tool in hand by then is the cutter, the reason beside them otherwise), or the standard flap in one click:
   three cuts around the cut line (the line is the flap's free edge, the two sides run ``FLAP_DEPTH_M``
   from its ends towards the blanket's centre, the fourth side stays as the hinge). The steps are the
   wire's (``era_common.wire.procedure``); nothing is sent while building.
@@ -28,7 +29,9 @@ import viser
 from console import text
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
 from era_common.cut import CutInfeasible, plan_cut
-from era_common.kinematics import DEFAULT_VELOCITY_LIMIT_RADPS
+from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
+from era_common.tool_change import ToolChangeInfeasible, plan_tool_change
+from era_common.tools import CUT, TOOL_NAMES, needs
 
 log = logging.getLogger("era.console")
 
@@ -74,16 +77,27 @@ class ProcedurePanel(Panel):
                 "(contact), before every step (step), only on anomalies (anomaly)",
             )
             self.gate_next = gui.add_checkbox("Gate the next step", False, hint="the arm holds before it for a Go")
+            self.buttons: dict[str, viser.GuiButtonHandle] = {}
             for label, action in (
                 ("Add cut: the Operate tab's line", self.add_cut),
+                ("Standard flap: three cuts", self.add_flap),
                 ("Add move: to the ghost's joints", self.add_move),
                 ("Add wait", self.add_wait),
-                ("Standard flap: three cuts", self.add_flap),
+            ):
+                self.buttons[label] = gui.add_button(label)
+                self.buttons[label].on_click(lambda _e, action=action: action())
+                if action == self.add_flap:  # why the cuts cannot be added: below both
+                    self.cut_note = gui.add_html("", visible=False)
+            self.change_to = gui.add_dropdown(
+                "Tool to take", TOOL_NAMES, initial_value=TOOL_NAMES[1], hint="the tool a tool change step takes"
+            )
+            for label, action in (
+                ("Add tool change: the tool above", self.add_tool_change),
                 ("Remove last step", self.remove_last),
                 ("Clear", self.clear),
             ):
-                button = gui.add_button(label)
-                button.on_click(lambda _e, action=action: action())
+                self.buttons[label] = gui.add_button(label)
+                self.buttons[label].on_click(lambda _e, action=action: action())
             self.built = gui.add_markdown(self._built_markdown())
             self.preview_button = gui.add_button(
                 "Preview on the ghost",
@@ -106,8 +120,29 @@ class ProcedurePanel(Panel):
         self._check_note = ""
         set_content(self.built, self._built_markdown())
 
+    def tool_after_steps(self) -> str | None:
+        """The tool in hand once the steps built so far have run: the arm's now, then each tool change's."""
+        tool = self.ctx.tool_in_hand
+        for step in self.steps:
+            if step["kind"] == "tool_change":
+                tool = step["tool"]
+        return tool
+
+    def cut_block(self) -> str | None:
+        """Why no cut step may be added next: the tool in hand then cannot cut (``era_common.tools.needs``)."""
+        return needs(CUT, "the cut", self.tool_after_steps())
+
+    def add_tool_change(self) -> None:
+        """A tool change step to the tool the dropdown names."""
+        self._add({"kind": "tool_change", "tool": str(self.change_to.value)})
+
     def add_cut(self) -> bool:
-        """The Operate tab's line as a cut step (False, with a note, while it is not a feasible line)."""
+        """The Operate tab's line as a cut step (False, with a note, while it is not a feasible line or
+        the tool in hand by then cannot cut)."""
+        reason = self.cut_block()
+        if reason is not None:
+            self._note(reason)
+            return False
         line = self.ctx.cut_line
         if line is None or not line[3]:
             self._note("the Operate tab's line is not feasible (or not checked yet): set it there first")
@@ -125,6 +160,10 @@ class ProcedurePanel(Panel):
     def add_flap(self) -> bool:
         """Three cuts: the Operate tab's line as the flap's free edge, its two sides towards the blanket's
         centre (``FLAP_DEPTH_M``), the far side left as the hinge."""
+        reason = self.cut_block()
+        if reason is not None:
+            self._note(reason)
+            return False
         line = self.ctx.cut_line
         if line is None or line[3] is None:
             self._note("set the flap's free edge as the Operate tab's cut line first")
@@ -168,6 +207,8 @@ class ProcedurePanel(Panel):
                 words = f"cut {length:.3f} m at {step['speed']:g} m/s"
             elif step["kind"] == "move":
                 words = "move to " + ", ".join(f"{q:.2f}" for q in step["joints"]) + " rad"
+            elif step["kind"] == "tool_change":
+                words = f"tool change: take the {step['tool']}"
             else:
                 words = step["kind"]
             lines.append(f"{i}. {words}{gate_words}")
@@ -213,28 +254,44 @@ class ProcedurePanel(Panel):
         log.info("sent tc/procedure load %r seq %d", name, seq)
 
     def ground_plan(self, steps: list[dict], q) -> tuple[list, str | None]:
-        """The steps planned on the ground from ``q`` (rad; None: home), each from where the previous
-        leaves the arm, as the arm will plan them: the keyframes of the whole procedure ((t s, phase,
-        q rad), for the ghost), or the first step that fails and why."""
+        """The steps planned on the ground from ``q`` (rad; None: home) with the tool in hand now, each
+        from where the previous leaves the arm and with the tool it leaves on the flange, as the arm will
+        plan them: the keyframes of the whole procedure ((t s, phase, q rad, tool on the flange), for
+        the ghost), or the first step that fails and why."""
         model = self.ctx.scene_model
         q = model.home_qpos if q is None else np.asarray(q, float)
-        frames, t = [(0.0, "start", q)], 0.0
+        tool = self.ctx.tool_in_hand
+        frames, t = [(0.0, "start", q, tool)], 0.0
         for index, step in enumerate(steps):
             if step["kind"] == "cut":
                 try:
+                    reason = needs(CUT, "the cut", tool)
+                    if reason is not None:
+                        raise CutInfeasible(reason)
                     plan = plan_cut(step["start"], step["end"], step["speed"], model, q_current=q)
                 except CutInfeasible as exc:
                     return frames, f"step {index} (cut) is infeasible on the ground: {exc}"
-                frames += [(t + dt, f"step {index}: {phase}", qk) for dt, phase, qk in plan.keyframes()[1:]]
+                frames += [(t + dt, f"step {index}: {phase}", qk, tool) for dt, phase, qk in plan.keyframes()[1:]]
                 t, q = frames[-1][0], plan.q_standoff_end
+            elif step["kind"] == "tool_change":
+                try:
+                    change = plan_tool_change(
+                        model, step["tool"], tool, q, DEFAULT_VELOCITY_LIMIT_RADPS, DEFAULT_ACCEL_LIMIT_RADPS2
+                    )
+                except ToolChangeInfeasible as exc:
+                    return frames, f"step {index} (tool change) is infeasible on the ground: {exc}"
+                frames += [
+                    (t + dt, f"step {index}: {phase}", qk, held) for dt, phase, qk, held in change.keyframes()[1:]
+                ]
+                t, tool = frames[-1][0], change.tool_to
             elif step["kind"] == "move":
                 goal = np.asarray(step["joints"], float)
                 t += float(np.max(np.abs(goal - q) / DEFAULT_VELOCITY_LIMIT_RADPS)) + MOVE_RAMPS_S
-                frames.append((t, f"step {index}: move", goal))
+                frames.append((t, f"step {index}: move", goal, tool))
                 q = goal
             else:
                 t += WAIT_SHOWN_S
-                frames.append((t, f"step {index}: {step['kind']} (the arm waits)", q))
+                frames.append((t, f"step {index}: {step['kind']} (the arm waits)", q, tool))
         return frames, None
 
     def preview(self) -> None:
@@ -290,6 +347,8 @@ class ProcedurePanel(Panel):
         ):
             if button.disabled != (why is not None):
                 button.disabled = why is not None
+        cut_buttons = [self.buttons["Add cut: the Operate tab's line"], self.buttons["Standard flap: three cuts"]]
+        gate(cut_buttons, self.cut_note, self.cut_block())
         why_not = self.upload_block()
         if self.upload_button.disabled != (why_not is not None):
             self.upload_button.disabled = why_not is not None

@@ -132,12 +132,16 @@ class ToolPanel(Panel):
         self.send_line.on_click(lambda _e: self.send_line_move())
         self.line_note = gui.add_html("", visible=False)  # why only the line is disabled (the arm moves)
         self.command_note = gui.add_html("", visible=False)  # why both sends are disabled
-        world_T_tool = forward_kinematics(ctx.ghost_q)
+        world_T_tool = self._fk(ctx.ghost_q)
         self.handle = ctx.server.scene.add_transform_controls(
             "/tool_handle", scale=HANDLE_SCALE, depth_test=False, position=world_T_tool[:3, 3]
         )
         self.handle.on_update(self._on_handle)
         self._pose_handle(world_T_tool)
+
+    def _fk(self, q) -> np.ndarray:
+        """``world_T_tool`` at ``q`` (rad): the tip of the tool in hand (``ConsoleContext.tool_length_m``)."""
+        return forward_kinematics(q, self.ctx.tool_length_m)
 
     # -- what the operator asks for ------------------------------------------------------------
     def _labels(self, order) -> tuple[str, ...]:
@@ -146,7 +150,7 @@ class ToolPanel(Panel):
     def _on_frame(self) -> None:
         self.move.options = self._labels(MOVE_ORDER)
         self.turn.options = self._labels(TURN_ORDER)
-        self._pose_handle(forward_kinematics(self.ctx.ghost_q))
+        self._pose_handle(self._fk(self.ctx.ghost_q))
 
     def _on_button(self, group: viser.GuiButtonGroupHandle, order) -> None:
         labels = self._labels(order)
@@ -161,7 +165,7 @@ class ToolPanel(Panel):
         """Move the ghost's tip by one step of the jog ``name`` (``+x`` .. ``-rz``) in the chosen frame."""
         with self._lock:
             q = self.ctx.ghost_q
-            world_T_tool = forward_kinematics(q)
+            world_T_tool = self._fk(q)
             axes = self.frames.world_R_frame(self.frame.value, world_T_tool)
             step = JOG_STEPS[STEP_LABELS.index(self.step.value)]
             return self._move_ghost(world_T_tool, jogged(world_T_tool, axes, JOGS[name], step), q)
@@ -170,7 +174,7 @@ class ToolPanel(Panel):
         if self.fixture.value:  # onto the fixture at once, from where the ghost is
             with self._lock:
                 q = self.ctx.ghost_q
-                world_T_tool = forward_kinematics(q)
+                world_T_tool = self._fk(q)
                 self._move_ghost(world_T_tool, world_T_tool, q, partial=False)  # all of the way, or not at all
 
     def _on_handle(self, event: viser.TransformControlsEvent) -> None:
@@ -195,7 +199,7 @@ class ToolPanel(Panel):
             asked[:3, 3] = np.asarray(self.handle.position, dtype=float)
             handle_R = wxyz_to_matrix(self.handle.wxyz)
             asked[:3, :3] = handle_R @ (self._handle_R.T @ self._handle_tool_R)
-            self._move_ghost(forward_kinematics(q), asked, q, repose_handle=False)
+            self._move_ghost(self._fk(q), asked, q, repose_handle=False)
 
     def drag_handle_to(self, world_p_m, world_q_wxyz=None) -> Reach | None:
         """What a browser's drag of the handle to this pose does (its start, its move, its end), for
@@ -213,7 +217,7 @@ class ToolPanel(Panel):
     def _on_drag_end(self) -> None:
         with self._lock:
             self._dragging = False
-            self._pose_handle(forward_kinematics(self.ctx.ghost_q))  # back on the ghost's tip, where it stopped
+            self._pose_handle(self._fk(self.ctx.ghost_q))  # back on the ghost's tip, where it stopped
 
     def _move_ghost(
         self, world_T_from, world_T_asked, q_from, repose_handle: bool = True, partial: bool = True
@@ -227,14 +231,14 @@ class ToolPanel(Panel):
             if moved_m > 1e-6 or rotation_angle(on[:3, :3], world_T_asked[:3, :3]) > 1e-6:
                 held = "the fixture held it on the blanket, the blade square"
             world_T_asked = on
-        found = reach(world_T_from, world_T_asked, q_from, partial)
+        found = reach(world_T_from, world_T_asked, q_from, partial, self.ctx.tool_length_m)
         if np.abs(found.q_rad - q_from).max() > 0.0:
             self.ctx.pose_ghost(found.q_rad)
         self.last_reach = found
         limits = [JOINT_NAMES[i] for i in found.at_limit]
         set_content(self.reach_note, text.reach_markdown(found.reached, found.short_m, found.short_rad, limits, held))
         if repose_handle:
-            self._pose_handle(forward_kinematics(found.q_rad))
+            self._pose_handle(self._fk(found.q_rad))
         return found
 
     def _pose_handle(self, world_T_tool: np.ndarray) -> None:
@@ -256,7 +260,7 @@ class ToolPanel(Panel):
         if reason is not None:
             log.info("tc/tool_pose not sent: %s", reason)
             return None
-        world_T_tool = forward_kinematics(self.ctx.ghost_q)
+        world_T_tool = self._fk(self.ctx.ghost_q)
         speed_mps = float(self.line_speed_mm_s.value) * 1e-3
         seq = self.ctx.client.move_tool(
             world_T_tool[:3, 3], matrix_to_wxyz(world_T_tool[:3, :3]), path="line", speed=speed_mps
@@ -323,7 +327,7 @@ class ToolPanel(Panel):
             self.send_line.disabled = block is not None or motion is not None
         gate((), self.line_note, motion)  # the line's own reason, beside it
         with self._lock:
-            world_T_tool = forward_kinematics(ctx.ghost_q)
+            world_T_tool = self._fk(ctx.ghost_q)
             if not self._dragging and self._handle_R is not None:
                 moved_m = float(np.linalg.norm(np.asarray(self.handle.position) - world_T_tool[:3, 3]))
                 turned = rotation_angle(world_T_tool[:3, :3], self._handle_tool_R)
