@@ -483,3 +483,19 @@ def test_a_console_that_never_set_mujoco_gl_renders_with_egl_and_no_sim_server()
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["ready", "True", "picture", "True", "gl", "egl", "sim_server", "False"]
+
+
+@pytest.mark.process
+@pytest.mark.realtime
+def test_the_tool_in_hand_is_drawn_on_the_flange_and_a_change_of_it_is_a_new_picture(view):
+    v, pictures = view
+    _, with_cutter = _render_one(v, pictures, Q_NEAR, tool_in_hand="cutter")
+    assert not v.update(Q_NEAR, tool_in_hand="cutter")  # nothing changed: no picture
+    meta, with_gripper = _render_one(v, pictures, Q_NEAR, tool_in_hand="gripper")
+    assert meta["q"] == Q_NEAR.tolist()
+    # The tool camera looks along the tool: the gripper's jaws, 30 cm out, fill another part of the picture.
+    assert mean_abs_error(with_cutter, with_gripper) > 2
+    _, again = _render_one(v, pictures, Q_NEAR, tool_in_hand="cutter")
+    assert mean_abs_error(with_cutter, again) < 0.5
+    with pytest.raises(ValueError, match="unknown tool 'wrench'"):
+        v.update(Q_NEAR, tool_in_hand="wrench")

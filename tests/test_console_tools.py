@@ -1,0 +1,167 @@
+"""The console and the tools (issue 24): the change plan's keyframes for the ghost, the ghost carrying a
+previewed tool, the tool box's words; then a real sim and a real ConsoleApp in this process: Change tool
+previewed on the ghost and sent, its progress shown, and once the gripper is in hand the cuts refused
+with the reason and the Tool tab's jogs and handle at the gripper's tip. In Chromium: the panel mid-preview."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import viser
+
+from console import text
+from console.app import ConsoleApp
+from console.scene import IN_HAND, ConsoleScene
+from era_common.kinematics import (
+    DEFAULT_ACCEL_LIMIT_RADPS2,
+    DEFAULT_VELOCITY_LIMIT_RADPS,
+    forward_kinematics,
+)
+from era_common.link_settings import LinkSettings
+from era_common.rotations import rotation_angle
+from era_common.tool_change import DWELL_S, plan_tool_change
+from era_common.tools import TOOL_BOX, tool_spec
+from tests.helpers import client_for, eventually, free_port, running_server
+from tests.tool_cases import Q_WORK
+
+#: The sim runs faster than real time here: a change is about 32 s of sim time.
+FAST = 8.0
+
+
+# -- pure pieces ---------------------------------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_the_change_s_keyframes_run_its_legs_in_time_with_the_tool_each_phase_carries(scene):
+    q0 = scene.home_qpos
+    plan = plan_tool_change(scene, "gripper", "cutter", q0, DEFAULT_VELOCITY_LIMIT_RADPS, DEFAULT_ACCEL_LIMIT_RADPS2)
+    frames = plan.keyframes()
+    times = np.array([f[0] for f in frames])
+    assert np.all(np.diff(times) >= 0) and times[0] == 0.0
+    assert times[-1] == pytest.approx(plan.duration_s, abs=1e-9)
+    np.testing.assert_allclose(frames[-1][2], q0, atol=1e-9)  # back where it started
+    phases = [f[1] for f in frames]
+    order = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
+    legs = ["approach", "insert", "release", "retract", "approach", "insert", "capture", "retract", "return"]
+    assert order == ["start", *legs]
+    # The cutter is carried until it is released, nothing until the capture, the gripper after it.
+    tools = [f[3] for f in frames]
+    release, capture = phases.index("release"), phases.index("capture")
+    assert set(tools[:release]) == {"cutter"} and set(tools[release:capture]) == {None}
+    assert set(tools[capture:]) == {"gripper"}
+    assert times[capture] - times[capture - 1] == pytest.approx(DWELL_S)  # the dwell, the arm still
+    np.testing.assert_array_equal(frames[capture][2], frames[capture - 1][2])
+    # The insertion ends with the flange on the slot's frame.
+    world_T_flange = forward_kinematics(frames[capture - 1][2], tool_length_m=0.0)
+    np.testing.assert_allclose(world_T_flange[:3, 3], TOOL_BOX.slot_positions_m["slot2"], atol=1e-4)
+
+
+@pytest.mark.unit
+def test_a_preview_puts_its_tool_on_the_ghost_only_and_in_hand_gives_the_arm_s_back(scene):
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        s = ConsoleScene(server, scene)
+        assert s.ghost_tool == "cutter" and s.ghost_handles["cutter"].visible
+        s.set_ghost_tool("gripper")
+        assert s.ghost_tool == "gripper" and s.tool_in_hand == "cutter"
+        assert s.ghost_handles["gripper"].visible and not s.ghost_handles["cutter"].visible
+        s.set_ghost_tool(None)  # between a stow and a capture: an empty flange
+        assert not any(s.ghost_handles[t].visible for t in ("cutter", "gripper", "inspector"))
+        s.set_ghost_tool(IN_HAND)
+        s.set_tool_in_hand("inspector")
+        assert s.ghost_tool == "inspector" and s.ghost_handles["inspector"].visible
+    finally:
+        server.stop()
+
+
+@pytest.mark.unit
+def test_the_tool_box_reads_what_is_in_hand_and_in_each_slot():
+    tools = [
+        {"name": "cutter", "label": "MLI cutter", "slot": "slot1", "capabilities": ("cut",)},
+        {"name": "gripper", "label": "blanket tool", "slot": "slot2", "capabilities": ("grasp",)},
+    ]
+    body = {
+        "in_hand": "gripper",
+        "slots": {"slot1": "cutter", "slot2": None},
+        "misalignment": {
+            "tool": "gripper",
+            "action": "capture",
+            "position_m": 0.0012,
+            "angle_deg": 0.31,
+            "within": True,
+        },
+    }
+    words = text.tool_box_html(body, tools)
+    assert "In hand: <b>blanket tool</b> (gripper) · grasp" in words
+    assert "empty: the gripper is in hand" in words and "<b>MLI cutter</b> (cutter) · cut" in words
+    assert "Last capture of the gripper: 1.2 mm, 0.31°, inside the envelope" in words
+    assert "No tool telemetry yet" in text.tool_box_html(None, tools)
+    hostile = text.tool_box_html({"in_hand": "<b>x</b>", "slots": {"<i>": "<s>"}}, tools)
+    assert "<b>x</b>" not in hostile and "&lt;i&gt;" in hostile
+
+
+# -- on a real sim -------------------------------------------------------------------------------
+
+
+@pytest.mark.realtime
+def test_a_change_previewed_then_sent_from_the_panel_leaves_the_gripper_and_the_cuts_refused(scene):
+    with (
+        running_server(LinkSettings(0.05, 0.05), scene=scene, cameras=False, speed=FAST) as (_server, ep),
+        client_for(ep) as client,
+    ):
+        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        try:
+            tools = app.tools
+            eventually(lambda: app.ctx.telemetry_live and client.latest("tool") is not None, 30, "telemetry")
+            tools.choose("cutter")
+            eventually(lambda: tools.change_block() == "the cutter is in hand already", 5, "the cutter refused")
+            eventually(
+                lambda: tools.change_button.disabled and "in hand already" in tools.change_note.content, 5, "shown"
+            )
+            tools.choose("gripper")
+            eventually(lambda: not tools.change_button.disabled, 5, "Change tool enabled")
+            # The preview: the ghost's flange empties after the release and carries the gripper after the capture.
+            seen = set()
+            tools.preview()
+            eventually(lambda: app.ctx.previewing, 20, "the preview playing")
+            eventually(lambda: seen.add(app.scene.ghost_tool) or {"cutter", None, "gripper"} <= seen, 30, "each tool")
+            eventually(lambda: not app.ctx.previewing, 30, "the preview over")
+            assert app.scene.ghost_tool == "cutter" and "stow the cutter (slot1), then take the gripper" in tools._note
+            assert client.task() is None or client.task().get("task") != "tool_change"  # nothing was sent
+            assert tools.change() is not None
+            eventually(lambda: (client.task() or {}).get("task") == "tool_change", 10, "the change running")
+            eventually(lambda: "a tool change is running" in (tools.change_block() or ""), 5, "Change tool blocked")
+            eventually(lambda: "Tool change:" in tools.progress_status.content, 5, "its progress shown")
+            assert app.operate.start_block().startswith("a tool change is running")
+            eventually(lambda: (client.latest("tool") or {}).get("in_hand") == "gripper", 60, "the gripper in hand")
+            eventually(lambda: client.task()["state"] == "done", 30, "the change done")
+            eventually(lambda: app.ctx.tool_in_hand == "gripper", 5, "the console knows")
+            refusal = "the cut needs the cutter; in hand: gripper"
+            assert app.operate.start_block() == refusal
+            assert app.procedure.cut_block() == refusal and not app.procedure.add_cut()
+            eventually(lambda: refusal in app.procedure.cut_note.content, 5, "the Procedure tab says why")
+            # A tool change step brings the cutter back: a cut may follow it.
+            app.procedure.change_to.value = "cutter"
+            app.procedure.add_tool_change()
+            assert app.procedure.cut_block() is None
+            # The Tool tab works at the gripper's tip: its handle there, its jogs move that tip.
+            L = tool_spec("gripper").length_m
+            assert app.ctx.tool_length_m == L
+            app.joints.pose_ghost(client.state()["position"])
+            eventually(
+                lambda: (
+                    np.linalg.norm(np.subtract(app.tool.handle.position, client.state()["tool"]["position"])) < 1e-3
+                ),
+                5,
+                "the handle on the gripper's tip, as telemetered",
+            )
+            app.joints.pose_ghost(Q_WORK)  # away from home's singularity
+            before = forward_kinematics(app.ctx.ghost_q, L)
+            app.tool.frame.value = "world"
+            assert app.tool.jog("+rx").reached  # a turn about the tip: the gripper's tip stays where it was
+            after = forward_kinematics(app.ctx.ghost_q, L)
+            np.testing.assert_allclose(after[:3, 3], before[:3, 3], atol=1e-6)
+            assert rotation_angle(after[:3, :3], before[:3, :3]) == pytest.approx(np.radians(1.0), abs=1e-6)
+            np.testing.assert_allclose(app.tool.handle.position, after[:3, 3], atol=1e-6)
+        finally:
+            app.close()
