@@ -11,7 +11,9 @@ in two namespaces do not mix; ``--frame-prefix`` names their frames apart):
 * ``joint_states`` (``sensor_msgs/msg/JointState``, reliable, depth 10): ``P/tm/joint_states``,
   header stamp = the onboard ``stamp``;
 * ``tf`` (``tf2_msgs/msg/TFMessage``, depth 100): the six joint frames, from the telemetered angles
-  by the D-H forward kinematics, same stamp; ``tf_static`` (transient local, depth 1): the fixed
+  by the D-H forward kinematics, same stamp, and, once ``P/tm/tool`` told which tool is in hand, every
+  tool's mount frame (child of ``link6``: the tool in hand on the flange, the others in their slots;
+  ``ros2_bridge.frames``); ``tf_static`` (transient local, depth 1): the fixed
   frames of the MJCF model (``ros2_bridge.frames``);
 * ``robot_description`` (``std_msgs/msg/String``, transient local, depth 1): the URDF written from
   the MJCF model (``ros2_bridge.urdf``);
@@ -22,8 +24,8 @@ in two namespaces do not mix; ``--frame-prefix`` names their frames apart):
 * ``wrench`` (``geometry_msgs/msg/WrenchStamped``, depth 10): ``P/tm/wrench``, the wrist sensor's force
   and torque as they came, ``frame_id`` the sensor frame ``wrist_ft`` (on ``/tf_static``), header stamp =
   the onboard ``stamp``;
-* ``era/task``, ``era/procedure`` and ``era/events`` (``std_msgs/msg/String``, the JSON bodies; events
-  depth 100);
+* ``era/task``, ``era/procedure``, ``era/tool`` (``P/tm/tool``: the tool in hand and the tool box's
+  slots) and ``era/events`` (``std_msgs/msg/String``, the JSON bodies; events depth 100);
 * ``joint_command``, a subscription (``sensor_msgs/msg/JointState``): to ``P/tc/joints``;
 * ``tool_pose_command``, a subscription (``geometry_msgs/msg/PoseStamped``): the blade tip's pose in
   the base frame (``header.frame_id`` = the ``/tf`` root, ``base_link`` with ``--frame-prefix``), to
@@ -71,6 +73,7 @@ TOPIC_GROUPS = (
     "wrench",
     "task",
     "procedure",
+    "tool",
     "events",
     "joint_command",
     "tool_pose_command",
@@ -83,6 +86,9 @@ DEFAULT_NODE_NAME = "era_ros2_bridge"
 DEFAULT_COMMAND_RATE_HZ = 5.0
 #: ``P/sim/info`` is asked at most this often while cameras are unknown (s).
 INFO_RETRY_S = 2.0
+
+#: The tool in hand before a first ``P/tm/tool``: the tools' frames are not on ``/tf`` until it comes.
+_UNKNOWN = object()
 
 RELIABLE = QoS()
 TF_QOS = QoS(depth=100)
@@ -149,6 +155,7 @@ class Ros2Bridge:
         self._camera_seq: dict[str, int] = {}
         self._info_due_s = 0.0
         self._stop = threading.Event()
+        self._in_hand: object = _UNKNOWN  # the tool in hand as P/tm/tool last said (None: none)
         try:
             self.client = TeleopClient(session=self._session, prefix=config.prefix, operator=config.operator)
             self.node = Ros2Node(self._session, config.node_name, config.namespace, config.domain_id)
@@ -180,6 +187,7 @@ class Ros2Bridge:
         self._wrench = node.publisher("wrench", ros_messages.WRENCH_STAMPED) if "wrench" in topics else None
         self._task = node.publisher("era/task", ros_messages.STRING) if "task" in topics else None
         self._procedure = node.publisher("era/procedure", ros_messages.STRING) if "procedure" in topics else None
+        self._tool = node.publisher("era/tool", ros_messages.STRING) if "tool" in topics else None
         self._events = node.publisher("era/events", ros_messages.STRING, EVENTS_QOS) if "events" in topics else None
         self._command_cond = threading.Condition()
         self._pending_command: PendingCommand | None = None
@@ -226,6 +234,10 @@ class Ros2Bridge:
             self._task.publish(ros_messages.string(dumps(body).decode()))
         elif kind == "procedure" and self._procedure is not None:
             self._procedure.publish(ros_messages.string(dumps(body).decode()))
+        elif kind == "tool":
+            self._in_hand = body.get("in_hand")
+            if self._tool is not None:
+                self._tool.publish(ros_messages.string(dumps(body).decode()))
         elif kind == "events":
             if self._events is not None:
                 self._events.publish(ros_messages.string(dumps(body).decode()))
@@ -235,7 +247,11 @@ class Ros2Bridge:
         if self._joint_states is not None:
             self._joint_states.publish(ros_messages.joint_state(state))
         if self._tf is not None:
-            self._tf.publish(ros_messages.tf_message(self.frames.joint_transforms(state.position_rad), state.stamp))
+            transforms = self.frames.joint_transforms(state.position_rad)
+            in_hand = self._in_hand
+            if in_hand is not _UNKNOWN and (in_hand is None or in_hand in self.frames.tool_bodies):
+                transforms += self.frames.tool_transforms(state.position_rad, in_hand)
+            self._tf.publish(ros_messages.tf_message(transforms, state.stamp))
 
     def _publish_camera(self, name: str) -> None:
         if "cameras" not in self.config.topics:

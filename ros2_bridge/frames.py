@@ -8,16 +8,21 @@ Frames (all right-handed, metres; names get ``--frame-prefix`` in front):
   turns with joint ``i`` about its own z axis: at ``q_i = 0`` it is D-H frame ``i-1``. Joint ``i`` (a
   URDF ``revolute`` joint, axis z) links ``link<i-1>`` (``base_link`` for i = 1) to ``link<i>``; its
   fixed origin is D-H row ``i-1`` at zero angle.
-* ``cutter``: the cutter body, fixed to ``link6`` (same frame).
 * ``wrist_ft``: the wrist force/torque sensor's frame (MJCF site ``wrist_ft``), fixed to ``link6`` on the
   tool flange, axes those of ``tool_tip``: the ``frame_id`` of ``/wrench``.
-* ``tool_tip``: the blade tip, D-H frame n (MJCF site ``tool_tip``); the blade points along its -x.
+* ``cutter``, ``gripper``, ``inspector`` (``era_common.tools``): each tool's mount frame (its MJCF body),
+  a child of ``link6`` through a URDF ``floating`` joint, on ``/tf``: the tool in hand on the flange
+  (``wrist_ft``'s pose), a stowed one where its slot of the tool box holds it (the registry's nominal
+  slot, expressed from ``link6``), as ``P/tm/tool`` ``in_hand`` says.
+* each tool's tip, fixed to the tool (MJCF site: ``tool_tip`` for the cutter, the blade tip, D-H frame n
+  with the cutter in hand; ``gripper_tip``, ``inspector_tip``), the tip's axes those of the flange.
 * ``<camera>_camera``: each MJCF camera (``tool``, ``base``): MuJoCo's convention, x right, y up,
   looking along -z. ``<camera>_camera_optical_frame``: the same camera in ROS's optical convention
   (x right, y down, z forward), the ``frame_id`` of its images.
 
 ``/tf`` carries the six joint transforms, computed from the telemetered joint angles with the D-H
-forward kinematics (``era_common.kinematics``); ``/tf_static`` the fixed ones, from the MJCF. The
+forward kinematics (``era_common.kinematics``), and the tools' (``tool_transforms``); ``/tf_static`` the
+fixed ones, from the MJCF. The
 URDF (``ros2_bridge.urdf``) is written from the same tree, so RViz2 poses the model with these frames.
 """
 
@@ -30,6 +35,7 @@ import numpy as np
 
 from era_common.kinematics import DEFAULT_VELOCITY_LIMIT_RADPS, JOINT_NAMES, N_JOINTS, frame_transforms
 from era_common.model import WRIST_SITE, SceneModel
+from era_common.tools import TOOLS
 
 BASE_FRAME = "base_link"
 #: Camera frames: MuJoCo's camera frame -> ROS's optical frame (a half turn about x).
@@ -49,6 +55,7 @@ class FrameJoint:
     upper_rad: float = 0.0
     effort_nm: float = 0.0
     velocity_rad_s: float = 0.0
+    floating: bool = False  # a tool's mount: its pose on /tf as the tool in hand says (parent_T_origin: in hand)
 
     @property
     def name(self) -> str:
@@ -99,7 +106,9 @@ class ArmFrames:
         m = self.scene.model
         self.base = prefix + BASE_FRAME
         body = lambda name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
-        self.link_bodies = {f"link{i}": body(f"link{i}") for i in range(1, N_JOINTS + 1)} | {"cutter": body("cutter")}
+        self.link_bodies = {f"link{i}": body(f"link{i}") for i in range(1, N_JOINTS + 1)}
+        #: Each tool's MJCF body, by its wire name (its frame's name without the prefix).
+        self.tool_bodies = {tool.name: body(tool.name) for tool in TOOLS}
         site = self.scene.base_site
         world_T_base = pose(m.site_pos[site], m.site_quat[site])
         edges: list[FrameJoint] = []
@@ -129,11 +138,20 @@ class ArmFrames:
         wrist = self.scene.wrist_site
         link6_T_wrist = fixed_pose(m, int(m.site_bodyid[wrist]), link6) @ pose(m.site_pos[wrist], m.site_quat[wrist])
         edges.append(FrameJoint(self.wrench_frame, parent, link6_T_wrist))
-        # The cutter is a body of its own, welded to the flange (era_common.tools): held, its frame (its mount
-        # frame) is the wrist sensor's. The tool in hand as it changes is issue 24's part 6.
-        edges.append(FrameJoint(prefix + "cutter", parent, link6_T_wrist))
-        tip = self.scene.tool_site
-        edges.append(FrameJoint(prefix + "tool_tip", prefix + "cutter", pose(m.site_pos[tip], m.site_quat[tip])))
+        # Each tool is a body of its own, welded to the flange or to its slot (era_common.tools): held, its
+        # mount frame is the wrist sensor's; stowed, its slot's, where the model as loaded puts it.
+        self._link6_T_in_hand = link6_T_wrist
+        data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, data)
+        base_T_world = np.linalg.inv(world_T_base)
+        self._base_T_stowed = {}
+        for tool in TOOLS:
+            edges.append(FrameJoint(prefix + tool.name, parent, link6_T_wrist, floating=True))
+            tip = self.scene.tools[tool.name].tip_site
+            tool_T_tip = pose(m.site_pos[tip], m.site_quat[tip])
+            edges.append(FrameJoint(prefix + tool.tip_site, prefix + tool.name, tool_T_tip))
+            b = self.tool_bodies[tool.name]
+            self._base_T_stowed[tool.name] = base_T_world @ pose(data.xpos[b], data.xquat[b])
         for camera in self.scene.cameras:
             cam = self.scene.camera_ids[camera.name]
             cam_parent = self.body_frame(int(m.cam_bodyid[cam]))
@@ -148,7 +166,7 @@ class ArmFrames:
         return self.prefix + WRIST_SITE
 
     def body_frame(self, body_id: int) -> str:
-        for name, b in self.link_bodies.items():
+        for name, b in (self.link_bodies | self.tool_bodies).items():
             if b == body_id:
                 return self.prefix + name
         raise ValueError(f"body {body_id} is not a body of the arm")
@@ -168,11 +186,29 @@ class ArmFrames:
 
     @property
     def fixed(self) -> tuple[FrameJoint, ...]:
-        return tuple(e for e in self.edges if e.joint is None)
+        return tuple(e for e in self.edges if e.joint is None and not e.floating)
+
+    @property
+    def tools(self) -> tuple[FrameJoint, ...]:
+        """The tools' mount frames (floating edges from ``link6``), in ``era_common.tools.TOOLS`` order."""
+        return tuple(e for e in self.edges if e.floating)
 
     def static_transforms(self) -> list[tuple[str, str, np.ndarray]]:
         """``(parent, child, parent_T_child)`` of every fixed edge (``/tf_static``)."""
         return [(e.parent, e.child, e.parent_T_origin) for e in self.fixed]
+
+    def tool_transforms(self, q_rad, in_hand: str | None) -> list[tuple[str, str, np.ndarray]]:
+        """``(link6, tool, link6_T_tool)`` of every tool at joint angles ``q_rad`` (``/tf``): ``in_hand`` (a
+        tool's wire name, None: none, as ``P/tm/tool`` says) on the flange, every other one in its slot."""
+        q = np.asarray(q_rad, dtype=float)
+        base_T_link6 = frame_transforms(q)[N_JOINTS - 1] @ rot_z(q[N_JOINTS - 1])
+        out = []
+        for tool, edge in zip(TOOLS, self.tools, strict=True):
+            if tool.name == in_hand:
+                out.append((edge.parent, edge.child, self._link6_T_in_hand))
+            else:
+                out.append((edge.parent, edge.child, np.linalg.solve(base_T_link6, self._base_T_stowed[tool.name])))
+        return out
 
     def joint_transforms(self, q_rad) -> list[tuple[str, str, np.ndarray]]:
         """``(parent, child, parent_T_child)`` of the six joints at angles ``q_rad`` (``/tf``), from the

@@ -2,7 +2,10 @@
 
 Links and joints are ``ros2_bridge.frames``' tree: ``base_link``, ``link1`` … ``link6`` (revolute
 joints ``joint1`` … ``joint6`` about z, with the model's limits, torque limits and the setpoint
-shaper's velocity limits), ``cutter``, ``tool_tip`` and the camera frames (fixed). Each link carries
+shaper's velocity limits), the tools (``cutter``, ``gripper``, ``inspector``: ``floating`` joints from
+``link6``, their origin the flange's, posed on ``/tf`` by the bridge as ``P/tm/tool`` says, since
+robot_state_publisher poses no floating joint), their tips (``tool_tip``, ``gripper_tip``,
+``inspector_tip``) and the camera frames (fixed). Each link carries
 the MJCF body's mass and inertia, and is drawn with the body's collision primitives (capsules as a
 cylinder and two spheres, boxes, the blade's cylinder) and camera housings, in the colours of its
 visual meshes: no mesh files, so the model shows in RViz2 on any machine. Lengths in m, angles in
@@ -75,13 +78,14 @@ def robot_description(frames: ArmFrames | None = None) -> str:
     )
     materials: dict[str, np.ndarray] = {}
     ET.SubElement(robot, "link", name=frames.base)
-    bodies = {frames.prefix + name: b for name, b in frames.link_bodies.items()}
+    bodies = {frames.prefix + name: b for name, b in (frames.link_bodies | frames.tool_bodies).items()}
     for edge in frames.edges:
         link = ET.SubElement(robot, "link", name=edge.child)
         body = bodies.get(edge.child)
         if body is not None:
             _body_geometry(m, body, link, materials, edge.child)
-        joint = ET.SubElement(robot, "joint", name=edge.name, type="revolute" if edge.joint else "fixed")
+        kind = "revolute" if edge.joint else "floating" if edge.floating else "fixed"
+        joint = ET.SubElement(robot, "joint", name=edge.name, type=kind)
         ET.SubElement(joint, "parent", link=edge.parent)
         ET.SubElement(joint, "child", link=edge.child)
         _origin(joint, edge.parent_T_origin)

@@ -50,6 +50,7 @@ TOPICS = {
     "/wrench": "geometry_msgs/msg/WrenchStamped",
     "/era/task": "std_msgs/msg/String",
     "/era/procedure": "std_msgs/msg/String",
+    "/era/tool": "std_msgs/msg/String",
     "/era/events": "std_msgs/msg/String",
     "/joint_command": "sensor_msgs/msg/JointState",
     "/tool_pose_command": "geometry_msgs/msg/PoseStamped",
@@ -233,11 +234,30 @@ def test_a_late_subscriber_gets_the_urdf_and_the_static_frames(ros):
     urdfs, statics = latched(ros, "/robot_description"), latched(ros, "/tf_static")
     robot = ET.fromstring(urdfs.messages[0].data)
     links = {link.get("name") for link in robot.iter("link")}
-    assert {"base_link", "link6", "tool_tip", "tool_camera_optical_frame"} <= links
+    assert {"base_link", "link6", "cutter", "gripper", "tool_tip", "gripper_tip", "tool_camera_optical_frame"} <= links
     static_children = {t.child_frame_id for t in statics.messages[0].transforms}
     cameras = {f"{name}_camera{end}" for name in ("tool", "base") for end in ("", "_optical_frame")}
-    assert static_children == {"cutter", "tool_tip", "wrist_ft", *cameras}
+    # The tools' tips are fixed to their tools; the tools themselves are on /tf (in hand or stowed).
+    assert static_children == {"tool_tip", "gripper_tip", "inspector_tip", "wrist_ft", *cameras}
     assert static_children <= links
+
+
+def test_the_tool_state_arrives_as_telemetered_and_tf_hangs_every_tool_from_link6(ros):
+    tool_sub, tools = subscribe(ros, "/era/tool")
+    tf_sub, tfs = subscribe(ros, "/tf")
+    try:
+        eventually(lambda: tools.messages and tfs.messages, 30, "/era/tool (1 Hz) and /tf")
+        eventually(lambda: any(len(m.transforms) == 9 for m in tfs.messages), 10, "a /tf with the tools")
+    finally:
+        tool_sub.close()
+        tf_sub.close()
+    body = json.loads(tools.messages[-1].data)
+    assert body["in_hand"] == "cutter" and body["slots"] == {"slot1": None, "slot2": "gripper", "slot3": "inspector"}
+    watched = ros["watcher"].latest("tool")
+    assert {k: watched[k] for k in ("in_hand", "slots")} == {k: body[k] for k in ("in_hand", "slots")}
+    tf = next(m for m in tfs.messages if len(m.transforms) == 9)
+    parents = {t.child_frame_id: t.header.frame_id for t in tf.transforms}
+    assert {parents[name] for name in ("cutter", "gripper", "inspector")} == {"link6"}
 
 
 def _publish_until(publisher: ROS2Publisher, header_cls, q, events: Received, code: str, timeout_s: float) -> dict:

@@ -16,6 +16,7 @@ from zenoh_ros2_sdk.qos import QosDurability, QosProfile, QosReliability
 from zenoh_ros2_sdk.utils import get_type_hash
 
 from era_common.kinematics import JOINT_NAMES, forward_kinematics
+from era_common.tools import TOOL_NAMES, TOOLS, tool_length_m, tool_spec
 from era_common.wire import Wrench
 from ros2_bridge import ros_messages
 from ros2_bridge.cli import main
@@ -157,7 +158,7 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
     urdf = robot_description(frames)
     chain = _urdf_chain(urdf)
     links = {link.get("name") for link in ET.fromstring(urdf).iter("link")}
-    assert links == set(frames.frame_names) and len(links) == 14
+    assert links == set(frames.frame_names) and len(links) == 18
     m, data = scene.model, mujoco.MjData(scene.model)
     rng = np.random.default_rng(14)
     for q in [np.zeros(6), *rng.uniform(scene.joint_lower_rad, scene.joint_upper_rad, (4, 6))]:
@@ -187,6 +188,41 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
     assert [float(limits[n].get("upper")) for n in JOINT_NAMES] == pytest.approx(scene.joint_upper_rad)
     assert [float(limits[n].get("effort")) for n in JOINT_NAMES] == pytest.approx(scene.torque_limit_nm)
     assert sum(1 for _ in ET.fromstring(urdf).iter("visual")) >= 6 * 3  # every link is drawn
+
+
+def _composed(tf: dict[str, tuple[str, np.ndarray]], frame: str) -> np.ndarray:
+    """``base_link_T_frame`` through ``{child: (parent, parent_T_child)}``."""
+    return np.eye(4) if frame == "base_link" else _composed(tf, tf[frame][0]) @ tf[frame][1]
+
+
+def test_the_tool_in_hand_is_on_the_flange_on_tf_and_the_others_in_their_slots_where_mujoco_holds_them(scene):
+    frames = ArmFrames(scene)
+    urdf = robot_description(frames)
+    chain = _urdf_chain(urdf)
+    kinds = {j.find("child").get("link"): j.get("type") for j in ET.fromstring(urdf).iter("joint")}
+    assert {kinds[t.name] for t in TOOLS} == {"floating"} and {chain[t.name][0] for t in TOOLS} == {"link6"}
+    assert {kinds[t.tip_site] for t in TOOLS} == {"fixed"}
+    assert {c for _p, c, _T in frames.static_transforms()}.isdisjoint(t.name for t in TOOLS)  # not static
+    m = scene.model
+    rng = np.random.default_rng(24)
+    for in_hand in (*TOOL_NAMES, None):
+        q = rng.uniform(scene.joint_lower_rad, scene.joint_upper_rad) * 0.8
+        data = mujoco.MjData(m)  # every tool in its slot, as loaded
+        scene.set_joint_positions(data, q, in_hand)
+        mujoco.mj_kinematics(m, data)
+        tf = {
+            child: (parent, T) for parent, child, T in frames.joint_transforms(q) + frames.tool_transforms(q, in_hand)
+        }
+        tf |= {child: (parent, T) for parent, child, T in frames.static_transforms()}
+        base_T = lambda frame, tf=tf: _composed(tf, frame)  # noqa: E731
+        for tool in TOOLS:
+            ids = scene.tools[tool.name]
+            body = _world_pose(data.xpos[ids.body], data.xmat[ids.body])
+            assert np.allclose(base_T(tool.name), body, atol=1e-9), (tool.name, in_hand)
+            tip = _world_pose(data.site_xpos[ids.tip_site], data.site_xmat[ids.tip_site])
+            assert np.allclose(base_T(tool.tip_site), tip, atol=1e-9), (tool.tip_site, in_hand)
+        if in_hand is not None:  # the tip in hand is D-H frame n of that tool's length
+            assert np.allclose(base_T(tool_spec(in_hand).tip_site), forward_kinematics(q, tool_length_m(in_hand)))
 
 
 def test_a_wrench_sample_becomes_a_wrench_stamped_in_the_sensor_frame_as_it_came():
