@@ -563,3 +563,34 @@ def test_the_wrench_is_recorded_on_its_own_channel_with_its_schema_and_foxglove_
     assert wrist.parent_frame_id == "dh_6"
     np.testing.assert_allclose([wrist.translation.x, wrist.translation.y, wrist.translation.z], [0.26, 0, 0], atol=1e-9)
     assert wrist.rotation.w == pytest.approx(1.0)
+
+
+@pytest.mark.realtime
+def test_a_tool_change_is_recorded_its_command_and_the_tool_state_with_their_schemas(tmp_path):
+    """``P/tc/tool`` and ``P/tm/tool`` (issue 24) follow the registries too: a change to the gripper, the tool
+    box's states on the way, each body valid against its schema."""
+    path = tmp_path / "tool.mcap"
+    with (
+        running_server(LinkSettings(0.0, 0.0), cameras=False, speed=8.0) as (_server, endpoint),
+        client_for(endpoint) as client,
+    ):
+        client.wait_for(lambda c: c.latest("tool") is not None and c.state() is not None, timeout=20)
+        sink = McapSink(path, {"program": "test"})
+        with SessionTap(client.session, "era", [sink]):
+            seq = client.change_tool("gripper")
+            client.wait_for_event(("tool_change_done",), timeout=60)
+        sink.close()
+    summary, _metadata, messages = read_all(path)
+    (command,) = [body for _s, _m, body in messages["era/tc/tool"]]
+    assert command["seq"] == seq and (command["action"], command["tool"]) == ("change", "gripper")
+    states = [body for _s, _m, body in messages["era/tm/tool"]]
+    in_hand = [s["in_hand"] for s in states]
+    assert in_hand[0] == "cutter" and in_hand[-1] == "gripper" and None in in_hand  # the flange empty between
+    assert states[-1]["slots"] == {"slot1": "cutter", "slot2": None, "slot3": "inspector"}
+    assert states[-1]["misalignment"]["tool"] == "gripper" and states[-1]["misalignment"]["within"]
+    for topic, title in (("era/tm/tool", "P/tm/tool"), ("era/tc/tool", "P/tc/tool change")):
+        (channel,) = [c for c in summary.channels.values() if c.topic == topic]
+        schema = json.loads(summary.schemas[channel.schema_id].data)
+        assert schema["title"] == title
+        assert all(schema_errors(body, schema) == [] for _s, _m, body in messages[topic])
+    assert "era/recorder/raw" not in messages
