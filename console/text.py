@@ -470,7 +470,9 @@ def tool_box_html(tool: Mapping | None, tools: Sequence[Mapping]) -> str:
 
 def tool_change_markdown(task: Mapping | None) -> str:
     """The last tool change as ``P/tm/task`` says it (``task`` ``tool_change``): state, phase, message and
-    the share of its planned time; "No tool change yet" while the last task was another."""
-    if task is None or task.get("task") != "tool_change":
-        return "*No tool change since the arm was heard from.*"
+    the share of its planned time; "none since the last cut" while the last task was another."""
+    if task is None or task.get("state") == "idle":  # idle: no task since the start or a reset
+        return "**Tool change:** none yet"
+    if task.get("task") != "tool_change":
+        return f"**Tool change:** none since the last {html.escape(str(task.get('task')))}"
     return task_markdown(task).replace("**Task:**", "**Tool change:**", 1)

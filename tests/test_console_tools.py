@@ -5,6 +5,9 @@ with the reason and the Tool tab's jogs and handle at the gripper's tip. In Chro
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 import viser
@@ -21,11 +24,14 @@ from era_common.link_settings import LinkSettings
 from era_common.rotations import rotation_angle
 from era_common.tool_change import DWELL_S, plan_tool_change
 from era_common.tools import TOOL_BOX, tool_spec
+from tests.browser import chromium_page, click_until, require_chromium, show_tab, wait_enabled
 from tests.helpers import client_for, eventually, free_port, running_server
 from tests.tool_cases import Q_WORK
 
 #: The sim runs faster than real time here: a change is about 32 s of sim time.
 FAST = 8.0
+#: Where the browser test leaves its screenshot, to look at.
+SHOTS = os.environ.get("ERA_SCREENSHOT_DIR", "/tmp")
 
 
 # -- pure pieces ---------------------------------------------------------------------------------
@@ -163,5 +169,40 @@ def test_a_change_previewed_then_sent_from_the_panel_leaves_the_gripper_and_the_
             np.testing.assert_allclose(after[:3, 3], before[:3, 3], atol=1e-6)
             assert rotation_angle(after[:3, :3], before[:3, :3]) == pytest.approx(np.radians(1.0), abs=1e-6)
             np.testing.assert_allclose(app.tool.handle.position, after[:3, 3], atol=1e-6)
+        finally:
+            app.close()
+
+
+# -- in Chromium ---------------------------------------------------------------------------------
+
+
+@pytest.mark.browser
+@pytest.mark.realtime
+def test_the_page_previews_a_change_on_the_ghost_then_sends_it_and_shows_its_progress(scene):
+    require_chromium()
+    with (
+        running_server(LinkSettings(0.1, 0.1), scene=scene, cameras=False) as (_server, ep),
+        client_for(ep) as client,
+    ):
+        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        try:
+            eventually(lambda: app.ctx.telemetry_live and client.latest("tool") is not None, 30, "telemetry")
+            tools = app.tools
+            tools.choose("cutter")
+            with chromium_page(app.url, 1366, 768) as page:
+                show_tab(page, "Tool")
+                page.wait_for_selector("text=the cutter is in hand already", timeout=30_000)
+                page.wait_for_selector("text=empty: the cutter is in hand", timeout=30_000)
+                tools.choose("gripper")
+                wait_enabled(page, "Change tool")
+                click_until(page, "Preview change on the ghost", lambda: app.ctx.previewing)
+                page.wait_for_selector("text=stow the cutter (slot1), then take the gripper (slot2)", timeout=30_000)
+                page.wait_for_selector("text=Preview: take the gripper", timeout=30_000)
+                page.screenshot(path=str(Path(SHOTS) / "era_console_tool_change.png"))
+                assert client.task() is None or client.task().get("task") != "tool_change"  # a preview sends nothing
+                click_until(page, "Change tool", lambda: (client.task() or {}).get("task") == "tool_change")
+                page.wait_for_selector("text=a tool change is running (changing): wait for it >> visible=true", timeout=30_000)
+                page.wait_for_selector("text=stowing the cutter (slot1) >> visible=true", timeout=30_000)
+                click_until(page, "Abort change", lambda: client.task()["state"] == "aborted")
         finally:
             app.close()

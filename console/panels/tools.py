@@ -21,7 +21,7 @@ import viser
 from console import text
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
-from era_common.tool_change import ToolChangeInfeasible, plan_tool_change
+from era_common.tool_change import ToolChangeInfeasible, ToolChangePlan, plan_tool_change
 from era_common.tools import TOOLS, tool_spec
 from era_common.wire import SimInfo
 
@@ -193,7 +193,7 @@ class ToolsPanel(Panel):
                 + ", then ".join(f"{leg.action} the {leg.tool} ({leg.slot})" for leg in plan.legs)
                 + f", then back ({plan.return_route})"
             )
-            if not self.ctx.play_on_ghost(plan.keyframes(), PREVIEW_SPEEDUP, self.preview_status):
+            if not self.ctx.play_on_ghost(preview_frames(plan), PREVIEW_SPEEDUP, self.preview_status):
                 self._note += "; not played: another preview plays on the ghost"
 
         self._planning = threading.Thread(target=plan_and_play, name="tool-change-preview", daemon=True)
@@ -220,3 +220,21 @@ class ToolsPanel(Panel):
         if self.abort_button.visible != running:
             self.abort_button.visible = running
         gate((self.abort_button,), self.abort_note, ctx.command_block() if running else None)
+
+
+def preview_frames(plan: ToolChangePlan) -> list[tuple]:
+    """``plan.keyframes()`` with each phase named with its leg, as the preview shows it: ``stow the cutter ·
+    insert``, ``take the gripper · capture``, ``back · return``."""
+    out, leg = [], -1
+    for i, (t, phase, q, tool) in enumerate(plan.keyframes()):
+        if phase == "approach" and (i == 0 or out[-1][1].rsplit(" · ", 1)[-1] != "approach"):
+            leg += 1
+        if phase == "start":
+            words = "start"
+        elif phase == "return":
+            words = "back · return"
+        else:
+            action = plan.legs[leg]
+            words = f"{action.action} the {action.tool} · {phase}"
+        out.append((t, words, q, tool))
+    return out
