@@ -50,5 +50,12 @@ CAMERAS: tuple[CameraSpec, ...] = (
     CameraSpec("base", "base_cam", "base camera", 70.0, (-0.42, -0.09, -0.19), (2.0, 0.0, -0.6), (0, 0, -1)),
 )
 
+#: Not here: the inspection camera tool's own camera (``inspector_cam``, ``era_common.tools``). This table
+#: is of cameras fixed on link 6 (the builder writes each there) that the sim renders and publishes in
+#: every frame; the inspector's rides on a tool that is in hand only some of the time. Adding it means a
+#: mount field in ``CameraSpec`` (the builder, the model), a camera the sim renders and ``P/sim/info``
+#: lists only while the inspector is held, and a console pane that comes and goes: not cheap, left for
+#: the issue that uses the inspector (a third 640x480 render costs 9-14 ms a frame here).
+
 #: Wire names of the cameras, in order.
 CAMERA_NAMES: tuple[str, ...] = tuple(c.name for c in CAMERAS)
