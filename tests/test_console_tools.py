@@ -201,7 +201,7 @@ def test_the_page_previews_a_change_on_the_ghost_then_sends_it_and_shows_its_pro
                 page.screenshot(path=str(Path(SHOTS) / "era_console_tool_change.png"))
                 assert client.task() is None or client.task().get("task") != "tool_change"  # a preview sends nothing
                 click_until(page, "Change tool", lambda: (client.task() or {}).get("task") == "tool_change")
-                page.wait_for_selector("text=a tool change is running (changing): wait for it >> visible=true", timeout=30_000)
+                page.wait_for_selector("text=a tool change is running (changing): wait >> visible=true", timeout=30_000)
                 page.wait_for_selector("text=stowing the cutter (slot1) >> visible=true", timeout=30_000)
                 click_until(page, "Abort change", lambda: client.task()["state"] == "aborted")
         finally:

@@ -156,6 +156,18 @@ class Panel:
         """Stop what the panel runs (threads, plots), before viser stops."""
 
 
+#: ``P/tm/task`` states that end a task: another may be sent after them.
+ENDED_STATES = frozenset({"idle", "done", "aborted", "failed"})
+
+
+def running_task(task: dict | None) -> str | None:
+    """A task that runs (``P/tm/task``), in words: ``a tool change is running (changing)``; None when none runs."""
+    if task is None or str(task.get("state")) in ENDED_STATES:
+        return None
+    what = "tool change" if task.get("task") == "tool_change" else "cut"
+    return f"a {what} is running ({task.get('state')})"
+
+
 def gate(handles, note, reason: str | None) -> None:
     """Disable ``handles`` while ``reason`` holds (enable them when it is None) and show it in the
     markdown ``note`` beside them (hidden while there is none); sends only what changed."""

@@ -19,7 +19,16 @@ import viser
 
 from console import text
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB, CutGizmo, Feasibility
-from console.panels.base import REFRESH_HZ, ConsoleContext, Panel, Snapshot, block_markdown, gate, set_content
+from console.panels.base import (
+    REFRESH_HZ,
+    ConsoleContext,
+    Panel,
+    Snapshot,
+    block_markdown,
+    gate,
+    running_task,
+    set_content,
+)
 from console.plots import CutPlots
 from console.scene import IN_HAND, MAX_DRAWN_DISTANCE_M
 from era_common.tools import CUT, needs
@@ -35,7 +44,6 @@ ALREADY_CUT_SHARE = 0.9
 CONFIRM_WINDOW_S = 5.0  # a second click on Start within this confirms cutting a cut line again
 START_LABEL = "Start autonomous cut"
 CONFIRM_LABEL = "Cut it again? Click to confirm"
-ENDED_STATES = frozenset({"idle", "done", "aborted", "failed"})
 
 
 class OperatePanel(Panel):
@@ -116,9 +124,9 @@ class OperatePanel(Panel):
         task = self.ctx.client.task()
         if task is not None and task.get("state") == "held":
             return "the cut is held: answer it with Resume cut or Abort cut"
-        if task is not None and str(task.get("state")) not in ENDED_STATES:
-            what = "tool change" if task.get("task") == "tool_change" else "cut"
-            return f"a {what} is running ({task.get('state')}): Abort is the way"
+        running = running_task(task)
+        if running is not None:
+            return f"{running}: Abort is the way"
         return needs(CUT, "the cut", self.ctx.tool_in_hand)
 
     def line_cut_already(self) -> bool:

@@ -19,7 +19,7 @@ import threading
 import viser
 
 from console import text
-from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
+from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.tool_change import ToolChangeInfeasible, ToolChangePlan, plan_tool_change
 from era_common.tools import TOOLS, tool_spec
@@ -29,8 +29,6 @@ log = logging.getLogger("era.console")
 
 #: The preview plays the change this much faster than planned (a change takes about half a minute).
 PREVIEW_SPEEDUP = 5.0
-#: ``P/tm/task`` states that end a task (a change may be sent after them).
-ENDED_STATES = frozenset({"idle", "done", "aborted", "failed"})
 
 
 class ToolsPanel(Panel):
@@ -141,10 +139,9 @@ class ToolsPanel(Panel):
             return f"{holder} holds command: claim it in the Authority tab"
         if ctx.client.latest("tool") is None:
             return "no tool telemetry yet (P/tm/tool): the arm's tools are not known"
-        task = ctx.client.task()
-        if task is not None and str(task.get("state")) not in ENDED_STATES:
-            what = "tool change" if task.get("task") == "tool_change" else "cut"
-            return f"a {what} is running ({task.get('state')}): wait for it, or abort it"
+        running = running_task(ctx.client.task())
+        if running is not None:
+            return f"{running}: wait for it, or abort it"
         procedure = ctx.client.procedure() or {}
         if procedure.get("state") in ("running", "held"):
             return f"procedure '{procedure.get('name')}' is {procedure.get('state')}: abort it first"
@@ -209,7 +206,7 @@ class ToolsPanel(Panel):
         set_content(self.plan_note, self._note)
         task = ctx.client.task()
         changing = task is not None and task.get("task") == "tool_change"
-        running = changing and str(task.get("state")) not in ENDED_STATES
+        running = changing and running_task(task) is not None
         set_content(self.progress_status, text.tool_change_markdown(task))
         if self.progress.visible != changing:
             self.progress.visible = changing
