@@ -1,6 +1,8 @@
-"""The Tool tab: say where the blade goes, in the tool's, the tool camera's, the blanket's or the world's terms.
+"""The Tool tab: say where the tool tip goes, in the tool's, the tool camera's, the blanket's or the world's terms.
 
-Three ways to move the ghost's blade tip (``console.jog`` holds the geometry): a 6-DOF handle at
+The tip is that of the tool in hand (``ConsoleContext.tool_length_m``, from ``P/tm/tool``: the cutter's
+blade tip, the gripper's jaws, the inspector's lens), as onboard: a ``P/tc/tool_pose`` names that tip.
+Three ways to move the ghost's tool tip (``console.jog`` holds the geometry): a 6-DOF handle at
 the tip in the 3D view (its axes are the chosen jog frame's), jog buttons, and the keyboard while
 the jog pad has focus (``console/static/console.js``: arrows and PageUp/PageDown move, with Shift
 they turn, 1/2/3 pick the step; no key reaches viser's camera). Each solves inverse kinematics on
