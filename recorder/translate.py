@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 
 from era_common.model import Blanket
+from era_common.tools import TOOL_NAMES
 from era_common.wire import telemetry
 from era_common.wire.codec import dumps
 from era_common.wire.common import MAX_SEQ, MAX_STAMP_S
@@ -128,6 +129,8 @@ class SampleTranslator:
             view("tf", self.views.frame_transforms(body))
         elif kind == "blanket":
             view("scene", self.views.scene_update(body["cuts"], body["stamp"], self.blanket))
+        elif kind == "tool" and (body["in_hand"] is None or body["in_hand"] in TOOL_NAMES):
+            self.views.tool_in_hand = body["in_hand"]  # dh_6 is its tip from the next joint state on
         elif kind == "events":
             view("log", self.views.log(body))
             out.wants_info = body["code"] in INFO_EVENTS

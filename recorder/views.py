@@ -1,9 +1,10 @@
 """Foxglove messages derived on the ground from the wire's (built with foxglove-sdk's own message types).
 
 Frames (Foxglove's 3D panel): ``world`` is the scene's world frame; ``dh_0`` … ``dh_6`` are the seven
-D-H frames of the telemetered arm (``era_common.kinematics``: ``dh_0`` the arm base, ``dh_6`` the blade
-tip, whose blade points along -x), each a child of the one before, ``dh_0`` of ``world``; ``wrist_ft`` (a
-child of ``dh_6``, fixed: 0.260 m along its +x, same axes) is the wrist force/torque sensor's frame, the one
+D-H frames of the telemetered arm (``era_common.kinematics``: ``dh_0`` the arm base, ``dh_6`` the tip of
+the tool in hand as the last ``P/tm/tool`` said, the cutter's blade tip until one comes, whose blade points
+along -x), each a child of the one before, ``dh_0`` of ``world``; ``wrist_ft`` (a child of ``dh_6``, its
++x axis the tool's length along: 0.260 m for the cutter, same axes) is the wrist force/torque sensor's frame, the one
 ``P/tm/wrench`` is given in (Foxglove's Plot panel reads that channel's ``force`` and ``torque`` as they
 are); ``<name>_camera``
 (a child of ``world``) is each camera in the optical convention Foxglove's image panels use (+z along
@@ -19,8 +20,9 @@ import foxglove.messages as fg
 import mujoco
 import numpy as np
 
-from era_common.kinematics import frame_transforms
+from era_common.kinematics import CUTTER_LENGTH_M, frame_transforms
 from era_common.model import WRIST_SITE, Blanket, SceneModel
+from era_common.tools import DEFAULT_TOOL, tool_length_m
 
 WORLD_FRAME = "world"
 #: MuJoCo's camera frame (looking along -z, y up) to the optical frame (+z forward, y down).
@@ -81,6 +83,8 @@ class FoxgloveViews:
         self._data: mujoco.MjData | None = None
         self._world_T_base: np.ndarray | None = None
         self._tip_T_wrist: np.ndarray | None = None
+        #: The tool in hand (``P/tm/tool`` ``in_hand``; None: none): whose tip ``dh_6`` is.
+        self.tool_in_hand: str | None = DEFAULT_TOOL
 
     def _model(self) -> tuple[SceneModel, mujoco.MjData]:
         if self._scene is None:
@@ -113,13 +117,16 @@ class FoxgloveViews:
         """The D-H frames, the wrist sensor's and the cameras at the telemetered joints of a joint-states body."""
         scene, data = self._model()
         stamp = timestamp(body["stamp"])
-        base_T = frame_transforms(body["position"])
+        length_m = tool_length_m(self.tool_in_hand)
+        base_T = frame_transforms(body["position"], length_m)
         out = [_transform(stamp, WORLD_FRAME, dh_frame(0), self._world_T_base)]
         out += [
             _transform(stamp, dh_frame(i - 1), dh_frame(i), np.linalg.solve(base_T[i - 1], base_T[i]))
             for i in range(1, len(base_T))
         ]
-        out.append(_transform(stamp, dh_frame(len(base_T) - 1), WRIST_SITE, self._tip_T_wrist))
+        tip_T_wrist = self._tip_T_wrist.copy()  # the cutter's; another tool's tip is nearer or further along -x
+        tip_T_wrist[:3, 3] += (length_m - CUTTER_LENGTH_M) * tip_T_wrist[:3, 0]
+        out.append(_transform(stamp, dh_frame(len(base_T) - 1), WRIST_SITE, tip_T_wrist))
         scene.set_joint_positions(data, np.asarray(body["position"], dtype=float))
         mujoco.mj_kinematics(scene.model, data)
         mujoco.mj_camlight(scene.model, data)  # the cameras' poses (mj_kinematics leaves them)

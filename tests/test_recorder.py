@@ -25,10 +25,11 @@ from mcap.reader import make_reader
 from mcap.records import Schema
 from mcap_protobuf.decoder import DecoderFactory
 
-from era_common.kinematics import forward_kinematics
+from era_common.kinematics import forward_kinematics, frame_transforms
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.rotations import matrix_to_wxyz
+from era_common.tools import tool_spec
 from recorder.cli import record_main, replay_main
 from recorder.sinks import McapSink
 from recorder.tap import SessionTap
@@ -594,3 +595,14 @@ def test_a_tool_change_is_recorded_its_command_and_the_tool_state_with_their_sch
         assert schema["title"] == title
         assert all(schema_errors(body, schema) == [] for _s, _m, body in messages[topic])
     assert "era/recorder/raw" not in messages
+    # Foxglove's dh_6 is the gripper's tip once it is in hand, the wrist sensor its 0.30 m behind it.
+    _s, last, tf = messages["era/foxglove/tf"][-1]
+    (state,) = [body for _s, m, body in messages["era/tm/joint_states"] if m.sequence == last.sequence]
+    length_m = tool_spec("gripper").length_m
+    T = frame_transforms(state["position"], length_m)
+    child = {t.child_frame_id: t for t in tf.transforms}
+    p = child["dh_6"].translation
+    np.testing.assert_allclose([p.x, p.y, p.z], np.linalg.solve(T[5], T[6])[:3, 3], atol=1e-9)
+    wrist = child["wrist_ft"].translation
+    np.testing.assert_allclose([wrist.x, wrist.y, wrist.z], [length_m, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(T[6][:3, 3], state["tool"]["position"], atol=2e-3)  # the sim's gripper tip
