@@ -27,8 +27,9 @@ in two namespaces do not mix; ``--frame-prefix`` names their frames apart):
 * ``era/task``, ``era/procedure``, ``era/tool`` (``P/tm/tool``: the tool in hand and the tool box's
   slots) and ``era/events`` (``std_msgs/msg/String``, the JSON bodies; events depth 100);
 * ``joint_command``, a subscription (``sensor_msgs/msg/JointState``): to ``P/tc/joints``;
-* ``tool_pose_command``, a subscription (``geometry_msgs/msg/PoseStamped``): the blade tip's pose in
-  the base frame (``header.frame_id`` = the ``/tf`` root, ``base_link`` with ``--frame-prefix``), to
+* ``tool_pose_command``, a subscription (``geometry_msgs/msg/PoseStamped``): the pose of the tip of
+  the tool in hand (the cutter's blade tip, ``tool_tip``, by default) in the base frame
+  (``header.frame_id`` = the ``/tf`` root, ``base_link`` with ``--frame-prefix``), to
   ``P/tc/tool_pose`` with ``path: "joint"`` (IK onboard, from the arm's target). Joint path only: a
   line needs a speed a ``PoseStamped`` cannot carry, and this bridge serves no ROS parameters (it
   writes rmw_zenoh's topics, not its services); lines are for ``TeleopClient.move_tool``.

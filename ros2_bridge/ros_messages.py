@@ -201,9 +201,9 @@ def joint_targets(command, joint_names: Sequence[str] = JOINT_NAMES) -> list[flo
 
 def tool_pose_target(command, base_frame: str) -> tuple[list[float], list[float]]:
     """(``position`` (m), ``wxyz``) of a ``geometry_msgs/msg/PoseStamped`` tool pose command, for
-    ``P/tc/tool_pose``: the blade tip (``tool_tip``) in ``base_frame``, the arm base the bridge's
-    ``/tf`` starts from, which is the contract's world frame. ROS's quaternion (x, y, z, w) becomes
-    ``wxyz``; it is sent as it came (the unit-norm check, like every other, is onboard).
+    ``P/tc/tool_pose``: the tip of the tool in hand (``tool_tip``, ``gripper_tip``, ...) in ``base_frame``,
+    the arm base the bridge's ``/tf`` starts from, which is the contract's world frame. ROS's quaternion
+    (x, y, z, w) becomes ``wxyz``; it is sent as it came (the unit-norm check, like every other, is onboard).
 
     Raises:
         ValueError: when ``header.frame_id`` is not ``base_frame`` (no other frame is transformed here).
