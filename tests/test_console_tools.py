@@ -114,11 +114,18 @@ def test_a_change_previewed_then_sent_from_the_panel_leaves_the_gripper_and_the_
     with (
         running_server(LinkSettings(0.05, 0.05), scene=scene, cameras=False, speed=FAST) as (_server, ep),
         client_for(ep) as client,
+        client_for(ep) as other,
     ):
         app = ConsoleApp(client, port=free_port(), scene_model=scene)
         try:
             tools = app.tools
             eventually(lambda: app.ctx.telemetry_live and client.latest("tool") is not None, 30, "telemetry")
+            # Another operator's command: Change tool says who holds it, until it is released.
+            assert other.claim_authority()["granted"]
+            held = f"{other.operator} holds command: claim it in the Authority tab"
+            eventually(lambda: tools.change_block() == held, 10, "Change tool blocked by the other's authority")
+            other.release_authority()
+            eventually(lambda: tools.change_block() is None, 10, "Change tool free again")
             tools.choose("cutter")
             eventually(lambda: tools.change_block() == "the cutter is in hand already", 5, "the cutter refused")
             eventually(
