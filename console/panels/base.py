@@ -25,6 +25,7 @@ from console.units import DEGREES, AngleUnit
 from console.workspace import WorkspaceCloud
 from era_client import TeleopClient
 from era_common.model import SceneModel
+from era_common.tools import tool_length_m
 from era_common.wire import AuthorityState, SimInfo
 
 REFRESH_HZ = 20.0  # scene updates (coalesced to the latest pose)
@@ -91,6 +92,12 @@ class ConsoleContext:
     def gui(self) -> viser.GuiApi:
         return self.server.gui
 
+    @property
+    def tool_length_m(self) -> float:
+        """``tool_length_m`` of the kinematics with the tool in hand (m): where the ghost's tip is, for
+        its inverse kinematics, the Tool tab's jogs and handle and what a ``tc/tool_pose`` names."""
+        return tool_length_m(self.tool_in_hand)
+
     def command_block(self) -> str | None:
         """Why no command may be sent from this console now (None: they may): every command control
         (Apply, live mode, Start, Abort, Stop, Take/Release, link delays) is disabled with this reason
@@ -147,6 +154,18 @@ class Panel:
 
     def close(self) -> None:
         """Stop what the panel runs (threads, plots), before viser stops."""
+
+
+#: ``P/tm/task`` states that end a task: another may be sent after them.
+ENDED_STATES = frozenset({"idle", "done", "aborted", "failed"})
+
+
+def running_task(task: dict | None) -> str | None:
+    """A task that runs (``P/tm/task``), in words: ``a tool change is running (changing)``; None when none runs."""
+    if task is None or str(task.get("state")) in ENDED_STATES:
+        return None
+    what = "tool change" if task.get("task") == "tool_change" else "cut"
+    return f"a {what} is running ({task.get('state')})"
 
 
 def gate(handles, note, reason: str | None) -> None:
