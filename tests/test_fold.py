@@ -21,6 +21,8 @@ FLAP_UV = (
 )
 EDGE = [[-0.15, 0.075], [0.15, 0.075]]
 LIMITS = (DEFAULT_VELOCITY_LIMIT_RADPS, DEFAULT_ACCEL_LIMIT_RADPS2)
+#: Its wire test waits on the clock but bounds no time a loaded machine misses: beside the clock group.
+pytestmark = [pytest.mark.beside_clock]
 
 
 @pytest.mark.unit
@@ -64,7 +66,7 @@ def test_three_cuts_a_change_and_a_fold_to_120_degrees_and_every_bad_fold_moves_
         assert _answer(arm, arm.load_procedure("flap", _steps(scene)), timeout=60)["code"] == "accepted"
         assert arm.claim_authority()["granted"]
         assert _answer(arm, arm.start_procedure())["code"] == "accepted"
-        arm.wait_for(lambda c: (c.procedure() or {}).get("state") in ("done", "held", "failed"), timeout=120)
+        arm.wait_for(lambda c: (c.procedure() or {}).get("state") in ("done", "held", "failed"), timeout=300)
         assert arm.procedure()["state"] == "done", arm.procedure()
         arm.wait_for(lambda c: c.flaps() and abs(c.flaps()[0]["angle_deg"] - 120) < 2.0, timeout=10)
         (flap,) = arm.flaps()
