@@ -81,6 +81,10 @@ CUT_PROPOSALS = {"abort": "skip", "resume": "go"}
 #: No heartbeat from the authority holder for this long (s) is a lost ground (``era-sim --lost-ground``).
 #: Chosen here: five missed heartbeats of one a second; the link's delay does not count (the gap does).
 LOST_GROUND_S = 5.0
+#: A check or a step's plan that has not finished after this long (wall-clock s) is answered as failed:
+#: every load and start gets its answer. A procedure of 32 steps plans in well under a minute here,
+#: even on a loaded machine.
+CHECK_TIMEOUT_S = 180.0
 ACTIVE = ("running", "held")
 
 
@@ -159,6 +163,8 @@ class ProcedureRunner:
         self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="procedure-planner")
         self._moves = ToolPoseMoves(scene, sim)  # its own clearance checker, on the planner thread
         self._pending: tuple[str, Telecommand | None, Future] | None = None
+        self._pending_since_s = 0.0  # time.monotonic() when the pending check or plan was submitted
+        self.check_timeout_s = CHECK_TIMEOUT_S
         self._checking_from = None  # the arm a load being checked was checked from
         self._drop_loaded()
         self._last_sent_s = -np.inf
@@ -228,7 +234,7 @@ class ProcedureRunner:
         steps = steps_of(cmd.steps_json, self._limits)
         now, in_hand = self._arm_now(), self._sim.tools.in_hand
         self._checking_from = (np.array(now.goal_rad, dtype=float), in_hand, now.moving)
-        self._pending = ("load", cmd, self._planner.submit(self._check, steps, now, in_hand))
+        self._submit("load", cmd, self._planner.submit(self._check, steps, now, in_hand))
         return None
 
     def start(self, cmd: ProcedureStartCommand) -> str | None:
@@ -244,7 +250,7 @@ class ProcedureRunner:
         if self.state == "loaded" and self._unchanged_since_the_load(now, in_hand):
             self._started(cmd, [run.planned_s for run in self.runs])  # the load's check stands: no round again
             return None
-        self._pending = ("start", cmd, self._planner.submit(self._check, steps, now, in_hand))
+        self._submit("start", cmd, self._planner.submit(self._check, steps, now, in_hand))
         return None
 
     def _unchanged_since_the_load(self, now: ArmNow, in_hand: str | None) -> bool:
@@ -444,7 +450,7 @@ class ProcedureRunner:
             )
         else:
             future = self._planner.submit(self._moves.plan, cmd, self._moves.snapshot())
-        self._pending = ("step", None, future)
+        self._submit("step", None, future)
 
     def _flap_now(self, cmd) -> Flap:
         """The flap a fold step names, on the blanket now (ValueError: none)."""
@@ -605,9 +611,17 @@ class ProcedureRunner:
             self._scene, tool, in_hand, q, shaper.velocity_limit_radps.copy(), shaper.accel_limit_radps2.copy()
         )
 
+    def _submit(self, what: str, cmd: Telecommand | None, future: Future) -> None:
+        self._pending, self._pending_since_s = (what, cmd, future), time.monotonic()
+
     def _finish_pending(self) -> None:
         pending = self._pending
-        if pending is None or not pending[2].done():
+        if pending is None:
+            return
+        if not pending[2].done():
+            waited_s = time.monotonic() - self._pending_since_s
+            if waited_s > self.check_timeout_s:
+                self._give_up_pending(waited_s)
             return
         self._pending = None
         what, cmd, future = pending
@@ -692,6 +706,22 @@ class ProcedureRunner:
             return
         run.state = "running"
         self._changed = True
+
+    def _give_up_pending(self, waited_s: float) -> None:
+        """The pending check or plan ran past ``check_timeout_s``: answered as failed, nothing moves.
+
+        Its thread cannot be stopped: it is left to finish into a future nobody reads, and what is
+        submitted next waits behind it (the planner's clearance checker is not shared between
+        threads), answered in its turn or given up in the same way."""
+        what, cmd, future = self._pending
+        self._pending = None
+        future.cancel()
+        reason = f"the {'plan' if what == 'step' else 'check'} took over {waited_s:.0f} s and was given up"
+        log.error("procedure: %s", reason)
+        if what == "step":
+            self._fail_step(reason)
+        else:
+            self._answers.rejected_command(cmd, f"{reason}: nothing moved")
 
     def _cancel_pending(self, why: str) -> None:
         pending, self._pending = self._pending, None

@@ -4,6 +4,8 @@ and a cut's force hold inside a procedure answered through the procedure."""
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -187,3 +189,32 @@ def test_a_tool_change_step_takes_the_tool_and_the_procedure_then_cuts_only_with
         center = alice.info()["blanket"]["center"]
         line = [{"kind": "cut", "start": center, "end": np.add(center, [0, 0.1, 0]).tolist()}]
         rejected(alice, alice.load_procedure("cut", line), "the cut needs the cutter; in hand: inspector")
+
+
+def test_a_check_that_never_finishes_is_answered_all_the_same_and_the_next_load_goes_through():
+    """Every load is answered: a check stuck past its deadline (a planner fault injected here: the
+    check waits on an event) is rejected with the reason, nothing moves, and once the planner is free
+    again the next load is checked and accepted."""
+    with running_server(speed=3.0, cameras=False) as (server, endpoint):
+        runner = server._dispatcher.procedure
+        release = threading.Event()
+        real_check = runner._check
+
+        def stuck_check(*args):
+            release.wait(30)
+            return real_check(*args)
+
+        runner.check_timeout_s = 1.0
+        runner._check = stuck_check
+        with TeleopClient(ZenohOptions(mode="peer", connect=[endpoint]), operator="alice") as alice:
+            alice.wait_for(lambda c: c.state() is not None and c.procedure() is not None, timeout=20)
+            target = alice.state()["target"]
+            steps = [{"kind": "move", "joints": [0.1, 0.0, 0.0, 0.0, 0.0, 0.0]}]
+            rejected(alice, alice.load_procedure("stuck", steps), "the check took over 1 s and was given up: nothing")
+            assert procedure(alice)["state"] == "none" and alice.state()["target"] == target
+            runner._check = real_check
+            release.set()  # the stuck thread finishes into a future nobody reads
+            runner.check_timeout_s = 60.0
+            event = answer(alice, alice.load_procedure("after", steps))
+            assert event["code"] == "accepted", event
+            assert procedure(alice)["name"] == "after"
