@@ -489,6 +489,7 @@ def test_a_console_that_never_set_mujoco_gl_renders_with_egl_and_no_sim_server()
 @pytest.mark.realtime
 def test_the_tool_in_hand_is_drawn_on_the_flange_and_a_change_of_it_is_a_new_picture(view):
     v, pictures = view
+    _render_one(v, pictures, Q_NEAR + 0.05, tool_in_hand="cutter")  # away first: the module's view is shared
     _, with_cutter = _render_one(v, pictures, Q_NEAR, tool_in_hand="cutter")
     assert not v.update(Q_NEAR, tool_in_hand="cutter")  # nothing changed: no picture
     meta, with_gripper = _render_one(v, pictures, Q_NEAR, tool_in_hand="gripper")
