@@ -10,7 +10,8 @@ each (``console/panels/``), in the order of ``ConsoleApp.PANELS``:
       force/torque sensor: ``WrenchPanel``), **Joints**
       (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
       follows them at once: the predictive display), **Tool** (the tool box and Change tool, with its
-      preview on the ghost: ``ToolsPanel``; Cartesian jogs, keys and a handle that move the ghost's
+      preview on the ghost: ``ToolsPanel``; the flaps and Fold, with its preview: ``FoldPanel``;
+      Cartesian jogs, keys and a handle that move the ghost's
       tool tip in the tool camera's, the tool's, the blanket's or the world's frame; a virtual fixture
       on the blanket; send as a joint move or a straight line), **Procedure**
       (build, check, upload and supervise a servicing procedure: ``ProcedurePanel``), **Link**
@@ -42,6 +43,7 @@ from console.panels.always import TELEMETRY_LOST_S, AlwaysInView
 from console.panels.authority import AuthorityPanel
 from console.panels.base import REFRESH_HZ, TEXT_EVERY, ConsoleContext, Panel, Snapshot
 from console.panels.events import EventsPanel
+from console.panels.fold import FoldPanel
 from console.panels.in_flight import InFlightPanel
 from console.panels.joints import JointsPanel
 from console.panels.link import LinkPanel
@@ -98,6 +100,7 @@ class ConsoleApp:
         WrenchPanel,
         JointsPanel,
         ToolsPanel,
+        FoldPanel,
         ToolPanel,
         ProcedurePanel,
         LinkPanel,
@@ -155,6 +158,7 @@ class ConsoleApp:
         self.joints: JointsPanel = self.panel(JointsPanel)
         self.tool: ToolPanel = self.panel(ToolPanel)
         self.tools: ToolsPanel = self.panel(ToolsPanel)
+        self.fold: FoldPanel = self.panel(FoldPanel)
         self.procedure: ProcedurePanel = self.panel(ProcedurePanel)
         self.wrench: WrenchPanel = self.panel(WrenchPanel)
         self.link: LinkPanel = self.panel(LinkPanel)

@@ -37,6 +37,7 @@ from multiprocessing.connection import wait as wait_ready
 
 import numpy as np
 
+from console.flaps import ShownFlap
 from era_common import gl, render_process
 from era_common.cameras import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
 from era_common.kinematics import as_joint_angles
@@ -61,6 +62,9 @@ LINE_LIFT_M = 0.0005
 #: A joint that moved less than this (rad) since the last picture asked for changes no pixel worth a
 #: render: the camera rides 5 m out, where 1e-5 rad is 0.05 mm (the sim's cameras use the same).
 MIN_CHANGE_RAD = 1e-5
+#: A flap that turned less than this (deg) since the last picture is not drawn again (the sim's blanket
+#: telemetry says a turning flap's angle every 0.5°).
+MIN_FLAP_CHANGE_DEG = 0.05
 #: A planned line end that moved less than this (m) is not redrawn (a tenth of a millimetre).
 MIN_LINE_CHANGE_M = 1e-4
 START_TIMEOUT_S = 60.0  # the renderer process's start-up (a fresh interpreter importing MuJoCo)
@@ -80,6 +84,8 @@ class _Wanted:
     cuts_version: int
     line_version: int
     tool_in_hand: str | None = DEFAULT_TOOL  # on the flange (None: none), the other tools in their slots
+    flaps: tuple[ShownFlap, ...] = ()  # the flaps (each in its slot) at their angles
+    flaps_version: int = 0  # counts changes of the flaps' geometry (their angles are in qpos)
 
 
 def _as_points(points, what: str) -> np.ndarray:
@@ -219,6 +225,7 @@ class PredictedView:
         line_rgb: Sequence[int] | None = None,
         stamp: float | None = None,
         tool_in_hand: str | None = DEFAULT_TOOL,
+        flaps: Sequence[ShownFlap] = (),
     ) -> bool:
         """Ask for the picture at joint angles ``q_rad`` (6, rad) with the cuts ``cuts_m`` (polylines,
         world frame, m, as ``P/tm/blanket`` gives them: on the blanket's mid-plane) and the planned line
@@ -227,11 +234,17 @@ class PredictedView:
         Cheap; True when it asked for a new picture (something changed beyond the thresholds), False
         when the last one still shows it. ``stamp``: wall time to put in the picture's meta (default: now);
         ``tool_in_hand``: the tool drawn on the flange (a name of ``era_common.tools``, None: none), the
-        others in their slots."""
+        others in their slots; ``flaps``: the flaps drawn, each in its slot at its angle
+        (``console.flaps.telemetered_flaps``: ids within the model's slots)."""
         q = as_joint_angles(q_rad)
         if tool_in_hand is not None and tool_in_hand not in self.scene_model.tools:
             raise ValueError(f"unknown tool {tool_in_hand!r}; valid: {', '.join(self.scene_model.tools)} or None")
         line = None if line_m is None else _as_points(line_m, "line_m")
+        flaps = tuple(flaps)
+        n_slots = len(self.scene_model.flap_slots.slots)
+        if any(not 0 <= f.flap.id < n_slots for f in flaps):
+            ids = [f.flap.id for f in flaps]
+            raise ValueError(f"a flap's id must name one of the model's {n_slots} slots, got {ids}")
         rgb = self.line_rgb if line_rgb is None else _rgb(line_rgb)
         with self._lock:
             last = self._wanted
@@ -244,6 +257,8 @@ class PredictedView:
             line_changed = last is None or self._line_moved(line, rgb, last)
             moved = last is None or float(np.max(np.abs(q - last.q_rad))) > self.min_change_rad
             moved = moved or tool_in_hand != last.tool_in_hand
+            flaps_changed = last is None or [f.flap for f in flaps] != [f.flap for f in last.flaps]
+            moved = moved or flaps_changed or _flaps_turned(flaps, last.flaps)
             if not (moved or cuts_changed or line_changed) or self._stop.is_set() or self.error is not None:
                 return False
             self._wanted = _Wanted(
@@ -256,6 +271,8 @@ class PredictedView:
                 (0 if last is None else last.cuts_version) + (1 if cuts_changed else 0),
                 (0 if last is None else last.line_version) + (1 if line_changed else 0),
                 tool_in_hand,
+                flaps,
+                (0 if last is None else last.flaps_version) + (1 if flaps_changed else 0),
             )
             wake = not self._pending
             self._pending = True
@@ -381,7 +398,7 @@ class PredictedView:
         self._start_renderer(width, height, render)
         self._ready.set()
         self._done.set()
-        sent_cuts = sent_line = -1  # versions the renderer has (a new renderer has none)
+        sent_cuts = sent_line = sent_flaps = -1  # versions the renderer has (a new renderer has none)
         with self._lock:
             self._pending = self._wanted is not None
         while True:
@@ -409,8 +426,13 @@ class PredictedView:
                 wanted, self._pending = (self._wanted if self._pending else None), False
             if wanted is not None:
                 self._render_started_s = time.monotonic()
-                self._render(wanted, sent_cuts != wanted.cuts_version, sent_line != wanted.line_version)
-                sent_cuts, sent_line = wanted.cuts_version, wanted.line_version
+                self._render(
+                    wanted,
+                    sent_cuts != wanted.cuts_version,
+                    sent_line != wanted.line_version,
+                    sent_flaps != wanted.flaps_version,
+                )
+                sent_cuts, sent_line, sent_flaps = wanted.cuts_version, wanted.line_version, wanted.flaps_version
 
     def _start_renderer(self, width: int, height: int, render: RenderSettings) -> None:
         renderer = RendererClient("predicted-view-renderer", self._stop, self._wake)
@@ -426,8 +448,11 @@ class PredictedView:
         if renderer is not None:
             renderer.end()
 
-    def _render(self, wanted: _Wanted, send_cuts: bool, send_line: bool) -> None:
+    def _render(self, wanted: _Wanted, send_cuts: bool, send_line: bool, send_flaps: bool = True) -> None:
         qpos = self.scene_model.qpos_for(wanted.q_rad, wanted.tool_in_hand)  # the others in their slots
+        slots = self.scene_model.flap_slots
+        for shown in wanted.flaps:  # the hinges' angles; the renderer places the slots (flap_slots.show)
+            qpos[slots.slot(shown.flap.id).qpos_adr] = np.radians(shown.angle_deg)
         markings = None
         if send_line:
             markings = ()
@@ -437,7 +462,12 @@ class PredictedView:
                         wanted.line_m + self._line_lift_m, (*np.divide(wanted.line_rgb, 255), 1.0), LINE_WIDTH_M
                     ),
                 )
-        request = render_process.RenderRequest(qpos, list(wanted.cuts_m) if send_cuts else None, markings)
+        request = render_process.RenderRequest(
+            qpos,
+            list(wanted.cuts_m) if send_cuts else None,
+            markings,
+            tuple(f.flap for f in wanted.flaps) if send_flaps else None,
+        )
         ((camera, jpeg),) = self._renderer.render(request, RENDER_TIMEOUT_S)
         width, height, _fovy, _render = self._settings
         self.renders += 1
@@ -465,6 +495,11 @@ def _rgb(values: Sequence[int]) -> tuple[int, int, int]:
     if len(rgb) != 3 or not all(0 <= v <= 255 and v == w for v, w in zip(rgb, values, strict=True)):
         raise ValueError(f"a colour must be three integers within 0..255, got {values!r}")
     return rgb
+
+
+def _flaps_turned(a: tuple[ShownFlap, ...], b: tuple[ShownFlap, ...]) -> bool:
+    """Some flap of ``a`` stands more than ``MIN_FLAP_CHANGE_DEG`` from its angle in ``b`` (same flaps)."""
+    return any(abs(x.angle_deg - y.angle_deg) > MIN_FLAP_CHANGE_DEG for x, y in zip(a, b, strict=True))
 
 
 def _same_polylines(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> bool:

@@ -12,6 +12,7 @@ Conventions: all positions are in the world frame (= D-H frame 0, z up), metres;
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 from collections.abc import Sequence
@@ -22,6 +23,7 @@ import numpy as np
 import trimesh
 import viser
 
+from console.flaps import ShownFlap
 from era_common.kinematics import N_JOINTS, as_joint_angles, frame_transforms
 from era_common.model import ARM_BODIES, SceneModel
 from era_common.rotations import matrix_to_wxyz
@@ -39,6 +41,8 @@ CUTS_NODE = "/cuts"
 TOOL_PATH_NODE = "/tool_path"
 #: ``ConsoleScene.set_ghost_tool``'s "the tool in hand": the ghost carries what the arm carries.
 IN_HAND = object()
+FLAPS_ROOT = "/flaps"  # the telemetered flaps and the openings under them
+GHOST_FLAPS_ROOT = "/ghost_flaps"  # a preview's flaps, where their angles differ from the telemetered ones
 COMMAND_MARKER_NODE = "/command_lands"  # where a command in flight will find the blade tip
 
 #: Line points farther than this from the world origin (m) are not drawn: the scene spans a few
@@ -67,6 +71,8 @@ class SceneStyle:
     command_marker_radius_m: float = 0.06
     dh_axes_length_m: float = 0.35
     dh_axes_radius_m: float = 0.015
+    #: A preview's flap (``ConsoleScene.set_ghost_flaps``): the ghost's colour, a little more solid.
+    ghost_flap_opacity: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -260,6 +266,55 @@ class ArmPoser:
         return [self.world_T_base @ base_T_i for base_T_i in frame_transforms(q)]
 
 
+@dataclass(frozen=True)
+class FlapBox:
+    """One box of a flap slot posed in the world: ``dimensions`` (full extents, m), ``position`` (m),
+    ``wxyz``, ``rgb`` (0-255) as the model colours it."""
+
+    dimensions: tuple[float, float, float]
+    position: tuple[float, float, float]
+    wxyz: tuple[float, float, float, float]
+    rgb: tuple[int, int, int]
+
+
+class FlapPoser:
+    """The flaps' boxes and the openings under them in the world, from a private copy of the model whose
+    slots ``era_common.flap_slots`` places (the sim's and its renderers' own call) and whose hinges turn
+    to the flaps' angles: what the sim's cameras see, box for box.
+
+    Args:
+        scene_model: the compiled scene with its flap slots.
+    """
+
+    def __init__(self, scene_model: SceneModel):
+        self._scene = scene_model
+        self._model = copy.copy(scene_model.model)
+        self._data = mujoco.MjData(self._model)
+
+    def _box(self, geom: int) -> FlapBox:
+        rgba = np.round(np.clip(geom_rgba(self._model, geom), 0.0, 1.0) * 255).astype(int)
+        return FlapBox(
+            tuple(float(x) for x in 2.0 * self._model.geom_size[geom]),
+            tuple(float(x) for x in self._data.geom_xpos[geom]),
+            tuple(float(x) for x in matrix_to_wxyz(self._data.geom_xmat[geom].reshape(3, 3))),
+            tuple(int(x) for x in rgba[:3]),
+        )
+
+    def boxes(self, flaps: Sequence[ShownFlap]) -> dict[int, tuple[FlapBox, FlapBox]]:
+        """``{flap id: (its flap box, its opening)}`` for ``flaps`` (ids within the model's slots)."""
+        slots = self._scene.flap_slots
+        slots.show(self._model, self._scene.blanket, [f.flap for f in flaps])
+        self._data.qpos[:] = self._model.qpos0
+        for shown in flaps:
+            self._data.qpos[slots.slot(shown.flap.id).qpos_adr] = math.radians(shown.angle_deg)
+        mujoco.mj_kinematics(self._model, self._data)
+        out = {}
+        for shown in flaps:
+            ids = slots.slot(shown.flap.id)
+            out[shown.flap.id] = (self._box(ids.geom), self._box(ids.opening_geom))
+        return out
+
+
 def polylines_to_segments(polylines: Sequence[np.ndarray]) -> np.ndarray:
     """Line segments ``(N, 2, 3)`` joining consecutive points of each ``(k, 3)`` polyline."""
     segments = []
@@ -317,6 +372,10 @@ class ConsoleScene:
         self._ghost_tool: object = IN_HAND  # what a preview puts on the ghost's flange (set_ghost_tool)
         self._dh_visible = False
         self._cuts_handle: viser.LineSegmentsHandle | None = None
+        self._flap_poser = FlapPoser(scene_model)
+        self._flaps: tuple[ShownFlap, ...] = ()
+        self.flap_handles: dict[str, viser.BoxHandle] = {}  # node name -> handle (FLAPS_ROOT, GHOST_FLAPS_ROOT)
+        self._flap_shapes: dict[str, tuple] = {}  # node name -> (dimensions, rgb, opacity) it was made with
         self._tool_path_handle: viser.LineSegmentsHandle | None = None
         self._marker_handle: viser.IcosphereHandle | None = None
         self._marker_label: viser.LabelHandle | None = None
@@ -562,6 +621,70 @@ class ConsoleScene:
             self._cuts_handle = self._draw_lines(
                 self._cuts_handle, CUTS_NODE, segments, self.style.cut_rgb, self.style.cut_thickness_m
             )
+
+    @property
+    def flaps(self) -> tuple[ShownFlap, ...]:
+        """The telemetered flaps drawn (``set_flaps``)."""
+        return self._flaps
+
+    def _draw_box(self, name: str, box: FlapBox, opacity: float | None) -> None:
+        """Create a box node, or move it; re-made when its size or colour changed (a new flap in the slot)."""
+        shape = (box.dimensions, box.rgb, opacity)
+        handle = self.flap_handles.get(name)
+        if handle is None or self._flap_shapes.get(name) != shape:
+            self.flap_handles[name] = self.server.scene.add_box(
+                name,
+                color=box.rgb,
+                dimensions=box.dimensions,
+                opacity=opacity,
+                cast_shadow=False,
+                receive_shadow=opacity is None,
+                wxyz=box.wxyz,
+                position=box.position,
+            )
+            self._flap_shapes[name] = shape
+            return
+        if not np.allclose(handle.position, box.position, atol=1e-5):
+            handle.position = box.position
+        if not np.allclose(handle.wxyz, box.wxyz, atol=1e-6):
+            handle.wxyz = box.wxyz
+        if not handle.visible:
+            handle.visible = True
+
+    def _hide_boxes(self, root: str, keep: set[str]) -> None:
+        for name, handle in self.flap_handles.items():
+            if name.startswith(root + "/") and name not in keep and handle.visible:
+                handle.visible = False
+
+    def set_flaps(self, flaps: Sequence[ShownFlap]) -> None:
+        """Draw the telemetered flaps (``console.flaps.telemetered_flaps``: ids within the model's slots),
+        each turned to its angle about its hinge, and the dark opening under each; the others hidden."""
+        flaps = tuple(flaps)
+        with self._lock, self.server.atomic():
+            if flaps == self._flaps:
+                return
+            self._flaps = flaps
+            keep = set()
+            for flap_id, (flap_box, opening) in self._flap_poser.boxes(flaps).items():
+                for name, box in ((f"flap{flap_id}", flap_box), (f"opening{flap_id}", opening)):
+                    name = f"{FLAPS_ROOT}/{name}"
+                    self._draw_box(name, box, None)
+                    keep.add(name)
+            self._hide_boxes(FLAPS_ROOT, keep)
+
+    def set_ghost_flaps(self, flaps: Sequence[ShownFlap] | None) -> None:
+        """Draw a preview's flaps in the ghost's colour where their angle differs from the telemetered
+        flap's by more than a tenth of a degree (a fold played on the ghost); None or () hides them."""
+        drawn = {f.flap.id: f.angle_deg for f in self._flaps}
+        shown = [f for f in flaps or () if abs(f.angle_deg - drawn.get(f.flap.id, math.inf)) > 0.1]
+        with self._lock, self.server.atomic():
+            keep = set()
+            for flap_id, (flap_box, _opening) in self._flap_poser.boxes(shown).items():
+                name = f"{GHOST_FLAPS_ROOT}/flap{flap_id}"
+                ghost = FlapBox(flap_box.dimensions, flap_box.position, flap_box.wxyz, self.style.ghost_rgb)
+                self._draw_box(name, ghost, self.style.ghost_flap_opacity)
+                keep.add(name)
+            self._hide_boxes(GHOST_FLAPS_ROOT, keep)
 
     def set_tool_path(self, points: np.ndarray | None) -> None:
         """Draw the blade-tip path, a ``(k, 3)`` world-frame polyline, as is; ``None`` or ``k < 2`` hides it."""

@@ -476,3 +476,25 @@ def tool_change_markdown(task: Mapping | None) -> str:
     if task.get("task") != "tool_change":
         return f"**Tool change:** none since the last {html.escape(str(task.get('task')))}"
     return task_markdown(task).replace("**Task:**", "**Tool change:**", 1)
+
+
+def fold_markdown(task: Mapping | None) -> str:
+    """The last fold as ``P/tm/task`` says it (``task`` ``fold``): state, phase, message and the share of
+    its planned time; "none since the last cut" while the last task was another."""
+    if task is None or task.get("state") == "idle":
+        return "**Fold:** none yet"
+    if task.get("task") != "fold":
+        return f"**Fold:** none since the last {html.escape(str(task.get('task')).replace('_', ' '))}"
+    return task_markdown(task).replace("**Task:**", "**Fold:**", 1)
+
+
+def flap_option(flap_id: int, length_m: float, width_m: float, angle_deg: float) -> str:
+    """The Fold dropdown's words for a flap: ``flap 0: 0.30 × 0.15 m, at 0°``."""
+    return f"flap {flap_id}: {length_m:.2f} × {width_m:.2f} m, at {angle_deg:.0f}°"
+
+
+def flaps_markdown(lines: list[str]) -> str:
+    """The flaps on the blanket, one line each (``flap_option``'s words), or why there are none."""
+    if not lines:
+        return "**Flaps:** none yet: three cuts around a rectangle free one (the Procedure tab's Standard flap)"
+    return "**Flaps:**  \n" + "  \n".join(html.escape(line) for line in lines)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import viser
 
+from console.flaps import ShownFlap
 from console.frame_channel import FrameHub
 from console.front_door import Handler
 from console.frustums import CameraFrustums
@@ -67,6 +68,11 @@ class ConsoleContext:
     ghost_wanted: bool = True  # the operator wants the ghost arm shown (Joints)
     previewing: bool = False  # the ghost plays the cut plan (Operate)
     cuts_m: list[list] = field(default_factory=list)  # the cuts so far, world frame, m (Operate)
+    #: The flaps of P/tm/blanket that can be drawn (``console.flaps.telemetered_flaps``) (Operate).
+    flaps: tuple[ShownFlap, ...] = ()
+    #: A preview's flap angles, deg by flap id, on the ghost and in the predicted view; None: the flaps' own
+    #: (Operate: the ghost's player).
+    ghost_flap_angles: dict[int, float] | None = None
     #: The cut line as last checked by the local planner: (start, end) world m, speed m/s, feasible (Operate).
     cut_line: tuple[tuple[float, ...], tuple[float, ...], float, bool | None] | None = None
     round_trip_s: float = 0.0  # the link delays shown, up + down (s) (Link)
@@ -164,7 +170,7 @@ def running_task(task: dict | None) -> str | None:
     """A task that runs (``P/tm/task``), in words: ``a tool change is running (changing)``; None when none runs."""
     if task is None or str(task.get("state")) in ENDED_STATES:
         return None
-    what = "tool change" if task.get("task") == "tool_change" else "cut"
+    what = {"tool_change": "tool change", "fold": "fold"}.get(str(task.get("task")), "cut")
     return f"a {what} is running ({task.get('state')})"
 
 

@@ -19,6 +19,7 @@ import viser
 
 from console import text
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB, CutGizmo, Feasibility
+from console.flaps import telemetered_flaps, with_angles
 from console.panels.base import (
     REFRESH_HZ,
     ConsoleContext,
@@ -284,7 +285,14 @@ class OperatePanel(Panel):
         with the cuts so far and the planned line in its feasibility colour; renders only on change."""
         ctx, gizmo = self.ctx, self.gizmo
         line = [gizmo.point("start"), gizmo.point("end")]
-        ctx.prediction.update(ctx.scene.ghost_q, ctx.cuts_m, line, self._line_rgb(), tool_in_hand=ctx.scene.ghost_tool)
+        ctx.prediction.update(
+            ctx.scene.ghost_q,
+            ctx.cuts_m,
+            line,
+            self._line_rgb(),
+            tool_in_hand=ctx.scene.ghost_tool,
+            flaps=with_angles(ctx.flaps, ctx.ghost_flap_angles),
+        )
 
     # -- preview of the onboard plan on the ghost ----------------------------------------------
     def toggle_preview(self) -> None:
@@ -302,7 +310,8 @@ class OperatePanel(Panel):
 
     def play_on_ghost(self, frames, speedup: float, status=None) -> bool:
         """Play ``frames`` ((t s, phase, q rad) in time order: ``CutPlan.keyframes``; or (t s, phase, q rad,
-        tool) with the tool on the ghost's flange on the way to each: ``ToolChangePlan.keyframes``) on the
+        tool) with the tool on the ghost's flange on the way to each: ``ToolChangePlan.keyframes``; or with
+        the flaps' angles too, {id: deg}, turning in step: ``console.flaps.fold_keyframes``) on the
         ghost at ``speedup``, then put it back on the sliders; nothing is sent. ``status``: a markdown handle
         for the progress (default the Operate preview's). False when a preview already plays.
         (``ConsoleContext.play_on_ghost``: the Procedure tab previews a whole procedure through it.)"""
@@ -333,6 +342,12 @@ class OperatePanel(Panel):
                 span = max(times[k] - times[k - 1], 1e-9)
                 q = qs[k - 1] + (qs[k] - qs[k - 1]) * float(np.clip((t - times[k - 1]) / span, 0.0, 1.0))
                 ctx.scene.set_ghost_tool(frames[k][3] if len(frames[k]) > 3 else IN_HAND)
+                if len(frames[k]) > 4:  # a fold: the flap turns with the arm
+                    share = float(np.clip((t - times[k - 1]) / span, 0.0, 1.0))
+                    before, after = frames[k - 1][4], frames[k][4]
+                    angles = {i: before.get(i, a) + (a - before.get(i, a)) * share for i, a in after.items()}
+                    ctx.ghost_flap_angles = angles
+                    ctx.scene.set_ghost_flaps(with_angles(ctx.flaps, angles))
                 ctx.scene.set_ghost(q)
                 ctx.scene.set_ghost_visible(True)
                 set_content(status, text.preview_markdown(frames[k][1], t, times[-1], speedup))
@@ -340,6 +355,8 @@ class OperatePanel(Panel):
             self.preview_button.label = "Preview cut"
             set_content(status, "")
             ctx.scene.set_ghost_tool(IN_HAND)
+            ctx.ghost_flap_angles = None
+            ctx.scene.set_ghost_flaps(None)
             ctx.scene.set_ghost(ctx.ghost_q)
             ctx.scene.set_ghost_visible(was_visible)
             ctx.previewing = False  # last: whoever reads it false sees the ghost back on the sliders
@@ -361,6 +378,9 @@ class OperatePanel(Panel):
             self._cuts_seq = blanket["seq"]
             ctx.scene.set_cuts([np.array(line) for line in blanket["cuts"] if len(line) >= 2])
             ctx.cuts_m = [line for line in drawable_polylines(blanket["cuts"]) if len(line) >= 2]
+            model = ctx.scene_model
+            ctx.flaps = telemetered_flaps(blanket, model.blanket.size, len(model.flap_slots.slots))
+            ctx.scene.set_flaps(ctx.flaps)
             self._send_overlay()
         if snapshot.text:
             task = ctx.client.task()
