@@ -12,14 +12,16 @@ import pytest
 import viser
 
 from console.flaps import ShownFlap, fold_keyframes, telemetered_flaps, with_angles
+from console.prediction import PredictedView
+from console.prediction_error import mean_abs_error
 from console.scene import FLAPS_ROOT, GHOST_FLAPS_ROOT, ConsoleScene
 from era_common.flap_slots import FLAP_SLOTS, edge_point
 from era_common.flaps import Flap, find_flaps
 from era_common.fold import plan_fold
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
+from tests.helpers import skip_unless
 from tests.test_fold import FLAP_UV
-
-pytestmark = [pytest.mark.unit]
+from tests.test_prediction import Pictures, _render_one
 
 #: The standard flap's outline (tests/test_fold.py's): hinge at v = -0.075, free edge at v = 0.075.
 OUTLINE = [[-0.15, -0.075], [0.15, -0.075], [0.15, 0.075], [-0.15, 0.075]]
@@ -30,6 +32,7 @@ def _entry(**fields) -> dict:
     return {"id": 0, "outline": OUTLINE, "hinge": OUTLINE[:2], "edge": OUTLINE[2:], "angle_deg": 30.0} | fields
 
 
+@pytest.mark.unit
 def test_well_formed_flaps_are_read_and_each_hostile_one_is_left_out_alone():
     (formed,) = find_flaps([np.array(line) for line in FLAP_UV], SIZE)
     assert [list(p) for p in formed.outline] == OUTLINE  # the sim's order
@@ -71,6 +74,7 @@ def console_scene(scene):
     server.stop()
 
 
+@pytest.mark.unit
 def test_a_flap_is_drawn_turned_about_its_hinge_over_its_opening_and_a_preview_s_in_the_ghost_s_colour(
     console_scene, scene
 ):
@@ -113,6 +117,7 @@ def test_a_flap_is_drawn_turned_about_its_hinge_over_its_opening_and_a_preview_s
     assert not flap.visible and not opening.visible
 
 
+@pytest.mark.unit
 def test_a_fold_s_keyframes_turn_the_flap_with_the_arm_and_end_at_the_angle_asked(scene):
     (shown,) = telemetered_flaps({"flaps": [_entry(angle_deg=0.0)]}, scene.blanket.size, FLAP_SLOTS)
     plan = plan_fold(
@@ -135,3 +140,27 @@ def test_a_fold_s_keyframes_turn_the_flap_with_the_arm_and_end_at_the_angle_aske
     assert angles[0] == 0.0 and angles[-1] == 120.0 and angles == sorted(angles)
     assert all(f[3] == "gripper" for f in frames)
     np.testing.assert_allclose(frames[-1][2], plan.retract.q_samples_rad[-1])
+
+
+@pytest.mark.process
+def test_the_predicted_tool_view_shows_the_flap_at_its_angle(scene):
+    """The tool camera where the fold grasps the edge: the flap lying flat, then turned to 60° (the slots
+    placed in the renderer's own model, the angle in qpos), then flat again: the same picture as first."""
+    (shown,) = telemetered_flaps({"flaps": [_entry(angle_deg=0.0)]}, scene.blanket.size, FLAP_SLOTS)
+    plan = plan_fold(
+        scene, shown.flap, 120.0, "gripper", np.zeros(6), DEFAULT_VELOCITY_LIMIT_RADPS, DEFAULT_ACCEL_LIMIT_RADPS2
+    )
+    q_pre = plan.descend.q_samples_rad[0]  # 5 cm back from the edge, looking along the tool
+    pictures = Pictures()
+    with PredictedView(scene, pictures, 320, 240) as v:
+        skip_unless(v.wait_ready(60.0), f"offscreen rendering unavailable on this machine: {v.error}")
+        _, none = _render_one(v, pictures, q_pre, tool_in_hand="gripper")
+        _, flat = _render_one(v, pictures, q_pre, tool_in_hand="gripper", flaps=[shown])
+        _, turned = _render_one(v, pictures, q_pre, tool_in_hand="gripper", flaps=[ShownFlap(shown.flap, 60.0)])
+        assert not v.update(q_pre, tool_in_hand="gripper", flaps=[ShownFlap(shown.flap, 60.01)])  # below 0.05°
+        _, again = _render_one(v, pictures, q_pre, tool_in_hand="gripper", flaps=[shown])
+        with pytest.raises(ValueError, match="one of the model's 4 slots"):
+            v.update(q_pre, flaps=[ShownFlap(Flap(7, shown.flap.outline), 0.0)])
+    assert mean_abs_error(flat, turned) > 2.0, "the turned flap shows"
+    assert mean_abs_error(flat, again) < 0.5, "and lies flat again"
+    assert mean_abs_error(none, flat) > 0.5, "the opening's edge and the flap's show against the plain blanket"

@@ -27,17 +27,24 @@ import numpy as np
 import viser
 
 from console import text
+from console.flaps import fold_keyframes
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
 from era_common.cut import CutInfeasible, plan_cut
+from era_common.flaps import find_flaps
+from era_common.fold import FOLD_TOOL, FoldInfeasible, plan_fold
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.tool_change import ToolChangeInfeasible, plan_tool_change
-from era_common.tools import CUT, TOOL_NAMES, needs
+from era_common.tools import CUT, GRASP, TOOL_NAMES, needs
+from era_common.wire.procedure import CONTACT_KINDS
 
 log = logging.getLogger("era.console")
 
 #: The standard flap's sides run this far from the free edge's ends (m): a 15 cm flap, room for a hand tool.
 FLAP_DEPTH_M = 0.15
+#: The standard flap is folded back this far (deg): clear of what it covered (the Fold control's default).
+FLAP_FOLD_DEG = 120.0
 NAME = "flap"
+FLAP_BUTTON = "Standard flap: cuts, gripper, fold"
 #: The preview plays the procedure this much faster than planned.
 PREVIEW_SPEEDUP = 5.0
 #: A joint move's two speed ramps (s) on top of its largest joint's travel at its rate limit, and how
@@ -80,7 +87,7 @@ class ProcedurePanel(Panel):
             self.buttons: dict[str, viser.GuiButtonHandle] = {}
             for label, action in (
                 ("Add cut: the Operate tab's line", self.add_cut),
-                ("Standard flap: three cuts", self.add_flap),
+                (FLAP_BUTTON, self.add_flap),
                 ("Add move: to the ghost's joints", self.add_move),
                 ("Add wait", self.add_wait),
             ):
@@ -158,8 +165,11 @@ class ProcedurePanel(Panel):
         self._add({"kind": "wait"})
 
     def add_flap(self) -> bool:
-        """Three cuts: the Operate tab's line as the flap's free edge, its two sides towards the blanket's
-        centre (``FLAP_DEPTH_M``), the far side left as the hinge."""
+        """The whole standard flap: three cuts (the Operate tab's line as the flap's free edge, its two sides
+        towards the blanket's centre, ``FLAP_DEPTH_M``, the far side left as the hinge), a change to the
+        gripper, the fold of the free edge back to ``FLAP_FOLD_DEG`` and, when the ground's planners reach
+        it from where the fold leaves the arm, a change back to the cutter. False, with a note, when the
+        tool in hand then cannot cut or the line is not set."""
         reason = self.cut_block()
         if reason is not None:
             self._note(reason)
@@ -176,15 +186,31 @@ class ProcedurePanel(Panel):
             side = -side
         a2, b2 = a + FLAP_DEPTH_M * side, b + FLAP_DEPTH_M * side
         speed = float(line[2])
-        for p, q in ((a2, a), (a, b), (b, b2)):
-            self._add(
-                {
-                    "kind": "cut",
-                    "start": _rounded(blanket.from_plane([*p, 0.0])),
-                    "end": _rounded(blanket.from_plane([*q, 0.0])),
-                    "speed": speed,
-                }
-            )
+        steps = [
+            {
+                "kind": "cut",
+                "start": _rounded(blanket.from_plane([*p, 0.0])),
+                "end": _rounded(blanket.from_plane([*q, 0.0])),
+                "speed": speed,
+            }
+            for p, q in ((a2, a), (a, b), (b, b2))
+        ]
+        tool = self.tool_after_steps()
+        if needs(GRASP, "the fold", tool) is not None:
+            steps.append({"kind": "tool_change", "tool": FOLD_TOOL})
+        edge = [[round(float(x), 4) for x in p] for p in (a, b)]
+        steps.append({"kind": "fold", "edge": edge, "angle_deg": FLAP_FOLD_DEG})
+        back = {"kind": "tool_change", "tool": tool}
+        words = ""
+        if tool is not None and tool != FOLD_TOOL:
+            error = self.ground_plan([*self.steps, *steps, back], self.ctx.telemetered_q())[1]
+            if error is None or not error.startswith(f"step {len(self.steps) + len(steps)} "):
+                steps.append(back)  # reachable (or an earlier step fails: the check on upload says which)
+            else:
+                words = f"no change back to the {tool}: {error}"
+        for step in steps:
+            self._add(step)
+        self._note(words)
         return True
 
     def remove_last(self) -> None:
@@ -209,8 +235,13 @@ class ProcedurePanel(Panel):
                 words = "move to " + ", ".join(f"{q:.2f}" for q in step["joints"]) + " rad"
             elif step["kind"] == "tool_change":
                 words = f"tool change: take the {step['tool']}"
+            elif step["kind"] == "fold":
+                words = f"fold the free edge back to {step['angle_deg']:g}°"
             else:
                 words = step["kind"]
+            autonomy = str(self.autonomy.value)
+            if not gate_words and (autonomy == "step" or (autonomy == "contact" and step["kind"] in CONTACT_KINDS)):
+                gate_words = f" (the arm holds before it: {autonomy})"
             lines.append(f"{i}. {words}{gate_words}")
         return "  \n".join(lines)
 
@@ -262,6 +293,7 @@ class ProcedurePanel(Panel):
         q = model.home_qpos if q is None else np.asarray(q, float)
         tool = self.ctx.tool_in_hand
         frames, t = [(0.0, "start", q, tool)], 0.0
+        cut_lines: list[np.ndarray] = []  # the procedure's cuts so far, (u, v) m: the flaps a fold step finds
         for index, step in enumerate(steps):
             if step["kind"] == "cut":
                 try:
@@ -273,6 +305,7 @@ class ProcedurePanel(Panel):
                     return frames, f"step {index} (cut) is infeasible on the ground: {exc}"
                 frames += [(t + dt, f"step {index}: {phase}", qk, tool) for dt, phase, qk in plan.keyframes()[1:]]
                 t, q = frames[-1][0], plan.q_standoff_end
+                cut_lines.append(np.array([model.blanket.plane_point(p)[:2] for p in (step["start"], step["end"])]))
             elif step["kind"] == "tool_change":
                 try:
                     change = plan_tool_change(
@@ -284,6 +317,29 @@ class ProcedurePanel(Panel):
                     (t + dt, f"step {index}: {phase}", qk, held) for dt, phase, qk, held in change.keyframes()[1:]
                 ]
                 t, tool = frames[-1][0], change.tool_to
+            elif step["kind"] == "fold":
+                try:
+                    reason = needs(GRASP, "the fold", tool)
+                    if reason is not None:
+                        raise FoldInfeasible(reason)
+                    flap, angle_from = self._flap_for(step, cut_lines)
+                    fold = plan_fold(
+                        model,
+                        flap,
+                        float(step["angle_deg"]),
+                        tool,
+                        q,
+                        DEFAULT_VELOCITY_LIMIT_RADPS,
+                        DEFAULT_ACCEL_LIMIT_RADPS2,
+                        angle_from,
+                    )
+                except FoldInfeasible as exc:
+                    return frames, f"step {index} (fold) is infeasible on the ground: {exc}"
+                frames += [
+                    (t + dt, f"step {index}: {phase}", qk, held, angles)
+                    for dt, phase, qk, held, angles in fold_keyframes(fold, tool)[1:]
+                ]
+                t, q = frames[-1][0], np.asarray(fold.retract.q_samples_rad[-1], float)
             elif step["kind"] == "move":
                 goal = np.asarray(step["joints"], float)
                 t += float(np.max(np.abs(goal - q) / DEFAULT_VELOCITY_LIMIT_RADPS)) + MOVE_RAMPS_S
@@ -293,6 +349,20 @@ class ProcedurePanel(Panel):
                 t += WAIT_SHOWN_S
                 frames.append((t, f"step {index}: {step['kind']} (the arm waits)", q, tool))
         return frames, None
+
+    def _flap_for(self, step: dict, cut_lines: list[np.ndarray]):
+        """The flap a fold step names and its angle then (deg): one on the blanket now (telemetered), else
+        one the procedure's cuts before it free (at 0°), as the arm finds it; ``FoldInfeasible``: none."""
+        for shown in self.ctx.flaps:
+            if step.get("flap") == shown.flap.id or (step.get("edge") and shown.flap.matches_edge(step["edge"])):
+                return shown.flap, shown.angle_deg
+        if step.get("edge"):
+            size = self.ctx.scene_model.blanket.size
+            first = max((s.flap.id for s in self.ctx.flaps), default=-1) + 1
+            for flap in find_flaps(cut_lines, size, first_id=first):
+                if flap.matches_edge(step["edge"]):
+                    return flap, 0.0
+        raise FoldInfeasible("no flap on the blanket or freed by the cuts before it has that free edge")
 
     def preview(self) -> None:
         """Plan the steps on the ground (in a thread) and play the whole procedure on the ghost."""
@@ -347,7 +417,7 @@ class ProcedurePanel(Panel):
         ):
             if button.disabled != (why is not None):
                 button.disabled = why is not None
-        cut_buttons = [self.buttons["Add cut: the Operate tab's line"], self.buttons["Standard flap: three cuts"]]
+        cut_buttons = [self.buttons["Add cut: the Operate tab's line"], self.buttons[FLAP_BUTTON]]
         gate(cut_buttons, self.cut_note, self.cut_block())
         why_not = self.upload_block()
         if self.upload_button.disabled != (why_not is not None):
