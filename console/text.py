@@ -488,9 +488,10 @@ def fold_markdown(task: Mapping | None) -> str:
     return task_markdown(task).replace("**Task:**", "**Fold:**", 1)
 
 
-def flap_option(flap_id: int, length_m: float, width_m: float, angle_deg: float) -> str:
-    """The Fold dropdown's words for a flap: ``flap 0: 0.30 × 0.15 m, at 0°``."""
-    return f"flap {flap_id}: {length_m:.2f} × {width_m:.2f} m, at {angle_deg:.0f}°"
+def flap_option(flap_id: int, length_m: float, width_m: float, angle_deg: float | None = None) -> str:
+    """A flap in words: ``flap 0: 0.30 × 0.15 m`` (the Fold dropdown), ``…, at 0°`` with its angle (the list)."""
+    words = f"flap {flap_id}: {length_m:.2f} × {width_m:.2f} m"
+    return words if angle_deg is None else f"{words}, at {angle_deg:.0f}°"
 
 
 def flaps_markdown(lines: list[str]) -> str:

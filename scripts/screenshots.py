@@ -24,7 +24,7 @@ from era_common.model import Blanket  # noqa: E402
 from tests.browser import PANES_DRAWN, chromium_page, show_tab  # noqa: E402
 from tests.helpers import client_for, free_port, wait_for_port  # noqa: E402
 
-TABS = ("Operate", "Joints", "Link", "Events", "Authority")
+TABS = ("Operate", "Joints", "Tool", "Link", "Events", "Authority")  # Tool: Change tool first, then Fold a flap
 
 
 def main() -> None:

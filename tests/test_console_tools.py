@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import viser
@@ -26,6 +27,8 @@ from era_common.tool_change import DWELL_S, plan_tool_change
 from era_common.tools import TOOL_BOX, tool_spec
 from tests.browser import chromium_page, click_until, require_chromium, show_tab, wait_enabled
 from tests.helpers import client_for, eventually, free_port, running_server
+from tests.test_fold import _steps as _fold_steps
+from tests.test_tools import _answer, _fast_server
 from tests.tool_cases import Q_WORK
 
 #: The sim runs faster than real time here: a change is about 32 s of sim time.
@@ -213,3 +216,40 @@ def test_the_page_previews_a_change_on_the_ghost_then_sends_it_and_shows_its_pro
                 click_until(page, "Abort change", lambda: client.task()["state"] == "aborted")
         finally:
             app.close()
+
+
+@pytest.mark.browser
+@pytest.mark.realtime
+def test_after_three_cuts_and_a_change_the_page_lists_the_flap_draws_it_turning_and_folds_it(scene):
+    """Scripted from a client on a fast sim: the standard flap's three cuts and the change to the gripper;
+    then the page: the flap listed, Fold sent from it, the flap's node turning about its hinge, Abort."""
+    require_chromium()
+    steps = _fold_steps(scene)[:-1]  # the cuts and the change; the fold from the page
+    with _fast_server(scene) as (_server, client):
+        assert _answer(client, client.load_procedure("flap", steps), timeout=60)["code"] == "accepted"
+        assert _answer(client, client.start_procedure())["code"] == "accepted"
+        client.wait_for(lambda c: (c.procedure() or {}).get("state") in ("done", "held", "failed"), timeout=120)
+        assert client.procedure()["state"] == "done" and len(client.flaps()) == 1, client.procedure()
+        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        try:
+            eventually(lambda: app.ctx.tool_in_hand == "gripper" and len(app.ctx.flaps) == 1, 30, "the flap known")
+            flap = app.scene.flap_handles["/flaps/flap0"]
+            flat_wxyz = np.array(flap.wxyz)
+            with chromium_page(app.url, 1366, 768) as page:
+                show_tab(page, "Tool")
+                page.wait_for_selector("text=flap 0: 0.30 × 0.15 m, at 0° >> visible=true", timeout=30_000)
+                wait_enabled(page, "Fold")
+                click_until(page, "Fold", lambda: (client.task() or {}).get("task") == "fold")
+                page.wait_for_selector("text=a fold is running >> visible=true", timeout=30_000)
+                eventually(lambda: client.flaps()[0]["angle_deg"] > 15.0, 60, "the flap turning")
+                eventually(lambda: rotation_angle(_wxyz_matrix(flap.wxyz), _wxyz_matrix(flat_wxyz)) > 0.2, 10, "drawn")
+                page.screenshot(path=str(Path(SHOTS) / "era_console_fold.png"))
+                click_until(page, "Abort fold", lambda: client.task()["state"] == "aborted")
+        finally:
+            app.close()
+
+
+def _wxyz_matrix(wxyz) -> np.ndarray:
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, np.asarray(wxyz, float))
+    return out.reshape(3, 3)

@@ -88,6 +88,12 @@ class FoldPanel(Panel):
     # -- the flaps ---------------------------------------------------------------------------
     @staticmethod
     def _option(shown: ShownFlap) -> str:
+        """The dropdown's words: without the angle, so a turning flap does not churn the choice."""
+        flap = shown.flap
+        return text.flap_option(flap.id, flap.length_m, flap.width_m)
+
+    @staticmethod
+    def _line(shown: ShownFlap) -> str:
         flap = shown.flap
         return text.flap_option(flap.id, flap.length_m, flap.width_m, shown.angle_deg)
 
@@ -121,7 +127,7 @@ class FoldPanel(Panel):
         value = same[0] if same else options[0]
         if self.choice.value != value:
             self.choice.value = value
-        set_content(self.flaps_list, text.flaps_markdown([self._option(s) for s in flaps]))
+        set_content(self.flaps_list, text.flaps_markdown([self._line(s) for s in flaps]))
 
     # -- what may be sent --------------------------------------------------------------------
     def fold_block(self) -> str | None:
