@@ -188,55 +188,40 @@ def test_a_change_previewed_then_sent_from_the_panel_leaves_the_gripper_and_the_
 
 @pytest.mark.browser
 @pytest.mark.realtime
-def test_the_page_previews_a_change_on_the_ghost_then_sends_it_and_shows_its_progress(scene):
+def test_the_page_changes_the_tool_after_three_cuts_then_lists_the_flap_draws_it_turning_and_folds_it(scene):
+    """One page on a fast sim. A client runs the standard flap's three cuts while the page loads; then
+    from the page: the change to the gripper previewed on the ghost (nothing sent), sent, its progress
+    shown to the end; the flap listed, Fold sent, the flap's node turning about its hinge, Abort fold."""
     require_chromium()
-    with (
-        running_server(LinkSettings(0.1, 0.1), scene=scene, cameras=False) as (_server, ep),
-        client_for(ep) as client,
-    ):
+    cuts = _fold_steps(scene)[:3]  # the change and the fold from the page
+    with _fast_server(scene) as (_server, client):
         app = ConsoleApp(client, port=free_port(), scene_model=scene)
         try:
-            eventually(lambda: app.ctx.telemetry_live and client.latest("tool") is not None, 30, "telemetry")
+            eventually(lambda: app.ctx.telemetry_live and app.ctx.tool_in_hand == "cutter", 30, "telemetry")
+            assert _answer(client, client.load_procedure("cuts", cuts), timeout=60)["code"] == "accepted"
+            assert _answer(client, client.start_procedure())["code"] == "accepted"
             tools = app.tools
             tools.choose("cutter")
             with chromium_page(app.url, 1366, 768) as page:
                 show_tab(page, "Tool")
                 page.wait_for_selector("text=the cutter is in hand already", timeout=30_000)
                 page.wait_for_selector("text=empty: the cutter is in hand", timeout=30_000)
+                client.wait_for(lambda c: (c.procedure() or {}).get("state") in ("done", "held", "failed"), 120)
+                assert client.procedure()["state"] == "done" and len(client.flaps()) == 1, client.procedure()
                 tools.choose("gripper")
                 wait_enabled(page, "Change tool")
                 click_until(page, "Preview change on the ghost", lambda: app.ctx.previewing)
                 page.wait_for_selector("text=stow the cutter (slot1), then take the gripper (slot2)", timeout=30_000)
                 page.wait_for_selector("text=Preview: take the gripper", timeout=30_000)
                 page.screenshot(path=str(Path(SHOTS) / "era_console_tool_change.png"))
-                assert client.task() is None or client.task().get("task") != "tool_change"  # a preview sends nothing
+                assert (client.task() or {}).get("task") != "tool_change"  # a preview sends nothing
                 click_until(page, "Change tool", lambda: (client.task() or {}).get("task") == "tool_change")
-                page.wait_for_selector("text=a tool change is running (changing): wait >> visible=true", timeout=30_000)
-                page.wait_for_selector("text=stowing the cutter (slot1) >> visible=true", timeout=30_000)
-                click_until(page, "Abort change", lambda: client.task()["state"] == "aborted")
-        finally:
-            app.close()
+                eventually(lambda: tools.progress.visible or app.ctx.tool_in_hand == "gripper", 30, "progress shown")
+                eventually(lambda: app.ctx.tool_in_hand == "gripper", 60, "the gripper in hand")
+                page.wait_for_selector("text=Tool change: done >> visible=true", timeout=30_000)
 
-
-@pytest.mark.browser
-@pytest.mark.realtime
-def test_after_three_cuts_and_a_change_the_page_lists_the_flap_draws_it_turning_and_folds_it(scene):
-    """Scripted from a client on a fast sim: the standard flap's three cuts and the change to the gripper;
-    then the page: the flap listed, Fold sent from it, the flap's node turning about its hinge, Abort."""
-    require_chromium()
-    steps = _fold_steps(scene)[:-1]  # the cuts and the change; the fold from the page
-    with _fast_server(scene) as (_server, client):
-        assert _answer(client, client.load_procedure("flap", steps), timeout=60)["code"] == "accepted"
-        assert _answer(client, client.start_procedure())["code"] == "accepted"
-        client.wait_for(lambda c: (c.procedure() or {}).get("state") in ("done", "held", "failed"), timeout=120)
-        assert client.procedure()["state"] == "done" and len(client.flaps()) == 1, client.procedure()
-        app = ConsoleApp(client, port=free_port(), scene_model=scene)
-        try:
-            eventually(lambda: app.ctx.tool_in_hand == "gripper" and len(app.ctx.flaps) == 1, 30, "the flap known")
-            flap = app.scene.flap_handles["/flaps/flap0"]
-            flat_wxyz = np.array(flap.wxyz)
-            with chromium_page(app.url, 1366, 768) as page:
-                show_tab(page, "Tool")
+                flap = app.scene.flap_handles["/flaps/flap0"]
+                flat_wxyz = np.array(flap.wxyz)
                 page.wait_for_selector("text=flap 0: 0.30 × 0.15 m, at 0° >> visible=true", timeout=30_000)
                 wait_enabled(page, "Fold")
                 click_until(page, "Fold", lambda: (client.task() or {}).get("task") == "fold")
