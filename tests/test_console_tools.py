@@ -183,6 +183,35 @@ def test_a_change_previewed_then_sent_from_the_panel_leaves_the_gripper_and_the_
             app.close()
 
 
+@pytest.mark.realtime
+def test_the_standard_flap_is_the_whole_procedure_checked_on_the_ground_and_accepted_onboard(scene):
+    """Standard flap from the Operate line (the flap's free edge): three cuts, the gripper, the fold to
+    120° and the change back; the ground's check (cuts, changes and the fold of the flap the cuts will
+    free) passes, and the arm's own check of the load agrees."""
+    with _fast_server(scene) as (_server, client):
+        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        try:
+            eventually(lambda: app.ctx.telemetry_live and app.ctx.tool_in_hand == "cutter", 30, "telemetry")
+            for name, uv in zip(("start", "end"), ((-0.15, 0.075), (0.15, 0.075)), strict=True):
+                app.operate.gizmo.set_uv(name, uv)
+            app.operate.gizmo.request_check()
+            eventually(lambda: app.ctx.cut_line is not None and app.ctx.cut_line[3], 60, "the line checked")
+            assert app.procedure.add_flap()
+            steps = app.procedure.steps
+            assert [s["kind"] for s in steps] == ["cut", "cut", "cut", "tool_change", "fold", "tool_change"], steps
+            assert [s.get("tool") for s in steps[3::2]] == ["gripper", "cutter"]
+            np.testing.assert_allclose(sorted(steps[4]["edge"]), [[-0.15, 0.075], [0.15, 0.075]], atol=1e-4)
+            after = len(client.events())
+            app.procedure.upload()  # sent only if the ground's check passes: "Not sent: ..." otherwise
+            eventually(lambda: app.procedure._check_note.startswith(("Checked", "Not sent")), 120, "the ground check")
+            assert app.procedure._check_note.startswith("Checked on the ground: 6 steps"), app.procedure._check_note
+            eventually(lambda: (client.procedure() or {}).get("state") == "loaded", 120, "the onboard check")
+            loaded = [e for e in client.events()[after:] if e["code"] == "accepted" and "tc/procedure" in e["message"]]
+            assert loaded and "6 steps" in loaded[-1]["message"], loaded
+        finally:
+            app.close()
+
+
 # -- in Chromium ---------------------------------------------------------------------------------
 
 
