@@ -99,6 +99,8 @@ class FrameHub:
         self._closed = False
         self._overlay: tuple[int, str] = (0, "")  # (version, JSON text message), see set_overlay
         self._notes: dict[str, str] = {}
+        self._blank: set[str] = set()  # panes without a picture while their note stands (set_note)
+        self._fresh_after: dict[str, float] = {}  # per pane: frames received before this (s) are not sent
         self._notes_message: tuple[int, str] = (0, "")  # (version, JSON text message), see set_note
         client.add_listener(self._on_telemetry)
 
@@ -139,16 +141,28 @@ class FrameHub:
                 return self._local_frames.get(name)
         return self.client.latest_frame(name)
 
-    def set_note(self, name: str, text: str) -> None:
+    def set_note(self, name: str, text: str, blank: bool = False) -> None:
         """A line for pane ``name`` in place of its figures (e.g. why there is no prediction); "" clears it.
 
-        Sent to every tab as one text message ``{"type": "notes", "notes": {name: text, ...}}``.
+        ``blank``: the pane has no picture while the note stands (a tool's camera whose tool is not in
+        hand): the page clears the image it holds and draws no frame of that camera until the note is
+        cleared, so an old image is never shown as if live.
+
+        Sent to every tab as one text message ``{"type": "notes", "notes": {name: text, ...}, "blank":
+        [name, ...]}``.
         """
         with self._cond:
-            if self._notes.get(name, "") == text:
+            if self._notes.get(name, "") == text and (name in self._blank) == (blank and bool(text)):
                 return
             self._notes[name] = text
-            message = json.dumps({"type": "notes", "notes": self._notes}, separators=(",", ":"))
+            if blank and text:
+                self._blank.add(name)
+            elif name in self._blank:
+                self._blank.discard(name)
+                self._fresh_after[name] = time.time()  # a frame from before (or during) the blank is old
+            message = json.dumps(
+                {"type": "notes", "notes": self._notes, "blank": sorted(self._blank)}, separators=(",", ":")
+            )
             self._notes_message = (self._notes_message[0] + 1, message)
             self._version += 1
             self._cond.notify_all()
@@ -181,6 +195,11 @@ class FrameHub:
         finally:
             connection.close()
 
+    def note(self, name: str) -> tuple[str, bool]:
+        """Pane ``name``'s note ("" for none) and whether it is blank (``set_note``)."""
+        with self._cond:
+            return self._notes.get(name, ""), name in self._blank
+
     def _send_frames(self, connection: ServerConnection) -> None:
         sent_seq: dict[str, object] = {}
         sent_jpeg: dict[str, bytes] = {}  # the image the page holds, per camera
@@ -208,6 +227,10 @@ class FrameHub:
                     notes_sent = text_version
             for camera in order:
                 frame = self.latest(camera)
+                old = frame is not None and frame.received_s < self._fresh_after.get(camera, 0.0)
+                if camera in self._blank or old:
+                    sent_jpeg.pop(camera, None)  # a blank pane draws none, nor an old one after: not sent
+                    continue
                 if frame is None or sent_seq.get(camera) == frame.meta.get("seq"):
                     continue
                 while in_flight >= WINDOW:

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from era_common.assets import SCENE_XML
-from era_common.cameras import CAMERAS, CameraSpec
+from era_common.cameras import CAMERAS, CameraSpec, mounted_names
 from era_common.flap_slots import FlapSlots
 from era_common.kinematics import JOINT_NAMES, forward_kinematics
 from era_common.tools import DEFAULT_TOOL, TOOL_NAMES, TOOLS
@@ -195,7 +195,8 @@ class SceneModel:
         self.torque_limit_nm = m.actuator_ctrlrange[self.actuator_ids, 1].copy()
         self.tool_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "tool_tip")
         self.base_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "arm_base")
-        #: The cameras, in order, and the MJCF camera id of each wire name.
+        #: The cameras, in order, and the MJCF camera id of each wire name (a tool's camera included:
+        #: ``mounted_cameras`` says which are on the arm with a given tool in hand).
         self.cameras = tuple(cameras)
         self.camera_ids = {c.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, c.mjcf_name) for c in self.cameras}
         missing = [c.mjcf_name for c in self.cameras if self.camera_ids[c.name] < 0]
@@ -327,6 +328,15 @@ class SceneModel:
 
     def _mjcf_camera_names(self) -> list[str]:
         return [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
+
+    def mounted_cameras(self, in_hand: str | None) -> tuple[str, ...]:
+        """The wire names of the cameras on the arm with ``in_hand`` (a tool's name, None: none) held, in
+        order: the fixed ones and that tool's (``era_common.cameras.CameraSpec.tool``)."""
+        return mounted_names(self.cameras, in_hand)
+
+    def camera_tool(self, name: str) -> str | None:
+        """The tool that carries camera ``name``, or None for one fixed on link 6."""
+        return next(c.tool for c in self.cameras if c.name == name)
 
     def camera_fovy_deg(self, name: str) -> float:
         """The vertical field of view of a wire camera (deg, as MJCF)."""

@@ -15,8 +15,9 @@ same model, not a reload of a file; its ``cameras`` are the ones rendered), make
 * parent -> child: a ``RenderRequest`` (the model's ``qpos`` and, only when they changed, the cut
   polylines, the markings and the blanket's flaps: placed in the child's own model,
   ``era_common.flap_slots``, their angles in ``qpos``);
-* child -> parent: ``("frames", [RenderedCamera, ...])`` followed by one ``send_bytes`` per camera,
-  the JPEGs in the same order; or ``("failed", reason)`` when rendering raised, and it ends.
+* child -> parent: ``("frames", [RenderedCamera, ...])`` followed by one ``send_bytes`` per camera
+  rendered (those mounted with the request's ``in_hand``), the JPEGs in the same order; or
+  ``("failed", reason)`` when rendering raised, and it ends.
 
 It ends by itself when the pipe reaches EOF (the parent closed it or died: at once, with
 ``os._exit``) or when its parent process is gone, and it ignores SIGINT (a Ctrl-C in a terminal
@@ -39,6 +40,7 @@ import numpy as np
 from era_common import gl
 from era_common.model import SceneModel
 from era_common.render_settings import RenderSettings
+from era_common.tools import DEFAULT_TOOL
 from era_common.wire.control import RenderInfo
 
 CUT_RGBA = np.array([0.08, 0.05, 0.02, 1.0], dtype=np.float32)
@@ -68,13 +70,16 @@ class RenderRequest:
     its outer face), or None to draw the same as last time. ``markings``: further lines to draw,
     each in its own colour (the predicted view's planned cut line), or None for the same as last time.
     ``flaps``: the flaps formed (``era_common.flaps.Flap``, each in its slot ``id``; their angles are in
-    ``qpos``), or None for the same as last time.
+    ``qpos``), or None for the same as last time. ``in_hand``: the tool on the flange in ``qpos`` (None:
+    none): the cameras rendered are those mounted with it (``SceneModel.mounted_cameras``: the fixed
+    ones, and a tool camera only while its tool is held; the default, the cutter, carries none).
     """
 
     qpos: np.ndarray
     polylines: list[np.ndarray] | None
     markings: tuple[Marking, ...] | None = None
     flaps: tuple | None = None
+    in_hand: str | None = DEFAULT_TOOL
 
 
 @dataclass(frozen=True)
@@ -184,7 +189,8 @@ class Renderer:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
         cameras, jpegs = [], []
-        for name, cam_id in self.scene.camera_ids.items():
+        for name in self.scene.mounted_cameras(request.in_hand):
+            cam_id = self.scene.camera_ids[name]
             t0 = time.perf_counter()
             self.renderer.update_scene(self.data, camera=cam_id)
             if self.polylines:

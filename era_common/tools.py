@@ -53,7 +53,9 @@ class ToolSpec:
         mass_kg: its mass (kg); its inertia follows from its mesh at uniform density (``build.py``).
         length_m: flange to tip along ``-x_n`` (m): its ``tool_length_m``.
         capabilities: what it can do (``CUT``, ``GRASP``, ``INSPECT``).
-        camera: the MJCF camera it carries, or None.
+
+    A camera a tool carries is an entry of the camera table (``era_common.cameras.CAMERAS``, its
+    ``tool`` this tool's name): the inspector's ``inspector``.
     """
 
     name: str
@@ -62,7 +64,6 @@ class ToolSpec:
     mass_kg: float
     length_m: float
     capabilities: tuple[str, ...]
-    camera: str | None = None
 
     @property
     def mount_site(self) -> str:
@@ -93,7 +94,7 @@ class ToolSpec:
 TOOLS: tuple[ToolSpec, ...] = (
     ToolSpec("cutter", "MLI cutter", "slot1", 0.0192, CUTTER_LENGTH_M, (CUT,)),
     ToolSpec("gripper", "blanket tool", "slot2", 0.8, 0.30, (GRASP,)),
-    ToolSpec("inspector", "inspection camera", "slot3", 0.5, 0.22, (INSPECT,), camera="inspector_cam"),
+    ToolSpec("inspector", "inspection camera", "slot3", 0.5, 0.22, (INSPECT,)),
 )
 
 #: Wire names of the tools, in order.

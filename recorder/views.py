@@ -127,7 +127,8 @@ class FoxgloveViews:
         tip_T_wrist = self._tip_T_wrist.copy()  # the cutter's; another tool's tip is nearer or further along -x
         tip_T_wrist[:3, 3] += (length_m - CUTTER_LENGTH_M) * tip_T_wrist[:3, 0]
         out.append(_transform(stamp, dh_frame(len(base_T) - 1), WRIST_SITE, tip_T_wrist))
-        scene.set_joint_positions(data, np.asarray(body["position"], dtype=float))
+        # The tool in hand on the flange (a tool's camera rides on it), the others in their slots.
+        data.qpos[:] = scene.qpos_for(np.asarray(body["position"], dtype=float), self.tool_in_hand)
         mujoco.mj_kinematics(scene.model, data)
         mujoco.mj_camlight(scene.model, data)  # the cameras' poses (mj_kinematics leaves them)
         for name, cam_id in scene.camera_ids.items():

@@ -1,11 +1,16 @@
-"""The end-effector cameras (``era_common.cameras``): rendered in a process of their own, on change.
+"""The arm's cameras (``era_common.cameras``): rendered in a process of their own, on change.
+
+Which cameras: those mounted with the tool in hand (``SceneModel.mounted_cameras``): the two fixed on
+link 6 always, a tool's camera (the inspector's) only while that tool is held. A camera not mounted
+costs nothing (no render, no JPEG, no frame: its key goes quiet); a change of the tool in hand is a
+change that renders at once.
 
 ``CameraRig`` lives in the physics process but renders nothing there. The physics loop offers it
 the joint positions every few milliseconds (``submit_state``); once per camera period (``fps``)
 that call decides, on the caller's thread:
 
 * **nothing shown changed** (no joint moved more than ``min_change_rad`` since the last render,
-  the blanket's ``cuts_version`` is the same): it hands the last JPEG of each camera on again
+  the blanket's ``cuts_version`` and the tool in hand are the same): it hands the last JPEG of each camera on again
   (``on_frame``), the same bytes, with a fresh ``stamp``/``sim_time``, the pose it was rendered at
   and ``unchanged=True``: no IPC, no render, no thread woken. Ages, rates and liveness stay
   honest at the cost of a stamp;
@@ -98,6 +103,9 @@ class CameraRig:
         flaps: callable returning the flaps formed (``era_common.flaps.Flap``), placed in the renderer's
             model with the cuts (their angles come with ``qpos``), or None.
         min_change_rad: the joint motion since the last render (rad, any joint) that makes a new one.
+        in_hand: callable returning the tool in hand now (a name, None: none; ``sim.tools.in_hand``),
+            called by ``submit_state`` on its thread: a tool's camera is rendered only while it is held.
+            None: no tool, the fixed cameras only.
     """
 
     #: The renderer process's main (a test may point it at a wrapper of its own, importable by name).
@@ -116,6 +124,7 @@ class CameraRig:
         cuts_version: Callable[[], int] | None = None,
         min_change_rad: float = DEFAULT_MIN_CHANGE_RAD,
         flaps: Callable[[], tuple] | None = None,
+        in_hand: Callable[[], str | None] | None = None,
     ):
         self.scene = scene
         self.on_frame = on_frame
@@ -128,6 +137,7 @@ class CameraRig:
         self.polylines = polylines
         self.cuts_version = cuts_version
         self.flaps = flaps
+        self.in_hand = in_hand
         self.min_change_rad = float(min_change_rad)
         if polylines is not None and cuts_version is None:
             raise ValueError("CameraRig: polylines need cuts_version (a number that changes with them)")
@@ -137,12 +147,13 @@ class CameraRig:
         self._owed = False  # a period came while a render was in flight
         self._seqs = dict.fromkeys(self.names, 0)
         # Shared by submit_state and the feeder, under _lock: the request in flight (qpos, stamp,
-        # sim_time, cuts version or None) and what the last render showed.
+        # sim_time, cuts version or None, cuts changed, tool in hand) and what the last render showed.
         self._lock = threading.Lock()
         self._request: tuple | None = None
         self._last: dict[str, tuple[RenderedCamera, bytes]] = {}
         self._rendered_qpos: np.ndarray | None = None
         self._rendered_version: int | None = None
+        self._rendered_in_hand: str | None = None
         self._failed = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -175,6 +186,7 @@ class CameraRig:
         if due:
             self._next_t = max(self._next_t + self._period_s, now)  # skip, never burst, when late
         version = self.cuts_version() if self.cuts_version is not None else None
+        in_hand = self.in_hand() if self.in_hand is not None else None
         with self._lock:
             if self._request is not None:
                 # A render is in flight: this period's frame follows it at once (one, not a burst), so a
@@ -184,10 +196,10 @@ class CameraRig:
             self._owed = False
             rendered_qpos, last = self._rendered_qpos, self._last
             cuts_changed = version != self._rendered_version
-            changed = rendered_qpos is None or cuts_changed
+            changed = rendered_qpos is None or cuts_changed or in_hand != self._rendered_in_hand
             changed = changed or float(np.max(np.abs(qpos - rendered_qpos))) > self.min_change_rad
             if changed:
-                self._request = (np.array(qpos, dtype=float), stamp, sim_time, version, cuts_changed)
+                self._request = (np.array(qpos, dtype=float), stamp, sim_time, version, cuts_changed, in_hand)
         if changed:
             self._wake.wake()
             return
@@ -199,8 +211,7 @@ class CameraRig:
             self._fail(f"handing a camera frame on failed: {type(exc).__name__}: {exc}")
 
     def _hand_on(self, frames: dict, stamp: float, sim_time: float, unchanged: bool) -> None:
-        for name in self.names:
-            camera, jpeg = frames[name]
+        for name, (camera, jpeg) in frames.items():  # the cameras the last render had mounted, in order
             pose = (camera.world_p_camera_m, camera.world_q_camera_wxyz, camera.fovy_deg)
             self.on_frame(
                 CameraFrame(name, self._seqs[name], stamp, sim_time, self.width, self.height, jpeg, *pose, unchanged)
@@ -253,9 +264,10 @@ class CameraRig:
         if self._wake is not None and not (self._thread is not None and self._thread.is_alive()):
             self._wake.close()
 
-    def _render(self, qpos: np.ndarray, polylines, flaps=None) -> list[tuple[RenderedCamera, bytes]]:
+    def _render(self, qpos: np.ndarray, polylines, flaps=None, in_hand=None) -> list[tuple[RenderedCamera, bytes]]:
         t0 = time.perf_counter()
-        rendered = self._renderer.render(RenderRequest(qpos, polylines, flaps=flaps), RENDER_TIMEOUT_S)
+        request = RenderRequest(qpos, polylines, flaps=flaps, in_hand=in_hand)
+        rendered = self._renderer.render(request, RENDER_TIMEOUT_S)
         cameras = [camera for camera, _jpeg in rendered]
         self.ipc_time_s += time.perf_counter() - t0 - sum(c.render_s + c.encode_s for c in cameras)
         self.frames_rendered += len(cameras)
@@ -275,13 +287,14 @@ class CameraRig:
                     request = self._request
                 if request is None or self._stop.is_set() or self._failed:
                     continue
-                qpos, stamp, sim_time, version, cuts_changed = request
+                qpos, stamp, sim_time, version, cuts_changed, in_hand = request
                 flaps = tuple(self.flaps()) if cuts_changed and self.flaps is not None else None
-                rendered = self._render(qpos, self.polylines() if cuts_changed else None, flaps)
+                rendered = self._render(qpos, self.polylines() if cuts_changed else None, flaps, in_hand)
                 frames = {camera.camera: (camera, jpeg) for camera, jpeg in rendered}
                 self._hand_on(frames, stamp, sim_time, unchanged=False)
                 with self._lock:
                     self._last, self._rendered_qpos, self._rendered_version = frames, qpos, version
+                    self._rendered_in_hand = in_hand
                     self._request = None
         except RendererStoppingError:
             return

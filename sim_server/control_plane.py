@@ -157,6 +157,7 @@ class ControlPlane:
                 width_px=c.camera_width,
                 height_px=c.camera_height,
                 fps=c.camera_fps,
+                tool=scene.camera_tool(name),
             )
             for name in scene.camera_ids
         ]

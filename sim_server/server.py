@@ -231,6 +231,7 @@ class SimServer:
             on_failure=self._on_camera_failure,
             cuts_version=lambda: (self.cuts.version, self.sim.flaps.version),
             flaps=lambda: self.sim.flaps.formed,
+            in_hand=lambda: self.sim.tools.in_hand,  # the inspector's camera only while it is held
         )
         if rig.start():
             self._camera_rig = rig

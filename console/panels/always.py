@@ -2,7 +2,8 @@
 
 The camera panes are the page script's (``console/static/console.js``, loaded by
 ``BOOTSTRAP_HTML``, fed by ``console.frame_channel``); this panel feeds them the sim's camera
-settings and draws the telemetered arm in the 3D view.
+settings, says on a tool camera's pane when its tool is not in hand (the pane then holds no picture:
+``FrameHub.set_note``), and draws the telemetered arm in the 3D view.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from console import text
 from console.page import BOOTSTRAP_HTML
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
 from console.prediction import camera_settings
+from era_common.cameras import not_in_hand_words
 from era_common.tools import TOOL_NAMES
 from era_common.wire import SimInfo
 
@@ -51,6 +53,19 @@ class AlwaysInView(Panel):
             "Stop the arm", description="hold the arm where it is; cancels any task", hotkey="escape"
         )
         self.stop_command.on_trigger(lambda event: self.stop_arm(event))
+        self.show_tool_cameras(ctx.tool_in_hand)
+
+    def show_tool_cameras(self, in_hand: str | None) -> None:
+        """Each tool camera's pane live while its tool is ``in_hand`` (``P/tm/tool``), else blank with a
+        note saying where the camera is: its frames stop with the tool's release, and the last one
+        must not stay on screen as if it were live."""
+        for camera in self.ctx.scene_model.cameras:
+            if camera.tool is None:
+                continue
+            if camera.mounted(in_hand):
+                self.ctx.frames.set_note(camera.name, "")
+            else:
+                self.ctx.frames.set_note(camera.name, not_in_hand_words(camera), blank=True)
 
     def stop_arm(self, event=None) -> None:
         """Stop (button or Esc): accepted from any operator; the event names who sent it. Nothing in a
@@ -92,6 +107,7 @@ class AlwaysInView(Panel):
         if tool is not None and in_hand != ctx.tool_in_hand and (in_hand is None or in_hand in TOOL_NAMES):
             ctx.tool_in_hand = in_hand
             ctx.scene.set_tool_in_hand(in_hand)  # drawn on the flange, the others in their slots
+            self.show_tool_cameras(in_hand)
         lost = snapshot.state is None or since is None or since > TELEMETRY_LOST_S
         ctx.telemetry_live = not lost
         if snapshot.text or lost != self._lost:

@@ -37,6 +37,7 @@
     #era-cameras .era-pane { background: rgba(20, 22, 26, 0.88); border: 2px solid #3a3f47; border-radius: 6px;
       padding: 4px; }
     #era-cameras .era-pane.era-stale { border-color: #b3261e; }
+    #era-cameras .era-pane.era-off { border-style: dashed; border-color: #5a5f67; color: #a8adb5; }
     #era-cameras canvas { display: block; aspect-ratio: 4 / 3; background: #000; border-radius: 3px;
       width: min(calc((100vw - 480px) / var(--era-panes, 2) - 14px), 440px); }
     #era-cameras .era-pane.era-predicted { border-color: #b07cd8; }
@@ -216,8 +217,14 @@
       } else if (m.type === "notes") {
         for (const [name, text] of Object.entries(m.notes)) {
           if (!stats[name]) continue;
-          stats[name].note = text;
-          if (text) stats[name].text.textContent = text;
+          const s = stats[name];
+          const blank = (m.blank || []).includes(name);
+          s.note = text;
+          s.pane.classList.toggle("era-off", blank);
+          if (blank) s.pane.classList.remove("era-stale"); // not a fault: the camera is not on the arm
+          if (text) s.text.textContent = text;
+          else if (s.blank) s.text.textContent = "waiting for frames"; // back on the arm: none drawn yet
+          s.blank = blank;
         }
       } else if (m.type === "link") {
         onLink(m.connected);

@@ -30,7 +30,13 @@ function connect(url) {
 
 function onText(message) {
   if (message.type === "notes") {
-    postMessage({ type: "notes", notes: message.notes });
+    const blank = message.blank || [];
+    for (const [name, p] of Object.entries(panes)) {
+      const was = p.blank;
+      p.blank = blank.includes(name);
+      if (p.blank && !was) clear(p); // a tool's camera whose tool is not in hand: no old image, no figures
+    }
+    postMessage({ type: "notes", notes: message.notes, blank });
     return;
   }
   if (message.type !== "overlay") return;
@@ -42,7 +48,7 @@ function onFrame(data) {
   const length = new DataView(data).getUint32(0);
   const header = JSON.parse(new TextDecoder().decode(new Uint8Array(data, 4, length)));
   const p = panes[header.camera];
-  if (!p) return;
+  if (!p || p.blank) return;
   const now = performance.now();
   p.received += 1;
   if (header.unchanged) p.unchanged += 1;
@@ -54,6 +60,17 @@ function onFrame(data) {
   if (jpeg.length === 0) return; // unchanged, and this page has the image: age and rate only
   header.pageArrival = performance.timeOrigin + now;
   decode(p, header, jpeg);
+}
+
+function clear(p) {
+  if (p.bitmap) p.bitmap.close();
+  p.bitmap = null;
+  p.bitmapHeader = null;
+  p.header = null;
+  p.arrivalMs = null;
+  p.arrivals = [];
+  p.pending = null;
+  p.context.clearRect(0, 0, p.canvas.width, p.canvas.height);
 }
 
 function decode(p, header, jpeg) {
@@ -70,6 +87,7 @@ function decode(p, header, jpeg) {
 
 function draw(p, bitmap, header) {
   const seq = header.seq;
+  if (p.blank) { bitmap.close(); return; } // blanked while it decoded
   if (p.drawnSeq === null || seq > p.drawnSeq || seq < p.drawnSeq - 1000) { // (a restarted sim counts from 0)
     if (p.canvas.width !== bitmap.width) p.canvas.width = bitmap.width;
     if (p.canvas.height !== bitmap.height) p.canvas.height = bitmap.height;
@@ -178,6 +196,7 @@ onmessage = (event) => {
         canvas, context: canvas.getContext("2d", { willReadFrequently: true }),
         received: 0, drawn: 0, unchanged: 0, failed: 0, drawnSeq: null, header: null, arrivalMs: null,
         arrivals: [], timing: [], decoding: false, pending: null, bitmap: null, bitmapHeader: null, overlayOn: true,
+        blank: false,
       };
     }
     connect(m.url);

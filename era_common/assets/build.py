@@ -8,8 +8,9 @@ Body frames: body ``link<i>`` sits on D-H frame i-1 turned by joint i (its hinge
 local z axis through its origin). Its child is placed by the fixed part of the D-H row
 ``Rz(theta_offset_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, so the MuJoCo chain is the D-H chain exactly.
 Every mesh vertex is written in its body's frame; inertias come from the meshes (uniform density
-per link, the link's mass from the seed's Table 2.2). The cameras on link 6 are the registry's
-(``era_common.cameras``); ``build(out, cameras=...)`` writes a model with others. On link 6's tool
+per link, the link's mass from the seed's Table 2.2). The cameras are the registry's
+(``era_common.cameras``): those fixed on link 6 in ``era_arm.xml``, a tool's on its body in
+``era_tools.xml``; ``build(out, cameras=...)`` writes a model with others. On link 6's tool
 flange sits the wrist force/torque sensor (``wrist_sensor_lines``).
 
 The tools (``era_common.tools``, the cutter among them) are bodies of their own, each with a free
@@ -248,19 +249,26 @@ def camera_xyaxes(position, look_at, up_hint) -> str:
     right = np.cross(forward, up_hint)
     right /= np.linalg.norm(right)
     up = np.cross(right, forward)
-    return fmt(np.concatenate([right, up]), 6)
+    return fmt(np.concatenate([right, up]) + 0.0, 6)  # (+ 0.0: no -0 written)
 
 
-def camera_lines(cameras: Sequence[CameraSpec], pad: str) -> list[str]:
-    """The ``<camera>`` elements of ``cameras`` (link-6 frame), then a black housing box at each."""
-    lines = [
+def camera_elements(cameras: Sequence[CameraSpec], pad: str) -> list[str]:
+    """The ``<camera>`` elements of ``cameras``, each in its mount's frame."""
+    return [
         f'{pad}<camera name="{c.mjcf_name}" pos="{fmt(c.position_m)}" fovy="{c.fovy_deg:g}" '
         f'xyaxes="{camera_xyaxes(c.position_m, c.look_at_m, c.up_hint)}"/>'
         for c in cameras
     ]
+
+
+def camera_lines(cameras: Sequence[CameraSpec], pad: str) -> list[str]:
+    """The ``<camera>`` elements of those of ``cameras`` fixed on link 6 (link-6 frame), then a black
+    housing box at each."""
+    fixed = [c for c in cameras if c.tool is None]
+    lines = camera_elements(fixed, pad)
     lines += [
         f'{pad}<geom class="visual" type="box" size="0.03 0.025 0.025" pos="{fmt(c.position_m)}" material="camera"/>'
-        for c in cameras
+        for c in fixed
     ]
     return lines
 
@@ -282,9 +290,12 @@ def wrist_sensor_lines(pad: str, indent: str) -> list[str]:
     ]
 
 
-def tool_body_lines(tool: ToolSpec, inertial: Inertial, world_T_mount: np.ndarray, pad: str) -> list[str]:
+def tool_body_lines(
+    tool: ToolSpec, inertial: Inertial, world_T_mount: np.ndarray, pad: str, cameras: Sequence[CameraSpec] = CAMERAS
+) -> list[str]:
     """One tool: a free body whose frame is its mount frame, placed at ``world_T_mount``; its mesh,
-    collision shapes, mount and tip sites, and its camera if it has one."""
+    collision shapes, mount and tip sites, and those of ``cameras`` it carries (their ``tool``: its name;
+    the mount frame's coordinates; the camera head of its mesh is their housing)."""
     inner = pad + "    "
     tip = [-tool.length_m, 0.0, 0.0]
     lines = [
@@ -311,14 +322,12 @@ def tool_body_lines(tool: ToolSpec, inertial: Inertial, world_T_mount: np.ndarra
         f'{inner}<site name="{tool.mount_site}" size="0.008" rgba="0.2 0.8 0.2 1"/>',
         f'{inner}<site name="{tool.tip_site}" pos="{fmt(tip)}" size="0.01"/>',
     ]
-    if tool.camera is not None:
-        # MuJoCo's camera looks along its -z: z along +x_n looks along the tool axis, image up z_n.
-        lines.append(f'{inner}<camera name="{tool.camera}" pos="{fmt(tip)}" fovy="50" xyaxes="0 1 0 0 0 1"/>')
+    lines += camera_elements([c for c in cameras if c.tool == tool.name], inner)
     lines.append(f"{pad}</body>")
     return lines
 
 
-def tools_xml(inertials: dict[str, Inertial]) -> str:
+def tools_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CAMERAS) -> str:
     """The MJCF text of the tool box and the tools (``era_tools.xml``, included by ``scene.xml``).
 
     The box is a fixed body (a strut from the servicer's +X face, a tray, a cradle ring per slot) with a
@@ -353,7 +362,7 @@ def tools_xml(inertials: dict[str, Inertial]) -> str:
         )
     lines.append("    </body>")
     for tool in TOOLS:
-        lines += tool_body_lines(tool, inertials[tool.name], box.world_T_slot(tool.slot), "    ")
+        lines += tool_body_lines(tool, inertials[tool.name], box.world_T_slot(tool.slot), "    ", cameras)
     welds = []
     for tool in TOOLS:
         for name, site1, active in ((tool.hold_weld, WRIST_SITE, False), (tool.stow_weld, tool.slot, True)):
@@ -482,7 +491,7 @@ def build(out_dir: Path = ASSETS_DIR, cameras: Sequence[CameraSpec] = CAMERAS) -
         mesh.export(out_dir / "meshes" / f"{name}.stl")
         inertials[name] = inertial_of(mesh, BODY_MASS_KG[name])
     (out_dir / "era_arm.xml").write_text(arm_xml(inertials, cameras))
-    (out_dir / "era_tools.xml").write_text(tools_xml(inertials))
+    (out_dir / "era_tools.xml").write_text(tools_xml(inertials, cameras))
     return inertials
 
 

@@ -100,6 +100,12 @@ class CameraInfo(Message):
     width_px: Pixels = wire("width", "image width (px)")
     height_px: Pixels = wire("height", "image height (px)")
     fps: float = wire(doc="the most frames per second it sends")
+    tool: Name | None = wire(
+        doc="the tool that carries it (its frames come only while that tool is in hand: P/tm/tool in_hand), or "
+        "null for a camera fixed on the end-effector (frames always); absent from servers before tool cameras",
+        default=None,
+        optional_on_read=True,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
