@@ -25,7 +25,9 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     with TeleopClient(options_from_args(args), prefix=args.prefix) as client:
-        cameras = [c["name"] for c in client.info()["cameras"]]
+        info = client.info()
+        # A tool's camera (its "tool") sends frames only while that tool is in hand: the others and the fixed ones.
+        cameras = [c["name"] for c in info["cameras"] if c.get("tool") in (None, info.get("tool_in_hand"))]
         if not cameras:
             raise SystemExit("the sim server has no cameras (no GL available onboard?)")
         last_seq = dict.fromkeys(cameras)

@@ -21,11 +21,10 @@ import pytest
 from console.app import ConsoleApp
 from era_common.assets import ASSETS_DIR, SCENE_XML
 from era_common.assets import build as builder
-from era_common.cameras import CAMERA_NAMES, CAMERAS, CameraSpec
+from era_common.cameras import CAMERA_NAMES, CAMERAS, FIXED_CAMERA_NAMES, CameraSpec
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel, load_model
 from era_common.render_process import RENDERER_NICE
-from era_common.tools import TOOLS
 from era_common.zenoh_session import ZenohOptions
 from tests.helpers import (
     Program,
@@ -57,10 +56,14 @@ def three_camera_scene(tmp_path_factory) -> SceneModel:
 @pytest.mark.unit
 def test_the_builder_places_a_third_camera_and_leaves_the_two_where_they_were(three_camera_scene, scene):
     m, packaged = three_camera_scene.model, scene.model
-    tool_cameras = sum(t.camera is not None for t in TOOLS)  # on the tools (era_common.tools), not on link 6
-    assert m.ncam == 3 + tool_cameras and list(three_camera_scene.camera_ids) == ["tool", "base", "side"]
+    assert m.ncam == len(THREE) and list(three_camera_scene.camera_ids) == ["tool", "base", "inspector", "side"]
     end_effector = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "link6")
-    assert all(m.cam_bodyid[i] == end_effector for i in three_camera_scene.camera_ids.values())
+    ids = three_camera_scene.camera_ids
+    assert all(m.cam_bodyid[ids[c.name]] == end_effector for c in THREE if c.tool is None)
+    # A tool's camera rides on the tool's body (era_common.tools), at its pose in the tool's mount frame.
+    inspector = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "inspector")
+    assert m.cam_bodyid[ids["inspector"]] == inspector
+    np.testing.assert_allclose(m.cam_pos[ids["inspector"]], (-0.22, 0.0, 0.0), atol=1e-9)
     for name in ("tool", "base"):  # seed Fig. 5.2 placement, to the digit
         mine, theirs = three_camera_scene.camera_ids[name], scene.camera_ids[name]
         np.testing.assert_array_equal(m.cam_pos[mine], packaged.cam_pos[theirs])
@@ -78,7 +81,8 @@ def test_the_builder_places_a_third_camera_and_leaves_the_two_where_they_were(th
     look = -data.cam_xmat[side].reshape(3, 3)[:, 2]
     assert look @ to_target / np.linalg.norm(to_target) == pytest.approx(1.0, abs=1e-6)
     # The committed model carries the registry's cameras only (test_model checks it is the builder's output).
-    assert (ASSETS_DIR / "era_arm.xml").read_text().count("<camera ") == len(CAMERAS)
+    assert (ASSETS_DIR / "era_arm.xml").read_text().count("<camera ") == len(FIXED_CAMERA_NAMES)
+    assert (ASSETS_DIR / "era_tools.xml").read_text().count("<camera ") == len(CAMERAS) - len(FIXED_CAMERA_NAMES)
 
 
 @pytest.mark.unit
@@ -99,14 +103,15 @@ def test_a_third_camera_is_rendered_published_listed_and_shown(three_camera_scen
         info = client.info(timeout=10)
         if not info["cameras"]:
             pytest.skip("camera rendering unavailable on this machine")
-        assert [c["name"] for c in info["cameras"]] == ["tool", "base", "side"]
-        assert info["cameras"][2] == {"name": "side", "fovy": 50.0, "width": 64, "height": 48, "fps": 10.0}
+        assert [c["name"] for c in info["cameras"]] == ["tool", "base", "inspector", "side"]
+        side = {"name": "side", "fovy": 50.0, "width": 64, "height": 48, "fps": 10.0, "tool": None}
+        assert info["cameras"][3] == side and info["cameras"][2]["tool"] == "inspector"
         app = ConsoleApp(client, port=free_port(), scene_model=three_camera_scene)
         try:
             with urlopen(app.url + "/era/config.json") as response:  # what the page builds its panes from
                 panes = json.load(response)["cameras"]
-            assert panes[2] == {"name": "side", "label": "side camera"}
-            assert [p["name"] for p in panes[3:]] == ["predicted"]  # the console's own, after the sim's
+            assert panes[3] == {"name": "side", "label": "side camera"}
+            assert [p["name"] for p in panes[4:]] == ["predicted"]  # the console's own, after the sim's
             client.wait_for(lambda c: all(c.latest_frame(n) is not None for n in ("tool", "base", "side")), 30)
             frame = client.latest_frame("side")
             assert (frame.meta["width"], frame.meta["height"]) == (64, 48) and frame.jpeg[:2] == b"\xff\xd8"
@@ -264,7 +269,7 @@ def test_a_still_arm_gives_unchanged_frames_and_a_moving_one_new_renders(watched
 def test_the_attachment_carries_the_cameras_world_pose_in_the_state_rendered(watched):
     server, client, frames = watched
     model = server.scene.model
-    mark = {name: len(frames.of(name)) for name in CAMERA_NAMES}
+    mark = {name: len(frames.of(name)) for name in FIXED_CAMERA_NAMES}
     client.move_joints([0.2, 0.1, -0.1, 0.2, 0.3, -0.3])
     data = mujoco.MjData(model)
     link6 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "link6")
@@ -275,14 +280,15 @@ def test_the_attachment_carries_the_cameras_world_pose_in_the_state_rendered(wat
         found = frames.of(name, mark[name])
         return [(m, q_at[m["sim_time"]]) for m, _ in found if not m["unchanged"] and m["sim_time"] in q_at]
 
-    eventually(lambda: all(len(exact_matches(n)) >= 3 for n in CAMERA_NAMES), 30, "frames with a matching joint state")
+    fixed = FIXED_CAMERA_NAMES
+    eventually(lambda: all(len(exact_matches(n)) >= 3 for n in fixed), 30, "frames with a matching joint state")
     # Cameras are offered the state on joint-state ticks: every render's state is one telemetered.
     with frames.lock:
         q_at = dict(frames.q_at)
-    for name in CAMERA_NAMES:
+    for name in FIXED_CAMERA_NAMES:
         renders = [m for m, _ in frames.of(name, mark[name]) if not m["unchanged"] and m["sim_time"] <= max(q_at)]
         assert renders and all(m["sim_time"] in q_at for m in renders), name
-    for spec in CAMERAS:
+    for spec in (c for c in CAMERAS if c.tool is None):  # the cutter in hand
         cam = server.scene.camera_ids[spec.name]
         for meta, q in exact_matches(spec.name):
             server.scene.set_joint_positions(data, q)

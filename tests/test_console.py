@@ -105,7 +105,9 @@ def test_page_shows_six_joint_sliders_and_a_pane_per_camera(page, teleop):
     for camera in CAMERAS:
         assert page.get_by_text(camera.label, exact=False).count() >= 1
     # every pane draws decoded camera images of the advertised size
-    page.wait_for_function(PANES_DRAWN, arg=[[c.name for c in CAMERAS], 320, 240], timeout=60_000)
+    page.wait_for_function(PANES_DRAWN, arg=[[c.name for c in CAMERAS if c.tool is None], 320, 240], timeout=60_000)
+    # The inspector's pane, with the cutter in hand: where its camera is, and no picture.
+    page.get_by_text("the inspection camera is on the inspector tool: not in hand").wait_for(timeout=30_000)
     page.screenshot(path=os.path.join(os.environ.get("ERA_SCREENSHOT_DIR", "/tmp"), "era_console.png"))
 
 

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from era_common.cameras import CAMERA_NAMES
+from era_common.cameras import FIXED_CAMERA_NAMES
 from era_common.link_settings import LinkSettings
 from tests.helpers import running_server
 
@@ -43,7 +43,9 @@ def test_frame_grabber_saves_decodable_jpegs(tmp_path):
     with running_server(LinkSettings(0.1, 0.1), **config) as (_server, ep):
         out = run_example("02_grab_frames.py", "--connect", ep, "--out", str(tmp_path), "--count", "2")
     files = sorted(tmp_path.glob("*.jpg"))
-    assert {f.name.split("_")[0] for f in files} == set(CAMERA_NAMES) and len(files) == 2 * len(CAMERA_NAMES), out
+    # The cutter in hand: the fixed cameras only (the inspector's sends nothing while it is stowed).
+    names = FIXED_CAMERA_NAMES
+    assert {f.name.split("_")[0] for f in files} == set(names) and len(files) == 2 * len(names), out
     for f in files:
         assert cv2.imread(str(f)).shape == (240, 320, 3)
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from era_common.cameras import CAMERA_NAMES
+from era_common.cameras import FIXED_CAMERA_NAMES
 from tests.browser import PANES_DRAWN, chromium_page, require_chromium, show_tab
 from tests.helpers import Program, free_port
 from tests.wheel import outside_env
@@ -112,7 +112,7 @@ def test_era_teleop_from_the_wheel_serves_a_live_console_with_a_zenoh_config_fil
                 show_tab(page, tab)
                 assert page.get_by_role("button", name=name, exact=True).count() == 1, name
             assert page.get_by_role("button", name="Stop (Esc)", exact=True).count() == 1
-            page.wait_for_function(PANES_DRAWN, arg=[list(CAMERA_NAMES), 160, 120], timeout=90_000)
+            page.wait_for_function(PANES_DRAWN, arg=[list(FIXED_CAMERA_NAMES), 160, 120], timeout=90_000)
             assert teleop.proc.poll() is None, teleop.output()
         assert_clean_exit(teleop)
     assert list(elsewhere.iterdir()) == [], "era-teleop wrote into the folder it was started from"
