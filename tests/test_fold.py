@@ -89,10 +89,11 @@ def test_three_cuts_a_change_and_a_fold_to_120_degrees_and_every_bad_fold_moves_
         arm.wait_for(lambda c: c.latest("task")["task"] == "fold" and c.latest("task")["state"] == "folding", 10)
         _rejected(arm, arm.fold(30, flap=0), "a fold is already running")
         arm.wait_for(lambda c: c.latest("task")["phase"] == "fold", timeout=60)
+        arm.wait_for(lambda c: c.flaps()[0]["angle_deg"] < 115.0, timeout=60)  # on its way down, then abort
         assert _answer(arm, arm.abort_cut())["code"] == "accepted"
         arm.wait_for(lambda c: c.latest("task")["state"] == "aborted", timeout=30)
         angle = np.degrees(server.sim.flaps.angle_rad(0))
-        assert 60 < angle < 120 and server.sim.flaps.grasped is None  # let go where it was
+        assert 60 < angle < 116 and server.sim.flaps.grasped is None  # let go where it was, on the way down
 
         arm.reset()
         arm.wait_for(lambda c: c.blanket() is not None and c.flaps() == [] and c.blanket()["cuts"] == [], timeout=10)

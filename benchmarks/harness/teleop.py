@@ -11,11 +11,11 @@ import zlib
 import numpy as np
 
 from console.client import TeleopClient
-from era_common.cameras import CAMERA_NAMES
+from era_common.cameras import FIXED_CAMERA_NAMES
 from era_common.zenoh_session import ZenohOptions
 from harness.stats import seq_gaps
 
-CAMERAS = CAMERA_NAMES  # DOM order of the panes (the console shows them in registry order)
+CAMERAS = FIXED_CAMERA_NAMES  # DOM order of the panes drawn with the cutter in hand (registry order)
 
 
 def link_args(endpoint_flag: str, endpoint: str) -> list[str]:
