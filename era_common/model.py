@@ -17,6 +17,7 @@ import numpy as np
 
 from era_common.assets import SCENE_XML
 from era_common.cameras import CAMERAS, CameraSpec
+from era_common.client import ClientBody
 from era_common.flap_slots import FlapSlots
 from era_common.kinematics import JOINT_NAMES, forward_kinematics
 from era_common.tools import DEFAULT_TOOL, TOOL_NAMES, TOOLS
@@ -114,6 +115,18 @@ class Blanket:
     @cached_property
     def _material_half_extent_m(self) -> tuple[float, float, float]:
         return self.size[0] / 2, self.size[1] / 2, self.thickness / 2
+
+    def transformed(self, world_T_moved) -> Blanket:
+        """This blanket moved rigidly by ``world_T_moved`` (4x4, world frame): the same panel elsewhere."""
+        T = np.asarray(world_T_moved, dtype=float)
+        R, t = T[:3, :3], T[:3, 3]
+        return Blanket(R @ self.center + t, R @ self.normal, R @ self.u, R @ self.v, self.size, self.thickness)
+
+    def world_T_plane(self) -> np.ndarray:
+        """The blanket's own frame (4x4, world): origin ``center``, axes ``u``, ``v``, ``normal`` (right-handed)."""
+        T = np.eye(4)
+        T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = self.u, self.v, self.normal, self.center
+        return T
 
     @classmethod
     def from_json(cls, obj: dict) -> Blanket:
@@ -215,7 +228,10 @@ class SceneModel:
         #: Every tool's ids (``ToolIds``), by wire name.
         self.tools = {t.name: self._tool_ids(t) for t in TOOLS}
         self.home_qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")][self.qpos_adr].copy()
+        #: The blanket with the client satellite at rest (every dock joint 0), world frame: ``P/sim/info``'s.
         self.blanket = self._read_blanket()
+        #: The client satellite (``era_common.client``): its dock joints, its pose, the blanket where it is now.
+        self.client = ClientBody(m, self.blanket)
         #: The flap slots (``era_common.flap_slots``): where flaps the cuts free go in the model.
         self.flap_slots = FlapSlots(m)
 

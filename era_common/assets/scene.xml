@@ -27,6 +27,14 @@
       <!-- Satellite geoms collide with the arm (contype 1 of the arm's collision class), not with each other. -->
       <geom contype="0" conaffinity="1" group="1" density="0"/>
     </default>
+    <!-- The client's docking latch (assets/README.md, "The client satellite"): N/m and N·s/m, N·m/rad and
+         N·m·s/rad, every joint at the latch point (client frame). -->
+    <default class="dock_slide">
+      <joint type="slide" pos="0.8 0 -0.75" stiffness="1e6" damping="1871" limited="false" armature="0"/>
+    </default>
+    <default class="dock_hinge">
+      <joint type="hinge" pos="0.8 0 -0.75" stiffness="5e4" damping="524" limited="false" armature="0"/>
+    </default>
     <default class="flap">
       <geom type="box" contype="0" conaffinity="0" group="1" density="0"/>
     </default>
@@ -51,11 +59,28 @@
       <geom name="servicer_panel_right" type="box" size="0.6 1.6 0.01" pos="0.2 -2.4 -0.72" material="solar"/>
       <geom name="servicer_boom_left" type="cylinder" size="0.03 0.05" pos="0.2 0.75 -0.72" zaxis="0 1 0" material="bus_dark"/>
       <geom name="servicer_boom_right" type="cylinder" size="0.03 0.05" pos="0.2 -0.75 -0.72" zaxis="0 1 0" material="bus_dark"/>
+      <!-- The docking probe: from the servicer's -X face to the client's latch (client_dock). Drawn only: it
+           neither collides nor has mass (the servicer is the world). -->
+      <geom name="servicer_dock_probe" type="capsule" size="0.04" fromto="-0.7 0 -0.5 -3.506 0 0.25"
+            contype="0" conaffinity="0" material="bus_dark"/>
       <geom name="servicer_dish" type="cylinder" size="0.35 0.02" pos="0.72 0 -0.5" zaxis="1 0 0" material="bus_dark"/>
     </body>
 
-    <!-- Client satellite: its +X hull face at x = -3.506 m, facing the arm. -->
+    <!-- Client satellite: its +X hull face at x = -3.506 m, facing the arm. A small satellite of 350 kg held to
+         the servicer by its docking latch (client_dock, on the servicer's docking probe), a stiff 6-DOF
+         spring-damper: three slides and three hinges at the latch, each with its stiffness and damping, their
+         springref the latch's preload that carries the client's weight in the scene's gravity (at rest, every
+         dock joint at 0 is an equilibrium). Mass, inertia, stiffness, damping and their sources:
+         assets/README.md, "The client satellite". -->
     <body name="client" childclass="spacecraft" pos="-4.306 0 1.0">
+      <inertial pos="-0.0114286 0 0" mass="350" diaginertia="313.251 161.922 296.971"/>
+      <joint name="client_dock_x" class="dock_slide" axis="1 0 0" springref="0"/>
+      <joint name="client_dock_y" class="dock_slide" axis="0 1 0" springref="0"/>
+      <joint name="client_dock_z" class="dock_slide" axis="0 0 1" springref="0.000875"/>
+      <joint name="client_dock_rx" class="dock_hinge" axis="1 0 0" springref="0"/>
+      <joint name="client_dock_ry" class="dock_hinge" axis="0 1 0" springref="0.0142000005"/>
+      <joint name="client_dock_rz" class="dock_hinge" axis="0 0 1" springref="0"/>
+      <site name="client_dock" pos="0.8 0 -0.75" size="0.03" group="5"/>
       <geom name="client_bus" type="box" size="0.8 0.9 0.9" material="hull"/>
       <geom name="client_panel_left" type="box" size="0.5 1.5 0.01" pos="-0.2 2.45 0" material="solar"/>
       <geom name="client_panel_right" type="box" size="0.5 1.5 0.01" pos="-0.2 -2.45 0" material="solar"/>
