@@ -13,10 +13,11 @@ offset, so its prediction misses the real arm by what the offset turns it.
 
 The blanket resists the blade (``blanket_material``, ``sim_server.cutting_force``): every tick, before
 ``mj_step``, the cutting force of the tip's state is put on the cutter (``xfrc_applied``), where the
-wrist sensor reads it; ``blanket_material=None`` turns it off (the blade then passes freely, as
-before issue 23). The controller feeds the wrist sensor's reading forward (``wrench_feedforward``,
-``sim_server.wrench_feedforward``): without it the seed's soft gains let that force push the tip
-millimetres off the cut line.
+wrist sensor reads it, and its reaction on the blanket, which moves the client satellite on its docking
+latch (``client_moves``; ``era_common.client``); ``blanket_material=None`` turns it off (the blade then
+passes freely, as before issue 23). The controller feeds the wrist sensor's reading forward
+(``wrench_feedforward``, ``sim_server.wrench_feedforward``): without it the seed's soft gains let that
+force push the tip millimetres off the cut line.
 
 The tools (``sim_server.tool_interface``, ``tools``): free bodies welded to the flange or to their slot
 of the tool box; a reset puts every one in its slot but the cutter, in hand. ``world_T_tool`` is the
@@ -65,6 +66,7 @@ class ArmSimulation:
         blanket_features: Sequence[BlanketFeature] = (),
         wrench_feedforward: bool = True,
         tool_misalign: ToolMisalign | None = None,
+        client_moves: bool = True,
     ):
         self.scene = scene if scene is not None else SceneModel()
         #: Link angle minus encoder reading, per joint (rad): zero unless a model error is asked for.
@@ -91,8 +93,15 @@ class ArmSimulation:
         self._tau_inertial = np.zeros(self.model.nv)
         #: The blanket's force on the blade (None: the blade passes through freely).
         self.resistance = (
-            None if blanket_material is None else BlanketResistance(self.scene, blanket_material, blanket_features)
+            None
+            if blanket_material is None
+            else BlanketResistance(self.scene, blanket_material, blanket_features, react=client_moves)
         )
+        #: The client satellite (``era_common.client``): moved by the blade's reaction on its docking latch
+        #: (``client_moves``; False: the reaction is not applied and, nothing else pushing it in a cut, the
+        #: client stays at rest, as before it had a mass).
+        self.client = self.scene.client
+        self.client_moves = client_moves
         self.motion: Motion | None = None
         self.q_target = np.zeros(6)
         self.qdot_target = np.zeros(6)
@@ -145,6 +154,15 @@ class ArmSimulation:
         T[:3, :3] = self.data.site_xmat[site].reshape(3, 3)
         T[:3, 3] = self.data.site_xpos[site]
         return T
+
+    def tip_in_blanket(self) -> np.ndarray:
+        """The blade tip (``tool_tip`` site, as MuJoCo computed it last) in the blanket's rest coordinates
+        (``era_common.client``): where on the blanket it is, whatever the client's motion."""
+        return self.client.to_rest(self.data, self.data.site_xpos[self.scene.tool_site])
+
+    def blanket_now(self):
+        """The blanket where the client holds it now (world frame; ``era_common.model.Blanket``)."""
+        return self.client.blanket_at(self.data)
 
     # -- commands ----------------------------------------------------------------------------
     def set_goal(self, q_goal) -> None:

@@ -4,7 +4,13 @@ The cut model is geometric (the blade does not touch the blanket in MuJoCo): whe
 tip is inside the blanket material (``Blanket.inside_material``: ``|n| <= thickness / 2`` about the
 mid-plane and inside the outline) the blanket counts as cut. ``BlanketCuts.update`` is called every
 physics tick from the simulation thread; readers (camera renderer, telemetry) call ``polylines`` /
-``to_json`` from other threads. All positions are in the world frame, metres.
+``to_json`` from other threads.
+
+Frame: the blanket's own, as **rest coordinates** (``era_common.client``): the tip is recorded where it is
+on the blanket (``ArmSimulation.tip_in_blanket``), as the world coordinates that point has with the client
+satellite at rest, the frame of ``P/sim/info``'s ``blanket``. With the client at rest they are the world
+frame, as before the client moved; a cut stays where it was made on the blanket as the client moves.
+Metres.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ DEFAULT_MIN_SPACING_M = 0.002
 
 
 class BlanketCuts:
-    """Records the blade-tip path inside the blanket material as world-frame polylines.
+    """Records the blade-tip path inside the blanket material as polylines in rest coordinates.
 
     A polyline starts when the tip enters the material and ends when it leaves; inside, a point
     is kept when it is at least ``min_spacing_m`` from the last kept one, and the last point
@@ -43,7 +49,7 @@ class BlanketCuts:
         self.version = 0
 
     def update(self, p_tip_world) -> None:
-        """Record one blade-tip sample (world, m); called every physics tick, O(1).
+        """Record one blade-tip sample (rest coordinates, m); called every physics tick, O(1).
 
         ``p_tip_world`` may be a view that changes (``data.site_xpos[...]``): a point kept is copied.
         """
@@ -88,7 +94,7 @@ class BlanketCuts:
         return self._current is not None
 
     def polylines(self) -> list[np.ndarray]:
-        """Every cut so far, each an array (k, 3) of world points (m); the open one last."""
+        """Every cut so far, each an array (k, 3) of points in rest coordinates (m); the open one last."""
         with self._lock:
             result = [line.copy() for line in self._done]
             open_line = self._open_polyline()
@@ -109,5 +115,5 @@ class BlanketCuts:
             self.version += 1
 
     def to_json(self, decimals: int = 5) -> list[list[list[float]]]:
-        """The polylines as nested lists ``[[[x, y, z], ...], ...]`` (world, m) for ``P/tm/blanket``."""
+        """The polylines as nested lists ``[[[x, y, z], ...], ...]`` (rest coordinates, m) for ``P/tm/blanket``."""
         return [np.round(line, decimals).tolist() for line in self.polylines()]

@@ -8,6 +8,8 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import mujoco
+import numpy as np
 import zenoh
 
 from era_common.kinematics import DH_TABLE, JOINT_NAMES
@@ -18,6 +20,7 @@ from era_common.wire import (
     AuthorityReply,
     AuthorityState,
     CameraInfo,
+    ClientInfo,
     DHRow,
     EventRef,
     JointInfo,
@@ -183,7 +186,21 @@ class ControlPlane:
                 ToolInfo(name=t.name, slot=t.slot, mass_kg=t.mass_kg, capabilities=t.capabilities) for t in TOOLS
             ),
             tool_in_hand=self.tool_in_hand(),
+            client=self._client_info(),
         ).to_json()
+
+    def _client_info(self) -> ClientInfo:
+        """``P/sim/info`` ``client``: the client satellite at rest, its mass and docking latch."""
+        client = self.scene.client
+        wxyz = np.empty(4)
+        mujoco.mju_mat2Quat(wxyz, client.world_T_client_rest[:3, :3].ravel())
+        return ClientInfo(
+            world_p_client_m=tuple(client.world_T_client_rest[:3, 3].tolist()),
+            world_q_client_wxyz=tuple(wxyz.tolist()),
+            mass_kg=client.mass_kg,
+            dock_stiffness=tuple(client.stiffness.tolist()),
+            dock_damping=tuple(client.damping.tolist()),
+        )
 
     def _wrench_info(self) -> WrenchInfo | None:
         """``P/sim/info`` ``wrench``: the wrist sensor's frame and settings (None when it is off)."""

@@ -40,14 +40,18 @@ cut speed (5 mm/s); on a hard point (tens of N) ε grows, so the point resists l
 at slow speeds and at its full force only well above ε (the regularization's price, measured in
 ``benchmarks/README.md``).
 
-**Where it acts** (``BlanketResistance.apply``, every tick before ``mj_step``): on the ``cutter``
-body, as ``xfrc_applied``: the force at the tip, carried to the body's centre of mass (``xipos``)
-with its moment ``(tip - com) x f``. The wrist sensor (between link 6 and the cutter) therefore reads
-it, as it would the real blade's load. ``qfrc_applied = Jᵀ f`` would move the arm exactly the same
-but act on the joints directly, bypassing the sensor: never use it here. The force is computed from
-the state MuJoCo computed in the previous step (one tick, 2 ms, old: the tip's position and
-orientation as ``CutTask`` reads them) and this tick's joint velocities, in plain Python floats (as
-``era_common.kinematics``): this runs every tick.
+**Where it acts** (``BlanketResistance.apply``, every tick before ``mj_step``): on the ``cutter`` body,
+as ``xfrc_applied``: the force at the tip, carried to the body's centre of mass (``xipos``) with its
+moment ``(tip - com) x f``. The wrist sensor (between link 6 and the cutter) therefore reads it, as it
+would the real blade's load. Its reaction, ``-f`` at the same point, acts on the ``blanket`` body
+(``react=True``, the default): the blade pushes the blanket, so the client satellite moves on its
+docking latch (``era_common.client``). The model's coordinates are the blanket's own: the tip's place,
+its velocity *relative to the blanket* and the disc's axis are taken in rest coordinates
+(``ClientBody.to_rest``), so a moving client changes what the blade feels only by how it moves.
+``qfrc_applied = Jᵀ f`` would move the arm exactly the same but act on the joints directly, bypassing
+the sensor: never use it here. The force is computed from the state MuJoCo computed in the previous step
+(one tick, 2 ms, old: the tip's position and orientation as ``CutTask`` reads them) and this tick's
+joint velocities, in plain Python floats (as ``era_common.kinematics``): this runs every tick.
 """
 
 from __future__ import annotations
@@ -196,9 +200,19 @@ class BlanketResistance:
     """
 
     def __init__(
-        self, scene: SceneModel, material: BlanketMaterial | None = None, features: Sequence[BlanketFeature] = ()
+        self,
+        scene: SceneModel,
+        material: BlanketMaterial | None = None,
+        features: Sequence[BlanketFeature] = (),
+        react: bool = True,
     ):
+        #: The blanket at rest: the model's coordinates are rest coordinates (``era_common.client``).
         self.blanket = scene.blanket
+        self.client = scene.client
+        #: Whether the blade's force is put back, reversed, on the blanket (False: a client that never moves).
+        self.react = react
+        self._blanket_body = scene.client.blanket_body
+        self._jacp_blanket = np.zeros((3, scene.model.nv))
         self.material = material if material is not None else BlanketMaterial()
         self.features = tuple(features)
         self._tip_site = scene.tool_site
@@ -214,6 +228,7 @@ class BlanketResistance:
     def reset(self) -> None:
         """Forget the wrench applied (``mj_resetData`` zeroed ``xfrc_applied``)."""
         self._applied = (0.0,) * 6
+        self._reaction = (0.0,) * 6
         self.force_world_n = (0.0, 0.0, 0.0)
         self.toughness_factor = 1.0
 
@@ -223,18 +238,22 @@ class BlanketResistance:
 
     def force_uvn(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float, float] | None:
         """The model's force at the tip in ``data``'s last computed state (u, v, n; N); None outside the material."""
-        b = self.blanket
-        u, v, n = b.plane_point(data.site_xpos[self._tip_site])
+        b, client = self.blanket, self.client
+        tip_world = data.site_xpos[self._tip_site]
+        u, v, n = b.plane_point(client.to_rest(data, tip_world))
         if not b.inside_material_uvn(u, v, n):
             return None
         # The tip's velocity as the flange carries it (the cutter is a body of its own, welded to the flange:
         # era_common.tools). The weld holds it within micrometres; its own velocity would add the 19 g
         # body's tiny motion about the weld, against which the regularized damper (up to 600 N·s/m on 19 g)
         # would chatter: the damper is sized for the arm's ~1.8 kg of tip inertia, as before tools.
-        mujoco.mj_jac(model, data, self._jacp, None, data.site_xpos[self._tip_site], self._carrier)
-        velocity = b.plane_vector(self._jacp @ data.qvel)  # this tick's velocity, through last tick's Jacobian
-        r = data.site_xmat[self._tip_site].tolist()  # row-major: the tool's y axis is column 1
-        yu, yv, _ = b.plane_vector((r[1], r[4], r[7]))
+        mujoco.mj_jac(model, data, self._jacp, None, tip_world, self._carrier)
+        # Relative to the blanket: less the velocity of the blanket's point under the tip (the client moves).
+        mujoco.mj_jac(model, data, self._jacp_blanket, None, tip_world, self._blanket_body)
+        relative_world = (self._jacp - self._jacp_blanket) @ data.qvel  # this tick's, through last tick's Jacobians
+        velocity = b.plane_vector(client.vector_to_rest(data, relative_world))
+        r = data.site_xmat[self._tip_site]  # the tool's y axis is column 1
+        yu, yv, _ = b.plane_vector(client.vector_to_rest(data, r.reshape(3, 3)[:, 1]))
         self.toughness_factor = self.toughness_at(u, v)
         return cutting_force_uvn(
             self.material, b.thickness, self._half_thickness_m - n, velocity, (yu, yv), self.toughness_factor
@@ -252,7 +271,8 @@ class BlanketResistance:
             return
         fu, fv, fn = uvn
         (ux, uy, uz), (vx, vy, vz), (nx, ny, nz) = self._axes
-        fx, fy, fz = fu * ux + fv * vx + fn * nx, fu * uy + fv * vy + fn * ny, fu * uz + fv * vz + fn * nz
+        f_rest = (fu * ux + fv * vx + fn * nx, fu * uy + fv * vy + fn * ny, fu * uz + fv * vz + fn * nz)
+        fx, fy, fz = self.client.vector_from_rest(data, f_rest).tolist()  # the blanket's axes where they are now
         px, py, pz = data.site_xpos[self._tip_site].tolist()
         cx, cy, cz = data.xipos[self.body].tolist()
         rx, ry, rz = px - cx, py - cy, pz - cz  # from the centre of mass to the tip
@@ -260,7 +280,22 @@ class BlanketResistance:
         self.force_world_n = (fx, fy, fz)
 
     def _write(self, data: mujoco.MjData, wrench: tuple[float, ...]) -> None:
-        """Replace the wrench this object applied on the cutter by ``wrench`` (force, torque; world)."""
+        """Replace the wrench this object applied on the cutter by ``wrench`` (force, torque; world), and its
+        reaction on the blanket (``react``): ``-f`` at the tip, carried to the blanket body's ``xipos``."""
         old = self._applied
-        data.xfrc_applied[self.body] += [new - was for new, was in zip(wrench, old, strict=True)]
+        delta = [new - was for new, was in zip(wrench, old, strict=True)]
+        data.xfrc_applied[self.body] += delta
+        if self.react:
+            old_reaction = self._reaction
+            fx, fy, fz = wrench[:3]
+            if any(wrench):
+                px, py, pz = data.site_xpos[self._tip_site].tolist()
+                cx, cy, cz = data.xipos[self._blanket_body].tolist()
+                rx, ry, rz = px - cx, py - cy, pz - cz
+                reaction = (-fx, -fy, -fz, -(ry * fz - rz * fy), -(rz * fx - rx * fz), -(rx * fy - ry * fx))
+            else:
+                reaction = (0.0,) * 6
+            change = [new - was for new, was in zip(reaction, old_reaction, strict=True)]
+            data.xfrc_applied[self._blanket_body] += change
+            self._reaction = reaction
         self._applied = wrench

@@ -283,7 +283,13 @@ class CommandDispatcher:
         # Planning takes a few tenths of a second: off the physics thread, answered when done.
         q_now = self._sim.q
         future = self._planner.submit(
-            plan_cut, cmd.start_m, cmd.end_m, cmd.speed_mps, scene=self._scene, q_current=q_now
+            plan_cut,
+            cmd.start_m,
+            cmd.end_m,
+            cmd.speed_mps,
+            scene=self._scene,
+            q_current=q_now,
+            blanket=self._sim.blanket_now(),  # where the client holds it now
         )
         self._pending = PendingPlan(cmd, future)
         return None

@@ -16,6 +16,7 @@ from era_common.kinematics import JOINT_NAMES
 from era_common.wire import (
     BlanketState,
     CameraAttachment,
+    ClientPose,
     Event,
     EventRef,
     JointStates,
@@ -85,8 +86,9 @@ class Downlink:
         self.send(self.keys.events, Event(level=level, code=code, message=message, ref=ref, **fields))
 
     def joint_states(self, sim: ArmSimulation) -> None:
-        """Send the arm's joint states and tool pose now."""
+        """Send the arm's joint states, tool pose and the client satellite's pose now."""
         T = sim.world_T_tool()
+        client_p, client_q = sim.client.pose(sim.data)
         wxyz = np.empty(4)
         mujoco.mju_mat2Quat(wxyz, T[:3, :3].ravel())
         state = JointStates(
@@ -97,6 +99,7 @@ class Downlink:
             effort_nm=tuple(sim.effort.tolist()),
             target_rad=tuple(sim.goal.tolist()),
             tool=ToolPose(world_p_tool_m=tuple(T[:3, 3].tolist()), world_q_tool_wxyz=tuple(wxyz.tolist())),
+            client=ClientPose(world_p_client_m=tuple(client_p.tolist()), world_q_client_wxyz=tuple(client_q.tolist())),
         )
         self.send(self.keys.joint_states, state)
 

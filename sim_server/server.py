@@ -413,8 +413,7 @@ class SimServer:
 
     def _tick(self) -> None:
         self.sim.step()
-        tip = self.sim.data.site_xpos[self.scene.tool_site]
-        self.cuts.update(tip)
+        self.cuts.update(self.sim.tip_in_blanket())  # in the blanket's own frame: the client moves
         if self.wrist is not None:
             self.wrist.read()
         self._tasks.report()

@@ -423,6 +423,7 @@ def plan_cut(
     q_current=None,
     *,
     blade_aligned: bool = False,
+    blanket: Blanket | None = None,
 ) -> CutPlan:
     """Validate and plan a straight cut from ``start`` to ``end`` (world, m) at ``speed_mps``.
 
@@ -437,6 +438,9 @@ def plan_cut(
         q_current: joint configuration (rad) the approach starts from (default: home).
         blade_aligned: only the two rolls that put the rotary disc's plane along the line
             (instead of ``N_ROLLS`` evenly spaced over 2 pi).
+        blanket: the blanket where it is now (world frame; the sim: ``ArmSimulation.blanket_now``, a
+            ground program: ``ClientBody.blanket_at_pose`` of the telemetered client pose); default the
+            scene's, the client at rest. The line is projected onto its mid-plane, the blade set square to it.
 
     Returns:
         The ``CutPlan``.
@@ -446,7 +450,7 @@ def plan_cut(
     """
     t0 = time.perf_counter()
     scene = scene if scene is not None else SceneModel()
-    blanket = scene.blanket
+    blanket = scene.blanket if blanket is None else blanket
     request = check_request(blanket, start, end, speed_mps, scene.home_qpos if q_current is None else q_current)
     start_m, end_m, length_m = request.start_m, request.end_m, request.length_m
     speed_mps, q_from = request.speed_mps, request.q_from

@@ -53,9 +53,12 @@ def hold_brake_mps2(q_rad, direction, accel_limit_radps2) -> float:
 class CutTask:
     """Executes a ``CutPlan``: a ``Motion`` for ``ArmSimulation.start_motion``.
 
-    Quality: with ``sim`` given, every ``step`` reads the blade tip (``tool_tip`` site, world) from
-    ``sim.data`` (the pose MuJoCo computed in the previous tick, one tick stale). Without ``sim``,
-    call ``observe(p_tip_world)`` once per tick yourself.
+    Quality: with ``sim`` given, every ``step`` reads the blade tip (``tool_tip`` site) from ``sim.data``
+    (the pose MuJoCo computed in the previous tick, one tick stale) **in the blanket's own frame**: where
+    it is on the blanket (``ArmSimulation.tip_in_blanket``), put in the world where the plan's blanket
+    (``plan.blanket``, the blanket where it was when the cut was planned) has that point. So the
+    deviation is the cut's on the blanket: when the client satellite moves under the cut, it counts.
+    Without ``sim``, call ``observe(p_tip_world)`` once per tick yourself (the plan's frame).
 
     ``progress`` (0..1) is the planned time of the phases passed plus the time spent in the current
     one (capped at its plan), over the plan's total; 1 when done.
@@ -103,6 +106,10 @@ class CutTask:
         self._aborting = False
         self._progress_frozen: float | None = None
         self._tip_site = sim.scene.tool_site if sim is not None else None
+        #: Rest coordinates (``era_common.client``) -> the world frame of the plan's blanket (4x4).
+        self._plan_T_rest = (
+            None if sim is None else plan.blanket.world_T_plane() @ np.linalg.inv(sim.scene.blanket.world_T_plane())
+        )
         self.monitor = monitor
         self._hold_ids = hold_ids if hold_ids is not None else itertools.count(1)
         self.hold: Hold | None = None
@@ -114,7 +121,8 @@ class CutTask:
     def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """One tick: observe the tip (with ``sim``), advance the phase; return (q, qdot) setpoints."""
         if self.sim is not None:
-            self.observe(self.sim.data.site_xpos[self._tip_site])
+            T = self._plan_T_rest
+            self.observe(T[:3, :3] @ self.sim.tip_in_blanket() + T[:3, 3])
         if not self._started and not self.finished:
             self._begin_approach()
         if self.monitor is not None and self.phase in (Phase.HOLD_BRAKE, Phase.HELD):
