@@ -82,6 +82,23 @@ class ToolInfo(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
+class ClientInfo(Message):
+    """``P/sim/info``'s ``client``: the client satellite at rest on its docking latch (``era_common.client``).
+
+    A point given at rest (``blanket``, ``P/tm/blanket``'s cuts) is now at ``T_now · T_rest⁻¹ · p``, with
+    ``T_now`` the pose ``P/tm/joint_states.client`` telemeters and ``T_rest`` this one.
+    """
+
+    world_p_client_m: tuple[float, ...] = wire("position", "client body frame origin at rest, world frame (m)")
+    world_q_client_wxyz: tuple[float, ...] = wire("wxyz", "its orientation at rest: unit quaternion, scalar first")
+    mass_kg: float = wire(doc="the client's mass (kg)")
+    dock_stiffness: tuple[float, ...] = wire(
+        doc="the docking latch's stiffness: slides x, y, z (N/m), hinges about x, y, z (N·m/rad), client frame"
+    )
+    dock_damping: tuple[float, ...] = wire(doc="its damping: slides (N·s/m), hinges (N·m·s/rad)")
+
+
+@dataclass(frozen=True, kw_only=True)
 class DHRow(Message):
     """One row of the arm's standard Denavit-Hartenberg table (``era_common.kinematics.DH_TABLE``)."""
 
@@ -197,6 +214,11 @@ class SimInfo(Message):
     )
     tool_in_hand: Name | None = wire(
         doc="the tool on the flange now, or null (none: during a change); absent from servers before tools",
+        required=False,
+    )
+    client: ClientInfo | None = wire(
+        doc="the client satellite at rest: its pose (blanket and cuts are given at it), mass and docking latch; "
+        "absent from servers before the client moved",
         required=False,
     )
 

@@ -104,6 +104,17 @@ class ToolPose(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
+class ClientPose(Message):
+    """The client satellite's body frame in the world frame (``era_common.client``): it moves on its docking
+    latch, and its blanket with it. ``P/sim/info``'s ``client`` is the same frame at rest."""
+
+    world_p_client_m: Vector3 = wire("position", "client body frame origin, world frame (m)")
+    world_q_client_wxyz: QuaternionWxyz = wire("wxyz", "client body orientation: unit quaternion, scalar first")
+
+    wire_checks = ToolPose.wire_checks
+
+
+@dataclass(frozen=True, kw_only=True)
 class JointStates(Telemetry):
     """``P/tm/joint_states``: the arm's state when it was sampled onboard (joints in D-H order)."""
 
@@ -119,6 +130,12 @@ class JointStates(Telemetry):
     effort_nm: JointVector = wire("effort", "joint torques (N·m)")
     target_rad: JointVector = wire("target", "where the arm is going (rad)")
     tool: ToolPose = wire(doc="the tip of the tool in hand (the blade tip: the cutter) in the world frame")
+    client: ClientPose | None = wire(
+        doc="the client satellite's pose in the world frame, sampled with the joints: the blanket is where this "
+        "pose puts P/sim/info's blanket (given at the client's rest pose, P/sim/info.client); absent from "
+        "servers before the client moved",
+        required=False,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
