@@ -22,6 +22,7 @@ import numpy as np
 import trimesh
 import viser
 
+from era_common.client import pose_matrix
 from era_common.kinematics import N_JOINTS, as_joint_angles, frame_transforms
 from era_common.model import ARM_BODIES, SceneModel
 from era_common.rotations import matrix_to_wxyz
@@ -377,13 +378,20 @@ class ConsoleScene:
         slots = self.scene_model.flap_slots.slots
         flap_ids, openings = {ids.body for ids in slots}, {ids.opening_geom for ids in slots}
         handles = {}
+        #: The client's bodies drawn (the client, its blanket): their world poses at rest (``set_client``).
+        self._client_rest: dict[str, np.ndarray] = {}
         for body_id, all_geom_ids in visual_geoms_by_body(model).items():
             geom_ids = [g for g in all_geom_ids if g not in openings]
             if body_id in arm_ids or body_id in flap_ids or not geom_ids:
                 continue
             name = self._body_name(body_id)
-            if int(model.body_weldid[body_id]) != 0:
+            # The client satellite and its blanket move on the docking latch (era_common.client): drawn at rest
+            # here, moved by set_client.
+            moves_with_client = int(model.body_rootid[body_id]) == self.scene_model.client.body
+            if int(model.body_weldid[body_id]) != 0 and not moves_with_client:
                 raise ValueError(f"body {name!r} moves but is not an arm body {ARM_BODIES}; the console cannot pose it")
+            if moves_with_client:
+                self._client_rest[name] = pose_matrix(data.xpos[body_id], data.xmat[body_id])
             handles[name] = self.server.scene.add_mesh_trimesh(
                 f"{SPACECRAFT_ROOT}/{name}",
                 body_mesh(model, geom_ids),
@@ -547,6 +555,16 @@ class ConsoleScene:
         handle.points = segments.astype(np.float32)
         handle.visible = True
         return handle
+
+    def set_client(self, world_T_client) -> None:
+        """Pose the client satellite and its blanket (drawn at rest until then) at ``world_T_client`` (4x4,
+        world: ``P/tm/joint_states.client``)."""
+        moved = self.scene_model.client.moved_from_rest(world_T_client)
+        with self._lock, self.server.atomic():
+            for name, world_T_rest in self._client_rest.items():
+                world_T_body = moved @ world_T_rest
+                self.static_handles[name].position = world_T_body[:3, 3]
+                self.static_handles[name].wxyz = matrix_to_wxyz(world_T_body[:3, :3])
 
     def set_cuts(self, polylines: Sequence[np.ndarray]) -> None:
         """Draw the blanket cuts: ``(k, 3)`` world-frame polylines, shown just outside the blanket surface.
