@@ -25,8 +25,9 @@ from era_common.tools import DEFAULT_TOOL, TOOL_NAMES, TOOLS
 #: Bodies of the arm: joints 1..6, then the tools (``era_common.tools``; free bodies, each welded to the
 #: flange or to its slot, so a stowed tool counts as the arm's: it moves with the arm once taken).
 ARM_BODIES = (*(f"link{i}" for i in range(1, 7)), *TOOL_NAMES)
-#: Bodies of the two spacecraft (the blanket belongs to the client, the tool box to the servicer).
-SPACECRAFT_BODIES = ("servicer", "client", "blanket", "tool_box")
+#: Bodies of the two spacecraft (the blanket belongs to the client, the tool box and the docking probe, drawn
+#: only, to the servicer).
+SPACECRAFT_BODIES = ("servicer", "client", "blanket", "tool_box", "docking_probe")
 #: The wrist force/torque sensor (``era_common/assets/build.py`` writes it): a joint-less, massless
 #: body between link 6 and the cutter, its site on the tool flange (the sensor frame: origin on the
 #: flange, axes those of D-H frame n, the blade tip 0.260 m along its -x), and MuJoCo's ``force``

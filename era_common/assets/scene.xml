@@ -59,11 +59,14 @@
       <geom name="servicer_panel_right" type="box" size="0.6 1.6 0.01" pos="0.2 -2.4 -0.72" material="solar"/>
       <geom name="servicer_boom_left" type="cylinder" size="0.03 0.05" pos="0.2 0.75 -0.72" zaxis="0 1 0" material="bus_dark"/>
       <geom name="servicer_boom_right" type="cylinder" size="0.03 0.05" pos="0.2 -0.75 -0.72" zaxis="0 1 0" material="bus_dark"/>
-      <!-- The docking probe: from the servicer's -X face to the client's latch (client_dock). Drawn only: it
-           neither collides nor has mass (the servicer is the world). -->
-      <geom name="servicer_dock_probe" type="capsule" size="0.04" fromto="-0.7 0 -0.5 -3.506 0 0.25"
-            contype="0" conaffinity="0" material="bus_dark"/>
       <geom name="servicer_dish" type="cylinder" size="0.35 0.02" pos="0.72 0 -0.5" zaxis="1 0 0" material="bus_dark"/>
+    </body>
+
+    <!-- The servicer's docking probe: from its -X face to the client's latch (client_dock). Drawn only: it
+         neither collides nor has mass (the servicer is the world). -->
+    <body name="docking_probe">
+      <geom name="docking_probe" type="capsule" size="0.04" fromto="-0.7 0 -0.5 -3.506 0 0.25"
+            contype="0" conaffinity="0" group="1" density="0" material="bus_dark"/>
     </body>
 
     <!-- Client satellite: its +X hull face at x = -3.506 m, facing the arm. A small satellite of 350 kg held to
