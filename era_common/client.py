@@ -81,6 +81,8 @@ class ClientBody:
         self.world_T_client_rest = pose_matrix(data.xpos[self.body], data.xmat[self.body])
         self._rest_p = self.world_T_client_rest[:3, 3].copy()
         self._rest_R = self.world_T_client_rest[:3, :3].copy()
+        self._rest_origin = tuple(self._rest_p.tolist())
+        self._rest_rows = tuple(tuple(row) for row in self._rest_R.tolist())
 
     def world_T_client(self, data: mujoco.MjData) -> np.ndarray:
         """The client's pose now (4x4, world), as MuJoCo computed it last."""
@@ -105,9 +107,19 @@ class ClientBody:
     def to_rest(self, data: mujoco.MjData, p_world) -> np.ndarray:
         """A world point of now (m) in rest coordinates: where it is on the client (and its blanket), as
         the world coordinates it has with the client at rest. Cheap: called every physics tick."""
-        R = data.xmat[self.body].reshape(3, 3)
-        local = R.T @ (np.asarray(p_world, float) - data.xpos[self.body])
-        return self._rest_p + self._rest_R @ local
+        return np.array(self._to_rest(data.xmat[self.body].tolist(), data.xpos[self.body].tolist(), p_world))
+
+    def _to_rest(self, r: list, x: list, p_world) -> tuple[float, float, float]:
+        """``to_rest`` in plain Python floats (``r``: the client's ``xmat``, row-major; ``x``: its ``xpos``): a few
+        microseconds, where the same in small numpy arrays takes several times that."""
+        px, py, pz = p_world.tolist() if isinstance(p_world, np.ndarray) else p_world
+        dx, dy, dz = px - x[0], py - x[1], pz - x[2]
+        lx = r[0] * dx + r[3] * dy + r[6] * dz  # R^T d: the point in the client's frame
+        ly = r[1] * dx + r[4] * dy + r[7] * dz
+        lz = r[2] * dx + r[5] * dy + r[8] * dz
+        (a, b, c), (d, e, f), (g, h, i) = self._rest_rows
+        ox, oy, oz = self._rest_origin
+        return ox + a * lx + b * ly + c * lz, oy + d * lx + e * ly + f * lz, oz + g * lx + h * ly + i * lz
 
     def vector_to_rest(self, data: mujoco.MjData, w_world) -> np.ndarray:
         """A world vector of now (a velocity, an axis) in rest coordinates."""
