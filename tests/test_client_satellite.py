@@ -9,7 +9,9 @@ import json
 import mujoco
 import numpy as np
 import pytest
+import viser
 
+from console.scene import ConsoleScene
 from era_common.client import DOCK_JOINTS, pose_from_wxyz
 from era_common.cut import plan_cut
 from era_common.link_settings import LinkSettings
@@ -245,3 +247,24 @@ def test_a_cut_planned_where_the_blanket_is_now_is_accurate_on_a_displaced_clien
     stale = cut_across_seam(scene, offset, plan_on_rest=True)
     uv_stale = np.vstack(stale["uv"])
     assert np.max(np.abs(uv_stale[:, 1] - 0.05)) > 1e-3
+
+
+@pytest.mark.unit
+def test_the_console_scene_draws_the_client_and_its_blanket_where_its_pose_puts_them(scene):
+    """``ConsoleScene.set_client``: the client's and the blanket's nodes move as MuJoCo moves their bodies
+    (1e-9); the servicer's stay."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        drawn = ConsoleScene(server, scene)
+        servicer = drawn.static_handles["servicer"].position.copy()
+        data = mujoco.MjData(scene.model)
+        data.qpos[scene.client.qpos_adr] = [2e-3, -1e-3, 0.5e-3, 1e-3, -2e-3, 3e-3]
+        mujoco.mj_kinematics(scene.model, data)
+        drawn.set_client(scene.client.world_T_client(data))
+        for name in ("client", "blanket"):
+            body = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, name)
+            np.testing.assert_allclose(drawn.static_handles[name].position, data.xpos[body], atol=1e-9)
+            np.testing.assert_allclose(drawn.static_handles[name].wxyz, data.xquat[body], atol=1e-9)
+        np.testing.assert_array_equal(drawn.static_handles["servicer"].position, servicer)
+    finally:
+        server.stop()
