@@ -17,6 +17,7 @@ import numpy as np
 
 from era_common.assets import SCENE_XML
 from era_common.cameras import CAMERAS, CameraSpec, mounted_names
+from era_common.client import ClientBody
 from era_common.flap_slots import FlapSlots
 from era_common.kinematics import JOINT_NAMES, forward_kinematics
 from era_common.tools import DEFAULT_TOOL, TOOL_NAMES, TOOLS
@@ -24,8 +25,9 @@ from era_common.tools import DEFAULT_TOOL, TOOL_NAMES, TOOLS
 #: Bodies of the arm: joints 1..6, then the tools (``era_common.tools``; free bodies, each welded to the
 #: flange or to its slot, so a stowed tool counts as the arm's: it moves with the arm once taken).
 ARM_BODIES = (*(f"link{i}" for i in range(1, 7)), *TOOL_NAMES)
-#: Bodies of the two spacecraft (the blanket belongs to the client, the tool box to the servicer).
-SPACECRAFT_BODIES = ("servicer", "client", "blanket", "tool_box")
+#: Bodies of the two spacecraft (the blanket belongs to the client, the tool box and the docking probe, drawn
+#: only, to the servicer).
+SPACECRAFT_BODIES = ("servicer", "client", "blanket", "tool_box", "docking_probe")
 #: The wrist force/torque sensor (``era_common/assets/build.py`` writes it): a joint-less, massless
 #: body between link 6 and the cutter, its site on the tool flange (the sensor frame: origin on the
 #: flange, axes those of D-H frame n, the blade tip 0.260 m along its -x), and MuJoCo's ``force``
@@ -114,6 +116,18 @@ class Blanket:
     @cached_property
     def _material_half_extent_m(self) -> tuple[float, float, float]:
         return self.size[0] / 2, self.size[1] / 2, self.thickness / 2
+
+    def transformed(self, world_T_moved) -> Blanket:
+        """This blanket moved rigidly by ``world_T_moved`` (4x4, world frame): the same panel elsewhere."""
+        T = np.asarray(world_T_moved, dtype=float)
+        R, t = T[:3, :3], T[:3, 3]
+        return Blanket(R @ self.center + t, R @ self.normal, R @ self.u, R @ self.v, self.size, self.thickness)
+
+    def world_T_plane(self) -> np.ndarray:
+        """The blanket's own frame (4x4, world): origin ``center``, axes ``u``, ``v``, ``normal`` (right-handed)."""
+        T = np.eye(4)
+        T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = self.u, self.v, self.normal, self.center
+        return T
 
     @classmethod
     def from_json(cls, obj: dict) -> Blanket:
@@ -216,7 +230,10 @@ class SceneModel:
         #: Every tool's ids (``ToolIds``), by wire name.
         self.tools = {t.name: self._tool_ids(t) for t in TOOLS}
         self.home_qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")][self.qpos_adr].copy()
+        #: The blanket with the client satellite at rest (every dock joint 0), world frame: ``P/sim/info``'s.
         self.blanket = self._read_blanket()
+        #: The client satellite (``era_common.client``): its dock joints, its pose, the blanket where it is now.
+        self.client = ClientBody(m, self.blanket)
         #: The flap slots (``era_common.flap_slots``): where flaps the cuts free go in the model.
         self.flap_slots = FlapSlots(m)
 

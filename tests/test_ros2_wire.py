@@ -158,7 +158,7 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
     urdf = robot_description(frames)
     chain = _urdf_chain(urdf)
     links = {link.get("name") for link in ET.fromstring(urdf).iter("link")}
-    assert links == set(frames.frame_names) and len(links) == 18
+    assert links == set(frames.frame_names) and len(links) == 20  # the arm, 3 cameras and their optical frames, 3 tools, their tips
     m, data = scene.model, mujoco.MjData(scene.model)
     rng = np.random.default_rng(14)
     for q in [np.zeros(6), *rng.uniform(scene.joint_lower_rad, scene.joint_upper_rad, (4, 6))]:
@@ -172,7 +172,7 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
         wrist = _world_pose(data.site_xpos[scene.wrist_site], data.site_xmat[scene.wrist_site])
         assert np.allclose(_base_T(chain, frames.wrench_frame, q), wrist, atol=1e-9)
         assert np.allclose(forward_kinematics(q), tip, atol=1e-9)
-        for camera in scene.cameras:
+        for camera in (c for c in scene.cameras if c.tool is None):  # a tool's camera rides on its tool (below)
             cam = scene.camera_ids[camera.name]
             world_T_cam = _world_pose(data.cam_xpos[cam], data.cam_xmat[cam])
             assert np.allclose(_base_T(chain, f"{camera.name}_camera", q), world_T_cam, atol=1e-9)
@@ -221,6 +221,11 @@ def test_the_tool_in_hand_is_on_the_flange_on_tf_and_the_others_in_their_slots_w
             assert np.allclose(base_T(tool.name), body, atol=1e-9), (tool.name, in_hand)
             tip = _world_pose(data.site_xpos[ids.tip_site], data.site_xmat[ids.tip_site])
             assert np.allclose(base_T(tool.tip_site), tip, atol=1e-9), (tool.tip_site, in_hand)
+        mujoco.mj_camlight(m, data)
+        for camera in (c for c in scene.cameras if c.tool is not None):  # on its tool, wherever that is
+            cam = scene.camera_ids[camera.name]
+            world_T_cam = _world_pose(data.cam_xpos[cam], data.cam_xmat[cam])
+            assert np.allclose(base_T(f"{camera.name}_camera"), world_T_cam, atol=1e-9), (camera.name, in_hand)
         if in_hand is not None:  # the tip in hand is D-H frame n of that tool's length
             assert np.allclose(base_T(tool_spec(in_hand).tip_site), forward_kinematics(q, tool_length_m(in_hand)))
 
