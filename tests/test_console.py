@@ -180,10 +180,11 @@ def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop)
                 box = element.bounding_box()
                 assert box and box["x"] >= 0 and box["y"] >= 0, box
                 assert box["x"] + box["width"] <= 1366 and box["y"] + box["height"] <= 768, box
-            drawn = page.evaluate("() => Object.values(window.eraConsole.stats).map((s) => s.drawn)")
+            fixed = [c.name for c in CAMERAS if c.tool is None]  # the inspector's pane waits for its tool
+            drawn = page.evaluate("names => names.map((n) => window.eraConsole.stats[n].drawn)", fixed)
             page.wait_for_function(
-                "before => Object.values(window.eraConsole.stats).every((s, i) => s.drawn >= before[i] + 10)",
-                arg=drawn,
+                "([names, before]) => names.every((n, i) => window.eraConsole.stats[n].drawn >= before[i] + 10)",
+                arg=[fixed, drawn],
                 timeout=30_000,
             )
             page.screenshot(path=os.path.join(os.environ.get("ERA_SCREENSHOT_DIR", "/tmp"), "era_console_cut.png"))
