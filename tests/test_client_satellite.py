@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import viser
 
+from console.app import ConsoleApp
 from console.scene import ConsoleScene
 from era_common.client import DOCK_JOINTS, pose_from_wxyz
 from era_common.cut import plan_cut
@@ -23,6 +24,7 @@ from sim_server.blanket_features import Seam
 from sim_server.cut import CutTask
 from sim_server.downlink import Downlink
 from sim_server.link import LatencyLink
+from tests.helpers import client_for, eventually, free_port, running_server
 
 #: What era_common/assets/README.md ("The client satellite") documents.
 MASS_KG = 350.0
@@ -268,3 +270,27 @@ def test_the_console_scene_draws_the_client_and_its_blanket_where_its_pose_puts_
         np.testing.assert_array_equal(drawn.static_handles["servicer"].position, servicer)
     finally:
         server.stop()
+
+
+@pytest.mark.realtime
+def test_the_console_draws_the_client_where_its_telemetry_puts_it(scene):
+    """A steady 2 kN push on the client (it turns and shifts on its latch by centimetres, ringing at about
+    1.3 Hz until its damping settles it) reaches the console's 3D scene through ``P/tm/joint_states.client``:
+    once settled, the client's node is where the telemetered pose puts it, far from where it rested."""
+    with (
+        running_server(LinkSettings(0.05, 0.05), scene=scene, cameras=False) as (server, ep),
+        client_for(ep) as client,
+    ):
+        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        try:
+            eventually(lambda: app.ctx.telemetry_live, 30, "telemetry")
+            node = app.scene.static_handles["client"]
+            rest = np.array(node.position)
+            server.sim.data.xfrc_applied[scene.client.body, :3] = (0.0, 2000.0, 0.0)  # one array write
+
+            def drawn_off_m() -> float:
+                return float(np.abs(np.array(node.position) - client.state()["client"]["position"]).max())
+
+            eventually(lambda: drawn_off_m() < 2e-4 and np.array(node.position)[1] - rest[1] > 5e-3, 60, "drawn")
+        finally:
+            app.close()

@@ -19,6 +19,7 @@ from console.page import BOOTSTRAP_HTML
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
 from console.prediction import camera_settings
 from era_common.cameras import not_in_hand_words
+from era_common.client import pose_from_wxyz
 from era_common.tools import TOOL_NAMES
 from era_common.wire import SimInfo
 
@@ -26,6 +27,9 @@ log = logging.getLogger("era.console")
 
 TELEMETRY_LOST_S = 2.0  # no joint state for this long (beyond the delay) raises the banner
 POSE_RESOLUTION_RAD = 1e-5  # 0.05 mm at the 5 m tip: smaller changes are not drawn
+#: The client satellite's motion on its latch (m or rad) below which it is not drawn again: a tenth of a
+#: millimetre is no pixel in the 3D view; a cut's reaction moves it about that much (bench_client.py).
+CLIENT_RESOLUTION = 1e-4
 
 
 class AlwaysInView(Panel):
@@ -38,6 +42,7 @@ class AlwaysInView(Panel):
         gui = ctx.gui
         self._lost: bool | None = None
         self._unshown_cameras: set = set()  # cameras the sim has and this console has no pane for
+        self._client_drawn: np.ndarray | None = None  # the client pose drawn: position (3) and wxyz (4)
         self.banner = gui.add_html(self._banner_html(None), order=0)
         gui.add_html(BOOTSTRAP_HTML, order=1)  # loads console/static/console.js: camera panes, keys
         self.stop_button = gui.add_button(
@@ -99,6 +104,17 @@ class AlwaysInView(Panel):
         if settings:
             ctx.prediction.configure(**settings)  # the sim's camera size, field of view and rendering
 
+    def _draw_client(self, client: dict | None) -> None:
+        """Pose the client satellite (and its blanket) where ``P/tm/joint_states`` ``client`` says, once it
+        moved more than ``CLIENT_RESOLUTION`` from where it was drawn (validated by the client library)."""
+        if client is None:
+            return
+        pose = np.array([*client["position"], *client["wxyz"]], dtype=float)
+        if self._client_drawn is not None and np.abs(pose - self._client_drawn).max() <= CLIENT_RESOLUTION:
+            return
+        self._client_drawn = pose
+        self.ctx.scene.set_client(pose_from_wxyz(pose[:3], pose[3:]))
+
     def refresh(self, snapshot: Snapshot) -> None:
         ctx, since = self.ctx, snapshot.since_joint_states_s
         tool = ctx.client.latest("tool")
@@ -120,4 +136,5 @@ class AlwaysInView(Panel):
                 # Only a visible change costs a scene update (a still arm sends none).
                 ctx.drawn_q = q
                 ctx.scene.set_arm(q)
+            self._draw_client(snapshot.state.get("client"))
         ctx.frustums.update(snapshot.wall_s)
