@@ -18,9 +18,20 @@ wrist's peak force at capture and release, and tracking with each tool against t
 (c) Tracking: with each tool in hand, a ``P/tc/tool_pose`` line of its tip (0.088 m at 0.05 and 0.1 m/s,
     from a working pose), the tip's largest lateral deviation from the line and its miss at the end.
 
+(d) The flap from the ground (``--flap``; alone unless ``--only`` names more): an ``era-sim`` process
+    (``--no-cameras``, real time, the link ``--delay`` each way, default 2.5 s as era-sim's own) and a
+    move-and-wait operator (``harness.flap``): three cuts that free a flap, a change to the gripper and a
+    fold of the flap to 120°, each sent only once the previous one's ending event is seen in telemetry.
+    Per operation: when it was sent and its end seen (ground clock), its onboard check (arrival to the
+    answer: the plan), its onboard work (the answer to its ending event, the arm's stamps; and in sim
+    time); in all: wall time, commands sent, round trips, the work, the RTF and the load. The fold's
+    wrist force (``P/tm/wrench``) by phase (``P/tm/task``): the median while approaching (the gripper's
+    weight carried) and the peak in each phase, against the onboard limit; the flap's angle at the end.
+
 Run from the repository root::
 
     MUJOCO_GL=egl python benchmarks/bench_tools.py
+    MUJOCO_GL=egl python benchmarks/bench_tools.py --flap             # (d) only: about 4 minutes
     MUJOCO_GL=egl python benchmarks/bench_tools.py --quick
 """
 
@@ -32,6 +43,7 @@ import time
 
 import harness
 import numpy as np
+from harness.flap import FOLD_DEG, flap_steps, load1, move_and_wait, sim_and_ground
 
 from era_common.kinematics import forward_kinematics
 from era_common.model import SceneModel
@@ -247,15 +259,137 @@ def tracking_section(out: harness.Report, scene: SceneModel, speeds: list[float]
     out.data["tracking"] = raw
 
 
+def flap_section(out: harness.Report, scene: SceneModel, delay_s: float, speed: float) -> None:
+    wrench: list[tuple[float, float]] = []  # (onboard stamp, ‖force‖ N)
+    phases: list[tuple[float, str]] = []  # the fold's P/tm/task: (onboard stamp, phase)
+
+    def on_sample(kind: str, body: dict) -> None:
+        if kind == "wrench":
+            wrench.append((float(body["stamp"]), float(np.linalg.norm(body["force"]))))
+        elif kind == "task" and body.get("task") == "fold":
+            phases.append((float(body["stamp"]), str(body.get("phase") or body["state"])))
+
+    load_start = load1()
+    with sim_and_ground(delay_s, speed) as (_sim, client):
+        limit_n = float((client.info().get("wrench") or {}).get("limit_force_n", math.nan))
+        client.add_listener(on_sample)
+        try:
+            row = move_and_wait(client, flap_steps(scene, back_to_cutter=False))
+            client.wait_for(lambda c: bool(c.flaps()) and abs(c.flaps()[0]["angle_deg"] - FOLD_DEG) < 5, timeout=30)
+            flaps = client.flaps()
+        finally:
+            client.remove_listener(on_sample)
+    load_end = load1()
+    rtt = 2 * delay_s
+    ops = row["operations"]
+    rows = [
+        [
+            o.name,
+            f"{o.sent_s:.1f}",
+            f"{o.seen_s:.1f}",
+            f"{o.check_s:.2f}",
+            f"{o.work_s:.1f}",
+            f"{o.work_sim_s:.1f}",
+            f"{o.seen_s - o.sent_s - o.work_s - o.check_s:.2f}",
+            o.end,
+        ]
+        for o in ops
+    ]
+    out.table(
+        [
+            "operation",
+            "sent at s",
+            "its end seen at s",
+            "onboard check s",
+            "onboard work s",
+            "sim s",
+            "seen − sent − check − work s (the RTT)",
+            "end",
+        ],
+        rows,
+        title=f"(d) the flap from the ground, move-and-wait, link {delay_s:g} + {delay_s:g} s (RTT {rtt:g} s)",
+    )
+    wall, work = row["wall_s"], row["work_wall_s"]
+    out.table(
+        [
+            "wall s",
+            "commands",
+            "round trips",
+            "onboard work s (sim s)",
+            "onboard checks s",
+            "wall − work − checks s (÷ RTT)",
+            "wall ÷ work",
+            "RTF",
+            "load average (start, end)",
+        ],
+        [
+            [
+                f"{wall:.1f}",
+                row["commands"],
+                row["trips"],
+                f"{work:.1f} ({row['work_sim_s']:.1f})",
+                f"{row['checks_s']:.1f}",
+                f"{wall - work - row['checks_s']:.1f} ({(wall - work - row['checks_s']) / rtt:.2f})",
+                f"{wall / work:.3f}",
+                f"{row['rtf'] / speed:.3f}",
+                f"{load_start:.2f}, {load_end:.2f}",
+            ]
+        ],
+        title="(d) in all (the baseline: the onboard work, the arm's own time for the same operations)",
+    )
+    fold = next(o for o in ops if o.kind == "fold")
+    in_fold = [(t, f) for t, f in wrench if fold.answer_stamp <= t <= fold.end_stamp]
+    by_phase: dict[str, list[float]] = {}
+    for t, f in in_fold:
+        before = [p for s, p in phases if s <= t]
+        by_phase.setdefault(before[-1] if before else "approach", []).append(f)
+    weight = harness.med(by_phase.get("approach", [math.nan]))
+    rows = [
+        [phase, len(forces), f"{harness.med(forces):.2f}", f"{max(forces):.2f}", f"{max(forces) / limit_n:.3f}"]
+        for phase, forces in by_phase.items()
+    ]
+    peak = max(f for _, f in in_fold) if in_fold else math.nan
+    rows.append(
+        [
+            "the whole fold",
+            len(in_fold),
+            f"{harness.med([f for _, f in in_fold]):.2f}",
+            f"{peak:.2f}",
+            f"{peak / limit_n:.3f}",
+        ]
+    )
+    out.table(
+        ["phase (P/tm/task)", "wrench samples", "median ‖F‖ N", "peak ‖F‖ N", f"peak ÷ limit ({limit_n:g} N)"],
+        rows,
+        title=f"(d) the fold's wrist force by phase (P/tm/wrench; the gripper carried: {weight:.2f} N median "
+        "while approaching)",
+    )
+    out.note(f"  flaps at the end: {[(f['id'], round(f['angle_deg'], 2)) for f in flaps]}; the fold: {fold.message}")
+    out.data["flap"] = {
+        **{k: v for k, v in row.items() if k != "operations"},
+        "operations": [o.__dict__ for o in ops],
+        "fold_wrench": in_fold,
+        "fold_phases": phases,
+        "flaps": flaps,
+        "load": [load_start, load_end],
+        "limit_force_n": limit_n,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=60, help="(a) misalignments per side and action")
     parser.add_argument("--seed", type=int, default=24)
-    parser.add_argument("--only", choices=["envelope", "changes", "tracking"], action="append")
+    parser.add_argument("--only", choices=["envelope", "changes", "tracking", "flap"], action="append")
     parser.add_argument("--speeds", type=float, nargs="+", default=[0.05, 0.1], help="(c) line speeds, m/s")
-    quick = {"trials": 3, "speeds": [0.1]}
+    parser.add_argument("--flap", action="store_true", help="(d) the flap from the ground (alone without --only)")
+    parser.add_argument("--delay", type=float, default=2.5, help="(d) link delay each way, s")
+    parser.add_argument("--speed", type=float, default=1.0, help="(d) era-sim --speed (default 1: real time)")
+    quick = {"trials": 3, "speeds": [0.1], "delay": 0.2, "speed": 4.0}
     args = harness.parse_args(parser, quick=quick, timeout_s=1800.0)
-    sections = set(args.only or ["envelope", "changes", "tracking"])
+    sections = set(args.only or ([] if args.flap else ["envelope", "changes", "tracking"]))
+    if args.flap:
+        sections.add("flap")
     out = harness.Report("bench_tools", args.json)
     scene = SceneModel()
     with harness.bounded(args.timeout):
@@ -266,6 +400,8 @@ def main() -> None:
             changes_section(out, scene, sequence)
         if "tracking" in sections:
             tracking_section(out, scene, args.speeds)
+        if "flap" in sections:
+            flap_section(out, scene, args.delay, args.speed)
     out.finish()
 
 

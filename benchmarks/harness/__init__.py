@@ -12,7 +12,9 @@ benchmark:
 * ``harness.report``: the run's header line (machine, load, date) and ``Report``: markdown tables
   and notes printed as they come, everything also written as JSON with ``--json PATH``;
 * ``harness.teleop``: what several benchmarks drive and record through a ``TeleopClient`` (the
-  turning wrist, the frames and joint states received, the link flags, the page helpers).
+  turning wrist, the frames and joint states received, the link flags, the page helpers);
+* ``harness.flap``: the standard flap (three cuts, the gripper, a fold) from the ground: its steps, an
+  ``era-sim`` with a ground holding authority, the move-and-wait operator, the sim's clock.
 
 psutil is the ``bench`` extra of ``pyproject.toml`` (``pip install -e '.[bench]'``); nothing outside
 ``benchmarks/`` imports it.
