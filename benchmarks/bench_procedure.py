@@ -4,23 +4,24 @@ Three parts, each on ``era-sim`` processes started here (``--no-cameras``, the l
 arm at home), driven by a scripted ground (a ``TeleopClient`` that holds command authority, so its
 heartbeat runs as the console's does):
 
-* **(a) the flap procedure from a cold start** (``--delay`` each way, default 2.5 s): three cuts that
-  free a flap, three sides of a rectangle on the blanket (``FLAP_UV``: a 0.15 m side, the 0.30 m free
-  edge, the other 0.15 m side; the fourth side is the hinge), each cut starting where the last one
-  ended. Tool changes and the fold are not built (this servicer has no tool box), so the procedure is
-  the three cuts. It runs at each autonomy level (``--variants``: ``anomaly``, ``contact``, ``step``),
-  the ground answering each gate with ``go`` as soon as it sees the hold in ``P/tm/procedure``, and
-  the **baseline**: a move-and-wait operator that sends each cut as ``P/tc/cut`` start only once it
-  has seen the previous one's ``cut_done``. Each variant runs on a fresh ``era-sim`` (cold: the arm at
-  home, the blanket whole). Reported: wall time from the first command sent to the ground seeing the
-  end (the procedure ``done``; the last ``cut_done``), from the ``start`` too, the ground's round
-  trips (the commands whose answer or outcome it waited for), the onboard work on the arm's clock
-  (each step from its begin: the start's answer, its gate's ``go`` reaching the arm, or the previous
-  step's end, to its ``procedure_step`` event; the baseline: each cut's answer to its ``cut_done``),
-  the same in sim time (the steps' ``actual_s`` of ``P/tm/procedure``; the cuts' ``duration_s``), the
-  onboard checks (the answer's onboard stamp minus the command's arrival: the procedure's whole check
-  at load and at start, the cut's plan), and the overhead = wall - work in round trips, against the
-  issue's targets.
+* **(a) the flap procedure from a cold start** (``--delay`` each way, default 2.5 s): the whole flap of
+  ``harness.flap``: three cuts that free a flap (three sides of a rectangle on the blanket, ``FLAP_UV``:
+  a 0.15 m side, the 0.30 m free edge, the other 0.15 m side; the fourth side is the hinge), each
+  starting where the last one ended, the change to the gripper, the fold of the flap's free edge to
+  120°, and the change back to the cutter (``--no-back``: without it). It runs at each autonomy level
+  (``--variants``: ``anomaly``, ``contact``, ``step``), the ground answering each gate with ``go`` as
+  soon as it sees the hold in ``P/tm/procedure``, and the **baseline**: a move-and-wait operator that
+  sends each step as its own telecommand (``P/tc/cut`` start, ``P/tc/tool`` change, ``P/tc/fold``) only
+  once it has seen the previous one's ending event. Each variant runs on a fresh ``era-sim`` (cold: the
+  arm at home, the blanket whole, the cutter in hand). Reported: wall time from the first command sent
+  to the ground seeing the end (the procedure ``done``; the last ending event), from the ``start`` too,
+  the ground's round trips (the commands whose answer or outcome it waited for), the onboard work on
+  the arm's clock (each step from its begin: the start's answer, its gate's ``go`` reaching the arm, or
+  the previous step's end, to its ``procedure_step`` event; the baseline: each command's answer to its
+  ending event), the same in sim time (the steps' ``actual_s`` of ``P/tm/procedure``; the baseline's
+  from the joint states' clock), the onboard checks (the answer's onboard stamp minus the command's
+  arrival: the procedure's whole check at load and at start, each command's plan), the overhead =
+  wall - work in round trips against the issue's targets, the RTF and the load average.
 * **(b) an anomaly injected**: ``era-sim --blanket-feature hard_point,U,V,R`` with the hard point on
   the second line (``HARD_POINT``), autonomy ``anomaly``; two answers (``--answers``): ``skip`` (the
   held cut retracts, the procedure goes on with the third) and ``go`` then ``skip`` (on through the
@@ -29,8 +30,9 @@ heartbeat runs as the console's does):
   stopped (the furthest point of the cut on that line in ``P/tm/blanket`` by the time the answer reached
   the arm), against the budget of tests/test_cut_holds.py, how much more was cut on that line after the
   last answer (the skip: must be 0), the steps' end states, and the procedure's end; (b) and (c) share
-  one ``era-sim``, reset between runs; the raw ``P/tm/blanket`` at the end goes to ``--json``. (A
-  capture outside the tool envelope needs tools: not here.)
+  one ``era-sim``, reset between runs; the raw ``P/tm/blanket`` at the end goes to ``--json``. The
+  procedure here is the three cuts alone: a skipped free edge frees no flap, so a fold after it could
+  only fail.
 * **(c) crossing go**: a procedure of short joint moves and waits, autonomy ``step`` (a hold before
   every step), ``--races`` steps; the ground answers each hold with ``go`` at once and again after a
   seeded random delay (``--seed``): the second ``go`` names the hold just answered, and reaches the arm
@@ -39,10 +41,18 @@ heartbeat runs as the console's does):
   which is accepted. Reported: the races, how many stale ``go`` reached the arm after the next hold
   was up (``is not the current one``) or before it (``no hold is waiting``), the onboard time from the
   new hold to the stale answer, and any stale ``go`` accepted (must be 0).
+* **(d) a capture outside the envelope**: the whole flap procedure at autonomy ``anomaly`` on an
+  ``era-sim --tool-misalign`` (default 8 mm and 1°: beyond the 5 mm, 2° envelope; every slot off), so the
+  change to the gripper fails onboard (the cutter's stow refused, backed out) and holds the procedure
+  (``capture_failed``). The ground answers with each of ``--capture-answers`` (``abort``: end it there;
+  ``skip``: leave the change out, then skip each ``step_failed`` hold that follows), a reset between.
+  Reported: every hold (reason, step, how long it held until the answer reached the arm and how far the
+  joints moved meanwhile), the steps' end states, folds and changes started, the tool in hand and the
+  tool box at the end (``P/tm/tool``), round trips and wall time.
 
 Run from the repository root::
 
-    MUJOCO_GL=egl python benchmarks/bench_procedure.py              # about 12 minutes
+    MUJOCO_GL=egl python benchmarks/bench_procedure.py              # about 30 minutes
     MUJOCO_GL=egl python benchmarks/bench_procedure.py --variants anomaly baseline --skip-races
     MUJOCO_GL=egl python benchmarks/bench_procedure.py --quick      # proves it runs (< 90 s)
 """
@@ -58,8 +68,22 @@ import time
 
 import harness
 import numpy as np
-from harness import free_endpoint, spread, started
-from harness.teleop import peer_client
+from harness import spread
+from harness.flap import (
+    FLAP_UV,
+    SPEED_MPS,
+    SimClock,
+    answer_of,
+    arrival_s,
+    cut_steps,
+    events_after,
+    flap_lines,
+    flap_steps,
+    load1,
+    move_and_wait,
+    step_name,
+)
+from harness.flap import sim_and_ground as flap_sim
 
 from era_client import TeleopClient
 from era_common.cut import plan_cut
@@ -67,18 +91,9 @@ from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2
 from era_common.model import SceneModel
 from sim_server.cut.task import hold_brake_mps2
 
-#: The flap: three sides of a rectangle 0.30 m x 0.15 m on the blanket (blanket coordinates u, v, m),
-#: cut in this order, each from where the last ended; the hinge (v = -0.075) stays. The planner accepts
-#: each from home (the first) and from the stand-off above the previous one's end.
-FLAP_UV = (
-    ((-0.15, -0.075), (-0.15, 0.075)),  # a side, 0.15 m
-    ((-0.15, 0.075), (0.15, 0.075)),  # the free edge, 0.30 m
-    ((0.15, 0.075), (0.15, -0.075)),  # the other side, 0.15 m
-)
 #: A fastener under the free edge, at its middle: u, v, radius (m).
 HARD_POINT = (0.0, 0.075, 0.02)
 FEATURE = "hard_point," + ",".join(f"{x:g}" for x in HARD_POINT)
-SPEED_MPS = 0.1
 VARIANTS = ("anomaly", "contact", "step", "baseline")
 ANSWERS = ("skip", "go-skip")
 ENDS = ("done", "aborted", "failed")
@@ -92,35 +107,9 @@ HOME = [0.0] * 6
 # -- the ground -------------------------------------------------------------------------------------
 
 
-def flap_lines(scene: SceneModel) -> list[tuple[list[float], list[float]]]:
-    b = scene.blanket
-    return [tuple(b.from_plane([*uv, 0.0]).tolist() for uv in line) for line in FLAP_UV]
-
-
-def flap_steps(scene: SceneModel) -> list[dict]:
-    return [{"kind": "cut", "start": s, "end": e, "speed": SPEED_MPS} for s, e in flap_lines(scene)]
-
-
-@contextlib.contextmanager
-def sim_and_ground(args, *extra: str, delay: float | None = None):
-    """A fresh ``era-sim`` (``--no-cameras``, the link ``delay`` each way) and a ground client holding
-    command authority, once the ground sees the arm; yields (sim, client)."""
-    endpoint = free_endpoint()
-    delay = args.delay if delay is None else delay
-    cmd = ["-m", "sim_server", "--listen", endpoint, "--up-delay", str(delay), "--down-delay", str(delay)]
-    cmd += ["--no-cameras", "--speed", str(args.speed), *extra]
-    with started(cmd, "era-sim") as sim:
-        sim.wait_line("sim server up")
-        with peer_client(endpoint) as client:
-            client.wait_for(lambda c: c.state() is not None and c.procedure() is not None, timeout=60 + 4 * delay)
-            client.link()  # the client's SentCommand gets the link's delays
-            if not client.claim_authority()["granted"]:
-                raise RuntimeError("command authority not granted")
-            try:
-                yield sim, client
-            finally:
-                with contextlib.suppress(Exception):
-                    client.release_authority()
+def sim_and_ground(args, *extra: str):
+    """A fresh ``era-sim`` at ``--delay`` and ``--speed`` with ``extra`` flags, and the ground (``harness.flap``)."""
+    return flap_sim(args.delay, args.speed, *extra)
 
 
 def fresh(client: TeleopClient, delay: float) -> None:
@@ -140,39 +129,16 @@ def fresh(client: TeleopClient, delay: float) -> None:
     client.link()
 
 
-def answer_of(client: TeleopClient, seq: int, timeout: float) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=timeout)
-
-
-def arrival_s(client: TeleopClient, seq: int) -> float:
-    """When the command ``seq`` reached the arm (onboard wall s): its stamp plus the up delay."""
-    sent = next(c for c in client.sent_commands() if c.seq == seq)
-    return sent.reaches_arm_s if sent.reaches_arm_s is not None else sent.stamp
-
-
 def onboard_s(client: TeleopClient, seq: int, timeout: float) -> float:
     """From the command's arrival onboard to its answer's onboard stamp (s): the onboard check."""
     return answer_of(client, seq, timeout)["stamp"] - arrival_s(client, seq)
 
 
-class Rtf:
-    """The sim's real-time factor over a window, from the joint states' sim_time against their stamps."""
-
-    def __init__(self, client: TeleopClient):
-        self.client = client
-        self.first = client.state()
-
-    def factor(self) -> float:
-        last = self.client.state()
-        span = last["stamp"] - self.first["stamp"]
-        return (last["sim_time"] - self.first["sim_time"]) / span if span > 0 else math.nan
-
-
 def run_procedure(client: TeleopClient, name: str, steps: list[dict], autonomy: str, on_hold, timeout: float):
     """Load, start and answer a procedure to its end as the scripted ground; ``on_hold(status, hold)``
-    returns ``("go" | "skip", hold id)`` (or None: the ground sends nothing). Returns what it saw."""
+    returns ``("go" | "skip" | "abort", hold id)`` (or None: the ground sends nothing). Returns what it saw."""
     seen_hold = max([0, *holds_in(client)])
-    rtf = Rtf(client)
+    clock = SimClock(client)
     after = client.event_count
     t0 = time.monotonic()
     load_seq = client.load_procedure(name, steps, autonomy)
@@ -203,10 +169,12 @@ def run_procedure(client: TeleopClient, name: str, steps: list[dict], autonomy: 
         if reply is None:
             continue
         action, hold_id = reply
-        seq = client.go(hold_id) if action == "go" else client.skip(hold_id)
+        send = {"go": client.go, "skip": client.skip, "abort": lambda _hold: client.abort_procedure()}[action]
+        seq = send(hold_id)
         answers.append({"action": action, "hold": hold_id, "seq": seq, "sent_s": time.monotonic() - t0})
         trips += 1
     t_end = time.monotonic()
+    clock.close()
     for a in answers:
         a["answer"] = answer_of(client, a["seq"], 30)["code"]
     start = answer_of(client, start_seq, 30)
@@ -225,8 +193,9 @@ def run_procedure(client: TeleopClient, name: str, steps: list[dict], autonomy: 
         "holds": holds,
         "answers": answers,
         "status": status,
-        "work_sim_s": sum(s["actual_s"] or 0.0 for s in status["steps"]),
-        "rtf": rtf.factor(),
+        "work_sim_s": sum(s.get("actual_s") or 0.0 for s in status["steps"]),
+        "step_sim_s": [s.get("actual_s") for s in status["steps"]],
+        "rtf": clock.rtf(),
     }
 
 
@@ -246,11 +215,6 @@ def step_walls(client: TeleopClient, after: int, start: dict, holds: list[dict],
     return walls
 
 
-def events_after(client: TeleopClient, after: int) -> list[dict]:
-    """The events that came after ``after`` (an ``event_count``)."""
-    return client.events()[-(client.event_count - after) :] if client.event_count > after else []
-
-
 def holds_in(client: TeleopClient) -> list[int]:
     p = client.procedure() or {}
     return [p["hold"]["hold"]] if p.get("hold") else []
@@ -266,10 +230,12 @@ def cut_results(client: TeleopClient, after: int) -> list[dict]:
 
 def run_flap(args, scene: SceneModel, variant: str) -> dict:
     rtt = 2 * args.delay
+    steps = flap_steps(scene, back_to_cutter=not args.no_back)
+    load_start = load1()
     with sim_and_ground(args) as (_sim, client):
-        after = client.event_count
         if variant == "baseline":
-            row = move_and_wait(client, scene, args)
+            row = move_and_wait(client, steps)
+            row.pop("operations")
         else:
 
             def gate_go(_status, hold):
@@ -277,53 +243,24 @@ def run_flap(args, scene: SceneModel, variant: str) -> dict:
                     raise RuntimeError(f"an unexpected hold: {hold['reason']}: {hold['message']}")
                 return "go", hold["hold"]
 
-            row = run_procedure(client, "flap", flap_steps(scene), variant, gate_go, timeout=600)
+            row = run_procedure(client, "flap", steps, variant, gate_go, timeout=900)
             states = [s["state"] for s in row["status"]["steps"]]
-            if row["status"]["state"] != "done" or states != ["done"] * 3:
+            if row["status"]["state"] != "done" or states != ["done"] * len(steps):
                 raise RuntimeError(f"the procedure ended {row['status']['state']}, steps {states}")
             row["checks_s"] = row["load_check_s"] + row["start_check_s"]
             row["gates"] = len(row["holds"])
             row.pop("status")
-        results = cut_results(client, after)
-    row["cuts_s"] = [r["duration_s"] for r in results if "duration_s" in r]
-    row["cut_states"] = [r["state"] for r in results]
-    if variant == "baseline":
-        row["work_sim_s"] = sum(row["cuts_s"])
-    row["work_s"] = row["work_wall_s"]  # the steps' (cuts') onboard wall time, from the arm's stamps
+        row["flaps"] = client.flaps()
+        row["in_hand"] = (client.latest("tool") or {}).get("in_hand")
+    row["load"] = [load_start, load1()]
+    row["steps"] = [step_name(s) for s in steps]
+    row["work_s"] = row["work_wall_s"]  # the steps' onboard wall time, from the arm's stamps
     row["overhead_s"] = row["wall_s"] - row["work_s"]
     row["overhead_rt"] = row["overhead_s"] / rtt if rtt else math.nan
     start_work = row["from_start_s"] - row["work_s"]
     row["from_start_overhead_rt"] = start_work / rtt if rtt else math.nan
-    steps = len(FLAP_UV)
-    allowed = {"anomaly": 1, "step": steps + 1, "contact": steps + 1}.get(variant)
-    row["target_rt"] = allowed
+    row["target_rt"] = {"anomaly": 1, "step": len(steps) + 1, "contact": len(steps) + 1}.get(variant)
     return row
-
-
-def move_and_wait(client: TeleopClient, scene: SceneModel, args) -> dict:
-    """The baseline: each cut sent only once the previous one's ``cut_done`` was seen."""
-    rtf = Rtf(client)
-    t0 = time.monotonic()
-    plans, walls = [], []
-    for start, end in flap_lines(scene):
-        after = client.event_count
-        seq = client.start_cut(start, end, SPEED_MPS)
-        event = client.wait_for_event(("cut_done", "cut_failed", "cut_aborted"), timeout=600, after=after)
-        if event["code"] != "cut_done":
-            raise RuntimeError(f"cut ended {event['code']}: {event['message']}")
-        plans.append(onboard_s(client, seq, 30))
-        walls.append(event["stamp"] - answer_of(client, seq, 30)["stamp"])  # accepted (planned) -> cut_done
-    wall = time.monotonic() - t0
-    return {
-        "step_wall_s": walls,
-        "work_wall_s": sum(walls),
-        "wall_s": wall,
-        "from_start_s": wall,
-        "trips": len(FLAP_UV),
-        "checks_s": sum(plans),
-        "gates": 0,
-        "rtf": rtf.factor(),
-    }
 
 
 def report_flap(out: harness.Report, runs: dict[str, dict], args) -> None:
@@ -340,15 +277,17 @@ def report_flap(out: harness.Report, runs: dict[str, dict], args) -> None:
                 r["trips"],
                 r["gates"],
                 " + ".join(f"{c:.1f}" for c in r["step_wall_s"]) + f" = {r['work_s']:.1f}",
-                f"{r['work_sim_s']:.1f}: " + " + ".join(f"{c:.1f}" for c in r["cuts_s"]),
+                " + ".join(f"{c:.1f}" for c in r["step_sim_s"]) + f" = {r['work_sim_s']:.1f}",
                 f"{r['checks_s']:.1f}",
                 f"{r['overhead_s']:.1f} ({r['overhead_rt']:.2f})",
+                f"{r['overhead_s'] - r['trips'] * rtt:.1f}",
                 f"{r['from_start_overhead_rt']:.2f}",
                 "-" if target is None else f"≤ {target}: {met}",
-                f"{r['overhead_s'] - r['trips'] * rtt:.1f}",
                 f"{r['rtf'] / args.speed:.3f}",
+                f"{r['load'][0]:.1f}, {r['load'][1]:.1f}",
             ]
         )
+    steps = next(iter(runs.values()))["steps"]
     out.table(
         [
             "variant",
@@ -356,25 +295,29 @@ def report_flap(out: harness.Report, runs: dict[str, dict], args) -> None:
             "from start s",
             "round trips",
             "gates",
-            "onboard work s (arm's clock)",
-            "sim s: the cuts'",
+            "onboard work s per step (arm's clock)",
+            "sim s per step",
             "onboard checks s",
             "wall − work s (÷ RTT)",
+            "wall − work − round trips s",
             "from start: (wall − work) ÷ RTT",
             "target (RTT, from start)",
-            "wall − work − round trips s",
             "RTF",
+            "load (start, end)",
         ],
         rows,
-        title=f"(a) the flap procedure from a cold start, link {args.delay:g} + {args.delay:g} s (RTT {rtt:g} s)",
+        title=f"(a) the flap procedure from a cold start ({', '.join(steps)}), link {args.delay:g} + "
+        f"{args.delay:g} s (RTT {rtt:g} s)",
     )
     base = runs.get("baseline")
     for variant, r in runs.items():
+        flaps = [(f["id"], round(f["angle_deg"], 1)) for f in r["flaps"]]
+        out.note(f"  {variant}: flaps {flaps}, in hand at the end: {r['in_hand']}")
         if variant == "baseline" or base is None:
             continue
         out.note(
             f"  {variant}: {r['wall_s'] - base['wall_s']:+.1f} s against the baseline "
-            f"({r['wall_s'] / base['wall_s']:.2f} x); load answered after {r['load_answer_s']:.1f} s "
+            f"({r['wall_s'] / base['wall_s']:.3f} x); load answered after {r['load_answer_s']:.1f} s "
             f"(onboard check {r['load_check_s']:.1f} s), start's check {r['start_check_s']:.1f} s"
         )
 
@@ -451,7 +394,7 @@ def run_anomalies(args, scene: SceneModel, client: TeleopClient) -> dict:
                 fresh(client, args.delay)
             samples.clear()
             after = client.event_count
-            row = run_procedure(client, f"flap, {answer}", flap_steps(scene), "anomaly", policy(answer), 600)
+            row = run_procedure(client, f"flap, {answer}", cut_steps(scene), "anomaly", policy(answer), 600)
             time.sleep(1.5)  # the blanket's telemetry comes at its own rate (on change, <= 10 Hz): the last cut
             final = extent_by(math.inf)
             results = cut_results(client, after)
@@ -535,6 +478,132 @@ def report_anomalies(out: harness.Report, a: dict, args) -> None:
         "'stopped': the furthest point of the cut on that line in P/tm/blanket by the time the answer reached "
         "the arm; 'cut after': what was cut on that line after the last answer (skip) reached it, to the end"
     )
+
+
+# -- (d) a capture outside the envelope -----------------------------------------------------------
+
+
+def run_capture(args, scene: SceneModel) -> dict:
+    """The whole flap procedure, autonomy ``anomaly``, on an ``era-sim --tool-misalign`` beyond the
+    capture envelope: the change to the gripper fails onboard and holds (``capture_failed``); the ground
+    answers it with each of ``--capture-answers`` in turn (a reset between), and ``skip`` every later
+    ``step_failed`` hold. What the arm did from the hold to the answer's arrival, what came after."""
+    steps = flap_steps(scene, back_to_cutter=not args.no_back)
+    change = next(k for k, s in enumerate(steps) if s["kind"] == "tool_change")
+    runs = {}
+    moves: list[tuple[float, np.ndarray]] = []  # (onboard stamp, joints rad)
+    tools: list[dict] = []
+
+    def on_sample(kind: str, body: dict) -> None:
+        if kind == "joint_states":
+            moves.append((float(body["stamp"]), np.asarray(body["position"], dtype=float)))
+        elif kind == "tool":
+            tools.append(body)
+
+    load_start = load1()
+    with sim_and_ground(args, "--tool-misalign", args.tool_misalign) as (_sim, client):
+        client.add_listener(on_sample)
+        try:
+            for k, answer in enumerate(args.capture_answers):
+                if k:
+                    fresh(client, args.delay)
+                moves.clear()
+                tools.clear()
+                after = client.event_count
+
+                def on_hold(status, hold, answer=answer):
+                    # The change's failure: documented as capture_failed; this code says step_failed.
+                    if status["step"] == change and hold["reason"] in ("capture_failed", "step_failed"):
+                        return answer, hold["hold"]
+                    if hold["reason"] == "step_failed":  # after a skip: the steps that needed the gripper
+                        return "skip", hold["hold"]
+                    raise RuntimeError(f"an unexpected hold: {hold['reason']}: {hold['message']}")
+
+                row = run_procedure(client, f"flap, {answer}", steps, "anomaly", on_hold, 900)
+                time.sleep(1.5)  # P/tm/tool at 1 Hz: the state after the end
+                codes = [e["code"] for e in events_after(client, after)]
+                replies = {a["hold"]: a for a in row["answers"]}
+                for h in row["holds"]:
+                    reached = arrival_s(client, replies[h["hold"]]["seq"])
+                    window = [q for t, q in moves if h["since"] <= t <= reached]
+                    h["moved_rad"] = float(np.abs(np.array(window) - window[0]).max()) if window else math.nan
+                    h["waited_s"] = reached - h["since"]
+                    h["answer"], h["answer_code"] = replies[h["hold"]]["action"], replies[h["hold"]]["answer"]
+                first = row["holds"][0] if row["holds"] else None
+                last_tool = tools[-1] if tools else {}
+                row |= {
+                    "answer": answer,
+                    "end": row["status"]["state"],
+                    "steps": [s["state"] for s in row["status"]["steps"]],
+                    "first_hold_step": None if first is None else first["step"],
+                    "capture_hold_at_change": first is not None
+                    and first["reason"] == "capture_failed"
+                    and first["step"] == change,
+                    "folds_started": codes.count("fold_started"),
+                    "changes_started": codes.count("tool_change_started"),
+                    "in_hand": last_tool.get("in_hand"),
+                    "slots": last_tool.get("slots"),
+                    "misalignment": last_tool.get("misalignment"),
+                    "flaps": client.flaps(),
+                }
+                row.pop("status")
+                runs[answer] = row
+        finally:
+            client.remove_listener(on_sample)
+    return {"misalign": args.tool_misalign, "runs": runs, "change_step": change, "load": [load_start, load1()]}
+
+
+def report_capture(out: harness.Report, c: dict, args) -> None:
+    rows = []
+    for answer, r in c["runs"].items():
+        for k, h in enumerate(r["holds"]):
+            rows.append(
+                [
+                    answer if k == 0 else "",
+                    f"{h['hold']} {h['reason']} at step {h['step']}",
+                    f"{h['waited_s']:.1f}",
+                    f"{h['moved_rad'] * 1e3:.3f}",
+                    f"{h['answer']} ({h['answer_code']})",
+                    ", ".join(r["steps"]) if k == 0 else "",
+                    r["end"] if k == 0 else "",
+                    f"{r['changes_started']}, {r['folds_started']}" if k == 0 else "",
+                    r["in_hand"] if k == 0 else "",
+                    r["trips"] if k == 0 else "",
+                    f"{r['wall_s']:.1f}" if k == 0 else "",
+                    f"{r['rtf'] / args.speed:.3f}" if k == 0 else "",
+                ]
+            )
+    out.table(
+        [
+            "answer",
+            "hold",
+            "held s (to the answer onboard)",
+            "joints moved meanwhile mrad",
+            "ground's answer",
+            "steps",
+            "procedure",
+            "changes, folds started",
+            "in hand at the end",
+            "round trips",
+            "wall s",
+            "RTF",
+        ],
+        rows,
+        title=f"(d) a capture outside the envelope (era-sim --tool-misalign {c['misalign']}), the whole flap "
+        f"procedure, autonomy anomaly, link {args.delay:g} + {args.delay:g} s, load "
+        f"{c['load'][0]:.1f} → {c['load'][1]:.1f}",
+    )
+    for answer, r in c["runs"].items():
+        first = r["holds"][0] if r["holds"] else {}
+        out.note(f"  {answer}: the hold: {first.get('message')}")
+        out.note(f"  {answer}: P/tm/tool at the end: in hand {r['in_hand']}, slots {r['slots']}, {r['misalignment']}")
+        at_change = r["first_hold_step"] == c["change_step"]
+        ok = at_change and r["folds_started"] == 0 and r["in_hand"] == "cutter"
+        out.note(f"  {answer}: held at the change, no fold started, the cutter in hand: {'yes' if ok else 'NO'}")
+        out.note(
+            f"  {answer}: the hold's reason capture_failed (docs/protocol.md): "
+            f"{'yes' if r['capture_hold_at_change'] else 'NO: ' + str(first.get('reason'))}"
+        )
 
 
 # -- (c) crossing go -------------------------------------------------------------------------------
@@ -671,7 +740,21 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-flap", action="store_true")
     parser.add_argument("--skip-anomalies", action="store_true")
     parser.add_argument("--skip-races", action="store_true")
-    quick = {"delay": 0.2, "speed": 4.0, "variants": ["anomaly"], "answers": ["skip"], "races": 4, "race_delay": 0.2}
+    parser.add_argument("--skip-capture", action="store_true")
+    parser.add_argument("--no-back", action="store_true", help="(a), (d): no change back to the cutter at the end")
+    parser.add_argument("--tool-misalign", default="8,1,25", help="(d)'s era-sim --tool-misalign MM,DEG,SEED")
+    parser.add_argument(
+        "--capture-answers", nargs="+", choices=["abort", "skip"], default=["abort", "skip"], help="(d)'s answers"
+    )
+    quick = {
+        "delay": 0.2,
+        "speed": 4.0,
+        "variants": ["anomaly"],
+        "answers": ["skip"],
+        "races": 4,
+        "race_delay": 0.2,
+        "capture_answers": ["abort"],
+    }
     args = harness.parse_args(parser, argv, quick=quick, timeout_s=1800.0)
     out = harness.Report("bench_procedure", args.json, seed=args.seed)
     scene = SceneModel()
@@ -692,6 +775,9 @@ def main(argv=None) -> int:
                     fresh(client, args.race_delay)
                     out.data["races"] = races = run_races(args, client)
                     report_races(out, races, args)
+        if not args.skip_capture:
+            out.data["capture"] = capture = run_capture(args, scene)
+            report_capture(out, capture, args)
     out.finish()
     return 0
 
