@@ -469,16 +469,16 @@ class ProcedureRunner:
                 proposal = CUT_PROPOSALS.get(hold.proposal, hold.proposal)
                 self._hold(hold.reason, proposal, hold.message, hold=replace(hold, proposal=proposal))
             elif task.finished:
-                self._task = None
                 ending, self._ending = self._ending, None
                 if ending == "abort":
                     self._end_step("aborted")
                     self._finish("aborted", f"procedure '{self.name}' aborted at step {self.index}: {task.message}")
                 elif ending == "skip" or task.state == "done":
+                    self._task = None
                     self._end_step("skipped" if ending == "skip" else "done")
                     self._next()
                 else:
-                    self._fail_step(task.message)
+                    self._fail_step(task.message)  # with the task still set: it says which hold this is
             return
         if self._moves.moving() is None:  # a move at rest: at its goal
             self._end_step("done")

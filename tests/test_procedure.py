@@ -4,6 +4,7 @@ and a cut's force hold inside a procedure answered through the procedure."""
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 
 from era_client import TeleopClient
 from era_common.zenoh_session import ZenohOptions
+from sim_server.tool_interface import ToolMisalign
 from tests.helpers import running_server
 from tests.test_console_holds import server_above_the_line
 
@@ -189,6 +191,34 @@ def test_a_tool_change_step_takes_the_tool_and_the_procedure_then_cuts_only_with
         center = alice.info()["blanket"]["center"]
         line = [{"kind": "cut", "start": center, "end": np.add(center, [0, 0.1, 0]).tolist()}]
         rejected(alice, alice.load_procedure("cut", line), "the cut needs the cutter; in hand: inspector")
+
+
+def test_a_capture_outside_the_envelope_holds_the_procedure_as_capture_failed_and_abort_ends_it():
+    """The tool box 8 mm off where the ground thinks (``--tool-misalign 8,1``: outside the 5 mm envelope):
+    the change's stow is refused, the procedure holds onboard with reason ``capture_failed`` proposing a
+    skip, the cutter still in hand; ``abort`` (what a misaligned box calls for) ends it, nothing more moves."""
+    with (
+        running_server(speed=4.0, cameras=False, tool_misalign=ToolMisalign(0.008, math.radians(1.0), 25)) as (
+            _server,
+            endpoint,
+        ),
+        TeleopClient(ZenohOptions(mode="peer", connect=[endpoint]), operator="alice") as alice,
+    ):
+        alice.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=20)
+        steps = [{"kind": "tool_change", "tool": "gripper"}, {"kind": "wait"}]
+        assert answer(alice, alice.load_procedure("change", steps, "anomaly"))["code"] == "accepted"
+        assert alice.claim_authority()["granted"]
+        try:
+            assert answer(alice, alice.start_procedure())["code"] == "accepted"
+            hold = held(alice)
+            assert hold["step"] == 0 and hold["hold"]["reason"] == "capture_failed", hold
+            assert hold["hold"]["proposal"] == "skip" and hold["steps"][0]["state"] == "failed"
+            assert alice.latest("tool")["in_hand"] == "cutter"  # refused: nothing snapped, the cutter kept
+            assert answer(alice, alice.abort_procedure())["code"] == "accepted"
+            alice.wait_for(lambda c: c.procedure()["state"] == "aborted", timeout=20)
+            assert alice.latest("tool")["in_hand"] == "cutter"
+        finally:
+            alice.release_authority()
 
 
 def test_a_check_that_never_finishes_is_answered_all_the_same_and_the_next_load_goes_through():
