@@ -158,7 +158,8 @@ def test_the_urdf_and_the_tf_from_kinematics_pose_every_frame_where_mujoco_does(
     urdf = robot_description(frames)
     chain = _urdf_chain(urdf)
     links = {link.get("name") for link in ET.fromstring(urdf).iter("link")}
-    assert links == set(frames.frame_names) and len(links) == 20  # the arm, 3 cameras and their optical frames, 3 tools, their tips
+    # base and 6 links, 3 cameras and their optical frames, the wrist, 3 tools and their tips
+    assert links == set(frames.frame_names) and len(links) == 20
     m, data = scene.model, mujoco.MjData(scene.model)
     rng = np.random.default_rng(14)
     for q in [np.zeros(6), *rng.uniform(scene.joint_lower_rad, scene.joint_upper_rad, (4, 6))]:
