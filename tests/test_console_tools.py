@@ -233,10 +233,11 @@ def test_the_page_changes_the_tool_after_three_cuts_then_lists_the_flap_draws_it
             tools.choose("cutter")
             with chromium_page(app.url, 1366, 768) as page:
                 show_tab(page, "Tool")
-                page.wait_for_selector("text=the cutter is in hand already", timeout=30_000)
                 page.wait_for_selector("text=empty: the cutter is in hand", timeout=30_000)
                 client.wait_for(lambda c: (c.procedure() or {}).get("state") in ("done", "held", "failed"), 120)
                 assert client.procedure()["state"] == "done" and len(client.flaps()) == 1, client.procedure()
+                # (while the cuts ran, Change tool said so: the procedure's block comes first)
+                page.wait_for_selector("text=the cutter is in hand already", timeout=30_000)
                 tools.choose("gripper")
                 wait_enabled(page, "Change tool")
                 click_until(page, "Preview change on the ghost", lambda: app.ctx.previewing)

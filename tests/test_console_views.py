@@ -32,6 +32,7 @@ from console.scene import ArmPoser
 from console.viser_compat import gui_updates, handle_uuid, queued_messages, scene_updates
 from console.workspace import WorkspaceCloud, limit_warnings
 from era_client import TeleopClient
+from era_common.cameras import FIXED_CAMERA_NAMES
 from era_common.cut.geometry import lateral_deviation_m
 from era_common.kinematics import JOINT_NAMES, MAX_REACH_M, inverse_kinematics
 from era_common.link_settings import LinkSettings
@@ -431,7 +432,7 @@ def test_frustums_sit_at_each_camera_pose_and_look_where_mujoco_looks(rig, scene
     try:
         assert not any(c.handle.visible for c in frustums.cameras.values())  # no pose known yet
         state = move_and_settle(client, [-1.2, 0.3, -0.5, 0.6, 0.7, -0.8], tol_rad=1e-5)  # 0.05 mm at the tip
-        for name in frustums.cameras:
+        for name in FIXED_CAMERA_NAMES:  # the inspector's camera sends nothing while its tool is stowed
             client.wait_for(
                 lambda c, name=name: (f := c.latest_frame(name)) is not None and f.meta["stamp"] > state["stamp"],
                 timeout=10,
@@ -439,7 +440,9 @@ def test_frustums_sit_at_each_camera_pose_and_look_where_mujoco_looks(rig, scene
         frustums.update()
         data = mujoco_cameras(sim, sim.sim.data.qpos.copy())  # at rest: the pose those frames were rendered in
         tip = data.site_xpos[scene.tool_site]
-        for name, camera in frustums.cameras.items():
+        assert not frustums.cameras["inspector"].handle.visible  # no frame, no pose: not drawn
+        for name in FIXED_CAMERA_NAMES:
+            camera = frustums.cameras[name]
             cam = scene.camera_ids[name]
             handle = camera.handle
             R_mj = data.cam_xmat[cam].reshape(3, 3)
@@ -490,11 +493,11 @@ def test_frustum_thumbnails_are_rate_limited_and_stop_while_hidden(rig, scene):
         updates = scene_updates(messages, names)
         images = [m for m in updates if "_image_data" in getattr(m, "updates", {})]
         poses = [m for m in updates if type(m).__name__ == "SetOrientationMessage"]
-        for name in frustums.cameras:
+        for name in FIXED_CAMERA_NAMES:
             sent = frustums.thumbnails_sent(name)
             assert 2 <= sent <= shown_s * 2.0 + 1, sent  # at most 2 Hz, and while frames change
         assert len(images) == sum(frustums.thumbnails_sent(n) for n in frustums.cameras)
-        assert len(poses) >= 2 * len(names)  # the poses follow the frames (at up to their rate)
+        assert len(poses) >= 2 * len(FIXED_CAMERA_NAMES)  # the poses follow the frames (at up to their rate)
         # Hidden: nothing decoded, nothing sent, while the arm still moves.
         frustums.set_visible(False)
         sent_before = {n: frustums.thumbnails_sent(n) for n in frustums.cameras}
@@ -506,7 +509,7 @@ def test_frustum_thumbnails_are_rate_limited_and_stop_while_hidden(rig, scene):
         assert {n: frustums.thumbnails_sent(n) for n in frustums.cameras} == sent_before
         assert np.abs(np.asarray(client.state()["velocity"])).max() > 0.01  # it did move meanwhile
         frustums.set_visible(True)  # shown again: at the latest pose at once
-        assert all(c.handle.visible for c in frustums.cameras.values())
+        assert all(frustums.cameras[n].handle.visible for n in FIXED_CAMERA_NAMES)
         latest = client.latest_frame("tool").meta
         assert latest["seq"] - frustums.cameras["tool"].seq <= 2
     finally:

@@ -155,13 +155,18 @@ def test_chained_cuts_depart_along_the_normal_first(chained_cut_results):
     assert chained_cut_results[0]["plan"].depart_m == 0.0  # from home
 
 
+#: The worst line's planning CPU (s, the planning thread's own clock). The tool box and the tools beside
+#: the arm (issue 24) give the clearance checks more bodies: the worst went from about 1.5 to 2.05 s in a
+#: quiet fresh-clone run, and to 2.9 s with a busy loop beside the suite's two workers (the thread's CPU
+#: time stretches too when both cores are shared). The median's bound is the one that says "fast".
+PLAN_CPU_MAX_S = 3.5
+
+
 @pytest.mark.slow
 def test_planning_is_fast(random_cut_results):
     # CPU time of the planning thread: wall time also counts whatever else the machine runs.
     times = [r["planning_cpu_s"] for r in random_cut_results]
-    # CPU of the planning thread (s). The tool box and the tools beside the arm (issue 24) give the
-    # clearance checks more bodies: a line's worst went from about 1.5 to 2.05 s in a fresh-clone run.
-    assert np.median(times) < 1.0 and max(times) < 2.5, times
+    assert np.median(times) < 1.0 and max(times) < PLAN_CPU_MAX_S, times
 
 
 @pytest.mark.slow
@@ -172,9 +177,7 @@ def test_random_lines_from_home_are_all_accepted(scene, home_lines):
         plan = plan_cut(start, end, 0.1, scene)  # raises CutInfeasible when rejected
         times.append(time.thread_time() - cpu0)
         assert plan.pre_standoff_m > plan.standoff_m
-    # CPU of the planning thread (s). The tool box and the tools beside the arm (issue 24) give the
-    # clearance checks more bodies: a line's worst went from about 1.5 to 2.05 s in a fresh-clone run.
-    assert np.median(times) < 1.0 and max(times) < 2.5, times
+    assert np.median(times) < 1.0 and max(times) < PLAN_CPU_MAX_S, times
 
 
 @pytest.mark.slow

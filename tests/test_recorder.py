@@ -274,7 +274,7 @@ def test_foxglove_views_carry_their_required_fields_and_the_frames_match_the_tel
         # The sim's tool pose is MuJoCo's site, the D-H chain's end within a few mm while the arm moves.
         np.testing.assert_allclose(world_T[:3, 3], body["tool"]["position"], atol=5e-3)
         assert (tf.transforms[7].parent_frame_id, tf.transforms[7].child_frame_id) == ("dh_6", "wrist_ft")
-        assert {t.child_frame_id for t in tf.transforms[8:]} == {"tool_camera", "base_camera"}
+        assert {t.child_frame_id for t in tf.transforms[8:]} == {"tool_camera", "base_camera", "inspector_camera"}
     scene = messages["era/foxglove/scene"][-1][2]
     cuts = next(e for e in scene.entities if e.id == "cuts")
     assert len(cuts.lines) == 1 and len(cuts.lines[0].points) > 10  # the cut, as a polyline
@@ -326,7 +326,8 @@ def test_replay_plays_the_cut_to_done_with_ages_as_live_and_never_executes_a_tel
             assert wait_status(client, "paused")["messages"] == 0
             info = client.info()
             assert info["prefix"] == "replay" and info["replay"]["original_prefix"] == "era"
-            assert {c["name"] for c in info["cameras"]} == {"tool", "base"}
+            cameras = {c["name"]: c["tool"] for c in info["cameras"]}
+            assert cameras == {"tool": None, "base": None, "inspector": "inspector"}
             assert client.state() is None
             client.session.put("replay/replay/control", b'{"action": "resume"}')
             wait_status(client, "playing")

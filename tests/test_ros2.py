@@ -47,6 +47,8 @@ TOPICS = {
     "/camera/base/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
     "/camera/tool/camera_info": "sensor_msgs/msg/CameraInfo",
     "/camera/base/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/camera/inspector/image_raw/compressed": "sensor_msgs/msg/CompressedImage",  # only while the inspector is held
+    "/camera/inspector/camera_info": "sensor_msgs/msg/CameraInfo",
     "/wrench": "geometry_msgs/msg/WrenchStamped",
     "/era/task": "std_msgs/msg/String",
     "/era/procedure": "std_msgs/msg/String",
@@ -236,7 +238,7 @@ def test_a_late_subscriber_gets_the_urdf_and_the_static_frames(ros):
     links = {link.get("name") for link in robot.iter("link")}
     assert {"base_link", "link6", "cutter", "gripper", "tool_tip", "gripper_tip", "tool_camera_optical_frame"} <= links
     static_children = {t.child_frame_id for t in statics.messages[0].transforms}
-    cameras = {f"{name}_camera{end}" for name in ("tool", "base") for end in ("", "_optical_frame")}
+    cameras = {f"{name}_camera{end}" for name in ("tool", "base", "inspector") for end in ("", "_optical_frame")}
     # The tools' tips are fixed to their tools; the tools themselves are on /tf (in hand or stowed).
     assert static_children == {"tool_tip", "gripper_tip", "inspector_tip", "wrist_ft", *cameras}
     assert static_children <= links

@@ -148,7 +148,7 @@ def test_the_control_plane_answers_through_the_router(topology):
     client = topology["client"]
     info = client.info()
     assert info["prefix"] == "era"
-    assert {c["name"]: c["width"] for c in info["cameras"]} == {"tool": CAMERA_W, "base": CAMERA_W}
+    assert {c["name"]: c["width"] for c in info["cameras"]} == dict.fromkeys(("tool", "base", "inspector"), CAMERA_W)
     assert info["link"] == {"up_delay_s": UP, "down_delay_s": DOWN, "jitter_s": 0.0, "loss": 0.0}
     client.set_link(jitter_s=0.01)
     client.wait_for(lambda c: c.link()["jitter_s"] == 0.01, timeout=5)

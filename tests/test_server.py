@@ -50,7 +50,7 @@ def test_info_describes_joints_cameras_blanket_link_and_rendering(delayed):
     assert [j["name"] for j in info["joints"]] == [f"joint{i}" for i in range(1, 7)]
     assert info["joints"][0]["lower"] == pytest.approx(-np.pi / 2)
     assert len(info["dh"]) == 6 and info["dh"][5]["a"] == pytest.approx(-0.837)
-    assert {c["name"] for c in info["cameras"]} == {"tool", "base"}
+    assert {c["name"]: c["tool"] for c in info["cameras"]} == {"tool": None, "base": None, "inspector": "inspector"}
     assert info["cameras"][0]["width"] == 320
     assert info["blanket"]["size"] == pytest.approx([1.0, 0.6])
     assert info["link"] == {"up_delay_s": UP, "down_delay_s": DOWN, "jitter_s": 0.0, "loss": 0.0}
@@ -302,7 +302,7 @@ def test_era_sim_never_told_mujoco_gl_chooses_egl_in_its_main_and_renders(monkey
     try:
         with client_for(f"tcp/127.0.0.1:{port}") as client:
             client.wait_for(lambda c: c.latest_frame("tool") is not None, timeout=60)
-            assert {c["name"] for c in client.info()["cameras"]} == {"tool", "base"}
+            assert {c["name"] for c in client.info()["cameras"]} == {"tool", "base", "inspector"}
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=5)

@@ -79,17 +79,20 @@ def test_a_dead_publisher_thread_stops_the_server(monkeypatch):
 
 
 def failing_renderer(*args) -> None:
-    """The real renderer process (``era_common.render_process.serve``), whose renders raise from the 3rd on.
+    """The real renderer process (``era_common.render_process.serve``), whose renders raise once the arm
+    has moved 0.1 rad from where the first render saw it (the test's move: after its client listens,
+    whatever renders a loaded machine makes before it).
 
     Runs in the spawned renderer process (``CameraRig.renderer_main``), so it is imported there by name.
     """
     from era_common import render_process
 
-    render, renders = render_process.Renderer.render, []
+    render, first = render_process.Renderer.render, []
 
     def failing_render(self, request):
-        renders.append(1)
-        if len(renders) > 2:
+        if not first:
+            first.append(request.qpos)
+        if float(max(abs(a - b) for a, b in zip(request.qpos, first[0], strict=True))) > 0.1:
             raise InjectedFaultError("injected fault in the renderer")
         return render(self, request)
 
@@ -105,8 +108,7 @@ def test_a_renderer_that_dies_turns_the_cameras_off_and_the_sim_runs_on(monkeypa
         # (the rig is kept only when it started, i.e. when this machine renders at all)
         skip_unless(server.camera_rig is not None, "camera rendering unavailable on this machine")
         client.wait_for(lambda c: c.state() is not None, timeout=20)
-        # The arm stands still: one render at the start, then the same frames again. Moving it makes
-        # new renders, the third of which fails, now that the client listens and sees the event.
+        # Moving the arm makes new renders, which fail once it is 0.1 rad on: the client listens by then.
         client.move_joints([0, 0, 0, 0, 0, 0.3])
         event = client.wait_for_event("camera_unavailable", timeout=30)
         assert "injected fault in the renderer" in event["message"]
