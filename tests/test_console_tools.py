@@ -242,7 +242,9 @@ def test_the_page_changes_the_tool_after_three_cuts_then_lists_the_flap_draws_it
                 wait_enabled(page, "Change tool")
                 click_until(page, "Preview change on the ghost", lambda: app.ctx.previewing)
                 page.wait_for_selector("text=stow the cutter (slot1), then take the gripper (slot2)", timeout=30_000)
-                page.wait_for_selector("text=Preview: take the gripper", timeout=30_000)
+                # (the player's phase line, "Preview: take the gripper · …", lasts a few seconds: a page at
+                # 1-3 frames/s may never show it; the ghost's tool is checked instead)
+                eventually(lambda: app.scene.ghost_tool == "gripper", 60, "the ghost carries the gripper")
                 page.screenshot(path=str(Path(SHOTS) / "era_console_tool_change.png"))
                 assert (client.task() or {}).get("task") != "tool_change"  # a preview sends nothing
                 click_until(page, "Change tool", lambda: (client.task() or {}).get("task") == "tool_change")
