@@ -245,6 +245,6 @@ def test_a_check_that_never_finishes_is_answered_all_the_same_and_the_next_load_
             runner._check = real_check
             release.set()  # the stuck thread finishes into a future nobody reads
             runner.check_timeout_s = 60.0
-            event = answer(alice, alice.load_procedure("after", steps))
-            assert event["code"] == "accepted", event
-            assert procedure(alice)["name"] == "after"
+            seq = alice.load_procedure("after", steps)
+            assert answer(alice, seq)["code"] == "accepted"
+            assert procedure(alice, seq)["name"] == "after"  # the status sent after the answer
