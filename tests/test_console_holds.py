@@ -111,8 +111,9 @@ def test_a_hold_is_answered_by_its_holder_only_with_resume_then_abort_from_the_p
 
 
                 click_until(page, "Resume cut", lambda: (other.task() or {}).get("state") == "cutting")
-                resumed = [e for e in other.events() if e["code"] == "accepted"][-1]
-                assert f"hold {first['hold']} resumed" in resumed["message"], resumed
+                # (a loaded page may take a second click, which answers the next hold: find this one's)
+                accepted = [e for e in other.events() if e["code"] == "accepted"]
+                resumed = next(e for e in accepted if f"hold {first['hold']} resumed" in e["message"])
                 assert resumed["ref"]["operator"] == console_operator
                 second = eventually(lambda: held(other, first["hold"]), 60, "held again: the hard point climbs")
                 page.wait_for_selector(f".era-hold >> text=hold {second['hold']}", timeout=30_000)
