@@ -123,8 +123,10 @@ def _render_worker(config: str, frames: int, start: int, warmup: int, width: int
         render_process.encode_jpeg = _old_encode_jpeg  # Renderer.render looks it up on each call
     full = _scene(skybox)
     settings = RenderSettings(antialias, jpeg_quality=JPEG_QUALITY)
-    renderers = {
-        spec.name: Renderer(SceneModel(full.model, cameras=(spec,)), width, height, settings) for spec in full.cameras
+    renderers = {  # the two fixed cameras; a tool's camera renders only while its tool is held
+        spec.name: Renderer(SceneModel(full.model, cameras=(spec,)), width, height, settings)
+        for spec in full.cameras
+        if spec.tool is None
     }
     qpos = full.model.qpos0.copy()
     rows = []

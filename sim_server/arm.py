@@ -73,9 +73,10 @@ class ArmSimulation:
         self.joint_offset_rad = np.zeros(6) if joint_offset_rad is None else np.asarray(joint_offset_rad, float).copy()
         if self.joint_offset_rad.shape != (6,) or not np.isfinite(self.joint_offset_rad).all():
             raise ValueError(f"joint_offset_rad must be 6 finite angles (rad), got {joint_offset_rad!r}")
-        self.model = self.scene.model
-        if tool_misalign is not None:  # the slots moved on purpose: on a copy, the scene's model stays nominal
-            self.model = copy.deepcopy(self.model)
+        # The sim's own copy: the flaps it places and the slots ``tool_misalign`` moves stay out of the scene's
+        # model, which stays nominal for whoever shares it (a console in the same process, its renderers).
+        self.model = copy.deepcopy(self.scene.model)
+        if tool_misalign is not None:  # the slots moved on purpose, unknown to the ground
             tool_misalign.apply(self.model, self.scene)
         self.data = mujoco.MjData(self.model)
         #: The tool interface: which tool is held, which stowed, their welds.

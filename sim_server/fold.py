@@ -17,15 +17,14 @@ import math
 import numpy as np
 
 from era_common.fold import DWELL_S, GRASP_STANDOFF_M, GRIP_TURN_SHARE, RETRACT_SPEED_MPS, FoldArc, FoldPlan
-from era_common.kinematics import N_JOINTS, forward_kinematics
-from era_common.wire import TaskStatus
+from era_common.kinematics import forward_kinematics
 from sim_server.control import LineMotion, TipMotion
 from sim_server.motions import JointPathMotion
+from sim_server.phased_task import ABORTED, DONE, PhasedTask
 from sim_server.tool_pose import ToolLineMotion
 
-#: The states on the wire (``P/tm/task`` ``state``); the last three end the task.
-FOLDING, DONE, ABORTED, FAILED = "folding", "done", "aborted", "failed"
-FINISHED = (DONE, ABORTED, FAILED)
+#: The running state on the wire (``P/tm/task`` ``state``); the end states are ``PhasedTask``'s.
+FOLDING = "folding"
 
 
 class FoldArcMotion(TipMotion):
@@ -56,37 +55,18 @@ class FoldArcMotion(TipMotion):
         return self.arc.tool_R(angle), GRIP_TURN_SHARE * rate * self.arc.hinge_axis
 
 
-class FoldTask:
-    """Executes a ``FoldPlan`` on ``sim`` (``ArmSimulation``) with ``flaps`` (``BlanketFlaps``): a ``Motion``
-    for ``start_motion``, and the task ``TaskSlot`` holds (``finished``, ``abort``, ``cancel``, ``fail``,
-    ``telemetry``, ``event_for``)."""
+class FoldTask(PhasedTask):
+    """Executes a ``FoldPlan`` on ``sim`` (``ArmSimulation``) with ``flaps`` (``BlanketFlaps``): a
+    ``PhasedTask`` whose ``cancel`` and ``fail`` let go of the flap first."""
+
+    TASK, RUNNING, EVENT = "fold", FOLDING, "fold"
 
     def __init__(self, plan: FoldPlan, sim, flaps, tool_length_m: float):
-        self.plan, self.sim, self.flaps = plan, sim, flaps
+        super().__init__(plan, sim, "approach", f"folding flap {plan.flap.id}: approach")
+        self.flaps = flaps
         self.tool_length_m = tool_length_m
-        self.state, self.phase, self.message = FOLDING, "approach", f"folding flap {plan.flap.id}: approach"
-        self.elapsed_s = 0.0
-        self._phase_start_s = 0.0
-        self._q_hold = np.asarray(sim.q_target, float).copy()
-        self._aborting = False
         self._motion = self._joint_path(plan.approach_waypoints)
 
-    # -- Motion protocol ------------------------------------------------------------------
-    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        if self.finished:
-            return self._q_hold.copy(), np.zeros(N_JOINTS)
-        self.elapsed_s += dt_s
-        if self._motion is not None:
-            q, qdot = self._motion.step(dt_s)
-            self._q_hold = q
-        else:
-            q, qdot = self._q_hold.copy(), np.zeros(N_JOINTS)
-        self._advance()
-        if self.finished or self._motion is None:
-            return self._q_hold.copy(), np.zeros(N_JOINTS)
-        return q, qdot
-
-    # -- commands ---------------------------------------------------------------------------
     def abort(self) -> bool:
         """Brake on the approach; else let go of the flap and back the tip out along the tool's axis; hold."""
         if self.finished or self._aborting:
@@ -101,68 +81,11 @@ class FoldTask:
             self._motion = self._back_out()
         return True
 
-    def cancel(self, reason: str) -> None:
-        """End at once (another command took the arm over): the flap let go where it is, hold."""
-        if not self.finished:
-            self.flaps.release()
-            self._end(ABORTED, reason)
+    def _let_go(self) -> None:
+        self.flaps.release()
 
-    def fail(self, reason: str) -> None:
-        """End at once (a safety stop): the flap let go where it is, hold."""
-        if not self.finished:
-            self.flaps.release()
-            self._end(FAILED, reason)
-
-    # -- status -----------------------------------------------------------------------------
-    @property
-    def finished(self) -> bool:
-        return self.state in FINISHED
-
-    @property
-    def progress(self) -> float:
-        return 1.0 if self.state == DONE else min(1.0, self.elapsed_s / max(self.plan.duration_s, 1e-9))
-
-    def telemetry(self) -> TaskStatus:
-        """``P/tm/task`` (the server sets ``seq`` and ``stamp``)."""
-        return TaskStatus(
-            task="fold",
-            state=self.state,
-            progress=float(self.progress),
-            cut_length_m=0.0,
-            deviation_rms_m=0.0,
-            deviation_max_m=0.0,
-            message=self.message,
-            phase=self.phase,
-            duration_s=float(self.elapsed_s),
-            planned_duration_s=float(self.plan.duration_s),
-        )
-
-    def event_for(self, state: str) -> tuple[str, str, str] | None:
-        """The event (level, code, message) a change of ``state`` sends (``TaskSlot.report``)."""
-        plan = self.plan
-        if state == FOLDING:
-            return "info", "fold_started", f"fold started: flap {plan.flap.id} to {plan.angle_to_deg:g}°"
-        if state == DONE:
-            return "info", "fold_done", f"fold done: {self.message}"
-        if state == ABORTED:
-            return "warning", "fold_aborted", self.message
-        if state == FAILED:
-            return "error", "fold_failed", self.message
-        return None
-
-    # -- internals --------------------------------------------------------------------------
-    def _enter(self, phase: str, message: str) -> None:
-        self.phase, self.message, self._phase_start_s = phase, message, self.elapsed_s
-
-    def _end(self, state: str, message: str) -> None:
-        self.state, self.phase, self.message = state, state, message
-        self._motion = None
-
-    def _joint_path(self, waypoints) -> JointPathMotion:
-        points = [np.asarray(w, float) for w in waypoints]
-        points[0] = self._q_hold.copy()
-        sim = self.sim
-        return JointPathMotion(points, sim.shaper.velocity_limit_radps, sim.shaper.accel_limit_radps2)
+    def _started_message(self) -> str:
+        return f"fold started: flap {self.plan.flap.id} to {self.plan.angle_to_deg:g}°"
 
     def _back_out(self) -> LineMotion:
         """The tip straight back along the tool's axis by the stand-off, from where its setpoint is."""

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from era_common.kinematics import N_JOINTS, forward_kinematics, forward_kinematics_and_jacobian
+from era_common.kinematics import forward_kinematics, forward_kinematics_and_jacobian
 from era_common.tool_change import (
     ALIGN_SPEED_MPS,
     ALIGN_TIMEOUT_S,
@@ -28,52 +28,29 @@ from era_common.tool_change import (
     ToolChangeLeg,
     ToolChangePlan,
 )
-from era_common.wire import TaskStatus
 from sim_server.control import LineMotion
 from sim_server.motions import JointPathMotion
+from sim_server.phased_task import ABORTED, DONE, FAILED, PhasedTask
 from sim_server.tool_interface import CaptureRefused, describe
 from sim_server.tool_pose import ToolLineMotion
 
-#: The states on the wire (``P/tm/task`` ``state``); the last three end the task.
-CHANGING, DONE, ABORTED, FAILED = "changing", "done", "aborted", "failed"
-FINISHED = (DONE, ABORTED, FAILED)
+#: The running state on the wire (``P/tm/task`` ``state``); the end states are ``PhasedTask``'s.
+CHANGING = "changing"
 
 
-class ToolChangeTask:
-    """Executes a ``ToolChangePlan`` on ``sim`` (``ArmSimulation``): a ``Motion`` for ``start_motion``,
-    and the task ``TaskSlot`` holds (``finished``, ``abort``, ``cancel``, ``fail``, ``telemetry``,
-    ``event_for``)."""
+class ToolChangeTask(PhasedTask):
+    """Executes a ``ToolChangePlan`` on ``sim`` (``ArmSimulation``): a ``PhasedTask`` of legs (stow, take)
+    and the return."""
+
+    TASK, RUNNING, EVENT = "tool_change", CHANGING, "tool_change"
 
     def __init__(self, plan: ToolChangePlan, sim):
-        self.plan, self.sim = plan, sim
-        self.state, self.phase = CHANGING, "approach"
-        self.message = ""
-        self.elapsed_s = 0.0
+        super().__init__(plan, sim, "approach")
         self._leg_index = -1
-        self._motion = None
-        self._phase_start_s = 0.0
-        self._q_hold = np.asarray(sim.q_target, float).copy()
         self._refused: str | None = None
-        self._aborting = False
         self._verb = "changing tools"
         self._next_leg()
 
-    # -- Motion protocol ------------------------------------------------------------------
-    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        if self.finished:
-            return self._q_hold.copy(), np.zeros(N_JOINTS)
-        self.elapsed_s += dt_s
-        if self._motion is not None:
-            q, qdot = self._motion.step(dt_s)
-            self._q_hold = q
-        else:
-            q, qdot = self._q_hold.copy(), np.zeros(N_JOINTS)
-        self._advance()
-        if self.finished or self._motion is None:
-            return self._q_hold.copy(), np.zeros(N_JOINTS)
-        return q, qdot
-
-    # -- commands ---------------------------------------------------------------------------
     def abort(self) -> bool:
         """Brake on a joint route, or back the flange out along the slot's axis; then hold (``aborted``)."""
         if self.finished or self._aborting:
@@ -86,71 +63,14 @@ class ToolChangeTask:
             self._back_out("abort_retract", "aborting: backing out along the slot's axis")
         return True
 
-    def cancel(self, reason: str) -> None:
-        """End at once (another command took the arm over): hold, the tools where their welds hold them."""
-        if not self.finished:
-            self._end(ABORTED, reason)
-
-    def fail(self, reason: str) -> None:
-        """End at once (a safety stop): hold."""
-        if not self.finished:
-            self._end(FAILED, reason)
-
-    # -- status -----------------------------------------------------------------------------
-    @property
-    def finished(self) -> bool:
-        return self.state in FINISHED
-
-    @property
-    def progress(self) -> float:
-        return 1.0 if self.state == DONE else min(1.0, self.elapsed_s / max(self.plan.duration_s, 1e-9))
-
-    def telemetry(self) -> TaskStatus:
-        """``P/tm/task`` (the server sets ``seq`` and ``stamp``)."""
-        return TaskStatus(
-            task="tool_change",
-            state=self.state,
-            progress=float(self.progress),
-            cut_length_m=0.0,
-            deviation_rms_m=0.0,
-            deviation_max_m=0.0,
-            message=self.message,
-            phase=self.phase,
-            duration_s=float(self.elapsed_s),
-            planned_duration_s=float(self.plan.duration_s),
-        )
-
-    def event_for(self, state: str) -> tuple[str, str, str] | None:
-        """The event (level, code, message) a change of ``state`` sends (``TaskSlot.report``)."""
-        plan = self.plan
-        if state == CHANGING:
-            return "info", "tool_change_started", f"tool change started: {plan.tool_from or 'none'} -> {plan.tool_to}"
-        if state == DONE:
-            return "info", "tool_change_done", f"tool change done: {self.message}"
-        if state == ABORTED:
-            return "warning", "tool_change_aborted", self.message
-        if state == FAILED:
-            return "error", "tool_change_failed", self.message
-        return None
+    def _started_message(self) -> str:
+        return f"tool change started: {self.plan.tool_from or 'none'} -> {self.plan.tool_to}"
 
     # -- internals --------------------------------------------------------------------------
     @property
     def _leg(self) -> ToolChangeLeg | None:
         legs = self.plan.legs
         return legs[self._leg_index] if 0 <= self._leg_index < len(legs) else None
-
-    def _enter(self, phase: str, message: str) -> None:
-        self.phase, self.message, self._phase_start_s = phase, message, self.elapsed_s
-
-    def _end(self, state: str, message: str) -> None:
-        self.state, self.phase, self.message = state, state, message
-        self._motion = None
-
-    def _joint_path(self, waypoints) -> JointPathMotion:
-        points = [np.asarray(w, float) for w in waypoints]
-        points[0] = self._q_hold.copy()
-        sim = self.sim
-        return JointPathMotion(points, sim.shaper.velocity_limit_radps, sim.shaper.accel_limit_radps2)
 
     def _next_leg(self) -> None:
         self._leg_index += 1

@@ -28,8 +28,8 @@ from era_common.tools import TOOL_BOX, tool_spec
 from tests.browser import chromium_page, click_until, require_chromium, show_tab, wait_enabled
 from tests.helpers import client_for, eventually, free_port, running_server
 from tests.test_fold import _steps as _fold_steps
-from tests.test_tools import _answer, _fast_server
 from tests.tool_cases import Q_WORK
+from tests.tool_wire import answer, fast_server
 
 #: The sim runs faster than real time here: a change is about 32 s of sim time.
 FAST = 8.0
@@ -188,7 +188,7 @@ def test_the_standard_flap_is_the_whole_procedure_checked_on_the_ground_and_acce
     """Standard flap from the Operate line (the flap's free edge): three cuts, the gripper, the fold to
     120° and the change back; the ground's check (cuts, changes and the fold of the flap the cuts will
     free) passes, and the arm's own check of the load agrees."""
-    with _fast_server(scene) as (_server, client):
+    with fast_server(scene) as (_server, client):
         app = ConsoleApp(client, port=free_port(), scene_model=scene)
         try:
             eventually(lambda: app.ctx.telemetry_live and app.ctx.tool_in_hand == "cutter", 30, "telemetry")
@@ -223,12 +223,12 @@ def test_the_page_changes_the_tool_after_three_cuts_then_lists_the_flap_draws_it
     shown to the end; the flap listed, Fold sent, the flap's node turning about its hinge, Abort fold."""
     require_chromium()
     cuts = _fold_steps(scene)[:3]  # the change and the fold from the page
-    with _fast_server(scene) as (_server, client):
+    with fast_server(scene) as (_server, client):
         app = ConsoleApp(client, port=free_port(), scene_model=scene)
         try:
             eventually(lambda: app.ctx.telemetry_live and app.ctx.tool_in_hand == "cutter", 30, "telemetry")
-            assert _answer(client, client.load_procedure("cuts", cuts), timeout=60)["code"] == "accepted"
-            assert _answer(client, client.start_procedure())["code"] == "accepted"
+            assert answer(client, client.load_procedure("cuts", cuts), timeout=60)["code"] == "accepted"
+            assert answer(client, client.start_procedure())["code"] == "accepted"
             tools = app.tools
             tools.choose("cutter")
             with chromium_page(app.url, 1366, 768) as page:

@@ -104,3 +104,32 @@ def test_ids_count_from_first_id_and_a_second_flap_is_found_apart():
     ]
     flaps = find_flaps(cuts, SIZE, first_id=3)
     assert [f.id for f in flaps] == [3, 4]
+
+
+def _cut_through(cuts, scene, uv_line) -> None:
+    """Feed ``cuts`` (``BlanketCuts``) the tip along ``uv_line`` (u, v, n) on the mid-plane, then out of it."""
+    for uvn in uv_line:
+        cuts.update(scene.blanket.from_plane(uvn))
+    cuts.update(scene.blanket.from_plane([0.0, 0.0, 0.05]))  # out: the cut ends
+
+
+def test_a_flap_the_sim_forms_leaves_the_shared_scene_model_as_compiled():
+    """The sim places flaps in its own copy: a console (and its renderers) sharing the scene in one process
+    builds its pictures from a nominal model, where a cleared slot is a speck again, not the sim's flap."""
+    from era_common.model import SceneModel
+    from sim_server.arm import ArmSimulation
+    from sim_server.blanket import BlanketCuts
+
+    scene = SceneModel()
+    body = scene.flap_slots.slots[0].body
+    compiled = scene.model.body_pos[body].copy()
+    sim, cuts = ArmSimulation(scene), BlanketCuts(scene.blanket)
+    for uv_line in three_cuts():
+        _cut_through(cuts, scene, uv_line)
+    (flap,) = sim.flaps.update(cuts)
+    assert np.linalg.norm(sim.model.body_pos[body] - compiled) > 0.01, "the sim's flap is placed in its model"
+    np.testing.assert_array_equal(scene.model.body_pos[body], compiled)
+    renderer_scene = SceneModel(scene.model)  # as the predicted view builds its renderer's scene
+    renderer_scene.flap_slots.place(renderer_scene.model, scene.blanket, flap)
+    renderer_scene.flap_slots.show(renderer_scene.model, scene.blanket, [])
+    np.testing.assert_array_equal(renderer_scene.model.body_pos[body], compiled)

@@ -11,7 +11,7 @@ import pytest
 from era_common.flaps import find_flaps
 from era_common.fold import FoldInfeasible, plan_fold
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
-from tests.test_tools import _answer, _fast_server
+from tests.tool_wire import answer, fast_server
 
 #: The standard flap (bench_procedure's): a 0.30 m free edge at v = 0.075, 0.15 m sides, the hinge at v = -0.075.
 FLAP_UV = (
@@ -52,20 +52,20 @@ def _steps(scene) -> list[dict]:
 
 
 def _rejected(arm, seq: int, says: str) -> None:
-    answer = _answer(arm, seq)
-    assert answer["code"] == "rejected" and says in answer["message"], answer
+    reply = answer(arm, seq)
+    assert reply["code"] == "rejected" and says in reply["message"], reply
 
 
 @pytest.mark.realtime
 def test_three_cuts_a_change_and_a_fold_to_120_degrees_and_every_bad_fold_moves_nothing(scene):
-    with _fast_server(scene) as (server, arm):
+    with fast_server(scene) as (server, arm):
         _rejected(arm, arm.fold(120, flap=0), "the fold needs the gripper; in hand: cutter")
         # A procedure names the flap by the free edge its cuts will make: checked at load.
         wrong = [*_steps(scene)[:-1], {"kind": "fold", "edge": [[-0.15, 0.2], [0.15, 0.2]], "angle_deg": 120}]
         _rejected(arm, arm.load_procedure("wrong edge", wrong), "step 4 (fold to 120°): no flap's free edge is")
-        assert _answer(arm, arm.load_procedure("flap", _steps(scene)), timeout=60)["code"] == "accepted"
+        assert answer(arm, arm.load_procedure("flap", _steps(scene)), timeout=60)["code"] == "accepted"
         assert arm.claim_authority()["granted"]
-        assert _answer(arm, arm.start_procedure())["code"] == "accepted"
+        assert answer(arm, arm.start_procedure())["code"] == "accepted"
         arm.wait_for(lambda c: (c.procedure() or {}).get("state") in ("done", "held", "failed"), timeout=300)
         assert arm.procedure()["state"] == "done", arm.procedure()
         arm.wait_for(lambda c: c.flaps() and abs(c.flaps()[0]["angle_deg"] - 120) < 2.0, timeout=10)
@@ -85,12 +85,12 @@ def test_three_cuts_a_change_and_a_fold_to_120_degrees_and_every_bad_fold_moves_
             _rejected(arm, seq, says)
         assert arm.state()["target"] == target and server.task is task  # nothing moved, no new task
 
-        assert _answer(arm, arm.fold(60, edge=EDGE), timeout=30)["code"] == "accepted"
+        assert answer(arm, arm.fold(60, edge=EDGE), timeout=30)["code"] == "accepted"
         arm.wait_for(lambda c: c.latest("task")["task"] == "fold" and c.latest("task")["state"] == "folding", 10)
         _rejected(arm, arm.fold(30, flap=0), "a fold is already running")
         arm.wait_for(lambda c: c.latest("task")["phase"] == "fold", timeout=60)
         arm.wait_for(lambda c: c.flaps()[0]["angle_deg"] < 115.0, timeout=60)  # on its way down, then abort
-        assert _answer(arm, arm.abort_cut())["code"] == "accepted"
+        assert answer(arm, arm.abort_cut())["code"] == "accepted"
         arm.wait_for(lambda c: c.latest("task")["state"] == "aborted", timeout=30)
         angle = np.degrees(server.sim.flaps.angle_rad(0))
         assert 60 < angle < 116 and server.sim.flaps.grasped is None  # let go where it was, on the way down

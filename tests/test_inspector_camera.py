@@ -13,7 +13,7 @@ from console.app import ConsoleApp
 from era_common.cameras import CAMERAS, FIXED_CAMERA_NAMES, not_in_hand_words
 from era_common.link_settings import LinkSettings
 from tests.helpers import client_for, eventually, free_port, running_server, skip_unless
-from tests.test_tools import CHANGE_TIMEOUT_S, FAST, _answer, _change_ends
+from tests.tool_wire import CHANGE_TIMEOUT_S, FAST, answer, change_ends
 
 INSPECTOR = next(c for c in CAMERAS if c.name == "inspector")
 SMALL = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
@@ -49,8 +49,8 @@ def test_the_inspector_s_frames_and_pane_come_with_the_inspector_in_hand_only(sc
             assert app.frames.note("inspector") == (words, True)
             rendered = server.camera_rig.frames_rendered
 
-            assert _answer(client, client.change_tool("inspector"))["code"] == "accepted"
-            assert _change_ends(client, CHANGE_TIMEOUT_S)["state"] == "done"
+            assert answer(client, client.change_tool("inspector"))["code"] == "accepted"
+            assert change_ends(client, CHANGE_TIMEOUT_S)["state"] == "done"
             client.wait_for(lambda c: c.latest_frame("inspector") is not None, 20)
             frame = client.latest_frame("inspector")
             image = cv2.imdecode(np.frombuffer(frame.jpeg, np.uint8), cv2.IMREAD_COLOR)

@@ -6,7 +6,6 @@ in mid-change."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
@@ -22,25 +21,17 @@ from era_common.kinematics import (
     forward_kinematics,
     jacobian,
 )
-from era_common.link_settings import LinkSettings
 from era_common.tool_change import INSERT_DEPTH_M, ToolChangeInfeasible, plan_tool_change
 from era_common.tools import CAPTURE_TOL_DEG, CAPTURE_TOL_M, TOOL_BOX, TOOLS, ToolBox, tool_spec
 from era_common.wire import BadSample, ToolMisalignment, ToolState, encode, read_sample
 from sim_server.arm import ArmSimulation
 from sim_server.tool_interface import CaptureRefused, ToolMisalign
-from tests.helpers import client_for, running_server
 from tests.tool_cases import Q_WORK, lateral_deviation_m, q_at_slot, tip_line
 from tests.tool_cases import wrist_forces as step
+from tests.tool_wire import CHANGE_TIMEOUT_S, answer, at_rest, change_ends, fast_server, wait_tool
 
 #: Its wire tests wait on the clock, but bound no time a loaded machine misses: beside the clock group.
 pytestmark = [pytest.mark.beside_clock]
-
-#: The wire tests run the physics faster than real time (the clock is not their subject), but no faster
-#: than a loaded machine keeps up with: the server applies commands between its catch-up runs of up to
-#: 0.25 s x speed of sim time, and a stop must land within a phase of a few seconds.
-FAST = 8.0
-#: A change takes about 35 s of sim time; a loaded 2-core machine steps ~1500 ticks/s (6x real time).
-CHANGE_TIMEOUT_S = 60.0
 
 
 def mount_error(sim: ArmSimulation, tool: str, site: int) -> tuple[float, float]:
@@ -218,40 +209,9 @@ def test_each_tool_s_tip_tracks_a_straight_line_as_the_cutter_s_does(scene):
 # -- on the wire, a real sim server stepped faster than real time -----------------------------------
 
 
-def _answer(arm, seq: int, timeout: float = 20.0) -> dict:
-    return arm.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=timeout)
-
-
-def _change_ends(arm, timeout: float = CHANGE_TIMEOUT_S) -> dict:
-    """Wait until a tool change runs, then until it ends; its last task status."""
-    arm.wait_for(lambda c: (c.latest("task") or {}).get("task") == "tool_change", timeout=20)
-    arm.wait_for(lambda c: c.latest("task")["state"] in ("done", "aborted", "failed"), timeout=timeout)
-    return arm.latest("task")
-
-
-def _wait_tool(arm, predicate, timeout: float = 10.0) -> dict:
-    arm.wait_for(lambda c: c.latest("tool") is not None and predicate(c.latest("tool")), timeout=timeout)
-    return arm.latest("tool")
-
-
-def _at_rest(arm) -> None:
-    arm.wait_for(lambda c: max(map(abs, c.state()["velocity"])) < 1e-3, timeout=20)
-
-
-@contextlib.contextmanager
-def _fast_server(scene):
-    """A sim server on loopback, no delay, no cameras, at ``FAST``; a client that has its state and tools."""
-    with (
-        running_server(LinkSettings(0.0, 0.0), scene=scene, cameras=False, speed=FAST) as (server, endpoint),
-        client_for(endpoint) as arm,
-    ):
-        arm.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=10)
-        yield server, arm
-
-
 @pytest.mark.realtime
 def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_nothing(scene):
-    with _fast_server(scene) as (server, arm):
+    with fast_server(scene) as (server, arm):
         info = arm.info()
         assert [t["name"] for t in info["tools"]] == ["cutter", "gripper", "inspector"]
         assert info["tool_in_hand"] == "cutter" and info["tools"][1]["capabilities"] == ["grasp"]
@@ -261,25 +221,25 @@ def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_
             ("hammer", "unknown tool 'hammer'; valid: cutter, gripper, inspector"),
             ("cutter", "the cutter is in hand already"),
         ):
-            answer = _answer(arm, arm.change_tool(tool))
-            assert answer["code"] == "rejected" and says in answer["message"], answer
+            reply = answer(arm, arm.change_tool(tool))
+            assert reply["code"] == "rejected" and says in reply["message"], reply
         assert arm.state()["target"] == target and server.task is None  # nothing moved, no task
 
         t0 = time.monotonic()
-        answer = _answer(arm, arm.change_tool("gripper"))
-        assert answer["code"] == "accepted" and "stow the cutter, then take the gripper" in answer["message"]
+        reply = answer(arm, arm.change_tool("gripper"))
+        assert reply["code"] == "accepted" and "stow the cutter, then take the gripper" in reply["message"]
         arm.wait_for(lambda c: c.latest("task")["task"] == "tool_change", timeout=10)
         for seq, says in (
             (arm.change_tool("inspector"), "a tool change is already running"),
             (arm.start_cut(*_line(scene)), "a tool change is already running"),
         ):
-            answer = _answer(arm, seq)
-            assert answer["code"] == "rejected" and says in answer["message"], answer
+            reply = answer(arm, seq)
+            assert reply["code"] == "rejected" and says in reply["message"], reply
         assert arm.latest("task")["state"] == "changing"  # the change runs on, untouched
-        task = _change_ends(arm)
+        task = change_ends(arm)
         wall_s = time.monotonic() - t0
         assert task["state"] == "done" and task["phase"] == "done", task
-        tool = _wait_tool(arm, lambda t: t["in_hand"] == "gripper")
+        tool = wait_tool(arm, lambda t: t["in_hand"] == "gripper")
         assert tool["slots"] == {"slot1": "cutter", "slot2": None, "slot3": "inspector"}
         assert tool["misalignment"]["action"] == "capture" and tool["misalignment"]["within"]
         assert arm.info()["tool_in_hand"] == "gripper"
@@ -288,20 +248,22 @@ def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_
         np.testing.assert_allclose(
             state["tool"]["position"], forward_kinematics(state["position"], 0.30)[:3, 3], atol=1e-3
         )
-        answer = _answer(arm, arm.start_cut(*_line(scene)))
-        assert answer["code"] == "rejected" and "the cut needs the cutter; in hand: gripper" in answer["message"]
+        reply = answer(arm, arm.start_cut(*_line(scene)))
+        assert reply["code"] == "rejected" and "the cut needs the cutter; in hand: gripper" in reply["message"]
         start, end = _line(scene)  # nor does a procedure's cut: its check follows the tool in hand
-        answer = _answer(arm, arm.load_procedure("one cut", [{"kind": "cut", "start": start, "end": end}]))
-        assert answer["code"] == "rejected" and "the cut needs the cutter; in hand: gripper" in answer["message"]
-        print(f"change to the gripper: {task['duration_s']:.1f} s onboard ({task['planned_duration_s']:.1f} s "
-              f"planned), {wall_s:.1f} s wall")
+        reply = answer(arm, arm.load_procedure("one cut", [{"kind": "cut", "start": start, "end": end}]))
+        assert reply["code"] == "rejected" and "the cut needs the cutter; in hand: gripper" in reply["message"]
+        print(
+            f"change to the gripper: {task['duration_s']:.1f} s onboard ({task['planned_duration_s']:.1f} s "
+            f"planned), {wall_s:.1f} s wall"
+        )
 
-        _answer(arm, arm.change_tool("cutter"))
-        assert _change_ends(arm)["state"] == "done"
-        _wait_tool(arm, lambda t: t["in_hand"] == "cutter" and all(t["slots"][s] for s in ("slot2", "slot3")))
-        _at_rest(arm)
-        answer = _answer(arm, arm.start_cut(*_line(scene)), timeout=30)
-        assert answer["code"] == "accepted", answer
+        answer(arm, arm.change_tool("cutter"))
+        assert change_ends(arm)["state"] == "done"
+        wait_tool(arm, lambda t: t["in_hand"] == "cutter" and all(t["slots"][s] for s in ("slot2", "slot3")))
+        at_rest(arm)
+        reply = answer(arm, arm.start_cut(*_line(scene)), timeout=30)
+        assert reply["code"] == "accepted", reply
         arm.wait_for(lambda c: c.latest("task")["task"] == "cut" and c.latest("task")["state"] == "done", timeout=60)
         cut = arm.latest("task")
         deviation_mm = cut["deviation_max_m"] * 1e3
@@ -317,14 +279,14 @@ def _line(scene) -> tuple[list[float], list[float]]:
 
 @pytest.mark.realtime
 def test_an_abort_a_stop_and_a_reset_in_mid_change_leave_a_known_state(scene):
-    with _fast_server(scene) as (server, arm):
+    with fast_server(scene) as (server, arm):
         # An abort while inserting the cutter: the flange backs out along the slot's axis and holds.
-        assert _answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
+        assert answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
         arm.wait_for(lambda c: (c.latest("task") or {}).get("phase") == "insert", timeout=CHANGE_TIMEOUT_S)
-        assert _answer(arm, arm.abort_cut())["code"] == "accepted"
-        task = _change_ends(arm)
+        assert answer(arm, arm.abort_cut())["code"] == "accepted"
+        task = change_ends(arm)
         assert task["state"] == "aborted" and "holding" in task["message"], task
-        _at_rest(arm)
+        at_rest(arm)
         flange = forward_kinematics(arm.state()["position"], 0.0)[:3, 3]
         pre = TOOL_BOX.world_T_slot("slot1")[:3, 3] + [0, 0, INSERT_DEPTH_M]
         np.testing.assert_allclose(flange, pre, atol=2e-3)  # backed out to the pre-insert height
@@ -332,26 +294,26 @@ def test_an_abort_a_stop_and_a_reset_in_mid_change_leave_a_known_state(scene):
 
         # A stop with the flange empty (the cutter stowed, the inspector not yet taken): it brakes and
         # holds, every tool in its slot, and the ground is told.
-        assert _answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
-        _wait_tool(arm, lambda t: t["in_hand"] is None, timeout=CHANGE_TIMEOUT_S)
-        assert _answer(arm, arm.stop())["code"] == "accepted"
-        task = _change_ends(arm)
+        assert answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
+        wait_tool(arm, lambda t: t["in_hand"] is None, timeout=CHANGE_TIMEOUT_S)
+        assert answer(arm, arm.stop())["code"] == "accepted"
+        task = change_ends(arm)
         assert task["state"] == "aborted" and "cancelled by tc/stop" in task["message"], task
-        _at_rest(arm)
+        at_rest(arm)
         tool = arm.latest("tool")
         assert tool["in_hand"] is None and all(tool["slots"].values()), tool
-        answer = _answer(arm, arm.start_cut(*_line(scene)))
-        assert "the cut needs the cutter; in hand: none" in answer["message"]
+        reply = answer(arm, arm.start_cut(*_line(scene)))
+        assert "the cut needs the cutter; in hand: none" in reply["message"]
 
         # A reset in mid-change, the inspector just taken from an empty flange: every tool back in its slot,
         # the cutter in hand, no task.
-        assert _answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
-        _wait_tool(arm, lambda t: t["in_hand"] == "inspector", timeout=CHANGE_TIMEOUT_S)
+        assert answer(arm, arm.change_tool("inspector"))["code"] == "accepted"
+        wait_tool(arm, lambda t: t["in_hand"] == "inspector", timeout=CHANGE_TIMEOUT_S)
         assert arm.latest("task")["state"] == "changing"
         count = len(arm.events())
         arm.reset()
         arm.wait_for_event("reset", after=count, timeout=10)
-        tool = _wait_tool(arm, lambda t: t["in_hand"] == "cutter")
+        tool = wait_tool(arm, lambda t: t["in_hand"] == "cutter")
         assert tool["slots"] == {"slot1": None, "slot2": "gripper", "slot3": "inspector"}
         assert tool["misalignment"] is None and server.task is None
         sim = server.sim

@@ -185,6 +185,28 @@ def gate(handles, note, reason: str | None) -> None:
         note.visible = reason is not None
 
 
+def show_task_progress(panel, task_name: str, markdown: Callable[[dict | None], str]) -> None:
+    """A task panel's progress from ``P/tm/task``: its line (``markdown`` of the status), its bar while
+    the last task is ``task_name``, and its Abort while that task runs (gated by the command block).
+
+    ``panel`` has ``ctx``, ``progress_status``, ``progress`` (a progress bar, 0..100), ``abort_button`` and
+    ``abort_note``; only what changed is sent.
+    """
+    task = panel.ctx.client.task()
+    mine = task is not None and task.get("task") == task_name
+    running = mine and running_task(task) is not None
+    set_content(panel.progress_status, markdown(task))
+    if panel.progress.visible != mine:
+        panel.progress.visible = mine
+    if mine:
+        value = round(max(0.0, min(100.0, 100.0 * float(task.get("progress", 0.0)))), 1)
+        if panel.progress.value != value:
+            panel.progress.value = value
+    if panel.abort_button.visible != running:
+        panel.abort_button.visible = running
+    gate((panel.abort_button,), panel.abort_note, panel.ctx.command_block() if running else None)
+
+
 def block_markdown(reason: str) -> str:
     """The line beside a disabled command control: why it is disabled."""
     return (

@@ -22,7 +22,7 @@ import viser
 
 from console import text
 from console.flaps import ShownFlap, fold_keyframes
-from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content
+from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content, show_task_progress
 from era_common.fold import FoldInfeasible, FoldPlan, plan_fold
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.tools import GRASP, needs
@@ -228,16 +228,4 @@ class FoldPanel(Panel):
         if self.preview_button.disabled != (preview_block is not None):
             self.preview_button.disabled = preview_block is not None
         set_content(self.plan_note, self._note)
-        task = ctx.client.task()
-        folding = task is not None and task.get("task") == "fold"
-        running = folding and running_task(task) is not None
-        set_content(self.progress_status, text.fold_markdown(task))
-        if self.progress.visible != folding:
-            self.progress.visible = folding
-        if folding:
-            value = round(max(0.0, min(100.0, 100.0 * float(task.get("progress", 0.0)))), 1)
-            if self.progress.value != value:
-                self.progress.value = value
-        if self.abort_button.visible != running:
-            self.abort_button.visible = running
-        gate((self.abort_button,), self.abort_note, ctx.command_block() if running else None)
+        show_task_progress(self, "fold", text.fold_markdown)

@@ -19,7 +19,7 @@ import threading
 import viser
 
 from console import text
-from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content
+from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content, show_task_progress
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.tool_change import ToolChangeInfeasible, ToolChangePlan, plan_tool_change
 from era_common.tools import TOOLS, tool_spec
@@ -204,19 +204,7 @@ class ToolsPanel(Panel):
             return
         set_content(self.box, text.tool_box_html(ctx.client.latest("tool"), self.tools))
         set_content(self.plan_note, self._note)
-        task = ctx.client.task()
-        changing = task is not None and task.get("task") == "tool_change"
-        running = changing and running_task(task) is not None
-        set_content(self.progress_status, text.tool_change_markdown(task))
-        if self.progress.visible != changing:
-            self.progress.visible = changing
-        if changing:
-            value = round(max(0.0, min(100.0, 100.0 * float(task.get("progress", 0.0)))), 1)
-            if self.progress.value != value:
-                self.progress.value = value
-        if self.abort_button.visible != running:
-            self.abort_button.visible = running
-        gate((self.abort_button,), self.abort_note, ctx.command_block() if running else None)
+        show_task_progress(self, "tool_change", text.tool_change_markdown)
 
 
 def preview_frames(plan: ToolChangePlan) -> list[tuple]:

@@ -1,0 +1,48 @@
+"""The tool tests' sim server on the wire, and how they wait on it (shared by the tool, fold and console tool tests)."""
+
+from __future__ import annotations
+
+import contextlib
+
+from era_common.link_settings import LinkSettings
+from tests.helpers import client_for, running_server
+
+#: The wire tests run the physics faster than real time (the clock is not their subject), but no faster
+#: than a loaded machine keeps up with: the server applies commands between its catch-up runs of up to
+#: 0.25 s x speed of sim time, and a stop must land within a phase of a few seconds.
+FAST = 8.0
+#: A change takes about 35 s of sim time; a loaded 2-core machine steps ~1500 ticks/s (6x real time).
+CHANGE_TIMEOUT_S = 60.0
+
+
+def answer(arm, seq: int, timeout: float = 20.0) -> dict:
+    """The event that answers telecommand ``seq`` (accepted or rejected)."""
+    return arm.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=timeout)
+
+
+def change_ends(arm, timeout: float = CHANGE_TIMEOUT_S) -> dict:
+    """Wait until a tool change runs, then until it ends; its last task status."""
+    arm.wait_for(lambda c: (c.latest("task") or {}).get("task") == "tool_change", timeout=20)
+    arm.wait_for(lambda c: c.latest("task")["state"] in ("done", "aborted", "failed"), timeout=timeout)
+    return arm.latest("task")
+
+
+def wait_tool(arm, predicate, timeout: float = 10.0) -> dict:
+    arm.wait_for(lambda c: c.latest("tool") is not None and predicate(c.latest("tool")), timeout=timeout)
+    return arm.latest("tool")
+
+
+def at_rest(arm) -> None:
+    """Wait until every joint is still (below 1e-3 rad/s)."""
+    arm.wait_for(lambda c: max(map(abs, c.state()["velocity"])) < 1e-3, timeout=20)
+
+
+@contextlib.contextmanager
+def fast_server(scene):
+    """A sim server on loopback, no delay, no cameras, at ``FAST``; a client that has its state and tools."""
+    with (
+        running_server(LinkSettings(0.0, 0.0), scene=scene, cameras=False, speed=FAST) as (server, endpoint),
+        client_for(endpoint) as arm,
+    ):
+        arm.wait_for(lambda c: c.state() is not None and c.latest("tool") is not None, timeout=10)
+        yield server, arm
