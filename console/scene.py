@@ -433,6 +433,8 @@ class ConsoleScene:
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         arm_ids = set(self._poser.body_ids.tolist())
+        # The other arms (era_common.arms) are not drawn yet (the console's part of issue 26).
+        other_arms = self.scene_model.other_arm_body_ids
         # The flap slots (era_common.flap_slots) are specks in the blanket until a flap forms: not drawn here.
         slots = self.scene_model.flap_slots.slots
         flap_ids, openings = {ids.body for ids in slots}, {ids.opening_geom for ids in slots}
@@ -441,7 +443,7 @@ class ConsoleScene:
         self._client_rest: dict[str, np.ndarray] = {}
         for body_id, all_geom_ids in visual_geoms_by_body(model).items():
             geom_ids = [g for g in all_geom_ids if g not in openings]
-            if body_id in arm_ids or body_id in flap_ids or not geom_ids:
+            if body_id in arm_ids or body_id in flap_ids or body_id in other_arms or not geom_ids:
                 continue
             name = self._body_name(body_id)
             # The client satellite and its blanket move on the docking latch (era_common.client): drawn at rest

@@ -11,6 +11,10 @@ Conventions:
     * Angles in radians, lengths in metres, transforms are 4x4 homogeneous matrices named
       ``<to>_T_<from>`` (``base_T_tool`` maps tool-frame coordinates to base-frame ones).
     * Jacobians are geometric, expressed in the base frame, linear rows first, then angular.
+    * An arm's base pose: every function takes ``world_T_base`` (4x4, the arm's D-H frame 0 in the world;
+      None, the default: the identity, the first arm's base at the world origin). With it the transforms,
+      Jacobians and IK targets are in the world frame instead of the base frame (``world_T_tool``): the
+      second arm's (``era_common.arms``) kinematics are the same table on another base.
 
 Source: "Modeling and Simulation of Satellite Servicing Manipulators" (ENPM662 report),
 Table 3.1 (D-H table), Table 2.2 (link lengths), Fig. 3.4 (FK validation cases).
@@ -154,23 +158,33 @@ def _transform(frame: tuple[float, ...]) -> np.ndarray:
     return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz], [0.0, 0.0, 0.0, 1.0]])
 
 
-def frame_transforms(q, tool_length_m: float = CUTTER_LENGTH_M) -> list[np.ndarray]:
-    """Return ``[base_T_0, base_T_1, ..., base_T_n]``: all seven D-H frames in the base frame."""
-    return [_transform(frame) for frame in _chain(q, tool_length_m)]
+def frame_transforms(q, tool_length_m: float = CUTTER_LENGTH_M, world_T_base=None) -> list[np.ndarray]:
+    """Return ``[base_T_0, base_T_1, ..., base_T_n]``: all seven D-H frames in the base frame (in the world
+    with ``world_T_base``)."""
+    frames = [_transform(frame) for frame in _chain(q, tool_length_m)]
+    return frames if world_T_base is None else [np.asarray(world_T_base, float) @ T for T in frames]
 
 
-def forward_kinematics(q, tool_length_m: float = CUTTER_LENGTH_M) -> np.ndarray:
+def forward_kinematics(q, tool_length_m: float = CUTTER_LENGTH_M, world_T_base=None) -> np.ndarray:
     """Return ``base_T_tool`` (4x4): the tool-tip frame n (``tool_length_m`` beyond the flange; default the
-    cutter's blade tip) in the arm-base frame 0."""
-    return _transform(_chain(q, tool_length_m)[-1])
+    cutter's blade tip) in the arm-base frame 0; ``world_T_tool`` with ``world_T_base``."""
+    base_T_tool = _transform(_chain(q, tool_length_m)[-1])
+    return base_T_tool if world_T_base is None else np.asarray(world_T_base, float) @ base_T_tool
 
 
-def forward_kinematics_and_jacobian(q, tool_length_m: float = CUTTER_LENGTH_M) -> tuple[np.ndarray, np.ndarray]:
+def forward_kinematics_and_jacobian(
+    q, tool_length_m: float = CUTTER_LENGTH_M, world_T_base=None
+) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(base_T_tool, jacobian)`` from one pass over the D-H chain (frame n ``tool_length_m``
-    beyond the flange).
+    beyond the flange); with ``world_T_base`` both in the world frame.
 
     Column i of the Jacobian is ``[z_i x (p_n - o_i); z_i]`` (joint i+1 turns about ``z_i``).
     """
+    if world_T_base is not None:
+        base_T_tool, jac = forward_kinematics_and_jacobian(q, tool_length_m)
+        W = np.asarray(world_T_base, float)
+        R = W[:3, :3]
+        return W @ base_T_tool, np.vstack([R @ jac[:3], R @ jac[3:]])
     frames = _chain(q, tool_length_m)
     tool = frames[-1]
     px, py, pz = tool[9:]
@@ -182,9 +196,19 @@ def forward_kinematics_and_jacobian(q, tool_length_m: float = CUTTER_LENGTH_M) -
     return _transform(tool), np.ascontiguousarray(np.array(columns).T)
 
 
-def jacobian(q, tool_length_m: float = CUTTER_LENGTH_M) -> np.ndarray:
-    """Geometric Jacobian (6x6) of the tool tip (default the blade tip) in the base frame: rows [v; omega]."""
-    return forward_kinematics_and_jacobian(q, tool_length_m)[1]
+def jacobian(q, tool_length_m: float = CUTTER_LENGTH_M, world_T_base=None) -> np.ndarray:
+    """Geometric Jacobian (6x6) of the tool tip (default the blade tip) in the base frame (the world with
+    ``world_T_base``): rows [v; omega]."""
+    return forward_kinematics_and_jacobian(q, tool_length_m, world_T_base)[1]
+
+
+def base_target(target_T, world_T_base) -> np.ndarray:
+    """An IK target in the base frame: ``target_T`` itself (base frame) without ``world_T_base``, else
+    ``base_T_world @ target_T`` (``target_T`` in the world frame). ValueError unless a finite 4x4."""
+    target_T = np.asarray(target_T, dtype=float)
+    if target_T.shape != (4, 4) or not np.all(np.isfinite(target_T)):
+        raise ValueError("base_T_target must be a finite 4x4 homogeneous transform")
+    return target_T if world_T_base is None else np.linalg.inv(np.asarray(world_T_base, float)) @ target_T
 
 
 def rotation_error(base_R_target: np.ndarray, base_R_current: np.ndarray) -> np.ndarray:
@@ -336,17 +360,16 @@ def solve_ik_near(
     pos_tol_m: float = 1e-6,
     rot_tol_rad: float = 1e-6,
     tool_length_m: float = CUTTER_LENGTH_M,
+    world_T_base=None,
 ) -> IkResult:
     """Inverse kinematics from ``q_seed`` only (no restarts): the solution continuous with the seed.
 
     For a pose dragged or jogged a step from the seed's (the console's ghost, a straight line's
     next point): a restart could land on another branch, an arm that flips between two frames.
     Returns what was reached even when it falls short (``reached`` False, the residual and the
-    joints on a limit say why).
+    joints on a limit say why). With ``world_T_base`` the target is ``world_T_tool``.
     """
-    base_T_target = np.asarray(base_T_target, dtype=float)
-    if base_T_target.shape != (4, 4) or not np.all(np.isfinite(base_T_target)):
-        raise ValueError("base_T_target must be a finite 4x4 homogeneous transform")
+    base_T_target = base_target(base_T_target, world_T_base)
     return _ik_from(base_T_target, as_joint_angles(q_seed), False, max_iters, pos_tol_m, rot_tol_rad, tool_length_m)
 
 
@@ -361,6 +384,7 @@ def inverse_kinematics(
     rot_tol_rad: float = 1e-6,
     seed: int = 0,
     tool_length_m: float = CUTTER_LENGTH_M,
+    world_T_base=None,
 ) -> np.ndarray:
     """Numerical inverse kinematics within the joint limits.
 
@@ -373,6 +397,8 @@ def inverse_kinematics(
         position_only: solve for the blade-tip position only (3 equations, 6 unknowns).
         restarts: random restarts after the first attempt.
         tool_length_m: where frame n is, beyond the flange (m; default the cutter's blade tip).
+        world_T_base: the arm's base in the world (None: the identity); with it ``base_T_target`` is the
+            target in the world frame, ``world_T_tool``.
 
     Returns:
         q (rad), within limits, reaching the target to ``pos_tol_m`` / ``rot_tol_rad``.
@@ -380,9 +406,8 @@ def inverse_kinematics(
     Raises:
         UnreachableError: when no start converges within the limits.
     """
-    base_T_target = np.asarray(base_T_target, dtype=float)
-    if base_T_target.shape != (4, 4) or not np.all(np.isfinite(base_T_target)):
-        raise ValueError("base_T_target must be a finite 4x4 homogeneous transform")
+    world_target = base_T_target
+    base_T_target = base_target(base_T_target, world_T_base)
     rng = np.random.default_rng(seed)
     starts = [np.zeros(N_JOINTS) if q0 is None else as_joint_angles(q0)]
     starts += [rng.uniform(JOINT_LOWER_RAD, JOINT_UPPER_RAD) for _ in range(restarts)]
@@ -394,7 +419,7 @@ def inverse_kinematics(
         best_err = min(best_err, found.position_error_m)
     kind = "position" if position_only else "pose"
     raise UnreachableError(
-        f"{kind} {np.round(base_T_target[:3, 3], 4).tolist()} is unreachable within the joint limits "
+        f"{kind} {np.round(np.asarray(world_target, float)[:3, 3], 4).tolist()} is unreachable within the joint limits "
         f"(best position residual {best_err:.4f} m after {len(starts)} starts)"
     )
 

@@ -15,6 +15,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from era_common.arm_model import ArmIds, index_of, read_arm
+from era_common.arm_mount import apply_home, assemble
+from era_common.arms import ARMS, FIRST_ARM
 from era_common.assets import SCENE_XML
 from era_common.cameras import CAMERAS, CameraSpec, mounted_names
 from era_common.client import ClientBody
@@ -168,18 +171,12 @@ class ToolIds:
     slot_site: int
 
 
-def index_of(ids) -> slice | np.ndarray:
-    """Indices ``ids`` as a ``slice`` when they are consecutive and ascending, else as an array: either
-    selects the same elements, the slice as a view and several times cheaper (per-tick reads and writes)."""
-    ids = np.asarray(ids, dtype=int)
-    if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
-        return slice(int(ids[0]), int(ids[0]) + ids.size)
-    return ids
-
-
 def load_model(path: Path | str = SCENE_XML) -> mujoco.MjModel:
-    """Compile the scene (default the packaged ``scene.xml``)."""
-    return mujoco.MjModel.from_xml_path(str(path))
+    """Compile the scene (default the packaged ``scene.xml``) with every arm of the registry: the first arm as
+    the file has it, the others attached (``era_common.arm_mount``), each at home in the ``home`` keyframe."""
+    model = assemble(path).compile()
+    apply_home(model)
+    return model
 
 
 class SceneModel:
@@ -236,6 +233,22 @@ class SceneModel:
         self.client = ClientBody(m, self.blanket)
         #: The flap slots (``era_common.flap_slots``): where flaps the cuts free go in the model.
         self.flap_slots = FlapSlots(m)
+        #: Every arm of the registry (``era_common.arms``) the model has, by name, the first first: its ids
+        #: (``era_common.arm_model.ArmIds``). A scene compiled from ``scene.xml`` alone has the first arm only.
+        self.arms: dict[str, ArmIds] = {}
+        for spec in ARMS:
+            ids = read_arm(m, spec)
+            if ids is not None:
+                self.arms[spec.name] = ids
+        #: The bodies of the arms other than the first: they collide with the first arm's and the satellites
+        #: (``forbidden_contacts``), and the first arm's planners keep clear of them.
+        self.other_arm_body_ids = frozenset().union(*(a.body_ids for n, a in self.arms.items() if n != FIRST_ARM))
+        #: ``qpos0`` with every arm but the first at its home (``ArmSpec.home_rad``): where a reset and a ground
+        #: view put them (``qpos0`` itself has them straight up: ``era_common.arm_mount``).
+        self.rest_qpos = m.qpos0.copy()
+        for name, arm in self.arms.items():
+            if name != FIRST_ARM:
+                self.rest_qpos[arm.qpos_index] = arm.spec.home_rad
 
     def _tool_ids(self, tool) -> ToolIds:
         m = self.model
@@ -315,9 +328,9 @@ class SceneModel:
             data.qpos[adr : adr + 7] = self.flange_qpos(q)
 
     def qpos_for(self, q, tool_in_hand: str | None = DEFAULT_TOOL) -> np.ndarray:
-        """A full ``qpos`` (the model's ``qpos0``: every tool in its slot) with the joints at ``q`` and
+        """A full ``qpos`` (``rest_qpos``: every tool in its slot, every other arm at home) with the joints at ``q`` and
         ``tool_in_hand`` on the flange: what a ground view renders for joint angles alone."""
-        qpos = self.model.qpos0.copy()
+        qpos = self.rest_qpos.copy()
         qpos[self.qpos_index] = q
         if tool_in_hand is not None:
             adr = self.tools[tool_in_hand].qpos_adr
@@ -367,14 +380,22 @@ class SceneModel:
         return self.forbidden_contact_depth(data)[0]
 
     def forbidden_contact_depth(self, data: mujoco.MjData) -> tuple[list[tuple[str, str]], float]:
-        """``forbidden_contacts`` and the deepest penetration among them (m, >= 0; 0 without contact)."""
+        """``forbidden_contacts`` and the deepest penetration among them (m, >= 0; 0 without contact).
+
+        Forbidden: an arm body (the first arm's, its tools, another arm's) with a spacecraft body, and the
+        first arm's with another arm's; each pair as (the first arm's or the arm's geom, the other geom)."""
         m = self.model
         found, depth_m = [], 0.0
+        arm, others, spacecraft = self.arm_body_ids, self.other_arm_body_ids, self.spacecraft_body_ids
         for c in data.contact[: data.ncon]:
             b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-            if b1 in self.arm_body_ids and b2 in self.spacecraft_body_ids:
+            if b1 in arm and (b2 in spacecraft or b2 in others):
                 found.append((c.geom1, c.geom2))
-            elif b2 in self.arm_body_ids and b1 in self.spacecraft_body_ids:
+            elif b2 in arm and (b1 in spacecraft or b1 in others):
+                found.append((c.geom2, c.geom1))
+            elif b1 in others and b2 in spacecraft:
+                found.append((c.geom1, c.geom2))
+            elif b2 in others and b1 in spacecraft:
                 found.append((c.geom2, c.geom1))
             else:
                 continue

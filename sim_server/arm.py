@@ -35,12 +35,14 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from era_common.arms import HOLDER_ARM
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.model import SceneModel
 from sim_server.blanket_features import BlanketFeature
 from sim_server.control import JointPid, PidGains, SetpointShaper
 from sim_server.cutting_force import DEFAULT_MATERIAL, BlanketMaterial, BlanketResistance
 from sim_server.flaps import BlanketFlaps
+from sim_server.holder import HolderArm
 from sim_server.tool_interface import ToolInterface, ToolMisalign
 from sim_server.wrench_feedforward import WrenchFeedforward
 
@@ -102,6 +104,9 @@ class ArmSimulation:
         #: client stays at rest, as before it had a mass).
         self.client = self.scene.client
         self.client_moves = client_moves
+        #: The second arm (``sim_server.holder``; None in a scene without it): stepped with the first, every tick.
+        holder = self.scene.arms.get(HOLDER_ARM)
+        self.holder = None if holder is None else HolderArm(holder, self.model, self.data, gains)
         self.motion: Motion | None = None
         self.q_target = np.zeros(6)
         self.qdot_target = np.zeros(6)
@@ -109,10 +114,13 @@ class ArmSimulation:
 
     # -- state -------------------------------------------------------------------------------
     def reset(self, q=None) -> None:
-        """Arm at ``q`` (encoder reading; default: the ``home`` keyframe) at rest, setpoint there, no motion."""
+        """Arm at ``q`` (encoder reading; default: the ``home`` keyframe) at rest, setpoint there, no motion; the
+        second arm at its home, the grapple released."""
         mujoco.mj_resetData(self.model, self.data)
         q = self.scene.home_qpos if q is None else np.asarray(q, dtype=float)
         self.scene.set_joint_positions(self.data, q + self.joint_offset_rad)
+        if self.holder is not None:
+            self.holder.reset()
         self.tools.reset()
         self.flaps.reset()
         mujoco.mj_forward(self.model, self.data)
@@ -214,4 +222,6 @@ class ArmSimulation:
         self.data.ctrl[self.scene.actuator_index] = tau
         if self.resistance is not None:
             self.resistance.apply(self.model, self.data)
+        if self.holder is not None:
+            self.holder.apply(self.dt_s)
         mujoco.mj_step(self.model, self.data)

@@ -17,12 +17,15 @@ from era_common.model import WRIST_SITE, SceneModel
 from era_common.tools import TOOLS
 from era_common.wire import (
     PROTOCOL_VERSION,
+    ArmBase,
+    ArmInfo,
     AuthorityReply,
     AuthorityState,
     CameraInfo,
     ClientInfo,
     DHRow,
     EventRef,
+    GrappleInfo,
     JointInfo,
     Keys,
     Rejected,
@@ -35,7 +38,7 @@ from era_common.wire import (
     parse_link_update,
 )
 from era_common.wire.validate import shown
-from sim_server.authority import CommandAuthority
+from sim_server.authority import ArmAuthorities
 from sim_server.config import ServerConfig
 from sim_server.link import LatencyLink
 from sim_server.zenoh_callbacks import contained
@@ -54,7 +57,7 @@ class ControlPlane:
         keys: the key space.
         scene: the scene model (joint limits, cameras, blanket).
         link: the latency link (its settings are read and changed here).
-        authority: who may command the arm (claimed and released here).
+        authority: who may command each arm (claimed and released here, per arm: the request's ``arm``).
         event: ``Downlink.event``, for the events of link rejections and authority changes.
         cameras_active: whether the cameras render now (``P/sim/info`` lists them only then).
         render_info: how their renderer renders (``P/sim/info`` ``render``, while they render), or None.
@@ -65,7 +68,7 @@ class ControlPlane:
     keys: Keys
     scene: SceneModel
     link: LatencyLink
-    authority: CommandAuthority
+    authority: ArmAuthorities
     event: Callable[..., None]
     cameras_active: Callable[[], bool]
     render_info: Callable[[], RenderInfo | None]
@@ -133,10 +136,15 @@ class ControlPlane:
         except Rejected as exc:
             query.reply(key, dumps(self._authority_reply(False, str(exc)).to_json()))
             return
+        try:
+            authority = self.authority.of(request.arm)
+        except Rejected as exc:
+            query.reply(key, dumps(self._authority_reply(False, str(exc)).to_json()))
+            return
         if request.action == "claim":
-            granted, message = self.authority.claim(request.operator, request.force)
+            granted, message = authority.claim(request.operator, request.force)
         else:
-            granted, message = self.authority.release(request.operator)
+            granted, message = authority.release(request.operator)
         if granted:
             self.event("info", "authority", message, authority=self._authority_state())
         else:
@@ -188,7 +196,40 @@ class ControlPlane:
             ),
             tool_in_hand=self.tool_in_hand(),
             client=self._client_info(),
+            arms=self._arms_info(),
         ).to_json()
+
+    def _arms_info(self) -> tuple[ArmInfo, ...]:
+        """``P/sim/info`` ``arms``: every arm the scene has, from the registry (``era_common.arms``)."""
+        found = []
+        for ids in self.scene.arms.values():
+            spec = ids.spec
+            keys = spec.keys(self.keys.prefix)
+            joints = zip(spec.joint_names, ids.joint_lower_rad, ids.joint_upper_rad, strict=True)
+            names = ["joints", "stop"] + (["grapple"] if spec.grapple is not None else [])
+            grapple = None
+            if spec.grapple is not None:
+                g = spec.grapple
+                grapple = GrappleInfo(
+                    length_m=g.length_m,
+                    fixture_position_m=g.fixture_world_m,
+                    fixture_wxyz=g.fixture_world_wxyz,
+                    envelope_m=g.envelope_m,
+                    envelope_deg=g.envelope_deg,
+                )
+            found.append(
+                ArmInfo(
+                    name=spec.name,
+                    joints=tuple(JointInfo(name=n, lower_rad=float(lo), upper_rad=float(hi)) for n, lo, hi in joints),
+                    base=ArmBase(position_m=spec.base_position_m, wxyz=spec.base_wxyz),
+                    cameras=spec.cameras,
+                    tools=spec.tools,
+                    end_effector=spec.end_effector,
+                    keys={"joint_states": keys.joint_states} | {n: keys.tc(n) for n in names},
+                    grapple=grapple,
+                )
+            )
+        return tuple(found)
 
     def _client_info(self) -> ClientInfo:
         """``P/sim/info`` ``client``: the client satellite at rest, its mass and docking latch."""

@@ -23,6 +23,7 @@ from era_common.wire import (
     CutResumeCommand,
     CutStartCommand,
     FoldCommand,
+    GrappleCommand,
     HeartbeatCommand,
     JointsCommand,
     ProcedureAbortCommand,
@@ -177,7 +178,15 @@ class CommandDispatcher:
         self._supersede_pending(cmd)
         self._tasks.cancel("cancelled by tc/stop")
         self._sim.brake()
-        return "tc/stop accepted: braking to a hold"
+        if self._sim.holder is None:
+            return "tc/stop accepted: braking to a hold"
+        self._sim.holder.brake()  # P/tc/stop stops every arm (a holder holding the client stays on its brakes)
+        return "tc/stop accepted: braking to a hold (every arm: era and holder)"
+
+    @execute.register
+    def _execute_grapple(self, cmd: GrappleCommand) -> str | None:
+        holder = "" if self._sim.holder is None else f" on {self._sim.holder.name}'s keys (P/arm/holder/tc/grapple)"
+        raise Rejected(f"the era arm has no grapple: the grapple is the holder's{holder}")
 
     @execute.register
     def _execute_cut_abort(self, cmd: CutAbortCommand) -> str | None:

@@ -103,6 +103,26 @@ class Downlink:
         )
         self.send(self.keys.joint_states, state)
 
+    def holder_joint_states(self, sim: ArmSimulation) -> None:
+        """Send the second arm's joint states (``P/arm/holder/tm/joint_states``): the same message as the first
+        arm's, its ``tool`` the grapple probe's tip, its ``client`` the client satellite's pose."""
+        holder = sim.holder
+        T = holder.world_T_tip()
+        client_p, client_q = sim.client.pose(sim.data)
+        wxyz = np.empty(4)
+        mujoco.mju_mat2Quat(wxyz, T[:3, :3].ravel())
+        state = JointStates(
+            sim_time_s=float(sim.data.time),
+            joint_names=holder.ids.spec.joint_names,
+            position_rad=tuple(holder.q.tolist()),
+            velocity_rad_s=tuple(holder.qdot.tolist()),
+            effort_nm=tuple(holder.effort.tolist()),
+            target_rad=tuple(holder.goal.tolist()),
+            tool=ToolPose(world_p_tool_m=tuple(T[:3, 3].tolist()), world_q_tool_wxyz=tuple(wxyz.tolist())),
+            client=ClientPose(world_p_client_m=tuple(client_p.tolist()), world_q_client_wxyz=tuple(client_q.tolist())),
+        )
+        self.send(holder.ids.spec.keys(self.keys.prefix).joint_states, state)
+
     def wrench(self, sensor: WristSensor) -> None:
         """Send the wrist sensor's latest measured wrench now (``P/tm/wrench``)."""
         self.send(self.keys.tm(Wrench.kind), sensor.telemetry())

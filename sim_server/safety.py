@@ -1,5 +1,6 @@
-"""The safety monitor: stops the arm on contact with a satellite, once per impact, and when the wrist
-sensor's measured wrench exceeds its limit, once per excursion (called every tick)."""
+"""The safety monitor: stops the arms on contact of an arm with a satellite or with the other arm, once per
+impact, and when the wrist sensor's measured wrench exceeds its limit, once per excursion (called every tick).
+A stop holds every arm (``ArmSimulation.holder`` too); contacts are ``SceneModel.forbidden_contacts``'s."""
 
 from __future__ import annotations
 
@@ -46,17 +47,31 @@ class SafetyMonitor:
         """Check this tick's contacts; on a new stop, hold the arm and return what was hit (else None)."""
         contacts, depth_m = self.scene.forbidden_contact_depth(self.sim.data) if self.sim.data.ncon else ([], 0.0)
         if not contacts:
-            if not self.sim.holding:
+            if not self._all_holding():
                 self._contact_depth_m = None  # clear of it under a new command: the next contact stops again
             return None  # (a held arm bouncing off and back after a stop is the same impact)
         latched = self._contact_depth_m
-        if latched is not None and (self.sim.holding or depth_m <= latched + SAFETY_DEEPER_M):
+        if latched is not None and (self._all_holding() or depth_m <= latched + SAFETY_DEEPER_M):
             self._contact_depth_m = min(latched, depth_m)  # backing off lowers the bar
             return None
         self._contact_depth_m = depth_m
-        self.sim.hold()
+        self._hold_all()
         pairs = ", ".join(f"{a} with {b}" for a, b in sorted(set(contacts)))
-        return f"contact of {pairs} ({1000 * depth_m:.1f} mm deep): arm stopped"
+        holder = self.sim.holder
+        of_holder = holder is not None and any(holder.ids.spec.prefix in a + b for a, b in contacts)
+        stopped = "arms stopped" if of_holder else "arm stopped"
+        return f"contact of {pairs} ({1000 * depth_m:.1f} mm deep): {stopped}"
+
+    def _all_holding(self) -> bool:
+        """Every arm's setpoint stands still (a held arm bouncing off and back is the same impact)."""
+        holder = self.sim.holder
+        return self.sim.holding and (holder is None or not holder.moving)
+
+    def _hold_all(self) -> None:
+        """A safety stop holds every arm (the second one too: an arm–arm contact is either's)."""
+        self.sim.hold()
+        if self.sim.holder is not None:
+            self.sim.holder.hold()
 
     def check_wrench(self, force_n: np.ndarray, torque_nm: np.ndarray) -> str | None:
         """Check this tick's measured wrench (sensor frame); on a new excursion over the limit, hold the
@@ -77,5 +92,5 @@ class SafetyMonitor:
         over = [f"force {f:.1f} N > {limit_f:g} N"] if f > limit_f else []
         over += [f"torque {t:.2f} N·m > {limit_t:g} N·m"] if t > limit_t else []
         self._wrench_over = True
-        self.sim.hold()
+        self._hold_all()
         return f"wrist wrench over its limit: {' and '.join(over)}: arm stopped"

@@ -42,7 +42,7 @@ from era_common.model import SceneModel
 from era_common.wire import Event, EventRef, Keys, TelecommandRegistry
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
-from sim_server.authority import CommandAuthority
+from sim_server.authority import ArmAuthorities
 from sim_server.blanket import BlanketCuts
 from sim_server.blanket_features import check_on, describe
 from sim_server.cameras import CameraFrame, CameraRig
@@ -51,6 +51,7 @@ from sim_server.control_plane import ControlPlane
 from sim_server.cut import CutTask
 from sim_server.dispatch import CommandDispatcher
 from sim_server.downlink import Downlink, publish_released
+from sim_server.holder_commands import ArmCommands
 from sim_server.link import LatencyLink
 from sim_server.safety import SafetyMonitor
 from sim_server.task_slot import TaskSlot
@@ -104,7 +105,9 @@ class SimServer:
         self.safety = SafetyMonitor(self.scene, self.sim, wrench)
         self.link = LatencyLink(self.config.link, seed=self.config.seed)
         self.cuts = BlanketCuts(self.scene.blanket)
-        self.authority = CommandAuthority()
+        #: Command authority per arm (``era_common.arms``); ``authority`` is the first arm's, as always.
+        self.authorities = ArmAuthorities(tuple(self.scene.arms))
+        self.authority = self.authorities.first
         self.cameras_active = False
         self.real_time_factor = 0.0
         self._downlink = Downlink(self.keys, self.link)
@@ -123,13 +126,21 @@ class SimServer:
             self.config.lost_ground_s,
             cuts=self.cuts,
         )
-        self._uplink = CommandUplink(self.keys, self.link, self.scene, self.authority, self._dispatcher, answers)
+        #: The other arms' telecommands (``P/arm/<arm>/tc/<name>``): None in a scene with the first arm alone.
+        self._arm_commands = (
+            None
+            if self.sim.holder is None
+            else ArmCommands(self.keys, self.sim, self.authorities, self._tasks, answers)
+        )
+        self._uplink = CommandUplink(
+            self.keys, self.link, self.scene, self.authority, self._dispatcher, answers, arms=self._arm_commands
+        )
         self._control = ControlPlane(
             self.config,
             self.keys,
             self.scene,
             self.link,
-            self.authority,
+            self.authorities,
             self._downlink.event,
             cameras_active=lambda: self.cameras_active,
             render_info=lambda: None if self._camera_rig is None else self._camera_rig.render_info,
@@ -364,6 +375,8 @@ class SimServer:
                 tick += 1
                 if tick % state_every == 0:
                     self._downlink.joint_states(self.sim)
+                    if self.sim.holder is not None:
+                        self._downlink.holder_joint_states(self.sim)
                 if wrench_every and tick % wrench_every == 0:
                     self._downlink.wrench(self.wrist)
                 if tick % camera_every == 0 and self._camera_rig is not None:
@@ -454,11 +467,12 @@ class SimServer:
         self.cuts.reset()
         self.safety.reset()
         log.info("reset: arm home, blanket uncut, %d queued messages dropped", dropped)
+        holder = "" if self.sim.holder is None else "the holder home, its grapple released, "
         self.event(
             "info",
             "reset",
             f"simulation reset: arm home, every tool in its slot but the cutter, in hand, blanket uncut, no flaps, "
-            f"{dropped} queued messages dropped",
+            f"{holder}{dropped} queued messages dropped",
         )
         self._tasks.publish()
         self._downlink.blanket(self.cuts, self.sim.flaps)

@@ -1,5 +1,10 @@
 """The telecommands' way in: from Zenoh onto the latency link's uplink and, as the link releases each one
-onboard, its parse, authority check and dispatch, answered by exactly one ``accepted``/``rejected`` event."""
+onboard, its parse, authority check and dispatch, answered by exactly one ``accepted``/``rejected`` event.
+
+The first arm's telecommands come on ``P/tc/<name>``; another arm's on ``P/arm/<arm>/tc/<name>``
+(``era_common.arms``), parsed against that arm's joint limits, checked against that arm's authority and
+executed by its own executor (``sim_server.holder_commands``). A key under ``P/arm/`` that names no arm of
+the registry, or is no telecommand key, is rejected with the reason, and nothing moves."""
 
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from era_common.wire.validate import shown
 from sim_server.answers import Answers
 from sim_server.authority import CommandAuthority
 from sim_server.dispatch import CommandDispatcher
+from sim_server.holder_commands import ArmCommands
 from sim_server.link import LatencyLink
 from sim_server.zenoh_callbacks import contained
 
@@ -24,12 +30,15 @@ log = logging.getLogger("era.sim")
 @dataclass(frozen=True)
 class Uplinked:
     """A telecommand as it travels the uplink: its key as received, its name after ``P/tc/`` (None when
-    the key is not under it: the bare ``P/tc``, or a wildcard put), ``payload`` (None when too big to keep)."""
+    the key is not under it: the bare ``P/tc``, or a wildcard put), ``payload`` (None when too big to keep),
+    ``arm``: for a key under ``P/arm/``, the arm it names (``P/arm/<arm>/tc/<name>``), as received; None for the
+    first arm's own keys (``P/tc/<name>``)."""
 
     key: str
     name: str | None
     payload: bytes | None
     size: int
+    arm: str | None = None
 
 
 @dataclass(eq=False)
@@ -53,10 +62,24 @@ class CommandUplink:
     dispatcher: CommandDispatcher
     answers: Answers
     telecommands: TelecommandRegistry = field(default_factory=lambda: TELECOMMANDS)
+    #: The other arms' telecommands (``P/arm/<arm>/tc/<name>``): None in a server without them.
+    arms: ArmCommands | None = None
 
     def declare(self, session: zenoh.Session) -> list:
-        """Subscribe to the telecommands; return the handle to undeclare."""
-        return [session.declare_subscriber(self.keys.telecommands, self._on_telecommand)]
+        """Subscribe to the telecommands (the first arm's, and every other arm's); return the handles to undeclare."""
+        handles = [session.declare_subscriber(self.keys.telecommands, self._on_telecommand)]
+        if self.arms is not None:
+            handles.append(session.declare_subscriber(self.arms.key_expr, self._on_arm_telecommand))
+        return handles
+
+    @contained("an arm's telecommand callback")
+    def _on_arm_telecommand(self, sample: zenoh.Sample) -> None:
+        """Zenoh callback: another arm's telecommand (``P/arm/<arm>/tc/<name>``) onto the uplink."""
+        key = str(sample.key_expr)
+        arm, name = self.arms.split_key(key)
+        raw = sample.payload.to_bytes()
+        payload = raw if len(raw) <= MAX_TELECOMMAND_BYTES else None
+        self.link.send_up(Uplinked(key, name, payload, len(raw), arm=arm), size=len(payload or b""))
 
     @contained("a telecommand callback")
     def _on_telecommand(self, sample: zenoh.Sample) -> None:
@@ -79,6 +102,9 @@ class CommandUplink:
         """Answer one telecommand that reached the arm: exactly one ``accepted`` or ``rejected`` event (a cut
         start's comes when its planning ends; a heartbeat's acceptance is silent). Nothing a payload holds
         escapes this method."""
+        if item.arm is not None:
+            self.arms.apply(item, self.telecommands)
+            return
         key = item.key
         label = shown(key) if item.name is None else f"tc/{shown(item.name)}"
         cmd = None

@@ -244,13 +244,13 @@ def with_ping():
 @pytest.mark.unit
 def test_the_registry_lists_keys_actions_and_parses_through_each_class(with_ping):
     registry, ping = with_ping
-    contract = ("joints", "cut", "stop", "tool_pose", "heartbeat", "tool", "fold", "procedure")
+    contract = ("joints", "cut", "stop", "tool_pose", "heartbeat", "tool", "fold", "grapple", "procedure")
     assert TELECOMMANDS.names == contract and registry.names == (*contract, "ping")
     assert CUT_ACTIONS == ("start", "abort", "resume")
     cmd = parse_telecommand("ping", b'{"seq": 4, "payload": "hi"}', LOWER, UPPER, registry)
     assert isinstance(cmd, ping) and cmd.seq == 4 and cmd.payload == "hi"
     assert cmd.to_json() == {"seq": 4, "payload": "hi"}
-    valid = "tc/joints, tc/cut, tc/stop, tc/tool_pose, tc/heartbeat, tc/tool, tc/fold, tc/procedure"
+    valid = "tc/joints, tc/cut, tc/stop, tc/tool_pose, tc/heartbeat, tc/tool, tc/fold, tc/grapple, tc/procedure"
     with pytest.raises(Rejected, match=rf"'tc/ping'; valid: {valid}$"):
         parse_telecommand("ping", b"{}", LOWER, UPPER)  # the contract's registry does not know it
     with pytest.raises(Rejected, match=rf"valid: {valid}, tc/ping$"):

@@ -87,7 +87,8 @@ def test_the_background_is_black_space_without_a_skybox(scene):
 
 def test_joint_indices_select_the_joints_as_slices_where_consecutive(scene):
     data = mujoco.MjData(scene.model)
-    data.qpos[:], data.qvel[:], data.ctrl[:] = (np.arange(n, dtype=float) for n in (scene.model.nq, scene.model.nv, 6))
+    m = scene.model
+    data.qpos[:], data.qvel[:], data.ctrl[:] = (np.arange(n, dtype=float) for n in (m.nq, m.nv, m.nu))
     for index, ids, values in [
         (scene.qpos_index, scene.qpos_adr, data.qpos),
         (scene.dof_index, scene.dof_adr, data.qvel),

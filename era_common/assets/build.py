@@ -344,7 +344,7 @@ def tools_xml(inertials: dict[str, Inertial], cameras: Sequence[CameraSpec] = CA
     slot_quat = fmt(quat_wxyz(box.world_R_slot))
     strut_from = np.array([0.7, -0.5, -0.4])
     strut_to = center + np.array([-half[0], 0.0, -half[2] / 2])
-    spacecraft = 'contype="0" conaffinity="1" group="1" density="0"'  # scene.xml's spacecraft class, written out
+    spacecraft = 'contype="0" conaffinity="3" group="1" density="0"'  # scene.xml's spacecraft class, written out
     lines = [
         '    <body name="tool_box" pos="0 0 0">',
         f'      <geom name="tool_box_strut" type="capsule" size="0.04" '

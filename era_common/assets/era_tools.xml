@@ -10,8 +10,8 @@
 
   <worldbody>
     <body name="tool_box" pos="0 0 0">
-      <geom name="tool_box_strut" type="capsule" size="0.04" fromto="0.7 -0.5 -0.4 2.34 -1.15 -0.16" contype="0" conaffinity="1" group="1" density="0" material="tool_box"/>
-      <geom name="tool_box_tray" type="box" size="0.16 0.42 0.12" pos="2.5 -1.15 -0.1" contype="0" conaffinity="1" group="1" density="0" material="tool_box"/>
+      <geom name="tool_box_strut" type="capsule" size="0.04" fromto="0.7 -0.5 -0.4 2.34 -1.15 -0.16" contype="0" conaffinity="3" group="1" density="0" material="tool_box"/>
+      <geom name="tool_box_tray" type="box" size="0.16 0.42 0.12" pos="2.5 -1.15 -0.1" contype="0" conaffinity="3" group="1" density="0" material="tool_box"/>
       <site name="slot1" pos="2.5 -0.9 0.25" quat="0.683012702 -0.183012702 -0.683012702 -0.183012702" size="0.01"/>
       <geom name="slot1_cradle" type="cylinder" size="0.09 0.01" pos="2.5 -0.9 0.21" contype="0" conaffinity="0" group="1" density="0" material="tool_box"/>
       <site name="slot2" pos="2.5 -1.15 0.25" quat="0.683012702 -0.183012702 -0.683012702 -0.183012702" size="0.01"/>

@@ -24,8 +24,9 @@
 
   <default>
     <default class="spacecraft">
-      <!-- Satellite geoms collide with the arm (contype 1 of the arm's collision class), not with each other. -->
-      <geom contype="0" conaffinity="1" group="1" density="0"/>
+      <!-- Satellite geoms collide with the arms (contype 1 of the first arm's collision class, 2 of a second arm's:
+           era_common/arm_mount.py), not with each other. -->
+      <geom contype="0" conaffinity="3" group="1" density="0"/>
     </default>
     <!-- The client's docking latch (assets/README.md, "The client satellite"): N/m and N·s/m, N·m/rad and
          N·m·s/rad, every joint at the latch point (client frame). -->

@@ -38,20 +38,34 @@ MAX_REPLY_BYTES = 256 * 1024
 
 
 @dataclass(frozen=True, kw_only=True)
-class AuthorityState(Message):
-    """Who holds command authority (``P/sim/authority`` get without payload)."""
+class ArmAuthority(Message):
+    """Who holds command authority over one arm (``AuthorityState.arms``)."""
 
+    arm: Name = wire(doc="the arm (P/sim/info arms[].name)")
     holder: Name | None = wire(doc="the operator id, or null when nobody holds it")
     since: Stamp | None = wire(doc="when they took it (Unix s), or null")
 
 
 @dataclass(frozen=True, kw_only=True)
+class AuthorityState(Message):
+    """Who holds command authority (``P/sim/authority`` get without payload): ``holder`` and ``since`` are the
+    first arm's (``era``), as before there were two; ``arms`` every arm's, the first first."""
+
+    holder: Name | None = wire(doc="the first arm's (era's) operator id, or null when nobody holds it")
+    since: Stamp | None = wire(doc="when they took it (Unix s), or null")
+    arms: tuple[ArmAuthority, ...] | None = wire(
+        doc="every arm's holder, the first first; absent from servers before the second arm", required=False
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
 class AuthorityRequest(Message):
-    """A ``P/sim/authority`` get with payload: claim or release command authority."""
+    """A ``P/sim/authority`` get with payload: claim or release command authority over one arm."""
 
     action: Literal["claim", "release"] = wire()
     operator: Name = wire(doc="who claims or releases")
     force: bool | None = wire(doc="claim: take it from its holder (default false)", required=False)
+    arm: Name | None = wire(doc="the arm (P/sim/info arms[].name; default era, the first)", required=False)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -178,6 +192,43 @@ class WrenchInfo(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
+class ArmBase(Message):
+    """An arm's base (its D-H frame 0) in the world frame."""
+
+    position_m: tuple[float, ...] = wire("position", "its origin, world frame (m)")
+    wxyz: tuple[float, ...] = wire(doc="its orientation: unit quaternion, scalar first")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GrappleInfo(Message):
+    """An arm's grapple end-effector and the client's fixture it captures (``P/sim/info`` ``arms[].grapple``)."""
+
+    length_m: float = wire(doc="the probe, flange to tip along -x_n (m): the arm's tool_length")
+    fixture_position_m: tuple[float, ...] = wire(
+        "fixture_position", "the fixture's capture frame at rest, world frame (m)"
+    )
+    fixture_wxyz: tuple[float, ...] = wire(doc="its orientation at rest: unit quaternion, scalar first")
+    envelope_m: float = wire(doc="a capture needs the probe tip's origin this near the fixture's (m)")
+    envelope_deg: float = wire(doc="and their frames within this angle (deg)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ArmInfo(Message):
+    """One arm on the servicer (``P/sim/info`` ``arms``): the registry's entry (``era_common.arms``)."""
+
+    name: Name = wire(doc="the arm's name: the authority request's arm")
+    joints: Annotated[tuple[JointInfo, ...], Bounds(length=N_JOINTS)] = wire(doc="its joints, D-H order")
+    base: ArmBase = wire(doc="its base (D-H frame 0) in the world: the kinematics' world_T_base")
+    cameras: tuple[Name, ...] = wire(doc="the cameras it carries (cameras[].name)")
+    tools: tuple[Name, ...] = wire(doc="the tools it can take (tools[].name)")
+    end_effector: Name = wire(doc="tool (a tool interface) or grapple (a fixed grapple probe)")
+    keys: dict[str, Any] = wire(
+        doc="its keys, full (prefix included): joint_states, joints, stop (and grapple, with a grapple)"
+    )
+    grapple: GrappleInfo | None = wire(doc="its grapple and the client's fixture (grapple only)", required=False)
+
+
+@dataclass(frozen=True, kw_only=True)
 class SimInfo(Message):
     """``P/sim/info``: what the sim server runs (a get's reply).
 
@@ -227,6 +278,11 @@ class SimInfo(Message):
         "absent from servers before the client moved",
         required=False,
     )
+    arms: tuple[ArmInfo, ...] | None = wire(
+        doc="the arms on the servicer, the first (era, today's keys) first; absent from servers before the "
+        "second arm",
+        required=False,
+    )
 
 
 AUTHORITY_ACTIONS = typing.get_args(typing.get_type_hints(AuthorityRequest)["action"])
@@ -244,7 +300,9 @@ def parse_authority_request(payload: bytes) -> AuthorityRequest:
     if "force" in obj and type(obj["force"]) is not bool:  # null too: a request says true or false, or nothing
         raise Rejected("'force' must be true or false")
     check(AuthorityRequest, obj, UPLINK)
-    return AuthorityRequest(action=action, operator=obj["operator"], force=obj.get("force") or False)
+    return AuthorityRequest(
+        action=action, operator=obj["operator"], force=obj.get("force") or False, arm=obj.get("arm") or "era"
+    )
 
 
 def parse_link_update(payload: bytes) -> dict[str, float]:

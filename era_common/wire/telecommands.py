@@ -354,6 +354,23 @@ class StopCommand(TelecommandMessage):
 
 
 @dataclass(frozen=True, kw_only=True)
+class GrappleCommand(TelecommandMessage):
+    """``P/arm/holder/tc/grapple``: the holder's grapple (``era_common.arms``). ``capture``: weld the probe to the
+    client's fixture where it stands, and hold on the brakes, if the probe's tip is inside the capture envelope
+    of the fixture; ``release``: let go (refused while the first arm cuts or folds)."""
+
+    key: ClassVar[str] = "grapple"
+
+    grapple_action: Literal["capture", "release"] = wire(
+        "action", "capture: grapple the fixture (inside the envelope); release: let go"
+    )
+
+    @classmethod
+    def parse(cls, obj: dict, header: dict, limits: JointLimits) -> GrappleCommand:
+        return cls(**header, grapple_action=obj["action"])
+
+
+@dataclass(frozen=True, kw_only=True)
 class HeartbeatCommand(TelecommandMessage):
     """``P/tc/heartbeat``: the authority holder's ground is there (``TeleopClient`` sends one a second
     while it holds authority). A running procedure holds when the holder's stop for ``--lost-ground``
@@ -423,6 +440,7 @@ TELECOMMANDS = TelecommandRegistry(
         HeartbeatCommand,
         ToolChangeCommand,
         FoldCommand,
+        GrappleCommand,
     ]
 )
 CUT_ACTIONS = TELECOMMANDS.actions("cut")
