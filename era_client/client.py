@@ -1,9 +1,10 @@
 """``TeleopClient``: the scripted ground client that tests, examples, users' scripts and the console share.
 
-It speaks only the wire contract (docs/protocol.md): it subscribes to ``P/tm/**``, queries
-``P/sim/**`` and puts telecommands on ``P/tc/**``. It keeps the latest sample of every kind of
-telemetry with the wall time it arrived, tracks the commands it sent until the sim answers
-them, and is thread safe: Zenoh callbacks write under a lock, readers get copies.
+It speaks only the wire contract (docs/protocol.md): it subscribes to ``P/tm/**`` (and the other arms'
+``P/arm/<arm>/tm/joint_states``), queries ``P/sim/**`` and puts telecommands on ``P/tc/**`` (another arm's on
+``P/arm/<arm>/tc/**``: ``arm=`` on ``move_joints``, ``stop``, the authority requests; ``grapple``). It keeps
+the latest sample of every kind of telemetry with the wall time it arrived, tracks the commands it sent
+until the sim answers them, and is thread safe: Zenoh callbacks write under a lock, readers get copies.
 
 Every telemetry sample is checked first (``era_common.wire.telemetry``, the checks next to the
 messages): a malformed one (not a JSON object, a wrong type or length, NaN, a huge list,
@@ -49,6 +50,7 @@ from typing import Literal, TypeVar
 import numpy as np
 import zenoh
 
+from era_common.arms import FIRST_ARM, HOLDER_ARM, arm_keys
 from era_common.link_settings import LinkSettings
 from era_common.wire import (
     AuthorityReply,
@@ -61,6 +63,7 @@ from era_common.wire import (
     CutStartCommand,
     Event,
     FoldCommand,
+    GrappleCommand,
     HeartbeatCommand,
     JointsCommand,
     Keys,
@@ -216,6 +219,10 @@ class TeleopClient:
         self._seq = random.randrange(1 << 30)
         self._link_cache: dict | None = None
         self._subscriber = self._session.declare_subscriber(self.keys.telemetry, self._on_sample)
+        #: The other arms' joint states (``P/arm/<arm>/tm/joint_states``), kept as kind ``arm/<arm>/joint_states``.
+        self._arm_subscriber = self._session.declare_subscriber(
+            f"{self.keys.prefix}/arm/*/tm/joint_states", self._on_arm_sample
+        )
         self._closed = False
         self._heartbeat: threading.Thread | None = None  # while this client holds command authority
         self._heartbeat_stop = threading.Event()
@@ -236,6 +243,7 @@ class TeleopClient:
         self._closed = True
         self._stop_heartbeat()
         self._subscriber.undeclare()
+        self._arm_subscriber.undeclare()
         if self._own_session:
             self._session.close()
 
@@ -253,6 +261,29 @@ class TeleopClient:
         except Exception:
             if self._log_due("take_sample") is not None:
                 log.exception("telemetry sample on %s not handled", telemetry.shown_key(str(sample.key_expr)))
+
+    def _on_arm_sample(self, sample: zenoh.Sample) -> None:
+        """Another arm's joint states (Zenoh's callback thread): checked as the first arm's, kept under
+        ``arm/<arm>/joint_states`` (``state(arm=...)``)."""
+        key = str(sample.key_expr)
+        try:
+            arm = key[len(self.keys.prefix) + len("/arm/") :].split("/", 1)[0]
+            kind = f"arm/{arm}/joint_states"
+            try:
+                if len(sample.payload) > telemetry.JSON_KINDS["joint_states"].max_bytes:
+                    raise telemetry.BadSample(f"payload of {len(sample.payload)} bytes exceeds the limit")
+                body = telemetry.parse_json_sample("joint_states", sample.payload.to_bytes())
+            except telemetry.BadSample as exc:
+                self._count_bad(key, str(exc), time.time())
+                return
+            with self._cond:
+                self._latest[kind] = (body, time.time())
+                self._rates.setdefault(kind, _Rate()).add(time.time())
+                self._cond.notify_all()
+            self._notify(kind, body)
+        except Exception:
+            if self._log_due("take_arm_sample") is not None:
+                log.exception("telemetry sample on %s not handled", telemetry.shown_key(key))
 
     def _take_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -372,9 +403,9 @@ class TeleopClient:
             item = self._latest.get(kind)
             return None if item is None else item[0]
 
-    def state(self) -> dict | None:
-        """The latest ``P/tm/joint_states`` body."""
-        return self.latest("joint_states")
+    def state(self, arm: str = FIRST_ARM) -> dict | None:
+        """The latest ``P/tm/joint_states`` body (another arm's: ``P/arm/<arm>/tm/joint_states``, same shape)."""
+        return self.latest("joint_states" if arm == FIRST_ARM else f"arm/{arm}/joint_states")
 
     def task(self) -> dict | None:
         return self.latest("task")
@@ -531,29 +562,42 @@ class TeleopClient:
         """Who holds command authority, as a checked ``AuthorityState`` (``authority()`` as a dict)."""
         return self._checked_query(AuthorityState, self.keys.sim_authority, timeout)[1]
 
-    def claim_authority(self, force: bool = False, timeout: float = 5.0) -> dict:
-        """Claim command authority for ``self.operator`` (``force``: take it from its holder).
+    def claim_authority(self, force: bool = False, timeout: float = 5.0, arm: str = FIRST_ARM) -> dict:
+        """Claim command authority over ``arm`` for ``self.operator`` (``force``: take it from its holder).
 
-        Returns the reply ``{"holder", "since", "granted", "message"}``.
+        Returns the reply ``{"holder", "since", "granted", "message", "arms"}`` (``holder``: the first arm's;
+        ``arms``: every arm's).
         """
-        return self._authority_request("claim", force, timeout)[0]
+        return self._authority_request("claim", force, timeout, arm)[0]
 
-    def release_authority(self, timeout: float = 5.0) -> dict:
-        """Release command authority (``self.operator``'s); returns the reply as ``claim_authority``."""
-        return self._authority_request("release", False, timeout)[0]
+    def release_authority(self, timeout: float = 5.0, arm: str = FIRST_ARM) -> dict:
+        """Release command authority over ``arm`` (``self.operator``'s); returns the reply as ``claim_authority``."""
+        return self._authority_request("release", False, timeout, arm)[0]
 
     def request_authority(
-        self, action: Literal["claim", "release"], force: bool = False, timeout: float = 5.0
+        self, action: Literal["claim", "release"], force: bool = False, timeout: float = 5.0, arm: str = FIRST_ARM
     ) -> AuthorityReply:
-        """Claim (``force``: from its holder) or release command authority for ``self.operator``; the
-        reply as a checked ``AuthorityReply`` (``granted``, ``message``, the holder after it)."""
-        return self._authority_request(action, force, timeout)[1]
+        """Claim (``force``: from its holder) or release command authority over ``arm`` for ``self.operator``;
+        the reply as a checked ``AuthorityReply`` (``granted``, ``message``, the holder after it)."""
+        return self._authority_request(action, force, timeout, arm)[1]
+
+    def arm_holder(self, arm: str, timeout: float = 5.0) -> str | None:
+        """Who holds command authority over ``arm`` (None: nobody, or a server without per-arm authority)."""
+        state = self.authority_state(timeout)
+        return next((a.holder for a in state.arms or () if a.arm == arm), None)
 
     def _authority_request(
-        self, action: Literal["claim", "release"], force: bool, timeout: float
+        self, action: Literal["claim", "release"], force: bool, timeout: float, arm: str = FIRST_ARM
     ) -> tuple[dict, AuthorityReply]:
-        request = AuthorityRequest(action=action, operator=self.operator, force=force if action == "claim" else None)
+        request = AuthorityRequest(
+            action=action,
+            operator=self.operator,
+            force=force if action == "claim" else None,
+            arm=None if arm == FIRST_ARM else arm,  # the first arm's request as before there were two
+        )
         body, reply = self._checked_query(AuthorityReply, self.keys.sim_authority, timeout, request.to_json())
+        if arm != FIRST_ARM:
+            return body, reply  # the heartbeat is the first arm's (its procedure's ground)
         if reply.holder == self.operator:
             self._start_heartbeat()
         else:
@@ -632,14 +676,15 @@ class TeleopClient:
         self._replay_control({"action": "seek", "position_s": float(position_s)})
 
     # -- telecommands ------------------------------------------------------------------------
-    def _send(self, command: type[TelecommandMessage], **fields) -> int:
-        """Send one telecommand of class ``command`` (its own fields given; seq, stamp and operator added)."""
+    def _send(self, command: type[TelecommandMessage], arm: str = FIRST_ARM, **fields) -> int:
+        """Send one telecommand of class ``command`` to ``arm`` (its own fields given; seq, stamp and operator
+        added): on ``P/tc/<name>`` for the first arm, ``P/arm/<arm>/tc/<name>`` for another."""
         with self._cond:
             self._seq += 1
             seq = self._seq
             link = self._link_cache
         stamp = time.time()
-        key = self.keys.tc(command)
+        key = (self.keys if arm == FIRST_ARM else arm_keys(arm, self.keys.prefix)).tc(command)
         payload = command(seq=seq, stamp=stamp, operator=self.operator, **fields).to_json()
         sent = SentCommand(key, seq, stamp, payload)
         if link is not None:
@@ -657,9 +702,9 @@ class TeleopClient:
         """Put raw bytes on ``P/tc/<name>`` (for tests of the server's validation)."""
         self._session.put(f"{self.keys.prefix}/tc/{name}", payload)
 
-    def move_joints(self, q_rad: Iterable[float]) -> int:
-        """Send new joint targets (rad); return the command's ``seq``."""
-        return self._send(JointsCommand, position_rad=np.array([float(v) for v in q_rad]))
+    def move_joints(self, q_rad: Iterable[float], arm: str = FIRST_ARM) -> int:
+        """Send new joint targets (rad) to ``arm``; return the command's ``seq``."""
+        return self._send(JointsCommand, arm, position_rad=np.array([float(v) for v in q_rad]))
 
     def move_tool(
         self,
@@ -684,9 +729,15 @@ class TeleopClient:
             joints_rad=None if joints is None else np.array([float(v) for v in joints]),
         )
 
-    def stop(self) -> int:
-        """Hold the current position and cancel any task; return the ``seq``."""
-        return self._send(StopCommand)
+    def stop(self, arm: str = FIRST_ARM) -> int:
+        """Hold the current position and cancel any task; return the ``seq``. ``P/tc/stop`` (the first arm's,
+        the default) stops every arm; ``arm="holder"`` stops the holder alone."""
+        return self._send(StopCommand, arm)
+
+    def grapple(self, action: Literal["capture", "release"], arm: str = HOLDER_ARM) -> int:
+        """The holder's grapple (``P/arm/holder/tc/grapple``): ``capture`` the client's fixture (the probe inside
+        the envelope, at rest: it then holds on its brakes) or ``release`` it; return the ``seq``."""
+        return self._send(GrappleCommand, arm, grapple_action=action)
 
     def start_cut(self, start_m: Iterable[float], end_m: Iterable[float], speed_mps: float = 0.1) -> int:
         """Start the onboard autonomous cut along start -> end (world frame, m); return the ``seq``."""

@@ -18,8 +18,15 @@ import numpy as np
 
 from era_common.arms import ARM_NAMES, FIRST_ARM
 from era_common.wire import GrappleCommand, JointsCommand, Keys, Rejected, StopCommand, parse_telecommand
-from era_common.wire.telecommands import MAX_TELECOMMAND_BYTES, Telecommand, TelecommandRegistry
-from era_common.wire.validate import shown
+from era_common.wire.common import Seq
+from era_common.wire.telecommands import (
+    MAX_TELECOMMAND_BYTES,
+    UPLINK,
+    Telecommand,
+    TelecommandRegistry,
+    decode_json_object,
+)
+from era_common.wire.validate import check_value, shown
 from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
 from sim_server.authority import ArmAuthorities
@@ -31,6 +38,18 @@ log = logging.getLogger("era.sim")
 
 #: The telecommands an arm with a grapple takes, by key name.
 HOLDER_COMMANDS = (JointsCommand, StopCommand, GrappleCommand)
+
+
+def seq_of(payload: bytes | None) -> int | None:
+    """The ``seq`` of a payload rejected before its parse (an unknown arm, a telecommand the arm does not take),
+    when it has a valid one: its answer then refers to it, as a first arm's command's would."""
+    if payload is None:
+        return None
+    try:
+        obj = decode_json_object(payload)
+        return check_value(Seq | None, obj.get("seq"), "seq", UPLINK)
+    except Rejected:
+        return None
 
 
 class ArmCommands:
@@ -86,7 +105,7 @@ class ArmCommands:
             self._authorities.of(arm).check(cmd)
             message = self.execute(cmd)
         except Rejected as exc:
-            seq = exc.seq if exc.seq is not None or cmd is None else cmd.seq
+            seq = exc.seq if exc.seq is not None else (cmd.seq if cmd is not None else seq_of(item.payload))
             self._answers.rejected(f"{label} rejected: {exc}", key, seq, cmd)
             return
         except Exception as exc:  # a bug of ours, not the sender's: reject, keep the loop running

@@ -15,6 +15,7 @@ from era_common.model import SceneModel
 from era_common.wire import Keys
 from sim_server.arm import ArmSimulation
 from sim_server.holder import GrappleRefused
+from sim_server.safety import SafetyMonitor
 
 pytestmark = [pytest.mark.unit]
 
@@ -186,3 +187,22 @@ def test_a_capture_outside_the_envelope_is_refused_with_the_distance_and_nothing
     far = ArmSimulation(scene)  # at home, metres away
     with pytest.raises(GrappleRefused, match=r"the probe is \d{4}\.\d mm and"):
         far.holder.capture()
+
+
+# -- safety -----------------------------------------------------------------------------------------
+
+
+def test_an_arm_to_arm_contact_is_a_safety_stop_of_both_arms(scene):
+    sim = ArmSimulation(scene)
+    safety = SafetyMonitor(scene, sim)
+    goal = np.array([np.pi / 4, -1.4, 0.0, 0.0, 0.0, 0.0])  # the first arm laid over the holder's shoulder
+    sim.set_goal(goal)
+    message = None
+    for _ in range(int(20.0 / sim.dt_s)):
+        sim.step()
+        message = safety.check()
+        if message is not None:
+            break
+    assert message is not None and "holder/link" in message and message.endswith("arms stopped"), message
+    assert sim.holding and not sim.holder.moving  # both held
+    assert np.max(np.abs(sim.shaper.goal - goal)) > 0.05  # stopped short of the goal
