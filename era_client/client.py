@@ -734,9 +734,10 @@ class TeleopClient:
         the default) stops every arm; ``arm="holder"`` stops the holder alone."""
         return self._send(StopCommand, arm)
 
-    def grapple(self, action: Literal["capture", "release"], arm: str = HOLDER_ARM) -> int:
+    def grapple(self, action: Literal["capture", "approach", "release"], arm: str = HOLDER_ARM) -> int:
         """The holder's grapple (``P/arm/holder/tc/grapple``): ``capture`` the client's fixture (the probe inside
-        the envelope, at rest: it then holds on its brakes) or ``release`` it; return the ``seq``."""
+        the envelope, at rest: it then holds on its brakes), ``approach`` it onboard and capture (the end is a
+        ``grappled`` or ``grapple_failed`` event), or ``release`` it; return the ``seq``."""
         return self._send(GrappleCommand, arm, grapple_action=action)
 
     def start_cut(self, start_m: Iterable[float], end_m: Iterable[float], speed_mps: float = 0.1) -> int:

@@ -9,6 +9,7 @@ ground for Foxglove's panels live under ``P/foxglove/``:
 | ``P/tm/camera/<name>`` | protobuf | ``foxglove.CompressedImage``: the JPEG untouched, frame ``<name>_camera`` |
 | ``P/tm/camera/<name>/attachment`` | json | the frame's Zenoh attachment (``CameraAttachment``), as it came |
 | ``P/tc/<name>`` | json | the telecommand's JSON Schema (``P/tc/cut``: start or abort) |
+| ``P/arm/<arm>/tm/<kind>``, ``P/arm/<arm>/tc/<name>`` | json | another arm's (the holder's), the first arm's schemas |
 | ``P/sim/info`` | json | the ``P/sim/info`` reply, at start and after every reset, authority or link change |
 | ``P/sim/link``, ``P/sim/reset`` | json | a put seen on the key (link: the update; reset: its size) |
 | ``P/foxglove/joint_states`` | protobuf | ``foxglove.JointStates`` |
@@ -31,6 +32,7 @@ from typing import Any
 
 import foxglove.messages as fg
 
+from era_common.arms import arm_keys
 from era_common.schemas import schemas
 from era_common.wire import TELECOMMANDS, Keys
 from era_common.wire.codec import SCHEMA_DIALECT
@@ -161,6 +163,16 @@ class ChannelLayout:
     def telecommand(self, name: str) -> ChannelSpec:
         """``P/tc/<name>`` of a registered telecommand."""
         topic = self.keys.tc(name)
+        return self._spec(topic, lambda: json_channel(topic, telecommand_schema(name)))
+
+    def arm_telemetry(self, arm: str, kind: str) -> ChannelSpec:
+        """``P/arm/<arm>/tm/<kind>`` of another arm (its joint states): the first arm's kind's schema."""
+        topic = arm_keys(arm, self.keys.prefix).tm(kind)
+        return self._spec(topic, lambda: json_channel(topic, wire_schemas()[f"P/tm/{kind}"]))
+
+    def arm_telecommand(self, arm: str, name: str) -> ChannelSpec:
+        """``P/arm/<arm>/tc/<name>`` of another arm: the telecommand's schema."""
+        topic = arm_keys(arm, self.keys.prefix).tc(name)
         return self._spec(topic, lambda: json_channel(topic, telecommand_schema(name)))
 
     def sim_info(self) -> ChannelSpec:

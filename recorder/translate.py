@@ -14,6 +14,7 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from era_common.arms import ARM_NAMES, FIRST_ARM
 from era_common.model import Blanket
 from era_common.tools import TOOL_NAMES
 from era_common.wire import telemetry
@@ -93,7 +94,9 @@ class SampleTranslator:
             elif rest.startswith("tm/") and rest[3:] in telemetry.JSON_KINDS:
                 self._telemetry(rest[3:], payload, received_ns, out)
             elif rest.startswith("tc/") and rest[3:] in TELECOMMANDS.names:
-                self._telecommand(rest[3:], payload, received_ns, out)
+                self._telecommand(self.layout.telecommand(rest[3:]), payload, received_ns, out)
+            elif rest.startswith("arm/"):
+                self._arm(rest[len("arm/") :], payload, received_ns, out)
             elif key in (self.keys.sim_link, self.keys.sim_reset):
                 self._control(key, payload, received_ns, out)
             else:
@@ -142,13 +145,27 @@ class SampleTranslator:
         out.records.append(Record(self.layout.camera_attachment(name), attachment, received_ns, publish_ns, seq))
         out.records.append(Record(self.layout.camera(name), image.encode(), received_ns, publish_ns, seq))
 
-    def _telecommand(self, name: str, payload: bytes, received_ns: int, out: Translation) -> None:
+    def _telecommand(self, spec, payload: bytes, received_ns: int, out: Translation) -> None:
         body = _json_object(payload)
         if body is None:
             raise telemetry.BadSample("telecommand payload is not a JSON object")
         publish_ns = _stamp_ns(body.get("stamp"), received_ns)
-        spec = self.layout.telecommand(name)
         out.records.append(Record(spec, payload, received_ns, publish_ns, _sequence(body.get("seq"))))
+
+    def _arm(self, rest: str, payload: bytes, received_ns: int, out: Translation) -> None:
+        """``P/arm/<arm>/tm/<kind>`` and ``P/arm/<arm>/tc/<name>`` of another arm of the registry: on channels of
+        their own, checked as the first arm's; no Foxglove view of them yet (issue 26, part 5)."""
+        arm, _, tail = rest.partition("/")
+        if arm not in ARM_NAMES or arm == FIRST_ARM:
+            raise telemetry.BadSample("a key outside the contract")
+        if tail.startswith("tm/") and tail[3:] in telemetry.JSON_KINDS:
+            body = telemetry.parse_json_sample(tail[3:], payload)  # BadSample: recorded raw
+            publish_ns, seq = _stamp_ns(body["stamp"], received_ns), _sequence(body["seq"])
+            out.records.append(Record(self.layout.arm_telemetry(arm, tail[3:]), payload, received_ns, publish_ns, seq))
+        elif tail.startswith("tc/") and tail[3:] in TELECOMMANDS.names:
+            self._telecommand(self.layout.arm_telecommand(arm, tail[3:]), payload, received_ns, out)
+        else:
+            raise telemetry.BadSample("a key outside the contract")
 
     def _control(self, key: str, payload: bytes, received_ns: int, out: Translation) -> None:
         out.wants_info = True

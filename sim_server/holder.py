@@ -73,6 +73,12 @@ class HolderArm:
         self.last: GrappleMisalignment | None = None
         #: Counts every grapple change (a capture, a release, a refusal, a reset).
         self.version = 0
+        #: A motion driving the setpoint instead of the shaper (``step(dt) -> (q, qdot)``: the grapple's straight
+        #: approach, ``sim_server.grapple_approach``); None: the shaper.
+        self.motion = None
+        #: Counts every command that takes the setpoint over (a goal, a motion, a brake, a hold, a reset): a task
+        #: that drives the holder sees it was interrupted.
+        self.commands = 0
 
     # -- state -----------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -86,6 +92,8 @@ class HolderArm:
         self.q_target, self.qdot_target = self.home_rad.copy(), np.zeros(len(self.home_rad))
         self.last = None
         self.version += 1
+        self.motion = None
+        self.commands += 1
 
     @property
     def q(self) -> np.ndarray:
@@ -112,7 +120,15 @@ class HolderArm:
 
     @property
     def moving(self) -> bool:
-        return not self.shaper.settled
+        """A motion runs, or the shaper's setpoint is not at rest at its goal."""
+        return self.motion is not None or not self.shaper.settled
+
+    def at_rest(self, tol_rad: float = 1e-4, tol_radps: float = 1e-4) -> bool:
+        """Its setpoint stands (no motion, the shaper at its goal) and the joints have settled on it: within
+        ``tol_rad`` of it and slower than ``tol_radps`` (the seed's soft PID takes a few seconds after a move)."""
+        if self.moving:
+            return False
+        return float(np.max(np.abs(self.q - self.q_target))) < tol_rad and float(np.max(np.abs(self.qdot))) < tol_radps
 
     def world_T_tip(self) -> np.ndarray:
         """The probe tip's frame (D-H frame n of the holder) in the world (4x4), as MuJoCo computed it last."""
@@ -127,17 +143,35 @@ class HolderArm:
         """New joint goal through the setpoint shaper. ``GrappleRefused`` while it holds (its brakes are on)."""
         if self.holding:
             raise GrappleRefused("the holder holds the client on its brakes: release the grapple first")
+        self._end_motion()
+        self.commands += 1
         self.shaper.goal = np.asarray(q_goal, dtype=float).copy()
+
+    def start_motion(self, motion) -> None:
+        """Drive the setpoint by ``motion`` (from where the setpoint is) until it is done, then hold there."""
+        self.commands += 1
+        self.motion = motion
+
+    def _end_motion(self) -> None:
+        """A running motion hands the setpoint back to the shaper where it stands (moving as it moves)."""
+        if self.motion is not None:
+            self.shaper.reset(self.q_target)
+            self.shaper.velocity = self.qdot_target.copy()
+            self.motion = None
 
     def brake(self) -> None:
         """Stop smoothly (``P/tc/stop``): brake the setpoint at the acceleration limits and hold where it stops.
         Holding the client, it stays on its brakes."""
+        self.commands += 1
         if not self.holding:
+            self._end_motion()
             self.shaper.decelerate(self.q_target, self.qdot_target)
 
     def hold(self) -> None:
         """Stop dead (a safety stop): the setpoint freezes where it is now."""
+        self.commands += 1
         if not self.holding:
+            self.motion = None
             self.shaper.hold(self.q_target)
 
     def misalignment(self) -> GrappleMisalignment:
@@ -208,7 +242,12 @@ class HolderArm:
         if self.holding:
             self.data.ctrl[ids.actuator_index] = 0.0
             return
-        if not self.shaper.settled:  # at its goal at rest the setpoint stands: the shaper's step is skipped (~20 µs)
+        if self.motion is not None:
+            self.q_target, self.qdot_target = self.motion.step(dt_s)
+            if self.motion.done:  # held where it ended, by the shaper
+                self.motion = None
+                self.shaper.reset(self.q_target)
+        elif not self.shaper.settled:  # at its goal at rest the setpoint stands: the shaper's step is skipped (~20 µs)
             self.q_target, self.qdot_target = self.shaper.step(dt_s)
         feedforward = self.data.qfrc_bias[ids.dof_index]
         tau = self.pid.compute(self.q, self.qdot, self.q_target, self.qdot_target, dt_s, feedforward)

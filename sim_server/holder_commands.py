@@ -4,8 +4,9 @@ message names the arm (``holder tc/joints accepted: …``) and whose ``ref`` is 
 
 The holder takes ``joints`` (the same ``JointsCommand`` as the first arm's, validated against its own limits),
 ``stop`` (it brakes to a hold; ``P/tc/stop`` stops every arm, ``sim_server.dispatch``) and ``grapple``
-(``capture``: inside the envelope, from rest; ``release``: not while the first arm runs a task, a cut or a
-fold above all, which the held client steadies). Anything else is rejected with the reason and nothing moves:
+(``capture``: inside the envelope, from rest; ``approach``: onboard, to the fixture and capture,
+``sim_server.grapple_approach``; ``release``: not while the first arm runs a task, a cut or a fold above all,
+which the held client steadies). Anything else is rejected with the reason and nothing moves:
 a key that names no arm ("no arm 'x': arms are era, holder"), the first arm's name (its keys are ``P/tc/``),
 a telecommand the arm does not take.
 """
@@ -13,6 +14,7 @@ a telecommand the arm does not take.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 import numpy as np
 
@@ -31,6 +33,13 @@ from sim_server.answers import Answers
 from sim_server.arm import ArmSimulation
 from sim_server.authority import ArmAuthorities
 from sim_server.dispatch import task_kind
+from sim_server.grapple_approach import (
+    APPROACH_SPEED_MPS,
+    PREGRASP_STANDOFF_M,
+    ApproachInfeasible,
+    GrappleApproach,
+    plan_approach,
+)
 from sim_server.holder import GrappleRefused, HolderArm
 from sim_server.task_slot import TaskSlot
 
@@ -61,12 +70,24 @@ class ArmCommands:
         authorities: command authority per arm.
         tasks: the first arm's task slot (a release waits for its task to end).
         answers: where each answer goes.
+        event: ``Downlink.event``: the end of an onboard approach (``grappled``, ``grapple_failed``).
     """
 
-    def __init__(self, keys: Keys, sim: ArmSimulation, authorities: ArmAuthorities, tasks: TaskSlot, answers: Answers):
+    def __init__(
+        self,
+        keys: Keys,
+        sim: ArmSimulation,
+        authorities: ArmAuthorities,
+        tasks: TaskSlot,
+        answers: Answers,
+        event: Callable[..., None] | None = None,
+    ):
         if sim.holder is None:
             raise ValueError("the scene has no second arm")
         self._keys, self._sim, self._authorities, self._tasks, self._answers = keys, sim, authorities, tasks, answers
+        self._event = event
+        #: The onboard approach running or run last (None: none since the start).
+        self.approach: GrappleApproach | None = None
         self._holder: HolderArm = sim.holder
         self._head = f"{keys.prefix}/arm/"
         #: The key expression of the other arms' telecommands (subscribed to; not their telemetry, ``P/arm/*/tm``).
@@ -137,8 +158,35 @@ class ArmCommands:
             raise Rejected(str(exc)) from None
         raise Rejected(f"unhandled telecommand {cmd.label} for the holder")
 
+    def tick(self) -> None:
+        """On the physics thread, every tick: the onboard approach's next look, and its end as an event."""
+        approach = self.approach
+        if approach is None or not approach.running:
+            return
+        approach.tick()
+        if not approach.running and self._event is not None:
+            if approach.failed:
+                self._event("error", "grapple_failed", f"holder grapple approach failed: {approach.result}")
+            else:
+                self._event("info", "grappled", f"holder grapple approach done: {approach.result}")
+
     def _grapple(self, action: str) -> str:
         holder = self._holder
+        if action == "approach":
+            if holder.holding:
+                raise Rejected("the holder holds the fixture already")
+            if self.approach is not None and self.approach.running:
+                raise Rejected(f"an approach of the fixture is running ({self.approach.phase})")
+            try:
+                plan = plan_approach(holder)
+            except ApproachInfeasible as exc:
+                raise Rejected(str(exc)) from None
+            self.approach = GrappleApproach(holder, plan)
+            return (
+                f"approaching the fixture: to the pre-grasp {PREGRASP_STANDOFF_M * 1e3:.0f} mm out at "
+                f"{np.round(plan.q_pregrasp, 3).tolist()} rad, then straight in at {APPROACH_SPEED_MPS * 1e3:g} mm/s, "
+                "then capture"
+            )
         if action == "capture":
             if holder.moving and not holder.holding:
                 raise Rejected("a capture starts from rest and the holder is moving: stop or wait first")

@@ -130,7 +130,7 @@ class SimServer:
         self._arm_commands = (
             None
             if self.sim.holder is None
-            else ArmCommands(self.keys, self.sim, self.authorities, self._tasks, answers)
+            else ArmCommands(self.keys, self.sim, self.authorities, self._tasks, answers, self._downlink.event)
         )
         self._uplink = CommandUplink(
             self.keys, self.link, self.scene, self.authority, self._dispatcher, answers, arms=self._arm_commands
@@ -431,6 +431,8 @@ class SimServer:
         if self.wrist is not None:
             self.wrist.read()
         self._tasks.report()
+        if self._arm_commands is not None:
+            self._arm_commands.tick()
         self._check_safety()
 
     def _form_flaps(self) -> None:

@@ -14,6 +14,7 @@ from era_common.kinematics import JOINT_NAMES, forward_kinematics, frame_transfo
 from era_common.model import SceneModel
 from era_common.wire import Keys
 from sim_server.arm import ArmSimulation
+from sim_server.grapple_approach import GrappleApproach, plan_approach
 from sim_server.holder import GrappleRefused
 from sim_server.safety import SafetyMonitor
 
@@ -206,3 +207,18 @@ def test_an_arm_to_arm_contact_is_a_safety_stop_of_both_arms(scene):
     assert message is not None and "holder/link" in message and message.endswith("arms stopped"), message
     assert sim.holding and not sim.holder.moving  # both held
     assert np.max(np.abs(sim.shaper.goal - goal)) > 0.05  # stopped short of the goal
+
+
+# -- the onboard approach ----------------------------------------------------------------------------
+
+
+def test_an_approach_interrupted_by_a_stop_ends_failed_and_captures_nothing(scene):
+    sim = ArmSimulation(scene)
+    approach = GrappleApproach(sim.holder, plan_approach(sim.holder))
+    for _ in range(500):
+        sim.step()
+        approach.tick()
+    sim.holder.brake()
+    approach.tick()
+    assert not approach.running and approach.failed and "stopped during its pregrasp" in approach.result
+    assert not sim.holder.holding

@@ -188,3 +188,15 @@ def test_a_grapple_outside_the_envelope_is_refused_and_a_release_while_the_first
         released = answer(c, c.grapple("release"))
         assert released["code"] == "accepted" and "released the fixture" in released["message"], released
         assert not server.sim.holder.holding
+
+
+def test_the_onboard_approach_captures_the_fixture_and_says_so(sim):
+    server, ep = sim
+    with client_for(ep) as c:
+        ready(c)
+        started = answer(c, c.grapple("approach"))
+        assert started["code"] == "accepted" and "approaching the fixture" in started["message"], started
+        done = c.wait_for_event(("grappled", "grapple_failed"), timeout=60)
+        assert done["code"] == "grappled", done["message"]
+        assert server.sim.holder.holding
+        assert answer(c, c.grapple("release"))["code"] == "accepted"

@@ -357,12 +357,14 @@ class StopCommand(TelecommandMessage):
 class GrappleCommand(TelecommandMessage):
     """``P/arm/holder/tc/grapple``: the holder's grapple (``era_common.arms``). ``capture``: weld the probe to the
     client's fixture where it stands, and hold on the brakes, if the probe's tip is inside the capture envelope
-    of the fixture; ``release``: let go (refused while the first arm cuts or folds)."""
+    of the fixture; ``approach``: go there by itself (a joint move to a pre-grasp, a straight line in) and
+    capture; ``release``: let go (refused while the first arm runs a task)."""
 
     key: ClassVar[str] = "grapple"
 
-    grapple_action: Literal["capture", "release"] = wire(
-        "action", "capture: grapple the fixture (inside the envelope); release: let go"
+    grapple_action: Literal["capture", "approach", "release"] = wire(
+        "action",
+        "capture: grapple the fixture (inside the envelope); approach: go to it onboard and capture; release: let go",
     )
 
     @classmethod
