@@ -37,90 +37,84 @@ def q_grasp() -> list[float]:
 
 @pytest.fixture(scope="module")
 def two_arms():
-    """A server four times real time (the holder's moves take a few seconds), no cameras, no delay."""
-    with running_server(LinkSettings(0.0, 0.0), cameras=False, speed=4.0) as (server, ep):
-        yield server, ep
+    """A server three times real time (the holder's moves take a few seconds), no cameras, no delay, and a
+    client that has both arms' joint states."""
+    with running_server(LinkSettings(0.0, 0.0), cameras=False, speed=3.0) as (server, ep), client_for(ep) as c:
+        yield server, ep, ready(c)
 
 
 @pytest.fixture
 def sim(two_arms):
-    """The server, reset (both arms home, the grapple released, authority as the test leaves it)."""
-    server, ep = two_arms
-    with client_for(ep) as c:
-        ready(c)
-        for arm in ("era", "holder"):
-            state = c.authority_state()
-            holder = next(a.holder for a in state.arms if a.arm == arm)
-            if holder is not None:
-                server.authorities.of(arm).release(holder)
-        c.reset()
-        c.wait_for(lambda c: c.state(arm="holder")["target"] == list(HOLDER.home_rad), timeout=20)
+    """The server, reset (both arms home, the grapple released, nobody holding authority), and its client."""
+    server, _ep, c = two_arms
+    for name, authority in server.authorities.by_arm.items():
+        if authority.holder is not None:
+            server.authorities.of(name).release(authority.holder)
+    count = c.event_count
+    c.reset()
+    c.wait_for_event("reset", timeout=20, after=count)  # done: the reset empties the link's queues
+    c.wait_for(lambda c: c.state(arm="holder")["target"] == list(HOLDER.home_rad) and not server.sim.holder.holding, 20)
     return two_arms
 
 
 def test_info_lists_both_arms_with_their_full_keys_and_the_holder_telemetry_comes_on_its_own(sim):
-    _server, ep = sim
-    with client_for(ep) as c:
-        info: SimInfo = c.sim_info()
-        era, holder = info.arms
-        assert (era.name, holder.name) == ("era", "holder")
-        assert era.keys == {"joint_states": "era/tm/joint_states", "joints": "era/tc/joints", "stop": "era/tc/stop"}
-        assert holder.keys == {
-            "joint_states": "era/arm/holder/tm/joint_states",
-            "joints": "era/arm/holder/tc/joints",
-            "stop": "era/arm/holder/tc/stop",
-            "grapple": "era/arm/holder/tc/grapple",
-        }
-        assert era.base.position_m == (0.0, 0.0, 0.0) and holder.base.position_m == HOLDER.base_position_m
-        assert holder.cameras == () and holder.tools == () and holder.end_effector == "grapple"
-        assert holder.grapple.envelope_m == GRAPPLE.envelope_m
-        assert [j.name for j in era.joints] == [j.name for j in info.joints]  # the first arm as ever
-        c.wait_for(lambda c: c.state(arm="holder") is not None, timeout=10)
-        state, first = c.state(arm="holder"), c.state()
-        assert state["name"] == first["name"] == [f"joint{i}" for i in range(1, 7)]
-        np.testing.assert_allclose(state["position"], HOLDER.home_rad, atol=1e-3)
-        assert c.rate_hz("arm/holder/joint_states") > 0.5 * c.rate_hz("joint_states") > 0
-        assert set(state) == set(first)  # the same message
+    _server, _ep, c = sim
+    info: SimInfo = c.sim_info()
+    era, holder = info.arms
+    assert (era.name, holder.name) == ("era", "holder")
+    assert era.keys == {"joint_states": "era/tm/joint_states", "joints": "era/tc/joints", "stop": "era/tc/stop"}
+    assert holder.keys == {
+        "joint_states": "era/arm/holder/tm/joint_states",
+        "joints": "era/arm/holder/tc/joints",
+        "stop": "era/arm/holder/tc/stop",
+        "grapple": "era/arm/holder/tc/grapple",
+    }
+    assert era.base.position_m == (0.0, 0.0, 0.0) and holder.base.position_m == HOLDER.base_position_m
+    assert holder.cameras == () and holder.tools == () and holder.end_effector == "grapple"
+    assert holder.grapple.envelope_m == GRAPPLE.envelope_m
+    assert [j.name for j in era.joints] == [j.name for j in info.joints]  # the first arm as ever
+    ready(c)
+    state, first = c.state(arm="holder"), c.state()
+    assert state["name"] == first["name"] == [f"joint{i}" for i in range(1, 7)]
+    np.testing.assert_allclose(state["position"], HOLDER.home_rad, atol=1e-3)
+    assert c.rate_hz("arm/holder/joint_states") > 0.5 * c.rate_hz("joint_states") > 0
+    assert set(state) == set(first)  # the same message
 
 
 def test_commands_for_an_unknown_arm_or_that_an_arm_does_not_take_are_rejected_and_nothing_moves(sim):
-    _server, ep = sim
-    with client_for(ep) as c:
-        ready(c)
-        before = c.state()["target"], c.state(arm="holder")["target"]
-        cases = [
-            ("era/arm/x/tc/joints", {"seq": 7001, "position": [0.1, 0, 0, 0, 0, 0]}, "no arm 'x': arms are era, holde"),
-            ("era/arm/era/tc/joints", {"seq": 7002, "position": [0.1, 0, 0, 0, 0, 0]}, "are on era/tc/<name>"),
-            ("era/arm/holder/tc/cut", {"seq": 7003, "action": "abort"}, "arm 'holder' takes no tc/cut; valid:"),
-            ("era/arm/holder/tc/joints", {"seq": 7004, "position": [3, 0, 0, 0, 0, 0]}, "outside the limits"),
-            ("era/arm/holder/tc/grapple", {"seq": 7005, "action": "hug"}, "'action'"),
-            ("era/tc/grapple", {"seq": 7006, "action": "capture"}, "the era arm has no grapple"),
-        ]
-        for key, body, reason in cases:
-            c.session.put(key, dumps(body))
-            event = c.wait_for_event(("accepted", "rejected"), ref_seq=body["seq"], timeout=10)
-            assert event["code"] == "rejected" and reason in event["message"], (key, event["message"])
-            assert event["ref"]["key"] == key
-        c.wait_for(lambda c: c.since_last() is not None and c.since_last() < 0.2, timeout=5)
-        assert (c.state()["target"], c.state(arm="holder")["target"]) == before
+    _server, _ep, c = sim
+    before = c.state()["target"], c.state(arm="holder")["target"]
+    cases = [
+        ("era/arm/x/tc/joints", {"seq": 7001, "position": [0.1, 0, 0, 0, 0, 0]}, "no arm 'x': arms are era, holde"),
+        ("era/arm/era/tc/joints", {"seq": 7002, "position": [0.1, 0, 0, 0, 0, 0]}, "are on era/tc/<name>"),
+        ("era/arm/holder/tc/cut", {"seq": 7003, "action": "abort"}, "arm 'holder' takes no tc/cut; valid:"),
+        ("era/arm/holder/tc/joints", {"seq": 7004, "position": [3, 0, 0, 0, 0, 0]}, "outside the limits"),
+        ("era/arm/holder/tc/grapple", {"seq": 7005, "action": "hug"}, "'action'"),
+        ("era/tc/grapple", {"seq": 7006, "action": "capture"}, "the era arm has no grapple"),
+    ]
+    for key, body, reason in cases:
+        c.session.put(key, dumps(body))
+        event = c.wait_for_event(("accepted", "rejected"), ref_seq=body["seq"], timeout=10)
+        assert event["code"] == "rejected" and reason in event["message"], (key, event["message"])
+        assert event["ref"]["key"] == key
+    c.wait_for(lambda c: c.since_last() is not None and c.since_last() < 0.2, timeout=5)
+    assert (c.state()["target"], c.state(arm="holder")["target"]) == before
 
 
 def test_the_holder_moves_on_its_own_keys_and_its_events_name_it(sim):
-    _server, ep = sim
-    with client_for(ep) as c:
-        ready(c)
-        goal = [0.2, 1.3, 0.2, 0.0, 0.0, 0.0]
-        event = answer(c, c.move_joints(goal, arm="holder"))
-        assert event["code"] == "accepted" and event["message"].startswith("holder tc/joints accepted: moving to")
-        assert event["ref"]["key"] == "era/arm/holder/tc/joints"
-        c.wait_for(lambda c: c.state(arm="holder")["target"] == goal, timeout=5)
-        assert c.state()["target"] == [0.0] * 6  # the first arm stays
-        stopped = answer(c, c.stop(arm="holder"))
-        assert stopped["code"] == "accepted" and "holder tc/stop accepted" in stopped["message"]
+    _server, _ep, c = sim
+    goal = [0.2, 1.3, 0.2, 0.0, 0.0, 0.0]
+    event = answer(c, c.move_joints(goal, arm="holder"))
+    assert event["code"] == "accepted" and event["message"].startswith("holder tc/joints accepted: moving to")
+    assert event["ref"]["key"] == "era/arm/holder/tc/joints"
+    c.wait_for(lambda c: c.state(arm="holder")["target"] == goal, timeout=5)
+    assert c.state()["target"] == [0.0] * 6  # the first arm stays
+    stopped = answer(c, c.stop(arm="holder"))
+    assert stopped["code"] == "accepted" and "holder tc/stop accepted" in stopped["message"]
 
 
 def test_authority_is_per_arm_and_a_stop_from_anyone_stops_both(sim):
-    _server, ep = sim
+    _server, ep, _c = sim
     with client_for(ep) as alice, client_for(ep) as bob, client_for(ep) as carol:
         alice.operator, bob.operator, carol.operator = "alice", "bob", "carol"
         for c in (alice, bob, carol):
@@ -132,6 +126,8 @@ def test_authority_is_per_arm_and_a_stop_from_anyone_stops_both(sim):
         assert {a["arm"]: a["holder"] for a in carol.authority()["arms"]} == {"era": "bob", "holder": "alice"}
         refused = carol.claim_authority(arm="holder")
         assert not refused["granted"] and "held by 'alice'" in refused["message"]
+        unknown = carol.claim_authority(arm="x")
+        assert not unknown["granted"] and unknown["message"] == "no arm 'x': arms are era, holder"
 
         # Each commands their own arm; neither the other's; carol neither.
         assert answer(alice, alice.move_joints([0.1, 1.4, 0.2, 0, 0, 0], arm="holder"))["code"] == "accepted"
@@ -155,48 +151,44 @@ def test_authority_is_per_arm_and_a_stop_from_anyone_stops_both(sim):
 
 
 def test_a_grapple_outside_the_envelope_is_refused_and_a_release_while_the_first_arm_cuts_is_refused(sim):
-    server, ep = sim
-    with client_for(ep) as c:
-        ready(c)
-        refused = answer(c, c.grapple("capture"))
-        assert refused["code"] == "rejected", refused
-        assert "mm and" in refused["message"] and "outside the envelope (10 mm, 3°)" in refused["message"]
-        assert not server.sim.holder.holding
-        c.wait_for(lambda c: max(map(abs, c.state(arm="holder")["velocity"])) < 1e-4, timeout=5)
-        np.testing.assert_allclose(c.state(arm="holder")["position"], HOLDER.home_rad, atol=1e-3)  # nothing moved
+    server, _ep, c = sim
+    refused = answer(c, c.grapple("capture"))
+    assert refused["code"] == "rejected", refused
+    assert "mm and" in refused["message"] and "outside the envelope (10 mm, 3°)" in refused["message"]
+    assert not server.sim.holder.holding
+    c.wait_for(lambda c: max(map(abs, c.state(arm="holder")["velocity"])) < 1e-4, timeout=5)
+    np.testing.assert_allclose(c.state(arm="holder")["position"], HOLDER.home_rad, atol=1e-3)  # nothing moved
 
-        assert answer(c, c.move_joints(q_grasp(), arm="holder"))["code"] == "accepted"
-        c.wait_for(
-            lambda c: np.allclose(c.state(arm="holder")["position"], q_grasp(), atol=2e-4)
-            and max(map(abs, c.state(arm="holder")["velocity"])) < 1e-4,
-            timeout=30,
-        )
-        captured = answer(c, c.grapple("capture"))
-        assert captured["code"] == "accepted" and "holding the client on the brakes" in captured["message"], captured
-        assert server.sim.holder.holding
+    assert answer(c, c.move_joints(q_grasp(), arm="holder"))["code"] == "accepted"
+    c.wait_for(
+        lambda c: np.allclose(c.state(arm="holder")["position"], q_grasp(), atol=2e-4)
+        and max(map(abs, c.state(arm="holder")["velocity"])) < 1e-4,
+        timeout=30,
+    )
+    captured = answer(c, c.grapple("capture"))
+    assert captured["code"] == "accepted" and "holding the client on the brakes" in captured["message"], captured
+    assert server.sim.holder.holding
 
-        blanket = Blanket.from_json(c.info()["blanket"])
-        started = answer(c, c.start_cut(blanket.from_plane([-0.2, 0.0, 0.0]), blanket.from_plane([0.2, 0.0, 0.0])))
-        assert started["code"] == "accepted", started
-        c.wait_for(lambda c: c.task()["state"] not in ("idle", "done"), timeout=10)
-        refused = answer(c, c.grapple("release"))
-        assert refused["code"] == "rejected" and "the era arm runs a cut" in refused["message"], refused
-        assert server.sim.holder.holding
+    blanket = Blanket.from_json(c.info()["blanket"])
+    started = answer(c, c.start_cut(blanket.from_plane([-0.2, 0.0, 0.0]), blanket.from_plane([0.2, 0.0, 0.0])))
+    assert started["code"] == "accepted", started
+    c.wait_for(lambda c: c.task()["state"] not in ("idle", "done"), timeout=10)
+    refused = answer(c, c.grapple("release"))
+    assert refused["code"] == "rejected" and "the era arm runs a cut" in refused["message"], refused
+    assert server.sim.holder.holding
 
-        assert answer(c, c.abort_cut())["code"] == "accepted"
-        c.wait_for(lambda c: c.task()["state"] == "aborted", timeout=60)
-        released = answer(c, c.grapple("release"))
-        assert released["code"] == "accepted" and "released the fixture" in released["message"], released
-        assert not server.sim.holder.holding
+    assert answer(c, c.abort_cut())["code"] == "accepted"
+    c.wait_for(lambda c: c.task()["state"] == "aborted", timeout=60)
+    released = answer(c, c.grapple("release"))
+    assert released["code"] == "accepted" and "released the fixture" in released["message"], released
+    assert not server.sim.holder.holding
 
 
 def test_the_onboard_approach_captures_the_fixture_and_says_so(sim):
-    server, ep = sim
-    with client_for(ep) as c:
-        ready(c)
-        started = answer(c, c.grapple("approach"))
-        assert started["code"] == "accepted" and "approaching the fixture" in started["message"], started
-        done = c.wait_for_event(("grappled", "grapple_failed"), timeout=60)
-        assert done["code"] == "grappled", done["message"]
-        assert server.sim.holder.holding
-        assert answer(c, c.grapple("release"))["code"] == "accepted"
+    server, _ep, c = sim
+    started = answer(c, c.grapple("approach"))
+    assert started["code"] == "accepted" and "approaching the fixture" in started["message"], started
+    done = c.wait_for_event(("grappled", "grapple_failed"), timeout=60)
+    assert done["code"] == "grappled", done["message"]
+    assert server.sim.holder.holding
+    assert answer(c, c.grapple("release"))["code"] == "accepted"
