@@ -9,6 +9,7 @@ ground for Foxglove's panels live under ``P/foxglove/``:
 | ``P/tm/camera/<name>`` | protobuf | ``foxglove.CompressedImage``: the JPEG untouched, frame ``<name>_camera`` |
 | ``P/tm/camera/<name>/attachment`` | json | the frame's Zenoh attachment (``CameraAttachment``), as it came |
 | ``P/tc/<name>`` | json | the telecommand's JSON Schema (``P/tc/cut``: start or abort) |
+| ``P/arm/<arm>/tm/<kind>``, ``…/tc/<name>`` | json | the first arm's schema of it (the keys ``P/sim/info`` lists) |
 | ``P/sim/info`` | json | the ``P/sim/info`` reply, at start and after every reset, authority or link change |
 | ``P/sim/link``, ``P/sim/reset`` | json | a put seen on the key (link: the update; reset: its size) |
 | ``P/foxglove/joint_states`` | protobuf | ``foxglove.JointStates`` |
@@ -162,6 +163,14 @@ class ChannelLayout:
         """``P/tc/<name>`` of a registered telecommand."""
         topic = self.keys.tc(name)
         return self._spec(topic, lambda: json_channel(topic, telecommand_schema(name)))
+
+    def arm_telemetry(self, key: str, kind: str) -> ChannelSpec:
+        """Another arm's telemetry on its full ``key`` (``P/arm/holder/tm/joint_states``): ``P/tm/<kind>``'s schema."""
+        return self._spec(key, lambda: json_channel(key, wire_schemas()[f"P/tm/{kind}"]))
+
+    def arm_telecommand(self, key: str, name: str) -> ChannelSpec:
+        """Another arm's telecommand on its full ``key`` (``P/arm/holder/tc/grapple``): ``P/tc/<name>``'s schema."""
+        return self._spec(key, lambda: json_channel(key, telecommand_schema(name)))
 
     def sim_info(self) -> ChannelSpec:
         return self._spec(self.keys.sim_info, lambda: json_channel(self.keys.sim_info, sim_info_schema()))

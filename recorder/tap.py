@@ -127,25 +127,31 @@ class SessionTap:
         while True:
             item = self._queue.get()
             if item is None:
+                self._write(self.translator.flush)  # the samples held for a P/sim/info that never came: raw
                 return
-            try:
-                if item[0] == "info":
-                    _, payload, received_ns = item
-                    translation = self.translator.sim_info(payload, received_ns)
-                else:
-                    _, key, payload, attachment, encoding, received_ns, size = item
-                    with self._lock:
-                        self._queued_bytes -= size
-                    translation = self.translator.sample(key, payload, attachment, encoding, received_ns)
-                for record in translation.records:
-                    for sink in self.sinks:
-                        sink.write(record)
-                if translation.wants_info:
-                    self._info_wanted.set()
+            if item[0] == "info":
+                _, payload, received_ns = item
+                self._write(lambda: self.translator.sim_info(payload, received_ns))  # noqa: B023
+            else:
+                _, key, payload, attachment, encoding, received_ns, size = item
+                with self._lock:
+                    self._queued_bytes -= size
+                self._write(lambda: self.translator.sample(key, payload, attachment, encoding, received_ns))  # noqa: B023
+
+    def _write(self, translate) -> None:
+        """Write the records of ``translate()`` to every sink; ask for ``P/sim/info`` when they want it."""
+        try:
+            translation = translate()
+            for record in translation.records:
+                for sink in self.sinks:
+                    sink.write(record)
+            if translation.wants_info:
+                self._info_wanted.set()
+            if translation.records:
                 with self._lock:
                     self._written += 1
-            except Exception as exc:  # a bad sample or a failing disk must not end the recording
-                self._note_failure(exc)
+        except Exception as exc:  # a bad sample or a failing disk must not end the recording
+            self._note_failure(exc)
 
     def _note_failure(self, exc: Exception) -> None:
         now = time.monotonic()

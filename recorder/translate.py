@@ -25,6 +25,8 @@ from recorder.views import FoxgloveViews
 
 #: Events after which the sim's info is queried again (and puts on P/sim/link, P/sim/reset).
 INFO_EVENTS = ("reset", "authority")
+#: Samples under ``P/arm/`` held until the first ``P/sim/info`` says whose keys they are (module docstring).
+MAX_HELD_SAMPLES = 2000
 
 
 @dataclass
@@ -76,6 +78,9 @@ class SampleTranslator:
         self.keys = self.layout.keys
         self.views = views or FoxgloveViews()
         self.blanket: Blanket | None = None  # from the latest P/sim/info
+        #: The other arms' keys from the latest ``P/sim/info`` (``arm_channels``): key -> ("tm" | "tc", kind or name).
+        self.arm_keys: dict[str, tuple[str, str]] | None = None
+        self._held: list[tuple] = []
 
     # -- entry points ------------------------------------------------------------------------
     def sample(
@@ -88,7 +93,14 @@ class SampleTranslator:
         try:
             if rest is None:
                 raise telemetry.BadSample(f"not under {head}")
-            if rest.startswith("tm/camera/"):
+            if rest.startswith("arm/") and key not in (self.arm_keys or {}):
+                if self.arm_keys is None and len(self._held) < MAX_HELD_SAMPLES:
+                    self._held.append((key, payload, attachment, encoding, received_ns))
+                    return out
+                raise telemetry.BadSample("not a key of an arm P/sim/info lists")
+            if key in (self.arm_keys or {}):
+                self._arm_sample(key, payload, received_ns, out)
+            elif rest.startswith("tm/camera/"):
                 self._camera(rest[len("tm/camera/") :], payload, attachment, received_ns, out)
             elif rest.startswith("tm/") and rest[3:] in telemetry.JSON_KINDS:
                 self._telemetry(rest[3:], payload, received_ns, out)
@@ -111,10 +123,32 @@ class SampleTranslator:
             return out
         with contextlib.suppress(KeyError, TypeError, ValueError):  # no scene box then; the info is recorded
             self.blanket = Blanket.from_json(info["blanket"])
+        self.arm_keys = arm_channels(info, self.keys.prefix)
         out.records.append(Record(self.layout.sim_info(), payload, received_ns, received_ns))
+        held, self._held = self._held, []
+        for sample in held:
+            out.records.extend(self.sample(*sample).records)
+        return out
+
+    def flush(self) -> Translation:
+        """The samples still held (no ``P/sim/info`` came), recorded raw: at the end of a recording."""
+        held, self._held = self._held, []
+        out = Translation()
+        for key, payload, attachment, encoding, received_ns in held:
+            self._raw(key, "no P/sim/info named its arm", payload, attachment, encoding, received_ns, out)
         return out
 
     # -- kinds -------------------------------------------------------------------------------
+    def _arm_sample(self, key: str, payload: bytes, received_ns: int, out: Translation) -> None:
+        """A sample on another arm's key: its kind's checks and schema, on its own key; no Foxglove view."""
+        direction, name = self.arm_keys[key]
+        if direction == "tc":
+            self._telecommand(name, payload, received_ns, out, self.layout.arm_telecommand(key, name))
+            return
+        body = telemetry.parse_json_sample(name, payload)  # BadSample: recorded raw
+        publish_ns, seq = _stamp_ns(body["stamp"], received_ns), _sequence(body["seq"])
+        out.records.append(Record(self.layout.arm_telemetry(key, name), payload, received_ns, publish_ns, seq))
+
     def _telemetry(self, kind: str, payload: bytes, received_ns: int, out: Translation) -> None:
         body = telemetry.parse_json_sample(kind, payload)  # BadSample: recorded raw
         publish_ns, seq = _stamp_ns(body["stamp"], received_ns), _sequence(body["seq"])
@@ -142,12 +176,12 @@ class SampleTranslator:
         out.records.append(Record(self.layout.camera_attachment(name), attachment, received_ns, publish_ns, seq))
         out.records.append(Record(self.layout.camera(name), image.encode(), received_ns, publish_ns, seq))
 
-    def _telecommand(self, name: str, payload: bytes, received_ns: int, out: Translation) -> None:
+    def _telecommand(self, name: str, payload: bytes, received_ns: int, out: Translation, spec=None) -> None:
         body = _json_object(payload)
         if body is None:
             raise telemetry.BadSample("telecommand payload is not a JSON object")
         publish_ns = _stamp_ns(body.get("stamp"), received_ns)
-        spec = self.layout.telecommand(name)
+        spec = spec or self.layout.telecommand(name)
         out.records.append(Record(spec, payload, received_ns, publish_ns, _sequence(body.get("seq"))))
 
     def _control(self, key: str, payload: bytes, received_ns: int, out: Translation) -> None:
@@ -178,3 +212,22 @@ class SampleTranslator:
             "attachment_base64": None if attachment is None else base64.b64encode(attachment).decode("ascii"),
         }
         out.records.append(Record(self.layout.raw(), dumps(body), received_ns, received_ns))
+
+
+def arm_channels(info: dict, prefix: str) -> dict[str, tuple[str, str]]:
+    """The other arms' keys in a ``P/sim/info`` reply (``arms[].keys``, full keys), each as ``("tm", kind)`` for
+    ``…/tm/<kind>`` of a JSON telemetry kind or ``("tc", name)`` for ``…/tc/<name>`` of a registered telecommand;
+    the first arm's (under ``P/tm/``, ``P/tc/``: recorded as ever) and anything else left out."""
+    found: dict[str, tuple[str, str]] = {}
+    arms = info.get("arms")
+    for arm in arms if isinstance(arms, list) else []:
+        keys = arm.get("keys") if isinstance(arm, dict) else None
+        for key in keys.values() if isinstance(keys, dict) else []:
+            if not isinstance(key, str) or not key.startswith(f"{prefix}/arm/"):
+                continue
+            head, _, name = key.rpartition("/")
+            if head.endswith("/tm") and name in telemetry.JSON_KINDS:
+                found[key] = ("tm", name)
+            elif head.endswith("/tc") and name in TELECOMMANDS.names:
+                found[key] = ("tc", name)
+    return found

@@ -607,3 +607,88 @@ def test_a_tool_change_is_recorded_its_command_and_the_tool_state_with_their_sch
     wrist = child["wrist_ft"].translation
     np.testing.assert_allclose([wrist.x, wrist.y, wrist.z], [length_m, 0, 0], atol=1e-9)
     np.testing.assert_allclose(T[6][:3, 3], state["tool"]["position"], atol=2e-3)  # the sim's gripper tip
+
+
+@pytest.mark.realtime
+def test_the_holders_keys_from_sim_info_are_recorded_with_their_schemas_as_the_first_arms(tmp_path):
+    """Issue 26: the second arm's telemetry and telecommands (``P/sim/info`` ``arms[].keys``) on their own keys,
+    each with its kind's schema: the holder moved to the fixture and grappling it, nothing recorded raw."""
+    from tests.test_two_arms import q_grasp
+
+    path = tmp_path / "holder.mcap"
+    with (
+        running_server(LinkSettings(0.0, 0.0), cameras=False, speed=4.0) as (server, endpoint),
+        client_for(endpoint) as client,
+    ):
+        client.wait_for(lambda c: c.state(arm="holder") is not None, timeout=20)
+        keys = {k: v for arm in client.sim_info().arms if arm.name == "holder" for k, v in arm.keys.items()}
+        sink = McapSink(path, {"program": "test"})
+        with SessionTap(client.session, "era", [sink]):
+            goal = q_grasp()
+            moved = client.move_joints(goal, arm="holder")
+            assert client.wait_for_event(("accepted", "rejected"), ref_seq=moved, timeout=10)["code"] == "accepted"
+            client.wait_for(
+                lambda c: (
+                    np.allclose(c.state(arm="holder")["position"], goal, atol=2e-4)
+                    and max(map(abs, c.state(arm="holder")["velocity"])) < 1e-4
+                ),
+                timeout=40,
+            )
+            grappled = client.grapple("capture")
+            event = client.wait_for_event(("accepted", "rejected"), ref_seq=grappled, timeout=10)
+            assert event["code"] == "accepted", event
+            client.wait_for(lambda c: c.state(arm="holder")["stamp"] > event["stamp"], timeout=10)
+        sink.close()
+        server.sim.holder.release()
+    summary, _metadata, messages = read_all(path)
+    assert "era/recorder/raw" not in messages
+    states = messages[keys["joint_states"]]
+    seqs = [body["seq"] for _s, _m, body in states]
+    assert len(seqs) > 50 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # none lost, none twice
+    assert max(np.abs(np.subtract(states[0][2]["position"], states[-1][2]["position"]))) > 0.5  # it moved
+    np.testing.assert_allclose(states[-1][2]["position"], goal, atol=1e-3)
+    (joints,) = [body for _s, _m, body in messages[keys["joints"]]]
+    (grapple,) = [body for _s, _m, body in messages[keys["grapple"]]]
+    assert (joints["seq"], grapple["seq"], grapple["action"]) == (moved, grappled, "capture")
+    titles = {keys["joint_states"]: "P/tm/joint_states", keys["joints"]: "P/tc/joints", keys["grapple"]: "P/tc/grapple"}
+    for topic, title in titles.items():
+        (channel,) = [c for c in summary.channels.values() if c.topic == topic]
+        schema = json.loads(summary.schemas[channel.schema_id].data)
+        assert schema["title"] == title
+        assert all(schema_errors(body, schema) == [] for _s, _m, body in messages[topic])
+    assert all(message.publish_time == round(body["stamp"] * 1e9) for _s, message, body in states[:5])
+
+
+@pytest.mark.unit
+def test_an_arm_sample_before_the_first_sim_info_is_held_then_recorded_and_raw_if_none_comes():
+    """The translator knows another arm's keys only from ``P/sim/info``: a sample before it waits for it."""
+    from era_common.wire import JointStates, ToolPose, encode
+    from recorder.translate import SampleTranslator, arm_channels
+
+    holder = {"joint_states": "era/arm/holder/tm/joint_states", "grapple": "era/arm/holder/tc/grapple"}
+    info = {"arms": [{"keys": {"joint_states": "era/tm/joint_states"}}, {"keys": holder | {"x": "era/arm/h/tc/x"}}]}
+    assert arm_channels(info, "era") == {
+        "era/arm/holder/tm/joint_states": ("tm", "joint_states"),
+        "era/arm/holder/tc/grapple": ("tc", "grapple"),
+    }
+    state = JointStates(
+        seq=4, stamp=1.8e9, sim_time_s=1.0, joint_names=tuple(f"joint{i}" for i in range(1, 7)),
+        position_rad=(0.0,) * 6, velocity_rad_s=(0.0,) * 6, effort_nm=(0.0,) * 6, target_rad=(0.0,) * 6,
+        tool=ToolPose(world_p_tool_m=(0.0, 0.0, 0.0), world_q_tool_wxyz=(1.0, 0.0, 0.0, 0.0)),
+    )  # fmt: skip
+    payload, key = encode(state), "era/arm/holder/tm/joint_states"
+    for comes in (True, False):
+        translator = SampleTranslator("era")
+        assert translator.sample(key, payload, None, "", 5).records == []  # held
+        if comes:
+            records = translator.sim_info(json.dumps(info).encode(), 7).records
+            assert [r.channel.topic for r in records] == ["era/sim/info", key]
+            assert records[1].log_time_ns == 5 and records[1].sequence == 4
+            assert records[1].channel.schema_name == "P/tm/joint_states"
+        else:
+            (raw,) = translator.flush().records
+            assert raw.channel.topic == "era/recorder/raw" and json.loads(raw.data)["key"] == key
+    assert translator.sample("era/arm/other/tm/joint_states", payload, None, "", 9).records == []  # no info yet
+    translator.sim_info(json.dumps(info).encode(), 10)
+    (raw,) = translator.sample("era/arm/other/tm/joint_states", payload, None, "", 11).records
+    assert "not a key of an arm P/sim/info lists" in json.loads(raw.data)["reason"]
