@@ -34,6 +34,22 @@ in two namespaces do not mix; ``--frame-prefix`` names their frames apart):
   line needs a speed a ``PoseStamped`` cannot carry, and this bridge serves no ROS parameters (it
   writes rmw_zenoh's topics, not its services); lines are for ``TeleopClient.move_tool``.
 
+**The other arms** (the holder, ``era_common.arms``; those the model has), each in a namespace of its own, the
+arm's name under the bridge's (``/holder``), as a node of its own (``holder_<node name>``: the first arm's node
+and its topics stay exactly as they were):
+
+* ``<arm>/joint_states`` (``sensor_msgs/msg/JointState``): ``P/arm/<arm>/tm/joint_states``, its joints named as
+  in the URDF (``holder/joint1`` …), header stamp = the onboard ``stamp``;
+* on the first arm's ``tf``, with each of its joint states: its frames (``ros2_bridge.arm_frames``), in two
+  messages: its six joints (``holder/link1`` …), and its fixed frames: its base ``holder/base_link`` under
+  ``base_link`` at the registry's base pose, the grapple probe ``holder/grapple`` and its tip
+  ``holder/grapple_tip``. Its fixed frames go there, not on ``tf_static``: that topic is one latched message
+  (depth 1), the first arm's, and a second latched publisher would hand a late subscriber two messages where it
+  had one;
+* its links in the one ``robot_description`` (prefixed, ``ros2_bridge.urdf``), so RViz2 shows both arms.
+
+No commands to the other arms from ROS (``TeleopClient.move_joints(arm=)`` and ``grapple`` do it).
+
 Cameras are those the sim announces in ``P/sim/info`` (asked again when a frame of another comes).
 A ``joint_command`` gives ``position`` for all six joints (by ``name``, or in D-H order when
 ``name`` is empty); the latest command of either kind goes up at most ``command_rate_hz`` times a
@@ -44,6 +60,7 @@ holds command authority) comes back on ``era/events`` and in the bridge's log.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
@@ -58,9 +75,10 @@ from era_common.wire import JointStates, Keys, Wrench, dumps
 from era_common.wire.telecommands import operator_id
 from era_common.zenoh_session import DEFAULT_ENDPOINT, ZenohOptions
 from ros2_bridge import ros_messages
+from ros2_bridge.arm_frames import OtherArmFrames, other_arm_frames
 from ros2_bridge.frames import ArmFrames
 from ros2_bridge.node import Ros2Node, Ros2Publisher
-from ros2_bridge.rmw_zenoh import QoS, check_domain_id, check_namespace, check_node_name
+from ros2_bridge.rmw_zenoh import QoS, check_domain_id, check_namespace, check_node_name, qualified_topic
 from ros2_bridge.urdf import robot_description
 
 log = logging.getLogger("era.ros2")
@@ -151,6 +169,11 @@ class Ros2Bridge:
         self._own_session = session is None
         self._session = session if session is not None else open_session(config.zenoh)
         self.frames = frames or ArmFrames(prefix=config.frame_prefix)
+        #: The other arms' frames, by arm name (``ros2_bridge.arm_frames``).
+        self.other_frames: dict[str, OtherArmFrames] = {
+            f.arm.name: f for f in other_arm_frames(self.frames.scene, self.frames.base, config.frame_prefix)
+        }
+        self._arms: dict[str, OtherArm] = {}
         self._lock = threading.Lock()
         self._cameras: dict[str, tuple[Ros2Publisher, Ros2Publisher, dict]] = {}
         self._camera_seq: dict[str, int] = {}
@@ -183,7 +206,7 @@ class Ros2Bridge:
                 ros_messages.tf_message(self.frames.static_transforms(), time.time())
             )
         if "robot_description" in topics:
-            urdf = robot_description(self.frames)
+            urdf = robot_description(self.frames, list(self.other_frames.values()))
             node.publisher("robot_description", ros_messages.STRING, LATCHED).publish(ros_messages.string(urdf))
         self._wrench = node.publisher("wrench", ros_messages.WRENCH_STAMPED) if "wrench" in topics else None
         self._task = node.publisher("era/task", ros_messages.STRING) if "task" in topics else None
@@ -196,11 +219,19 @@ class Ros2Bridge:
             node.subscription("joint_command", ros_messages.JOINT_STATE, self._on_joint_command)
         if "tool_pose_command" in topics:
             node.subscription("tool_pose_command", ros_messages.POSE_STAMPED, self._on_tool_pose_command)
+        if {"joint_states", "tf"} & set(topics):
+            for name, frames in self.other_frames.items():
+                self._arms[name] = OtherArm(node, frames, topics, node.resolve("tf"))
+
+    @property
+    def nodes(self) -> list[Ros2Node]:
+        """Its ROS 2 nodes: the first arm's, then one per other arm."""
+        return [self.node, *(arm.node for arm in self._arms.values())]
 
     @property
     def topic_names(self) -> list[str]:
-        """The fully qualified names of the topics it publishes and takes now (cameras once known)."""
-        return [entity.topic for entity in self.node.entities]
+        """The fully qualified names of the topics it publishes and takes now (cameras once known), every node's."""
+        return list(dict.fromkeys(entity.topic for node in self.nodes for entity in node.entities))
 
     def poll(self) -> None:
         """Periodic work for the main loop: ask ``P/sim/info`` for the cameras until it answers."""
@@ -225,7 +256,11 @@ class Ros2Bridge:
 
     # -- telemetry -> ROS ----------------------------------------------------------------------
     def _on_telemetry(self, kind: str, body: dict) -> None:
-        if kind == "joint_states":
+        if kind.startswith("arm/") and kind.endswith("/joint_states"):
+            arm = self._arms.get(kind.split("/")[1])
+            if arm is not None:
+                arm.publish(JointStates.from_json(body))
+        elif kind == "joint_states":
             self._publish_joint_states(JointStates.from_json(body))
         elif kind.startswith("camera/"):
             self._publish_camera(kind[len("camera/") :])
@@ -348,6 +383,8 @@ class Ros2Bridge:
         if self._pacer is not None:
             self._pacer.join(timeout=2)
         self.client.remove_listener(self._on_telemetry)
+        for arm in self._arms.values():
+            arm.node.close()
         self.node.close()
         self.client.close()
         self._close_session()
@@ -361,6 +398,31 @@ class Ros2Bridge:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class OtherArm:
+    """The ROS side of an arm other than the first: a node of its own in the namespace ``<ns>/<arm>`` named
+    ``<arm>_<first node's name>``, its ``joint_states`` there and its frames on the first arm's ``tf``
+    (``tf_topic``: fully qualified). Publishes what ``topics`` (``BridgeConfig.topics``) chooses."""
+
+    def __init__(self, first: Ros2Node, frames: OtherArmFrames, topics, tf_topic: str):
+        self.frames = frames
+        name = frames.arm.name
+        self.node = first.sibling(f"{name}_{first.info.name}", qualified_topic(first.info.namespace, name))
+        self._joint_states = None
+        if "joint_states" in topics:
+            self._joint_states = self.node.publisher("joint_states", ros_messages.JOINT_STATE)
+        self._tf = self.node.publisher(tf_topic, ros_messages.TF_MESSAGE, TF_QOS) if "tf" in topics else None
+
+    def publish(self, state: JointStates) -> None:
+        """One ``P/arm/<arm>/tm/joint_states`` sample: its joint states (URDF joint names) and its frames."""
+        if self._joint_states is not None:
+            named = dataclasses.replace(state, joint_names=self.frames.joint_names)
+            self._joint_states.publish(ros_messages.joint_state(named))
+        if self._tf is not None:  # two messages: its six joints, and its fixed frames (a subscriber may tell them
+            # from the first arm's by their frames, not by their number: the first arm's has 6, or 9 with the tools)
+            self._tf.publish(ros_messages.tf_message(self.frames.joint_transforms(state.position_rad), state.stamp))
+            self._tf.publish(ros_messages.tf_message(self.frames.fixed_transforms(), state.stamp))
 
 
 def _fmt(values) -> str:

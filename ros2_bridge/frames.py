@@ -213,12 +213,18 @@ class ArmFrames:
     def joint_transforms(self, q_rad) -> list[tuple[str, str, np.ndarray]]:
         """``(parent, child, parent_T_child)`` of the six joints at angles ``q_rad`` (``/tf``), from the
         D-H forward kinematics: ``base_T_link<i> = base_T_<D-H frame i-1> · Rz(q_i)``."""
-        q = np.asarray(q_rad, dtype=float)
-        dh = frame_transforms(q)
-        base_T_parent = np.eye(4)
-        out = []
-        for i, edge in enumerate(self.joints):
-            base_T_child = dh[i] @ rot_z(q[i])
-            out.append((edge.parent, edge.child, np.linalg.solve(base_T_parent, base_T_child)))
-            base_T_parent = base_T_child
-        return out
+        return dh_joint_transforms(self.joints, q_rad)
+
+
+def dh_joint_transforms(joints, q_rad) -> list[tuple[str, str, np.ndarray]]:
+    """``(parent, child, parent_T_child)`` of an arm's six revolute edges (``joints``, D-H order, the first's
+    parent its base: D-H frame 0) at angles ``q_rad``: ``base_T_link<i> = base_T_<D-H frame i-1> · Rz(q_i)``."""
+    q = np.asarray(q_rad, dtype=float)
+    dh = frame_transforms(q)
+    base_T_parent = np.eye(4)
+    out = []
+    for i, edge in enumerate(joints):
+        base_T_child = dh[i] @ rot_z(q[i])
+        out.append((edge.parent, edge.child, np.linalg.solve(base_T_parent, base_T_child)))
+        base_T_parent = base_T_child
+    return out

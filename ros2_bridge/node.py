@@ -20,7 +20,7 @@ import itertools
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import zenoh
@@ -55,6 +55,9 @@ class Ros2Node:
     Args:
         type_hashes: the type hash of each ROS type it may use (default: Jazzy's,
             ``ros_messages.JAZZY_TYPE_HASHES``).
+        ids: where its node id and its entities' ids are drawn from (default: its own count from 0). Nodes on
+            one session share one count (``sibling``), as rmw_zenoh's nodes in one context do: ids are unique
+            per session in the liveliness tokens and the publishers' cache keys.
     """
 
     def __init__(
@@ -64,9 +67,10 @@ class Ros2Node:
         namespace: str = "/",
         domain_id: int = 0,
         type_hashes: dict[str, str] | None = None,
+        ids: Iterator[int] | None = None,
     ):
         self._session = session
-        self._ids = itertools.count()
+        self._ids = ids if ids is not None else itertools.count()
         self._type_hashes = type_hashes or ros_messages.JAZZY_TYPE_HASHES
         self.info = NodeInfo(
             domain_id=check_domain_id(domain_id),
@@ -82,6 +86,10 @@ class Ros2Node:
     @property
     def session(self) -> zenoh.Session:
         return self._session
+
+    def sibling(self, name: str, namespace: str) -> Ros2Node:
+        """Another node on the same session and in the same domain, its ids drawn from this one's count."""
+        return Ros2Node(self._session, name, namespace, self.info.domain_id, self._type_hashes, self._ids)
 
     @property
     def fully_qualified_name(self) -> str:

@@ -10,6 +10,12 @@ the MJCF body's mass and inertia, and is drawn with the body's collision primiti
 cylinder and two spheres, boxes, the blade's cylinder) and camera housings, in the colours of its
 visual meshes: no mesh files, so the model shows in RViz2 on any machine. Lengths in m, angles in
 rad, masses in kg, inertia in kg·m² about the centre of mass.
+
+The other arms (``others``: ``ros2_bridge.arm_frames``, the holder) follow in the same robot, their links and
+joints prefixed (``holder/base_link`` fixed to ``base_link`` at the registry's base pose, ``holder/link1`` …
+``holder/link6`` on ``holder/joint1`` … ``holder/joint6``, the grapple probe ``holder/grapple`` and its tip
+``holder/grapple_tip``), drawn as the first arm's: RViz2 shows both arms from one ``/robot_description``.
+The bridge's description carries every arm of the scene; ``robot_description(frames)`` alone, the first.
 """
 
 from __future__ import annotations
@@ -18,11 +24,13 @@ import argparse
 import math
 import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
 
 from era_common.model import SceneModel
+from ros2_bridge.arm_frames import OtherArmFrames, other_arm_frames
 from ros2_bridge.frames import ArmFrames, pose
 
 ROBOT_NAME = "era_arm"
@@ -65,8 +73,9 @@ def _shapes(m: mujoco.MjModel, geom: int) -> list[tuple[np.ndarray, str, dict]]:
     return []  # meshes (drawn by their primitives instead), planes, ...
 
 
-def robot_description(frames: ArmFrames | None = None) -> str:
-    """The URDF (XML text) of the arm in ``frames`` (default: the packaged model, no frame prefix)."""
+def robot_description(frames: ArmFrames | None = None, others: Sequence[OtherArmFrames] = ()) -> str:
+    """The URDF (XML text) of the arm in ``frames`` (default: the packaged model, no frame prefix) and of the
+    other arms in ``others`` (default: none), hung from its base."""
     frames = frames or ArmFrames()
     m = frames.scene.model
     robot = ET.Element("robot", name=ROBOT_NAME)
@@ -79,7 +88,9 @@ def robot_description(frames: ArmFrames | None = None) -> str:
     materials: dict[str, np.ndarray] = {}
     ET.SubElement(robot, "link", name=frames.base)
     bodies = {frames.prefix + name: b for name, b in (frames.link_bodies | frames.tool_bodies).items()}
-    for edge in frames.edges:
+    for other in others:
+        bodies |= other.bodies
+    for edge in [*frames.edges, *(e for other in others for e in other.edges)]:
         link = ET.SubElement(robot, "link", name=edge.child)
         body = bodies.get(edge.child)
         if body is not None:
@@ -142,10 +153,16 @@ def _look(m: mujoco.MjModel, geom: int) -> tuple[str, np.ndarray]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ros2_bridge.urdf", description="Print the arm's URDF.")
+    parser = argparse.ArgumentParser(
+        prog="python -m ros2_bridge.urdf", description="Print the arms' URDF, as era-ros2's /robot_description."
+    )
     parser.add_argument("--frame-prefix", default="", help="put in front of every frame name (default: none)")
+    parser.add_argument("--first-arm-only", action="store_true", help="the first arm alone, without the others")
     args = parser.parse_args(argv)
-    sys.stdout.write(robot_description(ArmFrames(SceneModel(), prefix=args.frame_prefix)))
+    scene = SceneModel()
+    frames = ArmFrames(scene, prefix=args.frame_prefix)
+    others = [] if args.first_arm_only else other_arm_frames(scene, frames.base, args.frame_prefix)
+    sys.stdout.write(robot_description(frames, others))
     return 0
 
 

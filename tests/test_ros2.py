@@ -431,6 +431,70 @@ def test_a_command_without_rmw_zenohs_attachment_is_dropped_and_logged(ros):
     assert watcher.state()["target"] == before
 
 
+#: The second arm's topics (issue 26): a node of its own in the namespace /holder, its frames on /tf.
+HOLDER_TOPICS = {"/holder/joint_states": "sensor_msgs/msg/JointState"}
+
+
+def test_the_holder_has_its_own_namespace_its_joint_states_and_its_frames_on_tf_and_in_the_urdf(ros):
+    """The holder's joint states on /holder/joint_states (its URDF joint names), its base under base_link at the
+    registry's base pose and its links and grapple tip on /tf as its telemetry says, its links in the URDF."""
+    from era_common.arms import GRAPPLE, HOLDER
+
+    topic, kind = next(iter(HOLDER_TOPICS.items()))
+    found = eventually(
+        lambda: dict(get_topic_names_and_types(domain_id=DOMAIN, router_port=ros["port"], timeout=2.0)).get(topic),
+        30,
+        f"{topic} listed",
+        interval_s=0.1,
+    )
+    assert found == [kind]
+    info = eventually(lambda: _topic_info(topic, ros), 30, f"{topic}'s info", interval_s=0.1)
+    (publisher,) = info.publishers
+    assert (publisher.node_name, publisher.node_namespace) == ("holder_era_ros2_bridge", "/holder")
+    telemetry: dict[float, dict] = {}
+    watcher = ros["watcher"]
+    listener = lambda k, body: telemetry.__setitem__(body["stamp"], body) if k == "arm/holder/joint_states" else None  # noqa: E731
+    watcher.add_listener(listener)
+    received = Received()
+    sub = ROS2Subscriber(topic, kind, received, domain_id=DOMAIN, router_port=ros["port"])
+    tf_sub, tfs = subscribe(ros, "/tf")
+    try:
+        eventually(lambda: len(received.messages) >= 10, 30, "10 holder joint states")
+        eventually(lambda: _holder_tf(tfs, "holder/link1") and _holder_tf(tfs, "holder/base_link"), 10, "its /tf")
+    finally:
+        sub.close()
+        tf_sub.close()
+        watcher.remove_listener(listener)
+
+    def heard(stamp: float) -> dict | None:
+        return next((b for s, b in list(telemetry.items()) if abs(s - stamp) < 1e-6), None)
+
+    matched = [(m, heard(_stamp(m))) for m in received.messages if heard(_stamp(m)) is not None]
+    assert matched, "no /holder/joint_states matched a P/arm/holder/tm/joint_states stamp"
+    for message, body in matched:
+        assert list(message.name) == [f"holder/{n}" for n in JOINT_NAMES]
+        assert message.position.tolist() == body["position"] and message.effort.tolist() == body["effort"]
+    joints = _holder_tf(tfs, "holder/link1")
+    tf, body = next((t, heard(_stamp(t.transforms[0]))) for t in joints if heard(_stamp(t.transforms[0])))
+    fixed = _holder_tf(tfs, "holder/base_link")[0]
+    assert {len(tf.transforms), len(fixed.transforms)} == {6, 3}
+    chain = {t.child_frame_id: (t.header.frame_id, _matrix(t.transform)) for t in [*tf.transforms, *fixed.transforms]}
+    assert chain["holder/base_link"][0] == "base_link"
+    np.testing.assert_allclose(_compose(chain, "holder/base_link"), HOLDER.world_T_base(), atol=1e-9)
+    tip = _compose(chain, "holder/grapple_tip")
+    W = HOLDER.world_T_base()
+    np.testing.assert_allclose(tip, forward_kinematics(body["position"], GRAPPLE.length_m, world_T_base=W), atol=1e-9)
+    np.testing.assert_allclose(tip[:3, 3], body["tool"]["position"], atol=1e-6)  # the sim's probe tip
+    robot = ET.fromstring(latched(ros, "/robot_description").messages[0].data)
+    links = {link.get("name") for link in robot.iter("link")}
+    assert {"base_link", "link6", "holder/base_link", "holder/link6", "holder/grapple_tip"} <= links
+
+
+def _holder_tf(tfs: Received, frame: str) -> list:
+    """The /tf messages received that carry ``frame``."""
+    return [t for t in list(tfs.messages) if any(x.child_frame_id == frame for x in t.transforms)]
+
+
 def test_sigterm_stops_the_bridge_and_its_node_leaves_the_graph(ros):
     tokens = eventually(_bridge_tokens, 10, "the bridge's liveliness tokens", interval_s=0.1)
     subscriptions = {"/joint_command", "/tool_pose_command"}

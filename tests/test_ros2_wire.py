@@ -316,3 +316,57 @@ def test_a_bad_prefix_is_a_one_line_error(capsys):
     assert capsys.readouterr().err.strip() == (
         "era-ros2: --prefix: invalid key prefix 'era/*': use a plain key like 'era' or 'fleet/arm1'"
     )
+
+
+def test_the_holder_is_in_the_urdf_and_on_tf_where_mujoco_has_it(scene):
+    """Issue 26: the second arm's frames (``ros2_bridge.arm_frames``) under the first arm's base at the registry's
+    base pose, in one URDF with unique names, and its links and probe tip where MuJoCo has them."""
+    from era_common.arms import GRAPPLE, HOLDER
+    from ros2_bridge.arm_frames import other_arm_frames
+
+    frames = ArmFrames(scene)
+    (holder,) = other_arm_frames(scene)
+    urdf = robot_description(frames, [holder])
+    root = ET.fromstring(urdf)
+    links = [link.get("name") for link in root.iter("link")]
+    joints = [joint.get("name") for joint in root.iter("joint")]
+    assert len(set(links)) == len(links) == 20 + 9 and len(set(joints)) == len(joints)
+    assert set(links) == set(frames.frame_names) | set(holder.frame_names)
+    assert [j.get("name") for j in root.iter("joint") if j.get("type") == "revolute"] == [
+        *JOINT_NAMES,
+        *(f"holder/{n}" for n in JOINT_NAMES),
+    ]
+    assert holder.joint_names == HOLDER.mjcf_joint_names and holder.grapple_tip == "holder/grapple_tip"
+    chain = _urdf_chain(urdf)
+    ids = scene.arms["holder"]
+    m, data = scene.model, mujoco.MjData(scene.model)
+    rng = np.random.default_rng(26)
+    for q in [np.zeros(6), np.asarray(HOLDER.home_rad), *rng.uniform(ids.joint_lower_rad, ids.joint_upper_rad, (4, 6))]:
+        data.qpos[ids.qpos_index] = q
+        mujoco.mj_kinematics(m, data)
+        tf = {child: (parent, T) for parent, child, T in holder.transforms(q)}
+
+        def from_tf(frame, tf=tf):
+            return np.eye(4) if frame == "base_link" else from_tf(tf[frame][0]) @ tf[frame][1]
+
+        def from_urdf(frame, q=q):
+            if frame == "base_link":
+                return np.eye(4)
+            parent, T, joint = chain[frame]
+            if joint:
+                T = T @ rot_z(q[holder.joint_names.index(joint)])
+            return from_urdf(parent) @ T
+
+        for frame, body in holder.bodies.items():
+            world_T_body = _world_pose(data.xpos[body], data.xmat[body])
+            assert np.allclose(from_tf(frame), world_T_body, atol=1e-9), frame
+            assert np.allclose(from_urdf(frame), world_T_body, atol=1e-9), frame
+        tip = _world_pose(data.site_xpos[ids.grapple.tip_site], data.site_xmat[ids.grapple.tip_site])
+        assert np.allclose(from_tf("holder/grapple_tip"), tip, atol=1e-9)
+        assert np.allclose(from_urdf("holder/grapple_tip"), tip, atol=1e-9)
+        world_T_base = HOLDER.world_T_base()
+        assert np.allclose(forward_kinematics(q, tool_length_m=GRAPPLE.length_m, world_T_base=world_T_base), tip)
+    assert np.allclose(from_tf("holder/base_link"), HOLDER.world_T_base(), atol=1e-12)
+    assert tf["holder/base_link"][0] == "base_link"
+    prefixed = other_arm_frames(scene, "arm2/base_link", "arm2/")[0]
+    assert all(name.startswith("arm2/holder/") for name in prefixed.frame_names)
