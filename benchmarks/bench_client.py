@@ -54,7 +54,22 @@ def rotation_angle_rad(R: np.ndarray) -> float:
 
 
 def run_variant(scene: SceneModel, client_moves: bool, uv_start, uv_end, seam: Seam, speed_mps: float) -> dict:
+    """One docking variant: a fresh ``ArmSimulation`` on ``scene`` cutting the line (``cut_line``)."""
     sim = ArmSimulation(scene, blanket_features=(seam,), client_moves=client_moves)
+    return cut_line(sim, uv_start, uv_end, speed_mps)
+
+
+def peak_rms(values) -> tuple[float, float]:
+    """``(max, RMS)`` of a series (0, 0 when empty)."""
+    a = np.asarray(values, float)
+    return (float(a.max()), float(np.sqrt(np.mean(a**2)))) if a.size else (0.0, 0.0)
+
+
+def cut_line(sim: ArmSimulation, uv_start, uv_end, speed_mps: float, on_tick=None) -> dict:
+    """Cut the line from ``uv_start`` to ``uv_end`` (blanket plane, m) at ``speed_mps`` with ``sim`` as it stands
+    (its first arm at rest, its blanket features set), stepped as fast as it goes; the figures over the cutting
+    phase (module docstring). ``on_tick(sim)``, when given, is called after every step of the cutting phase."""
+    scene = sim.scene
     blanket = sim.blanket_now()
     start, end = blanket.from_plane([*uv_start, 0.0]), blanket.from_plane([*uv_end, 0.0])
     plan = plan_cut(start, end, speed_mps, scene, q_current=sim.q_target, blanket=blanket)
@@ -73,14 +88,11 @@ def run_variant(scene: SceneModel, client_moves: bool, uv_start, uv_end, seam: S
             tip = sim.data.site_xpos[scene.tool_site]
             world_dev_mm.append(across_line_m(tip - plan.start_m, plan.direction, plan.normal) * 1e3)
             force_n.append(float(np.linalg.norm(sim.resistance.force_world_n)))
+            if on_tick is not None:
+                on_tick(sim)
         if task.finished:
             break
     res = task.result()
-
-    def peak_rms(values):
-        a = np.asarray(values, float)
-        return (float(a.max()), float(np.sqrt(np.mean(a**2)))) if a.size else (0.0, 0.0)
-
     return {
         "state": res["state"],
         "completion": res["completion"],
@@ -92,6 +104,17 @@ def run_variant(scene: SceneModel, client_moves: bool, uv_start, uv_end, seam: S
         "force_peak_n": max(force_n, default=0.0),
         "line_m": plan.length_m,
     }
+
+
+#: The line of the runs: along u at v = 0.05 m, across a 30 mm taped seam along v at u = 0 (2.5 times the
+#: blanket's resistance over its width): the force steps up and down as the blade crosses it.
+SEAM = Seam(0.0, -0.3, 0.0, 0.3, 0.03)
+LINE_V_M = 0.05
+
+
+def seam_line(half_length_m: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The line's ends ``(u, v)`` on the blanket plane (m): from ``-half_length_m`` to ``+half_length_m`` along u."""
+    return (-half_length_m, LINE_V_M), (half_length_m, LINE_V_M)
 
 
 def main(argv=None) -> int:
@@ -109,10 +132,8 @@ def main(argv=None) -> int:
 
 def run(args, out: harness.Report) -> None:
     scene = SceneModel()
-    # A line along u at v = 0.05 m, across a 30 mm taped seam along v at u = 0 (2.5 times the blanket's
-    # resistance over its width): the force steps up and down as the blade crosses it.
-    seam = Seam(0.0, -0.3, 0.0, 0.3, 0.03)
-    uv_start, uv_end = (-args.half_length, 0.05), (args.half_length, 0.05)
+    seam = SEAM
+    uv_start, uv_end = seam_line(args.half_length)
     variants = [("fixed", scene, False), ("latched", scene, True)]
     if args.soft:
         variants.append(("soft (k/10)", softened(scene, 0.1), True))

@@ -112,8 +112,10 @@ def measure_server(
     shared_memory: bool | None = None,
     warmup_s: float = 2.0,
     window_s: float = 8.0,
+    scene: SceneModel | None = None,
 ) -> dict:
-    """Start a server and a client, let it run ``warmup_s``, measure over ``window_s``; return numbers."""
+    """Start a server (on ``scene``, default the packaged one) and a client, let it run ``warmup_s``, measure over
+    ``window_s``; return numbers."""
     endpoint = free_endpoint()
     config = ServerConfig(
         link=LinkSettings(0.0, down_delay_s),
@@ -127,7 +129,7 @@ def measure_server(
     warnings = _CountWarnings()
     sim_log = logging.getLogger("era.sim")
     sim_log.addHandler(warnings)
-    server = SimServer(config)
+    server = SimServer(config, scene=scene)
 
     # Hand-over time of each camera frame to the link (wraps the bound callback the rig is given).
     handover: dict[tuple[str, int], float] = {}
