@@ -56,7 +56,13 @@ from harness import med, rotations
 from era_common.arms import ERA, GRAPPLE, HOLDER, world_T_from
 from era_common.assets import SCENE_XML
 from era_common.cut.planning import blade_rotation
-from era_common.kinematics import CUTTER_LENGTH_M, UnreachableError, inverse_kinematics
+from era_common.kinematics import (
+    CUTTER_LENGTH_M,
+    JOINT_LOWER_RAD,
+    JOINT_UPPER_RAD,
+    UnreachableError,
+    inverse_kinematics,
+)
 from era_common.model import SceneModel
 from sim_server.arm import ArmSimulation
 
@@ -274,14 +280,15 @@ def run_steps(args, out: harness.Report) -> None:
 # -- (4) the reach ----------------------------------------------------------------------------------
 
 
-def reaches(world_T_target: np.ndarray, tool_length_m: float, world_T_base: np.ndarray, seed, restarts: int) -> bool:
+def reach_margin_rad(world_T_target: np.ndarray, tool_length_m: float, world_T_base, seed, restarts: int) -> float:
+    """The smallest joint-limit margin (rad) of the IK solution found for the target; NaN when none is."""
     try:
-        inverse_kinematics(
+        q = inverse_kinematics(
             world_T_target, q0=seed, restarts=restarts, tool_length_m=tool_length_m, world_T_base=world_T_base
         )
     except UnreachableError:
-        return False
-    return True
+        return math.nan
+    return float(np.min(np.minimum(q - JOINT_LOWER_RAD, JOINT_UPPER_RAD - q)))
 
 
 def run_reach(args, out: harness.Report) -> None:
@@ -294,7 +301,7 @@ def run_reach(args, out: harness.Report) -> None:
         "era (blade tip)": (CUTTER_LENGTH_M, ERA.world_T_base(), None),
         "holder (probe tip)": (GRAPPLE.length_m, HOLDER.world_T_base(), GRASP_SEED_RAD),
     }
-    grids = {name: np.zeros((len(vs), len(us)), bool) for name in arms}
+    margins = {name: np.full((len(vs), len(us)), math.nan) for name in arms}
     for name, (length_m, world_T_base, seed) in arms.items():
         for j, v in enumerate(vs):
             for i, u in enumerate(us):
@@ -302,18 +309,28 @@ def run_reach(args, out: harness.Report) -> None:
                 for roll in REACH_ROLLS_DEG:
                     T = np.eye(4)
                     T[:3, :3], T[:3, 3] = blade_rotation(blanket, math.radians(roll)), p
-                    if reaches(T, length_m, world_T_base, seed, args.restarts):
-                        grids[name][j, i] = True
+                    margins[name][j, i] = reach_margin_rad(T, length_m, world_T_base, seed, args.restarts)
+                    if not math.isnan(margins[name][j, i]):
                         break
+    grids = {name: ~np.isnan(m) for name, m in margins.items()}
     era, holder = grids["era (blade tip)"], grids["holder (probe tip)"]
     n = era.size
-    out.data["reach"] = {"u_m": us.tolist(), "v_m": vs.tolist(), **{k: g.tolist() for k, g in grids.items()}}
+
+    def margin(name: str) -> str:
+        found = margins[name][grids[name]]
+        return f"{np.median(found):.2f} ({np.min(found):.2f})" if found.size else "n/a"
+
+    out.data["reach"] = {"u_m": us.tolist(), "v_m": vs.tolist(), **{k: m.tolist() for k, m in margins.items()}}
+
+    def row(name: str, points: np.ndarray, margin_text: str = "") -> list[str]:
+        return [name, f"{int(points.sum())} / {n}", f"{100 * points.mean():.0f} %", margin_text]
+
     out.table(
-        ["end-effector", "blanket points reached", "share"],
+        ["end-effector", "blanket points reached", "share", "joint-limit margin rad med (min)"],
         [
-            *[[name, f"{int(g.sum())} / {n}", f"{100 * g.mean():.0f} %"] for name, g in grids.items()],
-            ["only the holder's probe", f"{int((holder & ~era).sum())} / {n}", f"{100 * (holder & ~era).mean():.0f} %"],
-            ["neither", f"{int((~holder & ~era).sum())} / {n}", f"{100 * (~holder & ~era).mean():.0f} %"],
+            *[row(name, g, margin(name)) for name, g in grids.items()],
+            row("only the holder's probe", holder & ~era),
+            row("neither", ~holder & ~era),
         ],
         title=f"x_n along the blanket normal at rolls {', '.join(f'{r:g}' for r in REACH_ROLLS_DEG)}°, "
         f"a {args.grid_u} x {args.grid_v} grid over the {su:g} x {sv:g} m blanket",
