@@ -25,7 +25,7 @@
 
 (3) **The step cost**: ``ArmSimulation.step`` (setpoint, PID of both arms, ``mj_step``) per tick at rest, with
     the holder (free, and holding: weld and brakes on) and without it, interleaved rounds: µs per tick and its
-    share of the 2 ms tick. Load-dependent too, but the ratio of the same round holds.
+    share of the 2 ms tick. Load-dependent; the fastest round (min) is the least disturbed by other processes.
 
 (4) **The reach**: which blanket points each arm's end-effector reaches with its x axis along the blanket's
     normal (the blade's pose of ``era_common.cut.planning.blade_rotation``, at rolls 0/90/180/270°), by IK on its
@@ -135,10 +135,10 @@ def cut_rows(name: str, free: dict, held: dict) -> list[list[str]]:
                 f"{name}: {label}",
                 r["state"],
                 f"{100 * r['completion']:.2f}",
-                f"{r['motion_mm'][0]:.4f} / {r['motion_mm'][1]:.4f}",
-                f"{r['motion_deg'][0]:.5f} / {r['motion_deg'][1]:.5f}",
-                f"{r['shift_mm'][0]:.4f} / {r['shift_mm'][1]:.4f}",
-                f"{r['turn_deg'][0]:.5f} / {r['turn_deg'][1]:.5f}",
+                f"{r['motion_mm'][0]:.3g} / {r['motion_mm'][1]:.3g}",
+                f"{r['motion_deg'][0]:.3g} / {r['motion_deg'][1]:.3g}",
+                f"{r['shift_mm'][0]:.3g} / {r['shift_mm'][1]:.3g}",
+                f"{r['turn_deg'][0]:.3g} / {r['turn_deg'][1]:.3g}",
                 f"{r['dev_blanket_mm'][0]:.4f} / {r['dev_blanket_mm'][1]:.4f}",
                 f"{r['wrist_n'][0]:.2f} / {r['wrist_n'][1]:.2f}",
                 f"{r['brake_peak_nm']:.1f}",
@@ -146,7 +146,7 @@ def cut_rows(name: str, free: dict, held: dict) -> list[list[str]]:
         )
 
     def ratio(key: str, i: int) -> str:
-        return f"{held[key][i] / free[key][i]:.3f}" if free[key][i] > 0 else "n/a"
+        return f"{held[key][i] / free[key][i]:.3g}" if free[key][i] > 0 else "n/a"
 
     rows.append(
         [
@@ -256,7 +256,7 @@ def run_steps(args, out: harness.Report) -> None:
     per: dict[str, list[float]] = {name: [] for name in sims}
     for _r, name in rotations(list(sims), args.step_rounds):
         per[name].append(step_us(sims[name], args.steps))
-    base = med(per["first arm alone"])
+    base = per["first arm alone"]
     rows = []
     for name, values in per.items():
         dt_us = sims[name].dt_s * 1e6
@@ -265,13 +265,13 @@ def run_steps(args, out: harness.Report) -> None:
                 name,
                 f"{sims[name].model.nv}",
                 f"{med(values):.1f} ({min(values):.1f}..{max(values):.1f})",
-                f"{med(values) / base:.2f}",
-                f"{100 * med(values) / dt_us:.1f} %",
+                f"{med(values) / med(base):.2f} ({min(values) / min(base):.2f})",
+                f"{100 * min(values) / dt_us:.1f} %",
             ]
         )
     out.data["step_us"] = per
     out.table(
-        ["scene", "nv", "µs per tick med (min..max)", "× first arm alone", "of the 2 ms tick"],
+        ["scene", "nv", "µs per tick med (min..max)", "× first arm alone med (min)", "min of the 2 ms tick"],
         rows,
         title=f"ArmSimulation.step at rest, {args.step_rounds} interleaved rounds of {args.steps} ticks",
     )
