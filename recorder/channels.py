@@ -13,6 +13,7 @@ ground for Foxglove's panels live under ``P/foxglove/``:
 | ``P/sim/info`` | json | the ``P/sim/info`` reply, at start and after every reset, authority or link change |
 | ``P/sim/link``, ``P/sim/reset`` | json | a put seen on the key (link: the update; reset: its size) |
 | ``P/foxglove/joint_states`` | protobuf | ``foxglove.JointStates`` |
+| ``P/foxglove/arm/<arm>/joint_states``, ``…/tf`` | protobuf | another arm's joints, its D-H frames ``<arm>/dh_i`` |
 | ``P/foxglove/tf`` | protobuf | ``foxglove.FrameTransforms``: the D-H frames and the cameras, by forward kinematics |
 | ``P/foxglove/scene`` | protobuf | ``foxglove.SceneUpdate``: the blanket and its cuts |
 | ``P/foxglove/log`` | protobuf | ``foxglove.Log``: the events |

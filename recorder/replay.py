@@ -8,6 +8,9 @@ What goes out, with the original timing (log times) at ``speed``:
   console dropped live) as their bytes, so the console counts them again;
 - telecommands (``P/tc/<name>``) on ``R/replay/tc/<name>``, for display: never on ``R/tc/**``, never
   executed. A telecommand someone sends on ``R/tc/**`` is answered with a ``rejected`` event.
+- the other arms' (issue 26's holder): their telemetry ``P/arm/<arm>/tm/<kind>`` on ``R/arm/<arm>/tm/<kind>``,
+  stamps shifted as the first arm's; their telecommands ``P/arm/<arm>/tc/<name>`` on
+  ``R/replay/arm/<arm>/tc/<name>``, for display only; ``R/sim/info``'s ``arms[].keys`` name them under ``R``.
 
 Answered from the recording at the playhead: ``R/sim/info`` (the latest reply recorded, its
 ``prefix`` set to ``R`` and a ``replay`` object added), ``R/sim/link`` (its link, updated by the
@@ -182,7 +185,22 @@ class Replayer:
         if info is None:
             return None
         replay = {"file": str(self.recording.path), "original_prefix": self.recording.keys.prefix}
-        return info | {"prefix": self.keys.prefix, "replay": replay}
+        out = info | {"prefix": self.keys.prefix, "replay": replay}
+        if isinstance(info.get("arms"), list):  # each arm's full keys, under R as the replay publishes them
+            out["arms"] = [self._replay_arm(arm) for arm in info["arms"]]
+        return out
+
+    def _replay_arm(self, arm):
+        """One ``arms[]`` entry of a recorded ``P/sim/info`` with its keys under the replay's prefix."""
+        keys = arm.get("keys") if isinstance(arm, dict) else None
+        if not isinstance(keys, dict):
+            return arm
+        head = f"{self.recording.keys.prefix}/"
+        moved = {
+            name: f"{self.keys.prefix}/{key[len(head) :]}" if isinstance(key, str) and key.startswith(head) else key
+            for name, key in keys.items()
+        }
+        return arm | {"keys": moved}
 
     def status(self) -> dict:
         with self._cond:
@@ -369,6 +387,15 @@ class Replayer:
         if rest is not None:
             body = shift_stamp(json.loads(message.data), offset_s)
             self._put(f"{self.keys.prefix}/replay/tc/{rest}", dumps(body), "application/json")
+            return
+        rest = self._mapped(topic, "arm/")
+        if rest is not None:  # another arm's: its telemetry under R/arm/, its telecommands for display
+            arm, _, sub = rest.partition("/")
+            body = shift_stamp(json.loads(message.data), offset_s)
+            if sub.startswith("tm/"):
+                self._put(f"{self.keys.prefix}/arm/{rest}", dumps(body), "application/json")
+            elif sub.startswith("tc/"):
+                self._put(f"{self.keys.prefix}/replay/arm/{arm}/{sub}", dumps(body), "application/json")
         # P/sim/reset and the P/foxglove/ views: nothing to publish (the reset event shows the reset).
 
     def _play_camera(self, rest: str, schema, channel, message, offset_s: float) -> None:
@@ -475,7 +502,7 @@ class Replayer:
             for schema, channel, message in reader.iter_messages(
                 log_time_order=True, starting_at=max(0, at_ns - lookback_ns), ending_at=at_ns
             ):
-                rest = self._mapped(channel.topic, "tm/")
+                rest = self._mapped(channel.topic, "tm/") or _arm_telemetry(self._mapped(channel.topic, "arm/"))
                 if rest is None or rest in ("events", "blanket"):
                     continue
                 kept = latest.setdefault(channel.topic, [])
@@ -510,3 +537,8 @@ class Replayer:
                 if on_progress is not None:
                     on_progress(self)
         return "end"
+
+
+def _arm_telemetry(rest: str | None) -> str | None:
+    """``<arm>/tm/<kind>`` of another arm's topic (after ``P/arm/``) when it is telemetry, else None."""
+    return rest if rest is not None and rest.partition("/")[2].startswith("tm/") else None

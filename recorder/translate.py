@@ -4,6 +4,16 @@ Wire samples are recorded as their bytes came; a telemetry sample the ground cli
 (``era_common.wire.telemetry``'s checks) is recorded raw with the reason, and no Foxglove view is derived
 from it. A ``reset`` or ``authority`` event and a put on ``P/sim/link`` or ``P/sim/reset`` ask for a
 fresh ``P/sim/info`` (``Translation.wants_info``).
+
+**The other arms' keys** (the holder's ``P/arm/holder/tm/joint_states``, ``P/arm/holder/tc/joints``, ``…/stop``,
+``…/grapple``) are the ones the latest ``P/sim/info`` lists in ``arms[].keys``, not a pattern of the recorder's:
+each is recorded on its own key as topic with its kind's schema (the first arm's ``P/tm/<kind>`` or
+``P/tc/<name>``: the same message on another arm's key). Its joint states also give Foxglove
+``P/foxglove/arm/<arm>/joint_states`` and ``P/foxglove/arm/<arm>/tf`` (``<arm>/dh_0`` … ``<arm>/dh_6`` at its
+base pose from the same ``P/sim/info``: ``recorder.views``). A sample under ``P/arm/`` that comes before the
+first ``P/sim/info`` (the tap asks it at start) is held, up to ``MAX_HELD_SAMPLES``, and translated when the
+info comes (its records then follow the info's in the file, with their own receive times); what is held when
+the recording ends, or past the bound, is recorded raw.
 """
 
 from __future__ import annotations
@@ -14,6 +24,9 @@ import json
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from era_common.arms import world_T_from
 from era_common.model import Blanket
 from era_common.tools import TOOL_NAMES
 from era_common.wire import telemetry
@@ -80,6 +93,8 @@ class SampleTranslator:
         self.blanket: Blanket | None = None  # from the latest P/sim/info
         #: The other arms' keys from the latest ``P/sim/info`` (``arm_channels``): key -> ("tm" | "tc", kind or name).
         self.arm_keys: dict[str, tuple[str, str]] | None = None
+        #: Their bases and tips from it (``arm_poses``): key of their joint states -> (arm, world_T_base, tip (m)).
+        self.arm_poses: dict[str, tuple[str, np.ndarray, float]] = {}
         self._held: list[tuple] = []
 
     # -- entry points ------------------------------------------------------------------------
@@ -124,6 +139,7 @@ class SampleTranslator:
         with contextlib.suppress(KeyError, TypeError, ValueError):  # no scene box then; the info is recorded
             self.blanket = Blanket.from_json(info["blanket"])
         self.arm_keys = arm_channels(info, self.keys.prefix)
+        self.arm_poses = arm_poses(info, self.keys.prefix)
         out.records.append(Record(self.layout.sim_info(), payload, received_ns, received_ns))
         held, self._held = self._held, []
         for sample in held:
@@ -148,6 +164,14 @@ class SampleTranslator:
         body = telemetry.parse_json_sample(name, payload)  # BadSample: recorded raw
         publish_ns, seq = _stamp_ns(body["stamp"], received_ns), _sequence(body["seq"])
         out.records.append(Record(self.layout.arm_telemetry(key, name), payload, received_ns, publish_ns, seq))
+        if name == "joint_states" and key in self.arm_poses:
+            arm, world_T_base, tip_m = self.arm_poses[key]
+            for view, message in (
+                ("joint_states", self.views.joint_states(body)),
+                ("tf", self.views.arm_frame_transforms(arm, body, world_T_base, tip_m)),
+            ):
+                spec = self.layout.foxglove(f"arm/{arm}/{view}", type(message))
+                out.records.append(Record(spec, message.encode(), received_ns, publish_ns, seq))
 
     def _telemetry(self, kind: str, payload: bytes, received_ns: int, out: Translation) -> None:
         body = telemetry.parse_json_sample(kind, payload)  # BadSample: recorded raw
@@ -230,4 +254,18 @@ def arm_channels(info: dict, prefix: str) -> dict[str, tuple[str, str]]:
                 found[key] = ("tm", name)
             elif head.endswith("/tc") and name in TELECOMMANDS.names:
                 found[key] = ("tc", name)
+    return found
+
+
+def arm_poses(info: dict, prefix: str) -> dict[str, tuple[str, np.ndarray, float]]:
+    """The other arms' bases and tips in a ``P/sim/info`` reply, by the key of their joint states: ``(name,
+    world_T_base (4x4), tip beyond the flange (m): the grapple's length, 0 without one)``; an entry that does not
+    say them is left out (its joint states are recorded all the same, without a Foxglove view)."""
+    found = {}
+    for arm in info["arms"] if arm_channels(info, prefix) else []:
+        with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
+            key = arm["keys"]["joint_states"]
+            if arm_channels({"arms": [arm]}, prefix).get(key) == ("tm", "joint_states"):
+                length = float((arm.get("grapple") or {}).get("length_m", 0.0))
+                found[key] = (str(arm["name"]), world_T_from(arm["base"]["position"], arm["base"]["wxyz"]), length)
     return found

@@ -10,6 +10,10 @@ are); ``<name>_camera``
 (a child of ``world``) is each camera in the optical convention Foxglove's image panels use (+z along
 the view, +x right, +y down in the image), posed from the MJCF model at the telemetered joints.
 Stamps are the samples' onboard ``stamp`` (Unix s).
+
+Another arm (issue 26's holder) has its D-H frames ``<arm>/dh_0`` … ``<arm>/dh_6`` (``arm_frame_transforms``):
+``<arm>/dh_0`` its base, a child of ``world`` at the base pose ``P/sim/info`` ``arms[].base`` gives,
+``<arm>/dh_6`` its end-effector's tip (the grapple probe's, ``arms[].grapple.length_m`` beyond the flange).
 """
 
 from __future__ import annotations
@@ -136,6 +140,21 @@ class FoxgloveViews:
             world_T_camera[:3, :3] = data.cam_xmat[cam_id].reshape(3, 3) @ CAMERA_R_OPTICAL
             world_T_camera[:3, 3] = data.cam_xpos[cam_id]
             out.append(_transform(stamp, WORLD_FRAME, camera_frame(name), world_T_camera))
+        return fg.FrameTransforms(transforms=out)
+
+    @staticmethod
+    def arm_frame_transforms(arm: str, body: dict, world_T_base: np.ndarray, tool_length: float) -> fg.FrameTransforms:
+        """Another arm's D-H frames (module docstring) at the telemetered joints of its joint-states ``body``:
+        ``arm`` its name, ``world_T_base`` its base (4x4), ``tool_length`` its tip beyond the flange (m)."""
+        stamp = timestamp(body["stamp"])
+        base_T = frame_transforms(body["position"], tool_length)
+        out = [_transform(stamp, WORLD_FRAME, f"{arm}/{dh_frame(0)}", world_T_base)]
+        out += [
+            _transform(
+                stamp, f"{arm}/{dh_frame(i - 1)}", f"{arm}/{dh_frame(i)}", np.linalg.solve(base_T[i - 1], base_T[i])
+            )
+            for i in range(1, len(base_T))
+        ]
         return fg.FrameTransforms(transforms=out)
 
     @staticmethod

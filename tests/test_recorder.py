@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -30,7 +31,8 @@ from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.rotations import matrix_to_wxyz
 from era_common.tools import tool_spec
-from recorder.cli import record_main, replay_main
+from era_common.zenoh_session import ZenohOptions
+from recorder.cli import record_main, recording_metadata, replay_main
 from recorder.sinks import McapSink
 from recorder.tap import SessionTap
 from tests.helpers import Program, client_for, free_port, running_server, start_sim_process, wait_for_port
@@ -622,7 +624,7 @@ def test_the_holders_keys_from_sim_info_are_recorded_with_their_schemas_as_the_f
     ):
         client.wait_for(lambda c: c.state(arm="holder") is not None, timeout=20)
         keys = {k: v for arm in client.sim_info().arms if arm.name == "holder" for k, v in arm.keys.items()}
-        sink = McapSink(path, {"program": "test"})
+        sink = McapSink(path, recording_metadata("era", "test"))
         with SessionTap(client.session, "era", [sink]):
             goal = q_grasp()
             moved = client.move_joints(goal, arm="holder")
@@ -657,6 +659,47 @@ def test_the_holders_keys_from_sim_info_are_recorded_with_their_schemas_as_the_f
         assert schema["title"] == title
         assert all(schema_errors(body, schema) == [] for _s, _m, body in messages[topic])
     assert all(message.publish_time == round(body["stamp"] * 1e9) for _s, message, body in states[:5])
+    # Foxglove: its joint states and its D-H frames, dh_0 at its base, dh_6 its probe's tip where the sim had it.
+    (_s, last, tf) = messages["era/foxglove/arm/holder/tf"][-1]
+    assert len(messages["era/foxglove/arm/holder/joint_states"]) == len(states)
+    (state,) = [body for _s, m, body in states if m.sequence == last.sequence]
+    chain = {t.child_frame_id: t for t in tf.transforms}
+    assert chain["holder/dh_0"].parent_frame_id == "world"
+    T = np.eye(4)
+    for i in range(7):
+        t = chain[f"holder/dh_{i}"]
+        q, p = t.rotation, t.translation
+        step = np.eye(4)
+        step[:3, :3] = _rotation_of(q.w, q.x, q.y, q.z)
+        step[:3, 3] = [p.x, p.y, p.z]
+        T = T @ step
+    np.testing.assert_allclose(T[:3, 3], state["tool"]["position"], atol=1e-6)
+    # The replay plays the holder's telemetry under R/arm/, its commands for display, and names its keys under R.
+    from recorder.replay import Recording, Replayer, ReplayOptions
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    replayer = Replayer(Recording(path), "replay", ReplayOptions(speed=4.0, paused=True))
+    stop = threading.Event()
+    with ZenohOptions(mode="peer", listen=[endpoint]).open() as replay_session:
+        thread = threading.Thread(target=replayer.run, args=(replay_session, stop), daemon=True)
+        thread.start()
+        try:
+            with client_for(endpoint, prefix="replay") as client:
+                shown = []
+                client.session.declare_subscriber("replay/replay/arm/**", lambda s: shown.append(str(s.key_expr)))
+                wait_status(client, "paused")
+                (holder,) = [arm for arm in client.sim_info().arms if arm.name == "holder"]
+                assert holder.keys["joint_states"] == "replay/arm/holder/tm/joint_states"
+                client.session.put("replay/replay/control", b'{"action": "resume"}')
+                client.wait_for(lambda c: c.state(arm="holder") is not None, timeout=20)
+                assert client.state(arm="holder")["stamp"] > client.state(arm="holder")["original_stamp"]
+                deadline = time.monotonic() + 30
+                while "replay/replay/arm/holder/tc/grapple" not in shown:
+                    assert time.monotonic() < deadline, shown
+                    time.sleep(0.05)
+        finally:
+            stop.set()
+            thread.join(10)
 
 
 @pytest.mark.unit
@@ -692,3 +735,10 @@ def test_an_arm_sample_before_the_first_sim_info_is_held_then_recorded_and_raw_i
     translator.sim_info(json.dumps(info).encode(), 10)
     (raw,) = translator.sample("era/arm/other/tm/joint_states", payload, None, "", 11).records
     assert "not a key of an arm P/sim/info lists" in json.loads(raw.data)["reason"]
+
+
+def _rotation_of(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """The rotation matrix of a unit quaternion."""
+    from era_common.arms import world_T_from
+
+    return world_T_from((0.0, 0.0, 0.0), (w, x, y, z))[:3, :3]
