@@ -370,3 +370,13 @@ def test_the_holder_is_in_the_urdf_and_on_tf_where_mujoco_has_it(scene):
     assert tf["holder/base_link"][0] == "base_link"
     prefixed = other_arm_frames(scene, "arm2/base_link", "arm2/")[0]
     assert all(name.startswith("arm2/holder/") for name in prefixed.frame_names)
+
+
+def test_the_printed_urdf_carries_both_arms_unless_asked_for_the_first_alone(capsys):
+    from ros2_bridge import urdf
+
+    assert urdf.main([]) == 0
+    both = {link.get("name") for link in ET.fromstring(capsys.readouterr().out.split("\n", 1)[1]).iter("link")}
+    assert urdf.main(["--first-arm-only"]) == 0
+    first = {link.get("name") for link in ET.fromstring(capsys.readouterr().out.split("\n", 1)[1]).iter("link")}
+    assert len(first) == 20 and first < both and {"holder/base_link", "holder/grapple_tip"} <= both - first
