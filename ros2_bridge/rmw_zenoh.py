@@ -130,6 +130,7 @@ class QoS:
         return self.durability == "transient_local"
 
 
+
 @dataclass(frozen=True)
 class NodeInfo:
     """One ROS 2 node of a Zenoh session: what its liveliness tokens carry."""
@@ -151,10 +152,13 @@ class NodeInfo:
             f"{mangle(self.enclave)}/{mangle(self.namespace)}/{mangle(self.name)}"
         )
 
-    def endpoint_token(self, entity_id: int, kind: str, topic: str, ros_type: str, type_hash: str, qos: QoS) -> str:
+    def endpoint_token(
+        self, entity_id: int, kind: str, topic: str, ros_type: str, type_hash: str, qos: QoS
+    ) -> str:
         """The liveliness token of a publisher (``MP``) or subscription (``MS``) on fully qualified ``topic``."""
         return (
-            f"{self._head(entity_id, kind)}/{mangle(topic)}/{dds_type_name(ros_type)}/{mangle(type_hash)}/{qos.token()}"
+            f"{self._head(entity_id, kind)}/{mangle(topic)}/{dds_type_name(ros_type)}/"
+            f"{mangle(type_hash)}/{qos.token()}"
         )
 
 
