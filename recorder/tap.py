@@ -147,9 +147,8 @@ class SessionTap:
                     sink.write(record)
             if translation.wants_info:
                 self._info_wanted.set()
-            if translation.records:
-                with self._lock:
-                    self._written += 1
+            with self._lock:
+                self._written += translation.written
         except Exception as exc:  # a bad sample or a failing disk must not end the recording
             self._note_failure(exc)
 

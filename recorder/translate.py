@@ -44,10 +44,12 @@ MAX_HELD_SAMPLES = 2000
 
 @dataclass
 class Translation:
-    """The records of one sample, and whether it asks for a fresh ``P/sim/info``."""
+    """The records of one sample, whether it asks for a fresh ``P/sim/info``, and how many samples (or replies)
+    they write: 1, 0 for a sample held, 1 + those held for a ``P/sim/info`` reply."""
 
     records: list[Record] = field(default_factory=list)
     wants_info: bool = False
+    written: int = 1
 
 
 def ns(stamp_s: float) -> int:
@@ -111,6 +113,7 @@ class SampleTranslator:
             if rest.startswith("arm/") and key not in (self.arm_keys or {}):
                 if self.arm_keys is None and len(self._held) < MAX_HELD_SAMPLES:
                     self._held.append((key, payload, attachment, encoding, received_ns))
+                    out.written = 0
                     return out
                 raise telemetry.BadSample("not a key of an arm P/sim/info lists")
             if key in (self.arm_keys or {}):
@@ -144,12 +147,13 @@ class SampleTranslator:
         held, self._held = self._held, []
         for sample in held:
             out.records.extend(self.sample(*sample).records)
+        out.written += len(held)
         return out
 
     def flush(self) -> Translation:
         """The samples still held (no ``P/sim/info`` came), recorded raw: at the end of a recording."""
         held, self._held = self._held, []
-        out = Translation()
+        out = Translation(written=len(held))
         for key, payload, attachment, encoding, received_ns in held:
             self._raw(key, "no P/sim/info named its arm", payload, attachment, encoding, received_ns, out)
         return out

@@ -722,9 +722,12 @@ def test_an_arm_sample_before_the_first_sim_info_is_held_then_recorded_and_raw_i
     payload, key = encode(state), "era/arm/holder/tm/joint_states"
     for comes in (True, False):
         translator = SampleTranslator("era")
-        assert translator.sample(key, payload, None, "", 5).records == []  # held
+        held = translator.sample(key, payload, None, "", 5)
+        assert (held.records, held.written) == ([], 0)  # held
         if comes:
-            records = translator.sim_info(json.dumps(info).encode(), 7).records
+            answered = translator.sim_info(json.dumps(info).encode(), 7)
+            records = answered.records
+            assert answered.written == 2  # the reply and the sample it held
             assert [r.channel.topic for r in records] == ["era/sim/info", key]
             assert records[1].log_time_ns == 5 and records[1].sequence == 4
             assert records[1].channel.schema_name == "P/tm/joint_states"
