@@ -3,12 +3,15 @@
 Layout (one shared GUI: every browser tab shows the same state, units included), one panel class
 each (``console/panels/``), in the order of ``ConsoleApp.PANELS``:
     * always in view, whatever tab is open (``AlwaysInView``): the status banner (telemetry live /
-      lost, age, who holds command), the Stop button (also the Esc key, from any tab), and the camera
-      panes over the 3D view (``console/static/console.js``, fed outside viser: ``console.frame_channel``);
+      lost, age, who holds command), the Stop button (also the Esc key, from any tab: every arm), and the
+      camera panes over the 3D view (``console/static/console.js``, fed outside viser: ``console.frame_channel``);
+      under Stop the Arm selector and each arm's state in a line (``ArmsPanel``: the Joints sliders, the
+      ghost, Take command and the Grapple folder act on the arm selected; the first arm's tasks need it);
     * in a replay only (``ReplayPanel``): play/pause, speed and a timeline, under Stop;
     * tabs: **Operate** (task state and phase, cut line, Start autonomous cut, Abort; the wrist
-      force/torque sensor: ``WrenchPanel``), **Joints**
-      (six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
+      force/torque sensor: ``WrenchPanel``), **Joints** (the holder's Capture and Release while it is
+      selected: ``GrapplePanel``;
+      six sliders in degrees or radians beside the telemetered angles; the translucent ghost arm
       follows them at once: the predictive display), **Tool** (the tool box and Change tool, with its
       preview on the ghost: ``ToolsPanel``; the flaps and Fold, with its preview: ``FoldPanel``;
       Cartesian jogs, keys and a handle that move the ghost's
@@ -40,10 +43,12 @@ from console.front_door import FrontDoor
 from console.frustums import CameraFrustums
 from console.page import page_routes
 from console.panels.always import TELEMETRY_LOST_S, AlwaysInView
+from console.panels.arms import ArmsPanel
 from console.panels.authority import AuthorityPanel
 from console.panels.base import REFRESH_HZ, TEXT_EVERY, ConsoleContext, Panel, Snapshot
 from console.panels.events import EventsPanel
 from console.panels.fold import FoldPanel
+from console.panels.grapple import GrapplePanel
 from console.panels.in_flight import InFlightPanel
 from console.panels.joints import JointsPanel
 from console.panels.link import LinkPanel
@@ -94,10 +99,12 @@ class ConsoleApp:
     #: in their order). A new panel is one module in console/panels/ and one line here.
     PANELS: tuple[type[Panel], ...] = (
         AlwaysInView,
+        ArmsPanel,
         InFlightPanel,
         ReplayPanel,
         OperatePanel,
         WrenchPanel,
+        GrapplePanel,
         JointsPanel,
         ToolsPanel,
         FoldPanel,
@@ -154,6 +161,8 @@ class ConsoleApp:
             for path, handler in panel.routes().items():
                 self.front_door.add_route(path, handler)
         self.always: AlwaysInView = self.panel(AlwaysInView)
+        self.arms: ArmsPanel = self.panel(ArmsPanel)
+        self.grapple: GrapplePanel = self.panel(GrapplePanel)
         self.operate: OperatePanel = self.panel(OperatePanel)
         self.joints: JointsPanel = self.panel(JointsPanel)
         self.tool: ToolPanel = self.panel(ToolPanel)

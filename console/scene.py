@@ -5,6 +5,8 @@ The meshes come from the very MJCF the sim loads (``era_common.model.SceneModel`
 geom (groups 1 and 2; collision group 3 is skipped) is converted to a trimesh and the geoms of each
 body are merged into one node. World-fixed bodies (servicer, client, blanket) are sent once; the arm
 bodies are posed from forward kinematics of a private ``MjData``, so an update sends only 7 poses.
+Every other arm of the registry (the holder) is a ``console.arm_figure.ArmFigure`` (``figures``): its
+bodies and its ghost posed the same way, on its own base pose.
 
 Conventions: all positions are in the world frame (= D-H frame 0, z up), metres; quaternions are
 ``wxyz`` (scalar first), as in MuJoCo and viser; a node pose ``(position, wxyz)`` is ``world_T_body``.
@@ -23,7 +25,9 @@ import numpy as np
 import trimesh
 import viser
 
+from console.arm_figure import ArmFigure
 from console.flaps import ShownFlap
+from era_common.arms import FIRST_ARM
 from era_common.client import pose_matrix
 from era_common.kinematics import N_JOINTS, as_joint_angles, frame_transforms
 from era_common.model import ARM_BODIES, SceneModel
@@ -388,6 +392,9 @@ class ConsoleScene:
             self.static_handles = self._add_static_bodies()
             self.arm_handles, self.ghost_handles = self._add_arm_bodies()
             self.dh_frame_handles = self._add_dh_frames()
+        #: The arms other than the first (``console.arm_figure``), by name: each drawn at its home until its
+        #: joint states come, its ghost hidden.
+        self.figures: dict[str, ArmFigure] = self._add_other_arms()
         self.set_arm(self._arm_q)
         self.set_ghost(self._ghost_q)
         with self._lock:
@@ -433,7 +440,7 @@ class ConsoleScene:
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         arm_ids = set(self._poser.body_ids.tolist())
-        # The other arms (era_common.arms) are not drawn yet (the console's part of issue 26).
+        # The other arms (era_common.arms) are ArmFigures of their own (_add_other_arms).
         other_arms = self.scene_model.other_arm_body_ids
         # The flap slots (era_common.flap_slots) are specks in the blanket until a flap forms: not drawn here.
         slots = self.scene_model.flap_slots.slots
@@ -480,6 +487,20 @@ class ConsoleScene:
                 receive_shadow=False,
             )
         return arm, ghost
+
+    def _add_other_arms(self) -> dict[str, ArmFigure]:
+        model = self.scene_model.model
+        geoms = visual_geoms_by_body(model)
+        figures = {}
+        for name, ids in self.scene_model.arms.items():
+            if name == FIRST_ARM:
+                continue
+            meshes = {b: body_mesh(model, geoms[b]) for b in sorted(ids.body_ids) if b in geoms}
+            style = self.style
+            figures[name] = ArmFigure(
+                self.server, self.scene_model, ids, meshes, style.ghost_rgb, style.ghost_opacity, style.ghost_inflate_m
+            )
+        return figures
 
     def _add_dh_frames(self) -> list[viser.FrameHandle]:
         return [

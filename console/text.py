@@ -111,6 +111,22 @@ def authority_markdown(holder: str | None, operator: str, note: str | None = Non
     return text + (f"  \n{html.escape(note)}" if note else "")
 
 
+def arm_authority_markdown(arm: str, holder: str | None, operator: str, note: str | None = None) -> str:
+    """The Authority tab's status with an arm other than the first selected: who holds command over ``arm``
+    (``holder``, None: nobody), as ``operator`` sees it, and ``note`` under it (``authority_markdown``'s)."""
+    name = html.escape(arm)
+    if holder is None:
+        text = f"Nobody holds command authority over the **{name}** arm: anyone may command it. You are `{operator}`."
+    elif holder == operator:
+        text = f"**You hold command authority over the {name} arm** (`{operator}`)."
+    else:
+        text = (
+            f"Command authority over the **{name}** arm: **`{html.escape(holder)}`**. Its controls are off "
+            "until you take it."
+        )
+    return text + (f"  \n{html.escape(note)}" if note else "")
+
+
 def task_markdown(task: Mapping | None) -> str:
     """A ``P/tm/task`` body: state and phase as one ("approach · plunge"), then the two fractions, named apart."""
     if task is None:
@@ -499,3 +515,60 @@ def flaps_markdown(lines: list[str]) -> str:
     if not lines:
         return "**Flaps:** none yet: three cuts around a rectangle free one (the Procedure tab's Standard flap)"
     return "**Flaps:**  \n" + "  \n".join(html.escape(line) for line in lines)
+
+
+def arm_line_html(
+    arm: str,
+    *,
+    selected: bool,
+    since_s: float | None,
+    live: bool,
+    moving: bool | None,
+    holder: str | None,
+    operator: str,
+    grapple: str | None = None,
+) -> str:
+    """One arm's state in one line (the always-in-view Arms list): its name (bold and marked ▶ when the
+    controls act on it), its joint states live or not (``since_s``: since the last one, None: none yet),
+    moving or still (``moving``: None when unknown), who holds command over it as ``operator`` sees it, and
+    ``grapple`` (its grapple's state in words, for an arm with one). ``data-*`` attributes for tests."""
+    if live:
+        heard = "joint states live"
+    elif since_s is None:
+        heard = "no joint states yet"
+    else:
+        heard = f"no joint states for {since_s:.0f} s"
+    parts = [heard]
+    if moving is not None and live:
+        parts.append("moving" if moving else "still")
+    who = "nobody" if holder is None else ("you" if holder == operator else holder)
+    parts.append(f"command: {who}")
+    if grapple is not None:
+        parts.append(f"grapple: {grapple}")
+    mark, weight = ("▶ ", "700") if selected else ("", "400")
+    colour = "#e8e8e8" if live else "#ff9b93"
+    data = (
+        f"data-arm='{html.escape(arm)}' data-selected='{int(selected)}' data-live='{int(live)}' "
+        f"data-moving='{'' if moving is None else int(moving)}' data-holder='{html.escape(holder or '')}'"
+    )
+    return (
+        f"<div class='era-arm' {data} style='font-size:12px;padding:1px 8px;color:{colour}'>"
+        f"<b style='font-weight:{weight}'>{mark}{html.escape(arm)}</b> · {html.escape(' · '.join(parts))}</div>"
+    )
+
+
+def arm_absent_html(arm: str) -> str:
+    """The Arms list's line of an arm this console draws and the sim does not have (``P/sim/info`` ``arms``)."""
+    return (
+        f"<div class='era-arm' data-arm='{html.escape(arm)}' data-absent='1' style='font-size:12px;padding:1px 8px;"
+        f"color:#a8adb5'><b style='font-weight:400'>{html.escape(arm)}</b> · not on this sim</div>"
+    )
+
+
+def arm_sliders_html(arm: str, joints_key: str) -> str:
+    """The Joints tab's line while the sliders act on an arm other than the first: which, and its key."""
+    return (
+        f"<div id='era-sliders-arm' data-arm='{html.escape(arm)}' style='font-size:13px;padding:0 8px 4px 8px;"
+        f"color:#f3c969'>The sliders, the ghost and Apply act on the <b>{html.escape(arm)}</b> arm "
+        f"(<code>{html.escape(joints_key)}</code>).</div>"
+    )

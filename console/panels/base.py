@@ -25,6 +25,7 @@ from console.scene import ConsoleScene
 from console.units import DEGREES, AngleUnit
 from console.workspace import WorkspaceCloud
 from era_client import TeleopClient
+from era_common.arms import FIRST_ARM, arm_spec
 from era_common.model import SceneModel
 from era_common.tools import tool_length_m
 from era_common.wire import AuthorityState, SimInfo
@@ -89,6 +90,12 @@ class ConsoleContext:
     #: Play keyframes ((t s, phase, q rad), ...) on the ghost at a speed-up, a markdown handle for the
     #: progress; False when a preview already plays (Operate: the one player of the ghost's previews).
     play_on_ghost: Callable[..., bool] = lambda _frames, _speedup, _status=None: False
+    #: The arm the sliders, Take command and the grapple act on (``era_common.arms`` name) (Arms).
+    arm: str = FIRST_ARM
+    #: The arms other than the first whose joint states arrive, by name (Arms); the first's: ``telemetry_live``.
+    others_live: dict[str, bool] = field(default_factory=dict)
+    #: The other arms' ghosts (their sliders' pose, rad), by name; the first arm's is ``ghost_q`` (Joints).
+    other_ghost_q: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.ghost_q is None:
@@ -116,19 +123,63 @@ class ConsoleContext:
             return "no telemetry: commands wait until the arm is heard from"
         return None
 
+    def arm_live(self, arm: str) -> bool:
+        """Whether ``arm``'s joint states arrive (the first arm's: ``telemetry_live``)."""
+        return self.telemetry_live if arm == FIRST_ARM else self.others_live.get(arm, False)
+
+    def arm_holder(self, arm: str) -> str | None:
+        """Who holds command authority over ``arm`` (``AuthorityState.arms``; the first arm's: ``holder``)."""
+        if arm == FIRST_ARM:
+            return self.authority.holder
+        return next((a.holder for a in self.authority.arms or () if a.arm == arm), None)
+
+    def arm_block(self, arm: str) -> str | None:
+        """Why nothing may be sent about ``arm`` now (its commands, its authority requests): the first arm's
+        is ``command_block``; another's a replay first, then no joint states of its own."""
+        if arm == FIRST_ARM or self.replay is not None:
+            return self.command_block()
+        if not self.arm_live(arm):
+            return f"no telemetry from the {arm} arm: commands wait until it is heard from"
+        return None
+
+    def selected_block(self) -> str | None:
+        """Why the selected arm (``arm``) may not be commanded now: ``arm_block``; for an arm other than the
+        first also its command authority held by another operator (the server would reject the command; the
+        first arm's controls stay as they always were, the server says it)."""
+        reason = self.arm_block(self.arm)
+        if reason is not None or self.arm == FIRST_ARM:
+            return reason
+        holder = self.arm_holder(self.arm)
+        if holder is not None and holder != self.client.operator:
+            return f"command authority over arm '{self.arm}' is held by '{holder}': Take command in the Authority tab"
+        return None
+
+    def first_arm_block(self) -> str | None:
+        """Why the first arm's own controls (its tasks: cut, tool change, fold, procedure; its jogs) do not
+        apply now: another arm is selected (None while the first is)."""
+        if self.arm == FIRST_ARM:
+            return None
+        what = "a grapple probe" if arm_spec(self.arm).end_effector == "grapple" else "no tool interface"
+        return f"the {self.arm} arm carries {what}, no cutter nor tools: select {FIRST_ARM} in Arm, at the top"
+
     def stop_block(self) -> str | None:
         """Why Stop may not be sent: only in a replay (nothing moves there, and the replay rejects it).
         With no telemetry Stop stays: a stop sent blind is harmless, one withheld from an arm that is
         there but unheard is not."""
         return self.command_block() if self.replay is not None else None
 
-    def telemetered_q(self) -> np.ndarray | None:
-        """The telemetered joint angles (rad) within the joint limits, as the arm is (odd telemetry
-        must not send the planner astray); None before the first joint state."""
-        state = self.client.state()
+    def telemetered_q(self, arm: str = FIRST_ARM) -> np.ndarray | None:
+        """``arm``'s telemetered joint angles (rad) within its joint limits, as the arm is (odd telemetry
+        must not send the planner astray); None before its first joint state."""
+        state = self.client.state() if arm == FIRST_ARM else self.client.state(arm=arm)
         if state is None:
             return None
-        return np.clip(np.array(state["position"]), self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad)
+        if arm == FIRST_ARM:
+            lower, upper = self.scene_model.joint_lower_rad, self.scene_model.joint_upper_rad
+        else:
+            ids = self.scene_model.arms[arm]
+            lower, upper = ids.joint_lower_rad, ids.joint_upper_rad
+        return np.clip(np.array(state["position"]), lower, upper)
 
 
 class Panel:

@@ -132,10 +132,10 @@ class FoldPanel(Panel):
     # -- what may be sent --------------------------------------------------------------------
     def fold_block(self) -> str | None:
         """Why Fold may not be sent now (None: it may): the console's ``command_block`` (a replay, no
-        telemetry), another operator holding command, the tool in hand unable to grasp
-        (``era_common.tools.needs``), no flap, a task or a procedure running."""
+        telemetry), another arm selected (the fold is the first arm's), another operator holding command,
+        the tool in hand unable to grasp (``era_common.tools.needs``), no flap, a task or a procedure running."""
         ctx = self.ctx
-        reason = ctx.command_block()
+        reason = ctx.command_block() or ctx.first_arm_block()
         if reason is not None:
             return reason
         holder = ctx.authority.holder

@@ -117,9 +117,9 @@ class OperatePanel(Panel):
         return self.ctx.previewing
 
     def start_block(self) -> str | None:
-        """Why Start may not be sent now: the console's ``command_block``, else a task running, else no
-        cutter in hand (``era_common.tools.needs``)."""
-        reason = self.ctx.command_block()
+        """Why Start may not be sent now: the console's ``command_block``, else another arm selected (the
+        cut is the first arm's), else a task running, else no cutter in hand (``era_common.tools.needs``)."""
+        reason = self.ctx.command_block() or self.ctx.first_arm_block()
         if reason is not None:
             return reason
         task = self.ctx.client.task()

@@ -251,7 +251,9 @@ class ProcedurePanel(Panel):
 
     # -- check and upload --------------------------------------------------------------------
     def upload_block(self) -> str | None:
-        reason = self.ctx.command_block()
+        """Why Check and upload may not be sent now: ``command_block``, another arm selected (a procedure is
+        the first arm's), no steps, a check under way, a procedure running."""
+        reason = self.ctx.command_block() or self.ctx.first_arm_block()
         if reason is not None:
             return reason
         if not self.steps:
@@ -412,7 +414,12 @@ class ProcedurePanel(Panel):
         block = ctx.command_block()
         gate((self.go_button, self.skip_button), self.run_note, block if shown else None)
         for button, why in (
-            (self.start_button, block or (None if state in ("loaded", "done", "aborted", "failed") else "load one")),
+            (
+                self.start_button,
+                block
+                or ctx.first_arm_block()
+                or (None if state in ("loaded", "done", "aborted", "failed") else "load one"),
+            ),
             (self.abort_button, block or (None if state in ("running", "held") else "none running")),
         ):
             if button.disabled != (why is not None):

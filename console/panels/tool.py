@@ -13,6 +13,8 @@ Nothing moves the arm until a send: **Send joint move** sends the ghost's joints
 (the arm goes exactly where the ghost is), **Send straight line** the ghost's tip pose as
 ``P/tc/tool_pose`` with ``path: "line"`` (from rest). The ghost itself is the Joints tab's: this
 panel puts it on a new pose through ``ConsoleContext.pose_ghost``, and the sliders follow.
+The jogs are the first arm's (its tool tip): with another arm selected they move the first arm's ghost
+only, and both sends are off with the reason (``ConsoleContext.first_arm_block``).
 """
 
 from __future__ import annotations
@@ -253,7 +255,12 @@ class ToolPanel(Panel):
 
     # -- sending -------------------------------------------------------------------------------
     def send_joint_move(self) -> int | None:
-        """Send the ghost's joints as ``P/tc/joints``; None (nothing sent) while commands are blocked."""
+        """Send the ghost's joints as ``P/tc/joints``; None (nothing sent) while commands are blocked or
+        another arm is selected (the jogs are the first arm's ghost's)."""
+        reason = self.ctx.first_arm_block()
+        if reason is not None:
+            log.info("tc/joints not sent from the Tool tab: %s", reason)
+            return None
         return self.ctx.send_ghost()
 
     def send_line_move(self) -> int | None:
@@ -272,7 +279,7 @@ class ToolPanel(Panel):
 
     def _line_block(self) -> str | None:
         """Why no straight line may be sent now: a reason no command may be sent, or ``_motion_block``."""
-        return self.ctx.command_block() or self._motion_block()
+        return self.ctx.command_block() or self.ctx.first_arm_block() or self._motion_block()
 
     def _motion_block(self) -> str | None:
         """Why the arm may not be at rest when a line sent now reaches it (a line starts from rest)."""
@@ -322,7 +329,7 @@ class ToolPanel(Panel):
     # -- refresh -------------------------------------------------------------------------------
     def refresh(self, snapshot: Snapshot) -> None:
         ctx = self.ctx
-        block = ctx.command_block()
+        block = ctx.command_block() or ctx.first_arm_block()
         gate((self.send_joints,), self.command_note, block)  # the note below both sends says it for both
         motion = None if block is not None else self._motion_block()
         if self.send_line.disabled != (block is not None or motion is not None):

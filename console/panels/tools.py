@@ -128,10 +128,10 @@ class ToolsPanel(Panel):
     # -- what may be sent --------------------------------------------------------------------
     def change_block(self) -> str | None:
         """Why Change tool may not be sent now (None: it may): the console's ``command_block`` (a replay,
-        no telemetry), another operator holding command, no ``P/tm/tool`` yet, a task or a procedure
-        running, the chosen tool in hand already."""
+        no telemetry), another arm selected (the tools are the first arm's), another operator holding
+        command, no ``P/tm/tool`` yet, a task or a procedure running, the chosen tool in hand already."""
         ctx = self.ctx
-        reason = ctx.command_block()
+        reason = ctx.command_block() or ctx.first_arm_block()
         if reason is not None:
             return reason
         holder = ctx.authority.holder

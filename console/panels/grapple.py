@@ -1,0 +1,189 @@
+"""The Joints tab's Grapple folder: Capture and Release of the selected arm's grapple (the holder's, issue 26).
+
+Shown only while the selected arm (``ConsoleContext.arm``) has a grapple end-effector (``ArmSpec.grapple``);
+with the first arm selected the tab is as it always was. **Capture fixture** sends ``P/arm/<arm>/tc/grapple``
+``capture``, **Release fixture** ``release`` (``TeleopClient.grapple``). Each is off, with the reason beside
+it, when the server would refuse it or no command may go (``gate``):
+
+* both: the selected arm's ``ConsoleContext.selected_block`` (a replay, no joint states of its own, its
+  command authority held by another operator);
+* Capture: the arm moving (a capture starts from rest), or its probe outside the capture envelope of the
+  fixture, as its telemetry puts them: the probe tip's pose (``P/arm/<arm>/tm/joint_states`` ``tool``) against
+  the fixture's, which rides the client (its rest pose, ``P/sim/info`` ``arms[].grapple``, moved as the
+  telemetered ``client`` moved from rest); the distance of the two origins (mm) and the angle between the
+  frames (deg), against the envelope, as onboard (``sim_server.holder``);
+* Release: a task of the first arm running (the held client steadies it: the server refuses until it ends).
+
+The wire carries no grapple state (holding or free): the folder says so, and shows the last answer to a
+grapple command (an ``accepted``/``rejected`` event whose ``ref`` is the arm's grapple key), whoever sent it.
+"""
+
+from __future__ import annotations
+
+import html
+import logging
+import math
+
+import numpy as np
+import viser
+
+from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content
+from era_common.arms import FIRST_ARM, GrappleSpec, arm_spec, world_T_from
+from era_common.client import pose_from_wxyz
+from era_common.rotations import rotation_angle
+from era_common.wire import SimInfo
+
+log = logging.getLogger("era.console")
+
+MOVING_RADPS = 1e-3  # joint rates above this: the arm moves (as the Tool tab's)
+GOING_RAD = 2e-3  # a joint this far from its target: the arm is on its way there (as the Tool tab's)
+EVENTS_LOOKED_AT = 50  # the last answer to a grapple command is looked for among this many events
+
+
+class GrapplePanel(Panel):
+    TAB = "Joints"
+
+    def __init__(self, ctx: ConsoleContext):
+        super().__init__(ctx)
+        gui = ctx.gui
+        self._arm: str | None = None  # the arm the folder is shown for (None: hidden)
+        #: The fixture's capture frame at rest (4x4, world) and the envelope, by arm: P/sim/info's once it came,
+        #: the registry's until then (the same numbers: the sim's registry is the console's).
+        self._fixture: dict[str, tuple[np.ndarray, float, float]] = {}
+        for name, ids in ctx.scene_model.arms.items():
+            if ids.spec.grapple is not None:
+                g: GrappleSpec = ids.spec.grapple
+                self._fixture[name] = (
+                    world_T_from(g.fixture_world_m, g.fixture_world_wxyz),
+                    g.envelope_m,
+                    g.envelope_deg,
+                )
+        self.folder = gui.add_folder("Grapple", visible=False)
+        with self.folder:
+            self.status = gui.add_html("")
+            self.capture_button = gui.add_button(
+                "Capture fixture",
+                icon=viser.Icon.HAND_GRAB,
+                hint="weld the probe to the client's grapple fixture where it stands (inside the envelope, from rest)",
+            )
+            self.capture_button.on_click(lambda _e: self.send("capture"))
+            self.capture_note = gui.add_html("", visible=False)
+            self.release_button = gui.add_button(
+                "Release fixture", icon=viser.Icon.HAND_OFF, hint="let go of the client: the arm's joints under control"
+            )
+            self.release_button.on_click(lambda _e: self.send("release"))
+            self.release_note = gui.add_html("", visible=False)
+
+    # -- what may be sent ------------------------------------------------------------------------
+    def misalignment(self, arm: str, state: dict | None) -> tuple[float, float] | None:
+        """``(distance m, angle deg)`` of ``arm``'s probe tip from the fixture, by its telemetry; None without."""
+        if state is None or arm not in self._fixture:
+            return None
+        world_T_tip = pose_from_wxyz(state["tool"]["position"], state["tool"]["wxyz"])
+        world_T_fixture, _, _ = self._fixture[arm]
+        client = state.get("client")
+        if client is not None:
+            world_T_client = pose_from_wxyz(client["position"], client["wxyz"])
+            world_T_fixture = self.ctx.scene_model.client.moved_from_rest(world_T_client) @ world_T_fixture
+        distance_m = float(np.linalg.norm(world_T_tip[:3, 3] - world_T_fixture[:3, 3]))
+        return distance_m, math.degrees(rotation_angle(world_T_tip[:3, :3], world_T_fixture[:3, :3]))
+
+    def capture_block(self) -> str | None:
+        """Why Capture may not be sent now (None: it may): module docstring."""
+        ctx, arm = self.ctx, self.ctx.arm
+        reason = ctx.selected_block()
+        if reason is not None:
+            return reason
+        state = ctx.client.state(arm=arm)
+        if state is None:
+            return f"no telemetry from the {arm} arm yet"
+        going_rad = np.abs(np.subtract(state["target"], state["position"])).max()
+        if np.abs(np.asarray(state["velocity"], dtype=float)).max() > MOVING_RADPS or going_rad > GOING_RAD:
+            return f"the {arm} arm is moving: a capture starts from rest (wait, or Stop)"
+        off = self.misalignment(arm, state)
+        _, envelope_m, envelope_deg = self._fixture[arm]
+        if off is not None and (off[0] > envelope_m or off[1] > envelope_deg):
+            return (
+                f"the probe is {off[0] * 1e3:.1f} mm and {off[1]:.2f}° off the fixture: outside the envelope "
+                f"({envelope_m * 1e3:g} mm, {envelope_deg:g}°); move the {arm} arm onto it first"
+            )
+        return None
+
+    def release_block(self) -> str | None:
+        """Why Release may not be sent now (None: it may): module docstring."""
+        ctx = self.ctx
+        reason = ctx.selected_block()
+        if reason is not None:
+            return reason
+        running = running_task(ctx.client.task())
+        if running is not None:
+            return (
+                f"the {FIRST_ARM} arm runs a task ({running}): the {ctx.arm} arm keeps the client steady until "
+                "it ends; abort it first"
+            )
+        return None
+
+    def send(self, action: str) -> int | None:
+        """Send the selected arm's ``tc/grapple`` ``action``; its ``seq``, None (nothing sent) while blocked."""
+        reason = self.capture_block() if action == "capture" else self.release_block()
+        if reason is not None or self.ctx.arm not in self._fixture:
+            log.info("tc/grapple %s not sent: %s", action, reason or "the selected arm has no grapple")
+            return None
+        seq = self.ctx.client.grapple(action, arm=self.ctx.arm)
+        log.info("sent %s tc/grapple %s seq %d", self.ctx.arm, action, seq)
+        return seq
+
+    # -- what is shown ---------------------------------------------------------------------------
+    def refresh_info(self, info: SimInfo) -> None:
+        for arm in info.arms or ():
+            if arm.grapple is not None and arm.name in self._fixture:
+                g = arm.grapple
+                self._fixture[arm.name] = (
+                    world_T_from(g.fixture_position_m, g.fixture_wxyz),
+                    float(g.envelope_m),
+                    float(g.envelope_deg),
+                )
+
+    def _last_answer(self, arm: str) -> dict | None:
+        key = arm_spec(arm).keys(self.ctx.client.keys.prefix).tc("grapple")
+        for event in reversed(self.ctx.client.events(EVENTS_LOOKED_AT)):
+            ref = event.get("ref") or {}
+            if ref.get("key") == key and event.get("code") in ("accepted", "rejected"):
+                return event
+        return None
+
+    def _status_html(self, arm: str) -> str:
+        state = self.ctx.client.state(arm=arm)
+        off = self.misalignment(arm, state)
+        _, envelope_m, envelope_deg = self._fixture[arm]
+        if off is None:
+            where = "probe to fixture: no telemetry yet"
+        else:
+            inside = off[0] <= envelope_m and off[1] <= envelope_deg
+            where = (
+                f"probe tip to fixture: {off[0] * 1e3:.1f} mm, {off[1]:.2f}° "
+                f"({'inside' if inside else 'outside'} the envelope: {envelope_m * 1e3:g} mm, {envelope_deg:g}°)"
+            )
+        answer = self._last_answer(arm)
+        last = "none yet" if answer is None else f"{answer['code']}: {answer.get('message', '')}"
+        return (
+            f"<div id='era-grapple' data-arm='{html.escape(arm)}' style='font-size:13px;padding:0 8px 4px 8px'>"
+            f"The {html.escape(arm)} arm's grapple: holding or free is <b>not telemetered</b> "
+            f"(the wire carries no grapple state).<br>{html.escape(where)}<br>"
+            f"Last grapple answer: {html.escape(last)}</div>"
+        )
+
+    def refresh(self, snapshot: Snapshot) -> None:
+        arm = self.ctx.arm
+        shown = arm if arm in self._fixture else None
+        if shown != self._arm:
+            self._arm = shown
+            self.folder.visible = shown is not None
+            if shown is not None:
+                set_content(self.status, self._status_html(shown))
+        if shown is None:
+            return
+        gate((self.capture_button,), self.capture_note, self.capture_block())
+        gate((self.release_button,), self.release_note, self.release_block())
+        if snapshot.text:
+            set_content(self.status, self._status_html(shown))
