@@ -15,7 +15,9 @@ stamp to the command's arrival, so over the telemetry's age and the time still t
     (``arrival_joints``: the arm goes to its target at a limited rate), the tip where the forward
     kinematics put it, anchored on the telemetered tip. A straight line from the tip's velocity
     would overshoot by metres in 5 s when joints stop at their targets within that time.
-The marker is the newest in-flight command's; it goes once that command is answered.
+The marker is the newest in-flight command's; it goes once that command is answered. Another arm's
+command (``P/arm/<arm>/tc/<name>``, issue 26) is named with its arm ("holder joints on its way") and its
+marker is that arm's tip (the holder's probe tip), from its own joint states, on its own base.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 from console.panels.base import ConsoleContext, Panel, Snapshot, set_content
 from console.scene import ArmPoser
 from era_client.client import SentCommand
+from era_common.arms import FIRST_ARM, arm_spec
 from era_common.kinematics import forward_kinematics
 
 ORDER = 2.5  # after Stop (2), before the tabs (3): a line appearing never moves the Stop button
@@ -82,11 +85,21 @@ def arrival_joints(q_rad, qdot_rad_s, target_rad, horizon_s: float) -> np.ndarra
     return np.where(heading & (np.abs(step) > np.abs(to_target)), target, q + step)
 
 
+def arm_of(sent: SentCommand) -> str:
+    """The arm a command is for: ``P/arm/<arm>/tc/<name>``'s, else the first arm (``P/tc/<name>``)."""
+    head, sep, _name = sent.key.rpartition("/tc/")
+    parts = head.split("/")
+    return parts[-1] if sep and len(parts) >= 2 and parts[-2] == "arm" else FIRST_ARM
+
+
 def command_name(sent: SentCommand) -> str:
-    """The words for a command: ``stop``, ``joints``, ``cut start``, ``cut abort``."""
+    """The words for a command: ``stop``, ``joints``, ``cut start``, ``cut abort``; another arm's with its
+    name first (``holder joints``, ``holder grapple capture``)."""
     name = sent.key.rsplit("/", 1)[-1]
     action = sent.payload.get("action") if isinstance(sent.payload, dict) else None
-    return f"{name} {action}" if isinstance(action, str) else name
+    words = f"{name} {action}" if isinstance(action, str) else name
+    arm = arm_of(sent)
+    return words if arm == FIRST_ARM else f"{arm} {words}"
 
 
 def command_line(sent: SentCommand, now_s: float) -> str:
@@ -174,6 +187,8 @@ class InFlightPanel(Panel):
 
     def _place_marker(self, sent: SentCommand | None, snapshot: Snapshot) -> None:
         state = snapshot.state
+        if sent is not None and arm_of(sent) != FIRST_ARM:
+            state = self.ctx.client.state(arm=arm_of(sent))
         if sent is None or sent.reaches_arm_s is None or state is None:
             self.ctx.scene.set_command_marker(None)
             return
@@ -195,15 +210,21 @@ class InFlightPanel(Panel):
         if not all(np.all(np.isfinite(v)) for v in (tip, q, qdot, target, stamp)):
             return None
         horizon_s = sent.reaches_arm_s - stamp  # the telemetry's age and the time still to go
-        line = self._running_line()
+        arm = arm_of(sent)
+        line = self._running_line() if arm == FIRST_ARM else None
         if line is not None:
             return arrival_tip(tip, np.zeros(3), horizon_s, line)
-        moved = self._world_tip(arrival_joints(q, qdot, target, horizon_s)) - self._world_tip(q)
+        moved = self._world_tip(arrival_joints(q, qdot, target, horizon_s), arm) - self._world_tip(q, arm)
         return tip + moved
 
-    def _world_tip(self, q: np.ndarray) -> np.ndarray:
-        # The tip of the tool in hand (the base's offset cancels in a difference).
-        return self._world_R_base @ forward_kinematics(q, self.ctx.tool_length_m)[:3, 3]
+    def _world_tip(self, q: np.ndarray, arm: str = FIRST_ARM) -> np.ndarray:
+        # The tip of the tool in hand (another arm's: its grapple probe's, on its base's rotation; the base's
+        # offset cancels in a difference).
+        if arm == FIRST_ARM:
+            return self._world_R_base @ forward_kinematics(q, self.ctx.tool_length_m)[:3, 3]
+        spec = arm_spec(arm)
+        length_m = 0.0 if spec.grapple is None else spec.grapple.length_m
+        return spec.world_T_base()[:3, :3] @ forward_kinematics(q, length_m)[:3, 3]
 
     def _running_line(self) -> CutLine | None:
         """The line of the cut being run (the last ``tc/cut`` start this console sent), while its
