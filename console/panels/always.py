@@ -49,13 +49,13 @@ class AlwaysInView(Panel):
             "Stop (Esc)",
             icon=viser.Icon.HAND_STOP,
             color="red",
-            hint="hold the arm where it is and cancel any task; accepted from any operator",
+            hint="hold every arm where it is and cancel any task (P/tc/stop); accepted from any operator",
             order=2,
         )
         self.stop_button.on_click(lambda event: self.stop_arm(event))
         self.stop_note = gui.add_html("", visible=False, order=2.1)  # why Stop is disabled (a replay)
         self.stop_command = gui.add_command(
-            "Stop the arm", description="hold the arm where it is; cancels any task", hotkey="escape"
+            "Stop the arm", description="hold every arm where it is; cancels any task", hotkey="escape"
         )
         self.stop_command.on_trigger(lambda event: self.stop_arm(event))
         self.show_tool_cameras(ctx.tool_in_hand)

@@ -32,7 +32,7 @@ log = logging.getLogger("era.console")
 ORDER = 2.2  # after Stop (2) and its note (2.1), before a command in flight's line (2.5) and the tabs (3)
 MOVING_RADPS = 1e-3  # joint rates above this: the arm moves (as the Tool tab's)
 #: An arm's grapple state, as the line says it: the wire carries none (module docstring).
-GRAPPLE_NOT_ON_THE_WIRE = "state not telemetered"
+GRAPPLE_NOT_ON_THE_WIRE = "not telemetered"
 BASE_TOLERANCE_M = 1e-6  # P/sim/info's base this far from the console's model's: said once in the log
 
 

@@ -104,8 +104,8 @@ class GrapplePanel(Panel):
         _, envelope_m, envelope_deg = self._fixture[arm]
         if off is not None and (off[0] > envelope_m or off[1] > envelope_deg):
             return (
-                f"the probe is {off[0] * 1e3:.1f} mm and {off[1]:.2f}° off the fixture: outside the envelope "
-                f"({envelope_m * 1e3:g} mm, {envelope_deg:g}°); move the {arm} arm onto it first"
+                f"the probe is outside the envelope ({envelope_m * 1e3:g} mm, {envelope_deg:g}°) of the fixture: "
+                f"move the {arm} arm onto it first"
             )
         return None
 
@@ -157,19 +157,18 @@ class GrapplePanel(Panel):
         off = self.misalignment(arm, state)
         _, envelope_m, envelope_deg = self._fixture[arm]
         if off is None:
-            where = "probe to fixture: no telemetry yet"
+            where = "probe tip to fixture: no telemetry yet"
         else:
             inside = off[0] <= envelope_m and off[1] <= envelope_deg
             where = (
-                f"probe tip to fixture: {off[0] * 1e3:.1f} mm, {off[1]:.2f}° "
-                f"({'inside' if inside else 'outside'} the envelope: {envelope_m * 1e3:g} mm, {envelope_deg:g}°)"
+                f"probe tip to fixture {off[0] * 1e3:.1f} mm, {off[1]:.2f}° "
+                f"({'inside' if inside else 'outside'} the {envelope_m * 1e3:g} mm, {envelope_deg:g}° envelope)"
             )
         answer = self._last_answer(arm)
         last = "none yet" if answer is None else f"{answer['code']}: {answer.get('message', '')}"
         return (
-            f"<div id='era-grapple' data-arm='{html.escape(arm)}' style='font-size:13px;padding:0 8px 4px 8px'>"
-            f"The {html.escape(arm)} arm's grapple: holding or free is <b>not telemetered</b> "
-            f"(the wire carries no grapple state).<br>{html.escape(where)}<br>"
+            f"<div id='era-grapple' data-arm='{html.escape(arm)}' style='font-size:12px;padding:0 8px 2px 8px'>"
+            f"Holding or free: <b>not telemetered</b> (no grapple state on the wire) · {html.escape(where)}<br>"
             f"Last grapple answer: {html.escape(last)}</div>"
         )
 
