@@ -7,8 +7,9 @@ both arms (four times real time, no cameras, no delay) and a real console, Zenoh
 * authority per arm from both sides: the page's operator holding the first arm and another the holder sees the
   holder's controls off with the reason; once the page takes the holder, its Apply moves it and the other's
   commands to it are rejected;
-* Capture off with the reason outside the envelope and while the holder moves, on at the fixture; the capture
-  and the release from the page answered by the server; Release off while the first arm cuts.
+* Capture off with the reason outside the envelope and while the holder moves; the ghost put on the grasp of the
+  fixture from the page and Apply sending it: Capture on at the fixture; the capture and the release from the
+  page answered by the server; Release off while the first arm cuts.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ class Console:
     def _on_tc(self, sample) -> None:
         with self._lock:
             self.sent.append((str(sample.key_expr), json.loads(sample.payload.to_bytes())))
+
+    def forget_sent(self) -> None:
+        with self._lock:
+            self.sent.clear()
 
     def joints_sent(self, key: str) -> list[dict]:
         with self._lock:
@@ -96,6 +101,7 @@ def fresh(console):
     other.reset()  # the grapple released too (sim_server.holder)
     other.wait_for(lambda c: c.state(arm="holder")["target"] == list(HOLDER.home_rad), timeout=20)
     console.select("era")
+    console.forget_sent()  # each test sees its own commands on the wire
     assert page_operator != "bob"
     return console
 
@@ -174,7 +180,16 @@ def test_capture_is_off_with_its_reason_until_the_probe_is_on_the_fixture_and_re
     show_tab(page, "Joints")
     eventually(fresh.reason("outside the envelope (10 mm, 3°)").count, 20, "Capture's reason at home")
     assert page.get_by_role("button", name="Capture fixture").is_disabled()
-    other.move_joints(q_grasp(), arm="holder")
+    # The grasp solved on the page's side, on the ghost; Apply sends it unrounded (the sliders show 0.1°).
+    until_it_takes(
+        lambda: click(page, "Ghost to the fixture"),
+        lambda: np.abs(app.ctx.other_ghost_q["holder"] - q_grasp()).max() < 1e-6,
+        "the holder's ghost on the grasp",
+    )
+    eventually(lambda: app.scene.figures["holder"].ghost_visible, 10, "its ghost shown apart from the arm")
+    click(page, "Apply joint targets")
+    sent = eventually(lambda: fresh.joints_sent("era/arm/holder/tc/joints"), 20, "the grasp sent")
+    np.testing.assert_allclose(sent[-1]["position"], q_grasp(), atol=1e-6)
     eventually(fresh.reason("the holder arm is moving: a capture starts from rest").count, 20, "moving")
     wait_enabled(page, "Capture fixture", timeout_ms=40_000)
     assert "(inside the 10 mm, 3° envelope)" in app.grapple.status.content

@@ -85,6 +85,9 @@ class ConsoleContext:
     tool_in_hand: str | None = "cutter"  # the tool on the flange, as P/tm/tool says; None: none (AlwaysInView)
     #: Put the ghost (and the sliders) on joint angles, rad, as an edit not sent yet (Joints).
     pose_ghost: Callable[[np.ndarray], None] = lambda _q: None
+    #: Put an arm's ghost (and the sliders, when they show that arm) on joint angles, rad, exactly: Apply sends
+    #: them unrounded while the sliders still show them (Joints).
+    pose_arm_ghost: Callable[[str, np.ndarray], None] = lambda _arm, _q: None
     #: Send the ghost's joints as ``tc/joints``; its ``seq``, None while commands are blocked (Joints).
     send_ghost: Callable[[], int | None] = lambda: None
     #: Play keyframes ((t s, phase, q rad), ...) on the ghost at a speed-up, a markdown handle for the

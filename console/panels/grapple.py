@@ -14,6 +14,12 @@ it, when the server would refuse it or no command may go (``gate``):
   frames (deg), against the envelope, as onboard (``sim_server.holder``);
 * Release: a task of the first arm running (the held client steadies it: the server refuses until it ends).
 
+**Ghost to the fixture** (sends nothing) puts the arm's ghost, and the sliders, on the grasp: inverse
+kinematics on the ground (``era_common.kinematics.inverse_kinematics`` on the arm's base, its probe's length)
+of the fixture's capture frame where the telemetered client holds it, from the ghost. The sliders show it
+to their 0.1° step, some millimetres at the tip; Apply sends the solution itself while they still show it
+(``ConsoleContext.pose_arm_ghost``), so the probe arrives inside the envelope.
+
 The wire carries no grapple state (holding or free): the folder says so, and shows the last answer to a
 grapple command (an ``accepted``/``rejected`` event whose ``ref`` is the arm's grapple key), whoever sent it.
 """
@@ -30,6 +36,7 @@ import viser
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content
 from era_common.arms import FIRST_ARM, GrappleSpec, arm_spec, world_T_from
 from era_common.client import pose_from_wxyz
+from era_common.kinematics import inverse_kinematics
 from era_common.rotations import rotation_angle
 from era_common.wire import SimInfo
 
@@ -61,6 +68,14 @@ class GrapplePanel(Panel):
         self.folder = gui.add_folder("Grapple", visible=False)
         with self.folder:
             self.status = gui.add_html("")
+            self.to_fixture_button = gui.add_button(
+                "Ghost to the fixture",
+                icon=viser.Icon.TARGET,
+                hint="put the ghost and the sliders on the grasp of the fixture (solved on the ground; sends nothing: "
+                "Apply joint targets sends it)",
+            )
+            self.to_fixture_button.on_click(lambda _e: self.ghost_to_fixture())
+            self.to_fixture_note = gui.add_html("", visible=False)
             self.capture_button = gui.add_button(
                 "Capture fixture",
                 icon=viser.Icon.HAND_GRAB,
@@ -75,16 +90,22 @@ class GrapplePanel(Panel):
             self.release_note = gui.add_html("", visible=False)
 
     # -- what may be sent ------------------------------------------------------------------------
+    def world_T_fixture(self, arm: str, state: dict | None) -> np.ndarray:
+        """The fixture's capture frame (4x4, world) where ``arm``'s telemetry (``state``'s ``client``) puts the
+        client; at rest without it."""
+        world_T_fixture, _, _ = self._fixture[arm]
+        client = None if state is None else state.get("client")
+        if client is None:
+            return world_T_fixture
+        world_T_client = pose_from_wxyz(client["position"], client["wxyz"])
+        return self.ctx.scene_model.client.moved_from_rest(world_T_client) @ world_T_fixture
+
     def misalignment(self, arm: str, state: dict | None) -> tuple[float, float] | None:
         """``(distance m, angle deg)`` of ``arm``'s probe tip from the fixture, by its telemetry; None without."""
         if state is None or arm not in self._fixture:
             return None
         world_T_tip = pose_from_wxyz(state["tool"]["position"], state["tool"]["wxyz"])
-        world_T_fixture, _, _ = self._fixture[arm]
-        client = state.get("client")
-        if client is not None:
-            world_T_client = pose_from_wxyz(client["position"], client["wxyz"])
-            world_T_fixture = self.ctx.scene_model.client.moved_from_rest(world_T_client) @ world_T_fixture
+        world_T_fixture = self.world_T_fixture(arm, state)
         distance_m = float(np.linalg.norm(world_T_tip[:3, 3] - world_T_fixture[:3, 3]))
         return distance_m, math.degrees(rotation_angle(world_T_tip[:3, :3], world_T_fixture[:3, :3]))
 
@@ -132,6 +153,42 @@ class GrapplePanel(Panel):
         seq = self.ctx.client.grapple(action, arm=self.ctx.arm)
         log.info("sent %s tc/grapple %s seq %d", self.ctx.arm, action, seq)
         return seq
+
+    def ghost_to_fixture(self) -> np.ndarray | None:
+        """Put the selected arm's ghost on the grasp of the fixture (module docstring); the joints (rad), None
+        when none was found (the note says why). Sends nothing."""
+        ctx, arm = self.ctx, self.ctx.arm
+        if arm not in self._fixture:
+            return None
+        spec = arm_spec(arm)
+        state = ctx.client.state(arm=arm)
+        ids = ctx.scene_model.arms[arm]
+        with ctx.lock:
+            seed = ctx.other_ghost_q.get(arm, np.asarray(spec.home_rad, dtype=float)).copy()
+        try:
+            q = inverse_kinematics(
+                self.world_T_fixture(arm, state),
+                q0=seed,
+                tool_length_m=spec.grapple.length_m,
+                world_T_base=spec.world_T_base(),
+            )
+        except (ValueError, RuntimeError) as exc:
+            self._say_to_fixture(f"no grasp of the fixture found from the ghost: {exc}")
+            return None
+        if np.any(q < ids.joint_lower_rad) or np.any(q > ids.joint_upper_rad):
+            self._say_to_fixture("the grasp of the fixture found lies outside the joint limits")
+            return None
+        self._say_to_fixture("")
+        ctx.pose_arm_ghost(arm, q)
+        log.info("%s ghost on the fixture's grasp: %s rad", arm, np.round(q, 4).tolist())
+        return q
+
+    def _say_to_fixture(self, words: str) -> None:
+        set_content(
+            self.to_fixture_note, f"<div style='font-size:13px;padding:0 8px;color:#f0c060'>{html.escape(words)}</div>"
+        )
+        if self.to_fixture_note.visible != bool(words):
+            self.to_fixture_note.visible = bool(words)
 
     # -- what is shown ---------------------------------------------------------------------------
     def refresh_info(self, info: SimInfo) -> None:

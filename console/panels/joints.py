@@ -51,6 +51,9 @@ class ArmSliders:
     synced_q: np.ndarray | None = None
     seen_target: np.ndarray | None = None
     last_edit_s: float = -np.inf
+    #: A pose put on the ghost exactly (``JointsPanel.pose_arm_ghost``, rad) that the sliders show rounded to
+    #: their step: Apply sends it while they still show it (0.1° a joint is some millimetres at the tip).
+    exact_q: np.ndarray | None = None
 
     def holds_edit(self, ghost_q: np.ndarray) -> bool:
         """The ghost ``ghost_q`` (rad) is an edit not sent yet."""
@@ -127,6 +130,7 @@ class JointsPanel(Panel):
             self.joint_plots = JointPlots(gui, ctx.client, lambda: ctx.unit)
         ctx.on_stop.append(self._after_stop)  # the ghost shows what was commanded: after a stop, "hold here"
         ctx.pose_ghost = self.pose_ghost
+        ctx.pose_arm_ghost = self.pose_arm_ghost
         ctx.send_ghost = self.send_joint_targets
 
     # -- the arm shown ---------------------------------------------------------------------------
@@ -237,6 +241,7 @@ class JointsPanel(Panel):
         if event.client is None:
             return  # set here (``_set_sliders``, a unit's or a limit's change): the setter poses the ghost once
         q = self.slider_targets_rad
+        self._shown.exact_q = None  # the operator's own edit
         self._put_ghost(self._arm, q, draw=False)
         self._warn_limits()
         with self._live_lock:
@@ -246,6 +251,7 @@ class JointsPanel(Panel):
         self._put_ghost(self._arm, q)
 
     def _set_sliders(self, q_rad) -> None:
+        self._shown.exact_q = None
         self._show_sliders(q_rad)  # not under the lock: viser runs the sliders' callbacks as it sets them
         self._put_ghost(self._arm, self.slider_targets_rad)
         self._warn_limits()
@@ -278,6 +284,28 @@ class JointsPanel(Panel):
             self._last_edit_s = time.monotonic()
         self._set_sliders(q_rad)
 
+    def pose_arm_ghost(self, arm: str, q_rad) -> None:
+        """Put ``arm``'s ghost on ``q_rad`` (rad, within its limits) exactly, and the sliders when they show it,
+        held as an edit not sent yet; Apply sends ``q_rad`` itself while the sliders still show it (``ArmSliders.
+        exact_q``). The Grapple folder's *Ghost to the fixture*."""
+        kept = self._arms[arm]
+        q = np.clip(np.asarray(q_rad, dtype=float), kept.lower_rad, kept.upper_rad)
+        with self._live_lock:
+            kept.last_edit_s = time.monotonic()
+        if arm == self._arm:
+            self._set_sliders(q)
+        self._put_ghost(arm, q)
+        kept.exact_q = q
+        self._warn_limits()
+
+    def _exact_or(self, q_rad: np.ndarray) -> np.ndarray:
+        """The shown arm's ``exact_q`` when the sliders ``q_rad`` (rad) still show it, else ``q_rad``."""
+        exact = self._shown.exact_q
+        half_step_rad = 0.5 * self.ctx.unit.step / self.ctx.unit.per_rad + 1e-9
+        if exact is not None and np.abs(q_rad - exact).max() <= half_step_rad:
+            return exact.copy()
+        return q_rad
+
     def _limits(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
         kept = self._arms[arm]
         return kept.lower_rad, kept.upper_rad
@@ -306,7 +334,7 @@ class JointsPanel(Panel):
         if reason is not None:
             log.info("tc/joints not sent: %s", reason)
             return None
-        q, arm = self.slider_targets_rad, self._arm
+        q, arm = self._exact_or(self.slider_targets_rad), self._arm
         self._synced_q = q
         seq = self.ctx.client.move_joints(q) if arm == FIRST_ARM else self.ctx.client.move_joints(q, arm=arm)
         log.info("sent %s tc/joints seq %d: %s", arm, seq, np.round(q, 4).tolist())
