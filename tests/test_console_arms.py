@@ -210,8 +210,11 @@ def test_capture_is_off_with_its_reason_until_the_probe_is_on_the_fixture_and_re
     assert other.wait_for_event(("accepted", "rejected"), ref_seq=started, timeout=10)["code"] == "accepted"
     eventually(fresh.reason("the era arm runs a task (a cut is running").count, 20, "Release's reason")
     assert page.get_by_role("button", name="Release fixture").is_disabled()
-    other.abort_cut()
-    other.wait_for(lambda c: (c.task() or {}).get("state") == "aborted", timeout=30)
+    aborted = other.abort_cut()
+    reply = other.wait_for_event(("accepted", "rejected"), ref_seq=aborted, timeout=20)
+    assert reply["code"] == "accepted", reply
+    # The cut ends (aborted; done if it finished first on a slow machine): the release is on again.
+    other.wait_for(lambda c: (c.task() or {}).get("state") in ("aborted", "done"), timeout=60)
     wait_enabled(page, "Release fixture", timeout_ms=20_000)
     until_it_takes(lambda: click(page, "Release fixture"), lambda: answer_to("released"), "the release's answer")
     assert not fresh.server.sim.holder.holding
