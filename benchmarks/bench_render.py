@@ -3,7 +3,8 @@
 Renders: each configuration in a worker process of its own (a fresh interpreter, as the renderer
 process is), rendering with the production renderer (``era_common.render_process.Renderer``, one
 per camera, both cameras in turn) the same ``--frames`` poses of a moving arm near the blanket
-(after ``--warmup`` frames), at ``--size`` (640x480). From the old to the new, one change at a time:
+(``harness.poses.arm_path``; after ``--warmup`` frames), at ``--size`` (640x480). From the old to
+the new, one change at a time:
 
 * ``before``: as shipped before issue 27, built in this run: the packaged scene with its old gradient
   skybox added back (``MjSpec.add_texture``, the old element's values), 4x MSAA (``antialias on``:
@@ -66,22 +67,7 @@ CONFIGS = {
 #: The old scene.xml's skybox, as it was: ``<texture name="space" type="skybox" builtin="gradient"
 #: rgb1="0.02 0.02 0.05" rgb2="0 0 0" width="256" height="256"/>``.
 OLD_SKYBOX = {"name": "space", "rgb1": [0.02, 0.02, 0.05], "rgb2": [0.0, 0.0, 0.0], "width": 256, "height": 256}
-#: A pose with the blade 10 cm above the blanket (tests/test_prediction.py's Q_NEAR): the tool camera
-#: sees the blanket and the hull, the base camera the servicer and black space.
-Q_NEAR = (-1.40240531, 0.60209293, -0.74085034, -1.4545498, 0.72059109, 0.13856788)
-#: The path: each joint on a sine around Q_NEAR (rad), a period of 200 frames, phases apart.
-AMPLITUDE_RAD = 0.12
-PERIOD_FRAMES = 200
 JPEG_QUALITY = 80
-
-
-def _poses(n: int, start: int = 0):
-    import numpy as np
-
-    q0 = np.array(Q_NEAR)
-    phases = np.arange(6) * 1.1
-    for k in range(start, start + n):
-        yield q0 + AMPLITUDE_RAD * np.sin(2 * math.pi * k / PERIOD_FRAMES + phases)
 
 
 def _scene(skybox: bool):
@@ -113,6 +99,8 @@ def _old_encode_jpeg(rgb, quality: int) -> bytes:
 
 def _render_worker(config: str, frames: int, start: int, warmup: int, width: int, height: int) -> dict:
     """Render ``frames`` poses from ``start`` with both cameras (one production ``Renderer`` each)."""
+    from harness.poses import arm_path
+
     from era_common import render_process
     from era_common.model import SceneModel
     from era_common.render_process import Renderer, RenderRequest
@@ -130,7 +118,7 @@ def _render_worker(config: str, frames: int, start: int, warmup: int, width: int
     rows = []
     first = True
     cpu_loop_s = 0.0
-    for i, q in enumerate(_poses(warmup + frames, start - warmup)):
+    for i, q in enumerate(arm_path(warmup + frames, start - warmup)):
         qpos[full.qpos_adr] = q
         for name, renderer in renderers.items():
             request = RenderRequest(qpos, [] if first else None)
@@ -158,6 +146,8 @@ def _render_worker(config: str, frames: int, start: int, warmup: int, width: int
 
 def _raw_frames(n: int, width: int, height: int) -> list:
     """``n`` raw RGB frames (both cameras in turn) of the ``after`` scene along the same path."""
+    from harness.poses import arm_path
+
     from era_common.render_process import Renderer
     from era_common.render_settings import RenderSettings
 
@@ -167,7 +157,7 @@ def _raw_frames(n: int, width: int, height: int) -> list:
     frames = []
     import mujoco
 
-    for q in _poses((n + 1) // 2):
+    for q in arm_path((n + 1) // 2):
         qpos[scene.qpos_adr] = q
         renderer.data.qpos[:] = qpos
         mujoco.mj_kinematics(scene.model, renderer.data)

@@ -5,7 +5,7 @@ benchmark:
 
 * ``harness.procs``: programs of ours as subprocesses (``Proc``, ``started``), who is ours
   (``remember``, ``kill_ours``), CPU and memory of a process, its threads and the processes below it
-  (``cpu_s``, ``tree_cpu_s``, ``descendants``, ``rss_mb``, ...) through psutil, the machine's busy
+  (``cpu_s``, ``tree_cpu_s``, ``descendants``, ``rss_mb``, ``smaps_rollup_mb``, ...) through psutil, the machine's busy
   CPU (``system_busy_s``), and the watchdog (``bounded``, ``arm_watchdog``);
 * ``harness.stats``: medians that skip NaN, percentiles, ``median (min..max)`` cells, ratios,
   ``seq`` gaps, interleaved repeat orders;
@@ -13,6 +13,8 @@ benchmark:
   and notes printed as they come, everything also written as JSON with ``--json PATH``;
 * ``harness.teleop``: what several benchmarks drive and record through a ``TeleopClient`` (the
   turning wrist, the frames and joint states received, the link flags, the page helpers);
+* ``harness.poses``: the moving arm the renderer benchmarks render (``arm_path``; imported as a
+  submodule);
 * ``harness.flap``: the standard flap (three cuts, the gripper, a fold) from the ground: its steps, an
   ``era-sim`` with a ground holding authority, the move-and-wait operator, the sim's clock.
 
@@ -47,8 +49,11 @@ from harness.procs import (  # noqa: E402  (after the path above)
     free_port,
     is_renderer,
     kill_ours,
+    peak_rss_mb,
     remember,
     rss_mb,
+    smaps_mappings_mb,
+    smaps_rollup_mb,
     sockets,
     started,
     system_busy_s,
@@ -79,12 +84,15 @@ __all__ = [
     "machine_line",
     "med",
     "parse_args",
+    "peak_rss_mb",
     "percentile",
     "ratio",
     "remember",
     "rotations",
     "rss_mb",
     "seq_gaps",
+    "smaps_mappings_mb",
+    "smaps_rollup_mb",
     "sockets",
     "spread",
     "started",

@@ -119,6 +119,63 @@ def rss_mb(pid: int) -> float:
         return NAN
 
 
+#: The fields of ``/proc/PID/smaps_rollup`` (and of each mapping in ``smaps``) read by ``smaps_rollup_mb``.
+SMAPS_FIELDS = ("Rss", "Pss", "Anonymous")
+
+
+def _smaps_fields(lines) -> dict[str, float]:
+    """``SMAPS_FIELDS`` of one block of smaps lines (``Name:  123 kB``), in MiB."""
+    out = {}
+    for line in lines:
+        name, _, rest = line.partition(":")
+        if name in SMAPS_FIELDS and rest.strip().endswith("kB"):
+            out[name] = int(rest.split()[0]) / 1024
+    return out
+
+
+def smaps_rollup_mb(pid: int) -> dict[str, float]:
+    """A process's memory from ``/proc/PID/smaps_rollup``, MiB: ``Rss`` (resident, shared pages counted
+    whole), ``Pss`` (shared pages divided among the processes mapping them) and ``Anonymous`` (private
+    memory no file backs: heaps, arenas, mmap'd buffers); NaN for each once the process is gone."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            return _smaps_fields(f)
+    except OSError:
+        return dict.fromkeys(SMAPS_FIELDS, NAN)
+
+
+def peak_rss_mb(pid: int) -> float:
+    """The most a process has had resident since it started (``VmHWM``), MiB; NaN once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            line = next(line for line in f if line.startswith("VmHWM:"))
+    except (OSError, StopIteration):
+        return NAN
+    return int(line.split()[1]) / 1024
+
+
+def smaps_mappings_mb(pid: int) -> list[tuple[str, dict[str, float]]]:
+    """Every mapping of a process (``/proc/PID/smaps``): ``(path, SMAPS_FIELDS in MiB)``, the path ``""``
+    for an anonymous mapping and ``[heap]``, ``[stack]``, ... for the kernel's; empty once it is gone."""
+    try:
+        with open(f"/proc/{pid}/smaps") as f:
+            text = f.read().splitlines()
+    except OSError:
+        return []
+    out, path, block = [], None, []
+    for line in text:
+        head = line.split(maxsplit=5)
+        if len(head) >= 5 and "-" in head[0] and not head[0].endswith(":"):  # a mapping's header line
+            if path is not None:
+                out.append((path, _smaps_fields(block)))
+            path, block = (head[5] if len(head) > 5 else ""), []
+        else:
+            block.append(line)
+    if path is not None:
+        out.append((path, _smaps_fields(block)))
+    return out
+
+
 def sockets(pid: int) -> int:
     """Open sockets of a process (internet and Unix); 0 when they cannot be read."""
     try:
