@@ -27,7 +27,6 @@ priority than its parent (``RENDERER_NICE``): short of cores, the physics (or th
 
 from __future__ import annotations
 
-import itertools
 import os
 import signal
 import time
@@ -40,11 +39,10 @@ import numpy as np
 from era_common import gl
 from era_common.model import SceneModel
 from era_common.render_settings import RenderSettings
+from era_common.scene_lines import add_polylines, cut_lift_m
 from era_common.tools import DEFAULT_TOOL
 from era_common.wire.control import RenderInfo
 
-CUT_RGBA = np.array([0.08, 0.05, 0.02, 1.0], dtype=np.float32)
-CUT_WIDTH_M = 0.004
 #: How often (s) an idle renderer checks that its parent process is still there.
 PARENT_CHECK_PERIOD_S = 1.0
 #: The renderer's niceness above its parent's: when the cores run short, the physics process (a
@@ -97,23 +95,6 @@ class RenderedCamera:
     fovy_deg: float
     render_s: float
     encode_s: float
-
-
-def add_polylines(
-    scene: mujoco.MjvScene, polylines, rgba=CUT_RGBA, width_m: float = CUT_WIDTH_M, lift_m: np.ndarray | None = None
-) -> None:
-    """Append capsules along each polyline (world frame) to a renderer's scene, as far as room allows."""
-    for line in polylines:
-        pts = np.asarray(line, dtype=float)
-        if lift_m is not None:
-            pts = pts + lift_m
-        for a, b in itertools.pairwise(pts):
-            if scene.ngeom >= scene.maxgeom:
-                return
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width_m / 2, a, b)
-            scene.ngeom += 1
 
 
 def camera_pose(model: mujoco.MjModel, data: mujoco.MjData, camera_id: int) -> tuple[tuple, tuple, float]:
@@ -176,7 +157,7 @@ class Renderer:
         )
         self.polylines: list = []
         self.markings: tuple[Marking, ...] = ()
-        self.lift_m = scene.blanket.normal * (scene.blanket.thickness / 2 + 0.0015)
+        self.lift_m = cut_lift_m(scene.blanket.normal, scene.blanket.thickness)
 
     def render(self, request: RenderRequest) -> tuple[list[RenderedCamera], list[bytes]]:
         if request.polylines is not None:
