@@ -120,6 +120,20 @@ def probe_gl() -> gl.GLInfo:
         context.free()
 
 
+def fit_framebuffer(model: mujoco.MjModel, width: int, height: int) -> None:
+    """Size ``model``'s offscreen framebuffer (``vis.global_.offwidth`` x ``offheight``, px) to the pictures
+    rendered, ``width`` x ``height``, where they fit in it (else leave it: ``mujoco.Renderer`` refuses them,
+    as before).
+
+    MuJoCo makes that buffer (colour and depth, each of its ``offsamples``, and the resolve buffer)
+    at the model's size whatever the size rendered: the scene's 1280x960 for 640x480 cameras holds
+    four times the pixels used. The pictures are the same bytes (``benchmarks/bench_renderer_memory.py``).
+    """
+    glob = model.vis.global_
+    if width <= glob.offwidth and height <= glob.offheight:
+        glob.offwidth, glob.offheight = int(width), int(height)
+
+
 def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     """The JPEG of an RGB image (height x width x 3, uint8) at ``quality`` (1..100), by OpenCV (its
     libjpeg-turbo, 4:2:0 chroma). RuntimeError if OpenCV fails.
@@ -145,6 +159,7 @@ class Renderer:
         found = probe_gl()
         offsamples = settings.offsamples(found.renderer, found.max_samples)
         self.model.vis.quality.offsamples = offsamples
+        fit_framebuffer(self.model, width, height)
         self.renderer = mujoco.Renderer(self.model, height=height, width=width)  # GL failures raise here
         self.jpeg_quality = settings.jpeg_quality
         self.info = RenderInfo(
