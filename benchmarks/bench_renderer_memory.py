@@ -26,7 +26,7 @@ the end its ``/proc/PID/smaps`` by mapping, summed by what maps it (``CATEGORIES
 * ``production, poses only``: ``era_common.render_process.serve`` through a ``sim_server.cameras.CameraRig``
   (which drives its ``RendererClient``; the inspector camera is in the scene, not in hand, not
   rendered), fed the poses alone;
-* ``production``: the same fed as the sim feeds it (``Feed``, a cycle of about 190 frames): the arm
+* ``production``: the same fed as the sim feeds it (``Feed``, a cycle of 169 frames): the arm
   moving, the flap's three cuts and two more the length of the blanket, each open polyline growing
   ``POINTS_PER_FRAME`` points of 2 mm a frame (``RenderRequest.polylines`` each time the cuts change,
   as the rig sends them), the flap they free formed (``flaps``) and folded to 120 degrees (its hinge
@@ -50,8 +50,8 @@ holds in ``sys.modules``, and the parent's main if spawn ran it again there) fro
 renderer. Memory does not depend on the machine's load the way time does; the load is printed anyway
 (the run's length does: a frame with 1 200 capsules takes 0.2..0.4 s on llvmpipe).
 
-    MUJOCO_GL=egl python benchmarks/bench_renderer_memory.py                 # a few minutes
-    MUJOCO_GL=egl python benchmarks/bench_renderer_memory.py --frames 3000 --sample-every 250
+    MUJOCO_GL=egl python benchmarks/bench_renderer_memory.py                 # 10..40 minutes, as loaded
+    MUJOCO_GL=egl python benchmarks/bench_renderer_memory.py --frames 350 --sample-every 25 --json mem.json
 """
 
 from __future__ import annotations
@@ -445,13 +445,13 @@ def _run(name: str, frames: int, every: int, script_dir: Path) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--frames", type=int, default=1200, help="frames each variant renders (default 1200)")
-    parser.add_argument("--sample-every", type=int, default=100, help="frames between samples (default 100)")
+    parser.add_argument("--frames", type=int, default=700, help="frames each variant renders (default 700)")
+    parser.add_argument("--sample-every", type=int, default=50, help="frames between samples (default 50)")
     parser.add_argument("--only", nargs="+", choices=list(VARIANTS), help="these variants only (and the baseline)")
     import harness
 
     harness.ensure_mujoco_gl()
-    args = harness.parse_args(parser, quick={"frames": 20, "sample_every": 10}, timeout_s=1800.0)
+    args = harness.parse_args(parser, quick={"frames": 20, "sample_every": 10}, timeout_s=3600.0)
     names = [n for n in VARIANTS if not args.only or n in args.only or n == BASELINE]
     out = harness.Report("bench_renderer_memory", args.json, frames=args.frames)
     results = {}
@@ -459,6 +459,8 @@ def main() -> None:
         (Path(tmp) / "era_teleop_like_main.py").write_text(SCRIPT_MAIN)
         for name in names:
             results[name] = _run(name, args.frames, args.sample_every, Path(tmp))
+            if args.json is not None:  # each variant kept as it ends: a run the watchdog stops keeps them
+                Path(f"{args.json}.partial").write_text(json.dumps(results))
             last = results[name]["samples"][-1]
             load = os.getloadavg()[0]
             print(f"{name}: RSS {last['Rss']:.1f} MB at frame {last['frame']}, load {load:.2f}", flush=True)
