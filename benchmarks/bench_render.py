@@ -105,6 +105,7 @@ def _render_worker(config: str, frames: int, start: int, warmup: int, width: int
     from era_common.model import SceneModel
     from era_common.render_process import Renderer, RenderRequest
     from era_common.render_settings import RenderSettings
+    from era_common.tools import DEFAULT_TOOL
 
     skybox, antialias, old_jpeg, _env = CONFIGS[config]
     if old_jpeg:
@@ -112,7 +113,9 @@ def _render_worker(config: str, frames: int, start: int, warmup: int, width: int
     full = _scene(skybox)
     settings = RenderSettings(antialias, jpeg_quality=JPEG_QUALITY)
     renderers = {
-        spec.name: Renderer(SceneModel(full.model, cameras=(spec,)), width, height, settings) for spec in full.cameras
+        spec.name: Renderer(SceneModel(full.model, cameras=(spec,)), width, height, settings)
+        for spec in full.cameras
+        if spec.mounted(DEFAULT_TOOL)  # the inspector's camera only while its tool is held: not here
     }
     qpos = full.model.qpos0.copy()
     rows = []
