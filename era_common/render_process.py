@@ -39,7 +39,7 @@ import numpy as np
 from era_common import gl
 from era_common.model import SceneModel
 from era_common.render_settings import RenderSettings
-from era_common.scene_lines import add_polylines, cut_lift_m
+from era_common.scene_lines import add_polylines, cut_lift_m, simplify_polyline
 from era_common.tools import DEFAULT_TOOL
 from era_common.wire.control import RenderInfo
 
@@ -175,8 +175,8 @@ class Renderer:
         self.lift_m = cut_lift_m(scene.blanket.normal, scene.blanket.thickness)
 
     def render(self, request: RenderRequest) -> tuple[list[RenderedCamera], list[bytes]]:
-        if request.polylines is not None:
-            self.polylines = request.polylines
+        if request.polylines is not None:  # drawn simplified: a capsule per straight run, not per 2 mm sample
+            self.polylines = [simplify_polyline(line) for line in request.polylines]
         if request.markings is not None:
             self.markings = request.markings
         if request.flaps is not None:

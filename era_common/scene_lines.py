@@ -16,6 +16,38 @@ CUT_RGBA = np.array([0.08, 0.05, 0.02, 1.0], dtype=np.float32)
 CUT_WIDTH_M = 0.004
 #: How far above the blanket's outer face the cuts are drawn (m), so they show on it.
 CUT_LIFT_M = 0.0015
+#: How far a drawn cut may stand from the recorded one (m): well under a pixel of either camera at its
+#: working distance (about 1 mm at 0.5 m), and a tenth of the cut's drawn width.
+SIMPLIFY_TOL_M = 2e-4
+
+
+def simplify_polyline(points, tolerance_m: float = SIMPLIFY_TOL_M) -> np.ndarray:
+    """The fewest of ``points`` (k, 3) that keep every dropped point within ``tolerance_m`` of the line
+    drawn through the kept ones (Ramer-Douglas-Peucker; the ends always kept). A straight cut sampled every
+    2 mm (about 500 points a metre) becomes its two ends: one capsule to draw instead of hundreds, the same
+    picture to within a pixel at its edges (``benchmarks/bench_renderer_memory.py``: the heap and the render
+    time the capsules cost)."""
+    pts = np.asarray(points, dtype=float)
+    if len(pts) <= 2:
+        return pts
+    keep = np.zeros(len(pts), dtype=bool)
+    keep[[0, -1]] = True
+    spans = [(0, len(pts) - 1)]
+    while spans:
+        i, j = spans.pop()
+        if j - i < 2:
+            continue
+        a, inner = pts[i], pts[i + 1 : j]
+        chord = pts[j] - a
+        length = float(np.linalg.norm(chord))
+        rel = inner - a
+        # Each inner point's distance from the chord (from its start, where the chord has no length).
+        dist = np.linalg.norm(np.cross(rel, chord / length) if length > 0.0 else rel, axis=1)
+        k = int(np.argmax(dist))
+        if dist[k] > tolerance_m:
+            keep[i + 1 + k] = True
+            spans += [(i, i + 1 + k), (i + 1 + k, j)]
+    return pts[keep]
 
 
 def cut_lift_m(normal, thickness_m: float) -> np.ndarray:

@@ -36,6 +36,7 @@ from era_common.link_settings import LinkSettings
 from era_common.render_process import camera_pose
 from era_common.render_settings import RenderSettings
 from era_common.rotations import wxyz_to_matrix
+from era_common.scene_lines import SIMPLIFY_TOL_M, simplify_polyline
 from era_common.wire import SimInfo
 from tests.helpers import client_for, eventually, running_server, skip_unless
 
@@ -500,3 +501,49 @@ def test_the_tool_in_hand_is_drawn_on_the_flange_and_a_change_of_it_is_a_new_pic
     assert mean_abs_error(with_cutter, again) < 0.5
     with pytest.raises(ValueError, match="unknown tool 'wrench'"):
         v.update(Q_NEAR, tool_in_hand="wrench")
+
+
+def _dense(line: np.ndarray, step_m: float = 0.002, jitter_m: float = 2e-5) -> np.ndarray:
+    """``line``'s two ends sampled every ``step_m`` with a tracking error of ``jitter_m``, as a cut is recorded."""
+    k = int(np.linalg.norm(line[1] - line[0]) / step_m) + 1
+    pts = line[0] + np.linspace(0.0, 1.0, k)[:, None] * (line[1] - line[0])
+    return pts + np.random.default_rng(7).normal(0.0, jitter_m, pts.shape)
+
+
+@pytest.mark.unit
+def test_a_cut_sampled_every_2_mm_is_drawn_as_its_straight_runs(scene):
+    """``simplify_polyline``: a straight cut of 500 samples is its two ends, an L its three corners, and no
+    dropped sample stands farther than the tolerance from what is drawn."""
+    straight = _dense(_blanket_line(scene, (-0.4, 0.0), (0.4, 0.1)))
+    assert len(straight) > 400 and len(simplify_polyline(straight)) == 2
+    first, second = _blanket_line(scene, (-0.2, 0.1), (0.1, 0.1)), _blanket_line(scene, (0.1, 0.1), (0.1, -0.1))
+    corner = first[1]
+    ell = np.vstack([_dense(first), _dense(second)[1:]])
+    kept = simplify_polyline(ell)
+    assert len(kept) == 3 and np.linalg.norm(kept[1] - corner) < 1e-3
+    for p in ell:  # every sample within the tolerance of the drawn segments
+        a, b = kept[:-1], kept[1:]
+        t = np.clip(np.einsum("ij,ij->i", p - a, b - a) / np.einsum("ij,ij->i", b - a, b - a), 0.0, 1.0)
+        assert np.linalg.norm(a + t[:, None] * (b - a) - p, axis=1).min() <= SIMPLIFY_TOL_M + 1e-12
+    np.testing.assert_array_equal(simplify_polyline(straight[:2]), straight[:2])
+
+
+@pytest.mark.process
+@pytest.mark.realtime
+def test_a_densely_sampled_cut_looks_like_its_straight_line(view, scene):
+    """The renderer draws a cut of 2 mm samples as its straight runs: the picture is the one of the line
+    through its ends (the capsules a dense cut once cost: benchmarks/bench_renderer_memory.py)."""
+    v, pictures = view
+    line = _blanket_line(scene, (-0.2, 0.0), (-0.1, 0.02))
+    _, sparse = _render_one(v, pictures, Q_NEAR, [line])
+    _, none = _render_one(v, pictures, Q_NEAR)
+    _, dense = _render_one(v, pictures, Q_NEAR, [_dense(line)])
+    assert mean_abs_error(sparse, none) > 0.05, "the cut shows"
+    assert mean_abs_error(sparse, dense) < 0.02, "and the dense one looks the same"
+    # 10 000 samples of earlier cuts (out of sight, behind the camera): drawn a capsule a sample they would
+    # fill the renderer's 10 000 geoms and the new cut would not show at all.
+    behind = _dense(np.array([[20.0, -10.0, -5.0], [20.0, 10.0, -5.0]]))
+    assert len(behind) >= 10_000
+    _, only_behind = _render_one(v, pictures, Q_NEAR, [behind])
+    _, both = _render_one(v, pictures, Q_NEAR, [behind, _dense(line)])
+    assert mean_abs_error(only_behind, none) < 0.02 and mean_abs_error(both, sparse) < 0.02, "the new cut shows"
