@@ -1,8 +1,9 @@
 """``TeleopClient``: the scripted ground client that tests, examples, users' scripts and the console share.
 
 It speaks only the wire contract (docs/protocol.md): it subscribes to ``P/tm/**`` (and the other arms'
-``P/arm/<arm>/tm/joint_states``), queries ``P/sim/**`` and puts telecommands on ``P/tc/**`` (another arm's on
-``P/arm/<arm>/tc/**``: ``arm=`` on ``move_joints``, ``stop``, the authority requests; ``grapple``). It keeps
+``P/arm/<arm>/tm/joint_states`` and ``…/tm/grapple``), queries ``P/sim/**`` and puts telecommands on ``P/tc/**``
+(another arm's on ``P/arm/<arm>/tc/**``: ``arm=`` on ``move_joints``, ``stop``, the authority requests;
+``grapple``). It keeps
 the latest sample of every kind of telemetry with the wall time it arrived, tracks the commands it sent
 until the sim answers them, and is thread safe: Zenoh callbacks write under a lock, readers get copies.
 
@@ -64,6 +65,7 @@ from era_common.wire import (
     Event,
     FoldCommand,
     GrappleCommand,
+    GrappleState,
     HeartbeatCommand,
     JointsCommand,
     Keys,
@@ -103,6 +105,8 @@ Reply = TypeVar("Reply")
 log = logging.getLogger("era.console.client")
 
 EVENT_HISTORY = 1000
+#: The other arms' telemetry kinds kept (``P/arm/<arm>/tm/<kind>``): their joint states and grapple state.
+ARM_KINDS = ("joint_states", GrappleState.kind)
 #: While it holds command authority a client sends a heartbeat this often (s): ``P/tc/heartbeat``.
 HEARTBEAT_PERIOD_S = 1.0
 #: Distinct camera names kept (frames of further names are bad samples: a stranger could invent many).
@@ -219,10 +223,8 @@ class TeleopClient:
         self._seq = random.randrange(1 << 30)
         self._link_cache: dict | None = None
         self._subscriber = self._session.declare_subscriber(self.keys.telemetry, self._on_sample)
-        #: The other arms' joint states (``P/arm/<arm>/tm/joint_states``), kept as kind ``arm/<arm>/joint_states``.
-        self._arm_subscriber = self._session.declare_subscriber(
-            f"{self.keys.prefix}/arm/*/tm/joint_states", self._on_arm_sample
-        )
+        #: The other arms' telemetry (``P/arm/<arm>/tm/<kind>`` of ``ARM_KINDS``), kept as kind ``arm/<arm>/<kind>``.
+        self._arm_subscriber = self._session.declare_subscriber(f"{self.keys.prefix}/arm/*/tm/*", self._on_arm_sample)
         self._closed = False
         self._heartbeat: threading.Thread | None = None  # while this client holds command authority
         self._heartbeat_stop = threading.Event()
@@ -263,16 +265,19 @@ class TeleopClient:
                 log.exception("telemetry sample on %s not handled", telemetry.shown_key(str(sample.key_expr)))
 
     def _on_arm_sample(self, sample: zenoh.Sample) -> None:
-        """Another arm's joint states (Zenoh's callback thread): checked as the first arm's, kept under
-        ``arm/<arm>/joint_states`` (``state(arm=...)``)."""
+        """Another arm's telemetry (Zenoh's callback thread): its joint states and its grapple state (``ARM_KINDS``),
+        checked as the first arm's kinds, kept under ``arm/<arm>/<kind>`` (``state(arm=...)``,
+        ``grapple_state(arm=...)``); other kinds are ignored (a newer server's)."""
         key = str(sample.key_expr)
         try:
-            arm = key[len(self.keys.prefix) + len("/arm/") :].split("/", 1)[0]
-            kind = f"arm/{arm}/joint_states"
+            arm, _tm, name = key[len(self.keys.prefix) + len("/arm/") :].split("/", 2)
+            if name not in ARM_KINDS:
+                return
+            kind = f"arm/{arm}/{name}"
             try:
-                if len(sample.payload) > telemetry.JSON_KINDS["joint_states"].max_bytes:
+                if len(sample.payload) > telemetry.JSON_KINDS[name].max_bytes:
                     raise telemetry.BadSample(f"payload of {len(sample.payload)} bytes exceeds the limit")
-                body = telemetry.parse_json_sample("joint_states", sample.payload.to_bytes())
+                body = telemetry.parse_json_sample(name, sample.payload.to_bytes())
             except telemetry.BadSample as exc:
                 self._count_bad(key, str(exc), time.time())
                 return
@@ -406,6 +411,11 @@ class TeleopClient:
     def state(self, arm: str = FIRST_ARM) -> dict | None:
         """The latest ``P/tm/joint_states`` body (another arm's: ``P/arm/<arm>/tm/joint_states``, same shape)."""
         return self.latest("joint_states" if arm == FIRST_ARM else f"arm/{arm}/joint_states")
+
+    def grapple_state(self, arm: str = HOLDER_ARM) -> dict | None:
+        """The latest ``P/arm/<arm>/tm/grapple`` body of an arm with a grapple (``holding``, ``misalignment``,
+        ``last``, ``approach``); None before any (an older server sends none)."""
+        return self.latest(f"arm/{arm}/{GrappleState.kind}")
 
     def task(self) -> dict | None:
         return self.latest("task")

@@ -225,7 +225,9 @@ class ControlPlane:
                     cameras=spec.cameras,
                     tools=spec.tools,
                     end_effector=spec.end_effector,
-                    keys={"joint_states": keys.joint_states} | {n: keys.tc(n) for n in names},
+                    keys={"joint_states": keys.joint_states}
+                    | ({"grapple_state": keys.grapple_state} if spec.grapple is not None else {})
+                    | {n: keys.tc(n) for n in names},
                     grapple=grapple,
                 )
             )

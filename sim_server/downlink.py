@@ -33,6 +33,7 @@ from sim_server.blanket import BlanketCuts
 from sim_server.cameras import CameraFrame
 from sim_server.cut import CutTask
 from sim_server.flaps import BlanketFlaps
+from sim_server.holder import HolderArm
 from sim_server.link import DelayQueue, LatencyLink
 from sim_server.tool_interface import ToolInterface
 from sim_server.wrist_sensor import WristSensor
@@ -61,6 +62,7 @@ class Downlink:
         self._published_cuts_version = -1
         self._published_flaps: tuple = (None, ())
         self._published_tool_version = -1
+        self._published_grapple: tuple[int, str | None] | None = None  # (holder.version, approach phase) sent last
 
     def _numbered(self, key: str, message: Telemetry) -> bytes:
         """``message`` with the next ``seq`` of ``key`` and a stamp, encoded; call with the lock held."""
@@ -146,6 +148,17 @@ class Downlink:
     def tool_changed(self, tools: ToolInterface) -> bool:
         """Whether the tools changed (a capture, a stow, a reset, a refusal) since they were last sent."""
         return tools.version != self._published_tool_version
+
+    def grapple(self, holder: HolderArm, approach: str | None) -> None:
+        """Send the holder's grapple state (``P/arm/holder/tm/grapple``); ``approach``: the onboard approach's phase
+        while it runs (``ArmCommands.approach_phase``), else None."""
+        self._published_grapple = (holder.version, approach)
+        self.send(holder.ids.spec.keys(self.keys.prefix).grapple_state, holder.telemetry(approach))
+
+    def grapple_changed(self, holder: HolderArm, approach: str | None) -> bool:
+        """Whether the grapple changed (a capture, a release, a refusal, a reset: ``HolderArm.version``) or the
+        approach's phase did since the state was last sent."""
+        return self._published_grapple != (holder.version, approach)
 
     def blanket_changed(self, cuts: BlanketCuts, flaps: BlanketFlaps | None = None) -> bool:
         """Whether the blanket was cut further, a flap formed or turned by ``FLAP_ANGLE_STEP_DEG`` since it

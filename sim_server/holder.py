@@ -27,6 +27,7 @@ import numpy as np
 
 from era_common.arm_model import ArmIds
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
+from era_common.wire import GrappleMisalignmentState, GrappleState
 from sim_server.control import JointPid, PidGains, SetpointShaper
 from sim_server.tool_interface import frame_misalignment
 
@@ -42,6 +43,10 @@ class GrappleMisalignment:
 
     def describe(self) -> str:
         return f"{self.position_m * 1e3:.1f} mm and {self.angle_deg:.2f}° off"
+
+    def to_wire(self) -> GrappleMisalignmentState:
+        """As ``P/arm/<arm>/tm/grapple`` carries it."""
+        return GrappleMisalignmentState(position_m=self.position_m, angle_deg=self.angle_deg, within=self.within)
 
 
 class GrappleRefused(Exception):  # noqa: N818 - the outcome, as ``CaptureRefused``
@@ -181,6 +186,16 @@ class HolderArm:
         angle_deg = math.degrees(angle_rad)
         within = distance_m <= self.grapple.envelope_m and angle_deg <= self.grapple.envelope_deg
         return GrappleMisalignment(distance_m, angle_deg, within)
+
+    def telemetry(self, approach: str | None = None) -> GrappleState:
+        """``P/arm/<arm>/tm/grapple`` now: holding or free, the probe tip against the fixture (``misalignment``), the
+        last capture's outcome (``last``) and ``approach``, the onboard approach's phase while it runs (else None)."""
+        return GrappleState(
+            holding=self.holding,
+            misalignment=self.misalignment().to_wire(),
+            last=None if self.last is None else self.last.to_wire(),
+            approach=approach,
+        )
 
     def capture(self) -> GrappleMisalignment:
         """Grapple the fixture: inside the envelope, the weld on and the brakes on at the joints' angles now;

@@ -158,6 +158,12 @@ class ArmCommands:
             raise Rejected(str(exc)) from None
         raise Rejected(f"unhandled telecommand {cmd.label} for the holder")
 
+    @property
+    def approach_phase(self) -> str | None:
+        """The onboard approach's phase while it runs (``pregrasp``, ``approach``, ``capture``), else None."""
+        approach = self.approach
+        return approach.phase if approach is not None and approach.running else None
+
     def tick(self) -> None:
         """On the physics thread, every tick: the onboard approach's next look, and its end as an event."""
         approach = self.approach

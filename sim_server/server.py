@@ -358,6 +358,7 @@ class SimServer:
         self._tasks.publish()
         self._downlink.blanket(self.cuts, self.sim.flaps)
         self._downlink.tool(self.sim.tools)
+        self._grapple_state(always=True)
         while not self._stop.is_set():
             if self._control.take_reset_request():
                 self._reset()
@@ -389,9 +390,11 @@ class SimServer:
                         self._downlink.blanket(self.cuts, self.sim.flaps)
                     if self._downlink.tool_changed(self.sim.tools):
                         self._downlink.tool(self.sim.tools)
+                    self._grapple_state()
                 if tick % idle_every == 0:
                     self._downlink.blanket(self.cuts, self.sim.flaps)
                     self._downlink.tool(self.sim.tools)
+                    self._grapple_state(always=True)
                     if not self._tasks.running:
                         self._tasks.publish()
             now = time.monotonic()
@@ -434,6 +437,15 @@ class SimServer:
         if self._arm_commands is not None:
             self._arm_commands.tick()
         self._check_safety()
+
+    def _grapple_state(self, always: bool = False) -> None:
+        """Send the holder's grapple state (``P/arm/holder/tm/grapple``) when it changed (``Downlink.grapple_changed``)
+        or ``always`` (the 1 Hz one); nothing in a scene without the holder."""
+        if self._arm_commands is None:
+            return
+        holder, phase = self.sim.holder, self._arm_commands.approach_phase
+        if always or self._downlink.grapple_changed(holder, phase):
+            self._downlink.grapple(holder, phase)
 
     def _form_flaps(self) -> None:
         """Flaps the cuts freed since the last look (once a cut has ended): placed, and each an event."""
@@ -479,3 +491,4 @@ class SimServer:
         self._tasks.publish()
         self._downlink.blanket(self.cuts, self.sim.flaps)
         self._downlink.tool(self.sim.tools)
+        self._grapple_state(always=True)

@@ -1,6 +1,8 @@
 """The second arm on the wire: its keys and telemetry, its commands (unknown arms and bad input rejected, nothing
-moving), authority per arm from both sides, a stop from anyone stopping both, and the grapple (outside the
-envelope refused, a release while the first arm cuts refused)."""
+moving), authority per arm from both sides, a stop from anyone stopping both, the grapple (outside the
+envelope refused, a release while the first arm cuts refused) and its state (``P/arm/holder/tm/grapple``: free
+with the misalignment at home, the approach's phases, holding after the capture, free after the release and the
+reset)."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.wire import SimInfo, dumps
 from tests.helpers import client_for, running_server
+from tests.test_messages import load, schema_errors
 
 pytestmark = [pytest.mark.realtime]
 
@@ -65,6 +68,7 @@ def test_info_lists_both_arms_with_their_full_keys_and_the_holder_telemetry_come
     assert era.keys == {"joint_states": "era/tm/joint_states", "joints": "era/tc/joints", "stop": "era/tc/stop"}
     assert holder.keys == {
         "joint_states": "era/arm/holder/tm/joint_states",
+        "grapple_state": "era/arm/holder/tm/grapple",
         "joints": "era/arm/holder/tc/joints",
         "stop": "era/arm/holder/tc/stop",
         "grapple": "era/arm/holder/tc/grapple",
@@ -184,11 +188,63 @@ def test_a_grapple_outside_the_envelope_is_refused_and_a_release_while_the_first
     assert not server.sim.holder.holding
 
 
-def test_the_onboard_approach_captures_the_fixture_and_says_so(sim):
+def grapple_state_after(client, seq: int, timeout: float = 20) -> dict:
+    """The first ``P/arm/holder/tm/grapple`` whose ``seq`` is past ``seq``."""
+    client.wait_for(lambda c: (c.grapple_state() or {"seq": -1})["seq"] > seq, timeout)
+    return client.grapple_state()
+
+
+def test_the_onboard_approach_captures_the_fixture_and_says_so_and_the_grapple_state_follows(sim):
     server, _ep, c = sim
+    seen: list[dict] = []
+    c.add_listener(lambda kind, body: seen.append(body) if kind == "arm/holder/grapple" else None)
+    # Free at home: the probe tip far from the fixture, onboard, as the ground's own estimate puts it.
+    home = grapple_state_after(c, -1)
+    assert home["holding"] is False and home["approach"] is None and home["last"] is None, home
+    assert schema_errors(home, load("tm.grapple.json")) == []
+    off = home["misalignment"]
+    tip_m = np.asarray(c.state(arm="holder")["tool"]["position"])
+    ground_m = float(np.linalg.norm(tip_m - GRAPPLE.fixture_world_m))  # the client near its rest pose
+    assert off["within"] is False and off["angle_deg"] > GRAPPLE.envelope_deg, off
+    assert abs(off["position_m"] - ground_m) < 2e-3, (off, ground_m)
     started = answer(c, c.grapple("approach"))
     assert started["code"] == "accepted" and "approaching the fixture" in started["message"], started
     done = c.wait_for_event(("grappled", "grapple_failed"), timeout=60)
     assert done["code"] == "grappled", done["message"]
     assert server.sim.holder.holding
+    c.wait_for(lambda c: c.grapple_state()["holding"], timeout=5)
+    held = c.grapple_state()
+    assert held["approach"] is None and held["misalignment"]["within"] and held["last"]["within"], held
+    assert held["misalignment"]["position_m"] <= GRAPPLE.envelope_m
+    assert schema_errors(held, load("tm.grapple.json")) == []
+    phases = [b["approach"] for b in seen]
+    assert {"pregrasp", "approach"} <= set(phases), phases  # each phase sent as it began (on change)
+    assert phases.index("pregrasp") < phases.index("approach")
     assert answer(c, c.grapple("release"))["code"] == "accepted"
+    c.wait_for(lambda c: not c.grapple_state()["holding"], timeout=5)
+    released = c.grapple_state()
+    assert released["last"] == held["last"]  # the capture's, kept until the next capture or a reset
+
+
+def test_the_grapple_state_is_holding_after_a_capture_and_free_after_a_reset_at_1_hz(sim):
+    server, _ep, c = sim
+    assert answer(c, c.move_joints(q_grasp(), arm="holder"))["code"] == "accepted"
+    c.wait_for(
+        lambda c: np.allclose(c.state(arm="holder")["position"], q_grasp(), atol=2e-4)
+        and max(map(abs, c.state(arm="holder")["velocity"])) < 1e-4,
+        timeout=30,
+    )
+    at_fixture = grapple_state_after(c, c.grapple_state()["seq"])
+    assert at_fixture["holding"] is False and at_fixture["misalignment"]["within"], at_fixture
+    assert answer(c, c.grapple("capture"))["code"] == "accepted"
+    c.wait_for(lambda c: c.grapple_state()["holding"], timeout=5)
+    # Sent again at 1 Hz while nothing changes (1.5 s of wall time at 3x: about 4 samples of sim time).
+    before = c.grapple_state()["seq"]
+    assert grapple_state_after(c, before + 1, timeout=5)["holding"]
+    count = c.event_count
+    c.reset()
+    c.wait_for_event("reset", timeout=20, after=count)
+    c.wait_for(lambda c: not c.grapple_state()["holding"], timeout=5)
+    reset = c.grapple_state()
+    assert reset["last"] is None and not reset["misalignment"]["within"], reset
+    assert not server.sim.holder.holding

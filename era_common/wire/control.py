@@ -223,7 +223,7 @@ class ArmInfo(Message):
     tools: tuple[Name, ...] = wire(doc="the tools it can take (tools[].name)")
     end_effector: Name = wire(doc="tool (a tool interface) or grapple (a fixed grapple probe)")
     keys: dict[str, Any] = wire(
-        doc="its keys, full (prefix included): joint_states, joints, stop (and grapple, with a grapple)"
+        doc="its keys, full (prefix included): joint_states, joints, stop (and grapple_state, grapple, with a grapple)"
     )
     grapple: GrappleInfo | None = wire(doc="its grapple and the client's fixture (grapple only)", required=False)
 

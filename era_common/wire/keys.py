@@ -38,6 +38,11 @@ class Keys:
         return f"{self.prefix}/tm/camera/*"
 
     @property
+    def grapple_state(self) -> str:
+        """``P/tm/grapple`` under an arm's keys: the holder's ``P/arm/holder/tm/grapple`` (``GrappleState``)."""
+        return f"{self.prefix}/tm/grapple"
+
+    @property
     def task(self) -> str:
         return f"{self.prefix}/tm/task"
 

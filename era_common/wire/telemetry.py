@@ -59,6 +59,7 @@ MAX_EVENT_BYTES = 64 * 1024
 MAX_BLANKET_BYTES = 2 * 1024 * 1024
 MAX_WRENCH_BYTES = 4 * 1024
 MAX_TOOL_BYTES = 4 * 1024
+MAX_GRAPPLE_BYTES = 4 * 1024
 #: Camera frames: the JPEG bytes and the attachment (the image sides' cap is the message's).
 MAX_JPEG_BYTES = 8 * 1024 * 1024
 MAX_ATTACHMENT_BYTES = 1024
@@ -424,10 +425,52 @@ class ToolState(Telemetry):
         return None
 
 
+@dataclass(frozen=True, kw_only=True)
+class GrappleMisalignmentState(Message):
+    """How far a grapple probe's tip frame is from the client's fixture frame (``sim_server.holder``): the distance
+    of the two origins and the angle between the frames, and whether that is inside the capture envelope
+    (``P/sim/info`` ``arms[].grapple``: ``envelope_m``, ``envelope_deg``)."""
+
+    position_m: float = wire(doc="distance between the probe tip's origin and the fixture's (m)")
+    angle_deg: float = wire(doc="angle of the rotation between the probe tip's frame and the fixture's (deg)")
+    within: bool = wire(doc="inside the capture envelope: a capture would take the fixture")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GrappleState(Telemetry):
+    """``P/arm/<arm>/tm/grapple`` of an arm with a grapple (the holder's: ``P/sim/info`` ``arms[].keys``
+    ``grapple_state``): holding or free, its probe's tip against the fixture as onboard, the last capture's
+    outcome and the onboard approach's phase (on every change and at 1 Hz)."""
+
+    kind: ClassVar[str] = "grapple"
+    max_bytes: ClassVar[int] = MAX_GRAPPLE_BYTES
+
+    holding: bool = wire(doc="the grapple holds the client's fixture (the arm on its brakes)")
+    misalignment: GrappleMisalignmentState = wire(
+        doc="the probe tip's frame against the fixture's now, onboard (the client where it really is)"
+    )
+    last: GrappleMisalignmentState | None = wire(
+        doc="the last capture's or refused capture's misalignment since the start or the last reset, or null"
+    )
+    approach: Name | None = wire(
+        doc="the onboard approach's phase while it runs (pregrasp, approach, capture), else null"
+    )
+
+
 #: Every telemetry message, by its key after ``P/tm/``.
 TELEMETRY: dict[str, type[Telemetry]] = {
     cls.kind: cls
-    for cls in (JointStates, CameraAttachment, TaskStatus, BlanketState, Event, Wrench, ProcedureStatus, ToolState)
+    for cls in (
+        JointStates,
+        CameraAttachment,
+        TaskStatus,
+        BlanketState,
+        Event,
+        Wrench,
+        ProcedureStatus,
+        ToolState,
+        GrappleState,
+    )
 }
 
 
