@@ -517,6 +517,23 @@ def flaps_markdown(lines: list[str]) -> str:
     return "**Flaps:**  \n" + "  \n".join(html.escape(line) for line in lines)
 
 
+#: An arm's grapple in words while no ``P/arm/<arm>/tm/grapple`` has come (an older sim sends none).
+GRAPPLE_NOT_TELEMETERED = "not telemetered"
+
+
+def grapple_words(state: Mapping | None) -> str:
+    """An arm's grapple state (a ``P/arm/<arm>/tm/grapple`` body) in words: ``holding the client``, or ``free · 759 mm,
+    18.3° from the fixture`` (the probe tip's misalignment, onboard), with the onboard approach's phase while it runs;
+    ``GRAPPLE_NOT_TELEMETERED`` without one."""
+    if state is None:
+        return GRAPPLE_NOT_TELEMETERED
+    if state["holding"]:
+        return "holding the client"
+    off = state["misalignment"]
+    words = f"free · {off['position_m'] * 1e3:.0f} mm, {off['angle_deg']:.1f}° from the fixture"
+    return words if state.get("approach") is None else f"{words} · approaching ({state['approach']})"
+
+
 def arm_line_html(
     arm: str,
     *,

@@ -5,15 +5,15 @@ Wire samples are recorded as their bytes came; a telemetry sample the ground cli
 from it. A ``reset`` or ``authority`` event and a put on ``P/sim/link`` or ``P/sim/reset`` ask for a
 fresh ``P/sim/info`` (``Translation.wants_info``).
 
-**The other arms' keys** (the holder's ``P/arm/holder/tm/joint_states``, ``P/arm/holder/tc/joints``, ``…/stop``,
-``…/grapple``) are the ones the latest ``P/sim/info`` lists in ``arms[].keys``, not a pattern of the recorder's:
-each is recorded on its own key as topic with its kind's schema (the first arm's ``P/tm/<kind>`` or
-``P/tc/<name>``: the same message on another arm's key). Its joint states also give Foxglove
-``P/foxglove/arm/<arm>/joint_states`` and ``P/foxglove/arm/<arm>/tf`` (``<arm>/dh_0`` … ``<arm>/dh_6`` at its
-base pose from the same ``P/sim/info``: ``recorder.views``). A sample under ``P/arm/`` that comes before the
-first ``P/sim/info`` (the tap asks it at start) is held, up to ``MAX_HELD_SAMPLES``, and translated when the
-info comes (its records then follow the info's in the file, with their own receive times); what is held when
-the recording ends, or past the bound, is recorded raw.
+**The other arms' keys** (the holder's ``P/arm/holder/tm/joint_states``, ``…/tm/grapple``,
+``P/arm/holder/tc/joints``, ``…/stop``, ``…/grapple``) are the ones the latest ``P/sim/info`` lists in
+``arms[].keys``, not a pattern of the recorder's: each is recorded on its own key as topic with its kind's
+schema (the first arm's ``P/tm/<kind>`` or ``P/tc/<name>``: the same message on another arm's key). Its joint
+states also give Foxglove ``P/foxglove/arm/<arm>/joint_states`` and ``P/foxglove/arm/<arm>/tf``
+(``<arm>/dh_0`` … ``<arm>/dh_6`` at its base pose from the same ``P/sim/info``: ``recorder.views``). A sample
+under ``P/arm/`` that comes before the first ``P/sim/info`` (the tap asks it at start) is held, up to
+``MAX_HELD_SAMPLES``, and translated when the info comes (its records then follow the info's in the file, with
+their own receive times); what is held when the recording ends, or past the bound, is recorded raw.
 """
 
 from __future__ import annotations

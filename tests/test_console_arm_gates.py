@@ -1,6 +1,6 @@
 """What the console says about the selected arm, without a browser (issue 26, the console): the gates of another
 arm's controls (a replay, its own telemetry, its authority held by another), the first arm's tasks' reason while
-another arm is selected, and the state line of each arm."""
+another arm is selected, and the state line of each arm (its grapple in words)."""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def test_the_holders_gate_says_replay_then_its_own_telemetry_then_its_authority_
     assert ctx.selected_block().startswith("replay of two.mcap: ")
 
 
-def test_each_arms_line_says_live_moving_and_who_commands_and_the_grapple_is_not_telemetered():
+def test_each_arms_line_says_live_moving_who_commands_and_the_grapple():
     line = text.arm_line_html(
         "holder", selected=True, since_s=0.1, live=True, moving=True, holder="bob", operator="me", grapple="x"
     )
@@ -56,6 +56,14 @@ def test_each_arms_line_says_live_moving_and_who_commands_and_the_grapple_is_not
     assert "telemetry live" not in line.lower()  # the banner's words, which the tests wait for, are the banner's
     line = text.arm_line_html("era", selected=False, since_s=None, live=False, moving=None, holder=None, operator="me")
     assert "no joint states yet · command: nobody" in line
+
+
+def test_the_grapple_in_words_holding_free_with_the_misalignment_and_not_telemetered_before_any_state():
+    free = {"holding": False, "misalignment": {"position_m": 0.7594, "angle_deg": 18.26, "within": False}}
+    assert text.grapple_words(free | {"approach": None}) == "free · 759 mm, 18.3° from the fixture"
+    assert text.grapple_words(free | {"approach": "pregrasp"}).endswith("from the fixture · approaching (pregrasp)")
+    assert text.grapple_words(free | {"holding": True, "approach": None}) == "holding the client"
+    assert text.grapple_words(None) == text.GRAPPLE_NOT_TELEMETERED == "not telemetered"  # an older sim
 
 
 def test_another_arms_commands_in_flight_are_named_with_their_arm():

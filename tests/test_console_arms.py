@@ -192,7 +192,7 @@ def test_capture_is_off_with_its_reason_until_the_probe_is_on_the_fixture_and_re
     np.testing.assert_allclose(sent[-1]["position"], q_grasp(), atol=1e-6)
     eventually(fresh.reason("the holder arm is moving: a capture starts from rest").count, 20, "moving")
     wait_enabled(page, "Capture fixture", timeout_ms=40_000)
-    assert "(inside the 10 mm, 3° envelope)" in app.grapple.status.content
+    assert "(inside the 10 mm, 3° envelope; onboard)" in app.grapple.status.content
 
     def answer_to(action: str) -> list[dict]:
         return [

@@ -640,6 +640,9 @@ def test_the_holders_keys_from_sim_info_are_recorded_with_their_schemas_as_the_f
             event = client.wait_for_event(("accepted", "rejected"), ref_seq=grappled, timeout=10)
             assert event["code"] == "accepted", event
             client.wait_for(lambda c: c.state(arm="holder")["stamp"] > event["stamp"], timeout=10)
+            client.wait_for(lambda c: c.grapple_state()["holding"], timeout=10)
+            held = client.grapple_state()["stamp"]
+            client.wait_for(lambda c: c.state(arm="holder")["stamp"] > held + 0.2, timeout=10)  # the tap past it
         sink.close()
         server.sim.holder.release()
     summary, _metadata, messages = read_all(path)
@@ -652,7 +655,16 @@ def test_the_holders_keys_from_sim_info_are_recorded_with_their_schemas_as_the_f
     (joints,) = [body for _s, _m, body in messages[keys["joints"]]]
     (grapple,) = [body for _s, _m, body in messages[keys["grapple"]]]
     assert (joints["seq"], grapple["seq"], grapple["action"]) == (moved, grappled, "capture")
-    titles = {keys["joint_states"]: "P/tm/joint_states", keys["joints"]: "P/tc/joints", keys["grapple"]: "P/tc/grapple"}
+    grapple_states = [body for _s, _m, body in messages[keys["grapple_state"]]]
+    held = [body for body in grapple_states if body["holding"]]
+    assert not grapple_states[0]["holding"] and held, grapple_states[-3:]  # free, then holding the client
+    assert held[0]["misalignment"]["within"] and held[0]["last"]["within"]
+    titles = {
+        keys["joint_states"]: "P/tm/joint_states",
+        keys["grapple_state"]: "P/tm/grapple",
+        keys["joints"]: "P/tc/joints",
+        keys["grapple"]: "P/tc/grapple",
+    }
     for topic, title in titles.items():
         (channel,) = [c for c in summary.channels.values() if c.topic == topic]
         schema = json.loads(summary.schemas[channel.schema_id].data)
@@ -708,10 +720,15 @@ def test_an_arm_sample_before_the_first_sim_info_is_held_then_recorded_and_raw_i
     from era_common.wire import JointStates, ToolPose, encode
     from recorder.translate import SampleTranslator, arm_channels
 
-    holder = {"joint_states": "era/arm/holder/tm/joint_states", "grapple": "era/arm/holder/tc/grapple"}
+    holder = {
+        "joint_states": "era/arm/holder/tm/joint_states",
+        "grapple_state": "era/arm/holder/tm/grapple",
+        "grapple": "era/arm/holder/tc/grapple",
+    }
     info = {"arms": [{"keys": {"joint_states": "era/tm/joint_states"}}, {"keys": holder | {"x": "era/arm/h/tc/x"}}]}
     assert arm_channels(info, "era") == {
         "era/arm/holder/tm/joint_states": ("tm", "joint_states"),
+        "era/arm/holder/tm/grapple": ("tm", "grapple"),
         "era/arm/holder/tc/grapple": ("tc", "grapple"),
     }
     state = JointStates(

@@ -7,9 +7,10 @@ another is selected (``ConsoleContext.first_arm_block``). Stop (and Esc) stays e
 
 Under it, one line per arm (``console.text.arm_line_html``): its joint states live or not, moving or still,
 who holds command over it (you, another operator, nobody) and, for an arm with a grapple, the grapple's
-state: the wire carries none (``P/arm/holder/tm/joint_states`` has the arm's joints, the probe tip and the
-client's pose; the grapple's answers are events), so the line says so. The lines are sent at the text rate
-and only when they changed, as the banner.
+state from its ``P/arm/<arm>/tm/grapple`` (``console.text.grapple_words``: "holding the client", or "free ·
+759 mm, 18.3° from the fixture"; "not telemetered" while none has come: an older sim). The lines are sent at
+the text rate (at once when the selection, an arm's liveness or a grapple's holding changed) and only when
+they changed, as the banner.
 
 This panel also draws the other arms' telemetered bodies (``console.arm_figure``), from their own
 ``P/arm/<arm>/tm/joint_states``, and is the one writer of ``ConsoleContext.others_live``.
@@ -31,8 +32,6 @@ log = logging.getLogger("era.console")
 
 ORDER = 2.2  # after Stop (2) and its note (2.1), before a command in flight's line (2.5) and the tabs (3)
 MOVING_RADPS = 1e-3  # joint rates above this: the arm moves (as the Tool tab's)
-#: An arm's grapple state, as the line says it: the wire carries none (module docstring).
-GRAPPLE_NOT_ON_THE_WIRE = "not telemetered"
 BASE_TOLERANCE_M = 1e-6  # P/sim/info's base this far from the console's model's: said once in the log
 
 
@@ -105,10 +104,21 @@ class ArmsPanel(Panel):
                     moving=moving,
                     holder=ctx.arm_holder(arm),
                     operator=ctx.client.operator,
-                    grapple=GRAPPLE_NOT_ON_THE_WIRE if arm_spec(arm).grapple is not None else None,
+                    grapple=text.grapple_words(ctx.client.grapple_state(arm=arm))
+                    if arm_spec(arm).grapple is not None
+                    else None,
                 )
             )
         return "<div id='era-arms' style='padding-bottom:4px'>" + "".join(lines) + "</div>"
+
+    def _holding(self) -> tuple[bool | None, ...]:
+        """Each grapple arm's ``holding`` as telemetered (None: no grapple state yet)."""
+        found = []
+        for arm in self.arm_names:
+            if arm_spec(arm).grapple is not None:
+                state = self.ctx.client.grapple_state(arm=arm)
+                found.append(None if state is None else bool(state["holding"]))
+        return tuple(found)
 
     def refresh(self, snapshot: Snapshot) -> None:
         ctx, client = self.ctx, self.ctx.client
@@ -126,7 +136,7 @@ class ArmsPanel(Panel):
                 if np.abs(q - figure.arm_q).max() > POSE_RESOLUTION_RAD:  # a still arm sends nothing
                     figure.set_arm(q)
         # At the text rate, and at once when the selection or an arm's liveness changed.
-        now = (ctx.arm, tuple(not ctx.arm_live(arm) for arm in self.arm_names))
+        now = (ctx.arm, tuple(not ctx.arm_live(arm) for arm in self.arm_names), self._holding())
         if snapshot.text or now != self._shown_now:
             self._shown_now = now
             set_content(self.lines, self._lines_html(states))

@@ -7,12 +7,15 @@ it, when the server would refuse it or no command may go (``gate``):
 
 * both: the selected arm's ``ConsoleContext.selected_block`` (a replay, no joint states of its own, its
   command authority held by another operator);
-* Capture: the arm moving (a capture starts from rest), or its probe outside the capture envelope of the
-  fixture, as its telemetry puts them: the probe tip's pose (``P/arm/<arm>/tm/joint_states`` ``tool``) against
-  the fixture's, which rides the client (its rest pose, ``P/sim/info`` ``arms[].grapple``, moved as the
-  telemetered ``client`` moved from rest); the distance of the two origins (mm) and the angle between the
-  frames (deg), against the envelope, as onboard (``sim_server.holder``);
-* Release: a task of the first arm running (the held client steadies it: the server refuses until it ends).
+* Capture: the grapple holding already (its ``P/arm/<arm>/tm/grapple`` ``holding``), the arm moving (a capture
+  starts from rest), or its probe outside the capture envelope of the fixture: by the onboard misalignment
+  (``P/arm/<arm>/tm/grapple`` ``misalignment``, the client where it really is) once it came; before (an older
+  sim), as the arm's telemetry puts them on the ground: the probe tip's pose (``P/arm/<arm>/tm/joint_states``
+  ``tool``) against the fixture's, which rides the client (its rest pose, ``P/sim/info`` ``arms[].grapple``,
+  moved as the telemetered ``client`` moved from rest); the distance of the two origins (mm) and the angle
+  between the frames (deg), against the envelope, as onboard (``sim_server.holder``);
+* Release: the grapple holding nothing (``holding`` false; not judged before a grapple state came), a task of
+  the first arm running (the held client steadies it: the server refuses until it ends).
 
 **Ghost to the fixture** (sends nothing) puts the arm's ghost, and the sliders, on the grasp: inverse
 kinematics on the ground (``era_common.kinematics.inverse_kinematics`` on the arm's base, its probe's length)
@@ -20,8 +23,9 @@ of the fixture's capture frame where the telemetered client holds it, from the g
 to their 0.1° step, some millimetres at the tip; Apply sends the solution itself while they still show it
 (``ConsoleContext.pose_arm_ghost``), so the probe arrives inside the envelope.
 
-The wire carries no grapple state (holding or free): the folder says so, and shows the last answer to a
-grapple command (an ``accepted``/``rejected`` event whose ``ref`` is the arm's grapple key), whoever sent it.
+The folder says the grapple's state (``console.text.grapple_words``: holding or free, "not telemetered" while
+no ``P/arm/<arm>/tm/grapple`` has come), the probe tip to the fixture, and the last answer to a grapple command
+(an ``accepted``/``rejected`` event whose ``ref`` is the arm's grapple key), whoever sent it.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import math
 import numpy as np
 import viser
 
+from console import text
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content
 from era_common.arms import FIRST_ARM, GrappleSpec, arm_spec, world_T_from
 from era_common.client import pose_from_wxyz
@@ -101,8 +106,16 @@ class GrapplePanel(Panel):
         return self.ctx.scene_model.client.moved_from_rest(world_T_client) @ world_T_fixture
 
     def misalignment(self, arm: str, state: dict | None) -> tuple[float, float] | None:
-        """``(distance m, angle deg)`` of ``arm``'s probe tip from the fixture, by its telemetry; None without."""
-        if state is None or arm not in self._fixture:
+        """``(distance m, angle deg)`` of ``arm``'s probe tip from the fixture: the onboard one
+        (``P/arm/<arm>/tm/grapple``) once it came, else the ground's estimate from ``state`` (its joint states);
+        None without either."""
+        if arm not in self._fixture:
+            return None
+        grapple = self.ctx.client.grapple_state(arm=arm)
+        if grapple is not None:
+            off = grapple["misalignment"]
+            return float(off["position_m"]), float(off["angle_deg"])
+        if state is None:
             return None
         world_T_tip = pose_from_wxyz(state["tool"]["position"], state["tool"]["wxyz"])
         world_T_fixture = self.world_T_fixture(arm, state)
@@ -115,6 +128,9 @@ class GrapplePanel(Panel):
         reason = ctx.selected_block()
         if reason is not None:
             return reason
+        grapple = ctx.client.grapple_state(arm=arm)
+        if grapple is not None and grapple["holding"]:
+            return f"holding already: the {arm} arm holds the client (Release it first)"
         state = ctx.client.state(arm=arm)
         if state is None:
             return f"no telemetry from the {arm} arm yet"
@@ -136,6 +152,9 @@ class GrapplePanel(Panel):
         reason = ctx.selected_block()
         if reason is not None:
             return reason
+        grapple = ctx.client.grapple_state(arm=ctx.arm)
+        if grapple is not None and not grapple["holding"]:
+            return f"the {ctx.arm} holds nothing: there is nothing to release"
         running = running_task(ctx.client.task())
         if running is not None:
             return (
@@ -210,8 +229,8 @@ class GrapplePanel(Panel):
         return None
 
     def _status_html(self, arm: str) -> str:
-        state = self.ctx.client.state(arm=arm)
-        off = self.misalignment(arm, state)
+        grapple = self.ctx.client.grapple_state(arm=arm)
+        off = self.misalignment(arm, self.ctx.client.state(arm=arm))
         _, envelope_m, envelope_deg = self._fixture[arm]
         if off is None:
             where = "probe tip to fixture: no telemetry yet"
@@ -219,13 +238,14 @@ class GrapplePanel(Panel):
             inside = off[0] <= envelope_m and off[1] <= envelope_deg
             where = (
                 f"probe tip to fixture {off[0] * 1e3:.1f} mm, {off[1]:.2f}° "
-                f"({'inside' if inside else 'outside'} the {envelope_m * 1e3:g} mm, {envelope_deg:g}° envelope)"
+                f"({'inside' if inside else 'outside'} the {envelope_m * 1e3:g} mm, {envelope_deg:g}° envelope; "
+                f"{'onboard' if grapple is not None else 'estimated on the ground'})"
             )
         answer = self._last_answer(arm)
         last = "none yet" if answer is None else f"{answer['code']}: {answer.get('message', '')}"
         return (
             f"<div id='era-grapple' data-arm='{html.escape(arm)}' style='font-size:12px;padding:0 8px 2px 8px'>"
-            f"Holding or free: <b>not telemetered</b> (no grapple state on the wire) · {html.escape(where)}<br>"
+            f"Grapple: <b>{html.escape(text.grapple_words(grapple))}</b> · {html.escape(where)}<br>"
             f"Last grapple answer: {html.escape(last)}</div>"
         )
 
