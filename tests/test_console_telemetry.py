@@ -85,6 +85,9 @@ def good(kind: str) -> dict:
     if kind == "tool":
         slots = {"slot_cutter": None, "slot_gripper": "gripper", "slot_inspector": "inspector"}
         return header | {"in_hand": "cutter", "slots": slots, "misalignment": None}
+    if kind == "grapple":
+        off = {"position_m": 0.759, "angle_deg": 18.3, "within": False}
+        return header | {"holding": False, "misalignment": off, "last": dict(off), "approach": "pregrasp"}
     if kind == "camera":
         return {"seq": 7, "stamp": STAMP, "sim_time": 12.5, "width": 16, "height": 12}
     raise KeyError(kind)
