@@ -700,7 +700,7 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
         if kind.startswith("camera/"):
             assert {"seq", "stamp", "sim_time", "width", "height"} <= set(body) and body["width"] == 160
         else:
-            telemetry.JSON_KINDS[kind].check(body)
+            telemetry.JSON_KINDS[kind.rsplit("/", 1)[-1]].check(body)  # another arm's: arm/<arm>/<kind>
             assert body.get("message") != "m" * 20_000 and body.get("position") != ["0"] * 6
     assert {kind for kind, _ in stored} >= {"joint_states", "task", "blanket", "events", "camera/tool"}
     # The refresh loop logged no exception, and each key's bad samples were logged once.
