@@ -160,7 +160,8 @@ class ArmCommands:
 
     @property
     def approach_phase(self) -> str | None:
-        """The onboard approach's phase while it runs (``pregrasp``, ``approach``, ``capture``), else None."""
+        """The onboard approach's phase while it runs (``pregrasp``, ``approach``; its ``capture`` ends it in the
+        same tick), else None."""
         approach = self.approach
         return approach.phase if approach is not None and approach.running else None
 

@@ -453,7 +453,7 @@ class GrappleState(Telemetry):
         doc="the last capture's or refused capture's misalignment since the start or the last reset, or null"
     )
     approach: Name | None = wire(
-        doc="the onboard approach's phase while it runs (pregrasp, approach, capture), else null"
+        doc="the onboard approach's phase while it runs (pregrasp, then approach; its capture ends it), else null"
     )
 
 
