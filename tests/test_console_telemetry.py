@@ -85,6 +85,9 @@ def good(kind: str) -> dict:
     if kind == "tool":
         slots = {"slot_cutter": None, "slot_gripper": "gripper", "slot_inspector": "inspector"}
         return header | {"in_hand": "cutter", "slots": slots, "misalignment": None}
+    if kind == "grapple":
+        off = {"position_m": 0.759, "angle_deg": 18.3, "within": False}
+        return header | {"holding": False, "misalignment": off, "last": dict(off), "approach": "pregrasp"}
     if kind == "camera":
         return {"seq": 7, "stamp": STAMP, "sim_time": 12.5, "width": 16, "height": 12}
     raise KeyError(kind)
@@ -697,7 +700,7 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
         if kind.startswith("camera/"):
             assert {"seq", "stamp", "sim_time", "width", "height"} <= set(body) and body["width"] == 160
         else:
-            telemetry.JSON_KINDS[kind].check(body)
+            telemetry.JSON_KINDS[kind.rsplit("/", 1)[-1]].check(body)  # another arm's: arm/<arm>/<kind>
             assert body.get("message") != "m" * 20_000 and body.get("position") != ["0"] * 6
     assert {kind for kind, _ in stored} >= {"joint_states", "task", "blanket", "events", "camera/tool"}
     # The refresh loop logged no exception, and each key's bad samples were logged once.
