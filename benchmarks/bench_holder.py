@@ -10,8 +10,9 @@ No Zenoh, no clock: ``ArmSimulation`` stepped as fast as it goes.
 * **Holding**: a push of ``--push`` N on the blanket's body along -x and +y for 2 s; the client's largest
   rotation (mrad) and displacement (mm) on its latch: free (the holder at home), held on the PID alone (the
   weld on, the brakes off) and held on the brakes (the capture as the sim does it).
-* **Step time** (µs): the median over ``--reps`` runs of ``--steps`` ``ArmSimulation.step`` with the first arm
-  moving, and of ``mj_step`` alone, on the scene without the holder (``scene.xml`` compiled as it is) and with it.
+* **Step time** (µs of this process's CPU time, not wall time: the machine may be shared): the median over
+  ``--reps`` runs of ``--steps`` ``ArmSimulation.step`` with the first arm moving, and of ``mj_step`` alone, on
+  the scene without the holder (``scene.xml`` compiled as it is) and with it, interleaved.
 
     python benchmarks/bench_holder.py
     python benchmarks/bench_holder.py --push 50 --steps 5000 --reps 9
@@ -90,16 +91,16 @@ def step_time_us(scene: SceneModel, steps: int, reps: int) -> tuple[float, float
     stepped, bare = [], []
     data = mujoco.MjData(sim.model)
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(steps):
             sim.step()
-        stepped.append((time.perf_counter() - t0) / steps * 1e6)
+        stepped.append((time.process_time() - t0) / steps * 1e6)
         data.qpos[:], data.qvel[:], data.ctrl[:] = sim.data.qpos, sim.data.qvel, sim.data.ctrl
         data.eq_active[:] = sim.data.eq_active
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(steps // 10):  # a short run: the arms fall on constant torques, slowly
             mujoco.mj_step(sim.model, data)
-        bare.append((time.perf_counter() - t0) / (steps // 10) * 1e6)
+        bare.append((time.process_time() - t0) / (steps // 10) * 1e6)
     return statistics.median(stepped), statistics.median(bare)
 
 
@@ -129,9 +130,13 @@ def main() -> None:
     for label, (turn, shift) in (("free", free), ("held, PID", held_pid), ("held, brakes", held)):
         print(f"  {label:13s} {turn:8.4f} {shift:8.4f}   ({turn / free[0]:.3g} x free)")
     one = SceneModel(mujoco.MjModel.from_xml_path(str(SCENE_XML)))
-    for label, s in (("one arm", one), ("two arms", scene)):
-        stepped, bare = step_time_us(s, args.steps, args.reps)
-        print(f"{label:9s} ArmSimulation.step {stepped:6.1f} µs (median), mj_step {bare:6.1f} µs")
+    runs = {"one arm": [], "two arms": []}
+    for _ in range(args.reps):  # interleaved: a load that comes and goes falls on both
+        for label, s in (("one arm", one), ("two arms", scene)):
+            runs[label].append(step_time_us(s, args.steps, 1))
+    for label, found in runs.items():
+        stepped, bare = (statistics.median(r[i] for r in found) for i in (0, 1))
+        print(f"{label:9s} ArmSimulation.step {stepped:6.1f} µs (median CPU), mj_step {bare:6.1f} µs")
 
 
 if __name__ == "__main__":
