@@ -27,23 +27,15 @@ import time
 import mujoco
 import numpy as np
 
-from era_common.arms import GRAPPLE, HOLDER, world_T_from
+from era_common.arms import grasp_joints
 from era_common.assets import SCENE_XML
-from era_common.kinematics import inverse_kinematics
 from era_common.model import SceneModel
 from sim_server.arm import ArmSimulation
 
 
-def grasp_q() -> np.ndarray:
-    target = world_T_from(GRAPPLE.fixture_world_m, GRAPPLE.fixture_world_wxyz)
-    return inverse_kinematics(
-        target, q0=[0.7, 0, -1.3, -0.7, 0.5, 0], tool_length_m=GRAPPLE.length_m, world_T_base=HOLDER.world_T_base()
-    )
-
-
 def at_grasp(scene: SceneModel) -> ArmSimulation:
     sim = ArmSimulation(scene)
-    sim.holder.set_goal(grasp_q())
+    sim.holder.set_goal(grasp_joints())
     for _ in range(int(14.0 / sim.dt_s)):
         sim.step()
     return sim

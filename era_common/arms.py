@@ -6,14 +6,14 @@ Two arms, both from the one arm description (``era_common/assets/era_arm.xml``, 
   servicer's top face, its cameras and its tools; its keys are today's (``P/tm/joint_states``,
   ``P/tc/joints``, …), so scripts, the recorder and the ROS bridge work unchanged for it.
 * ``holder``, the second arm: the same description attached with ``MjSpec`` under the name prefix
-  ``holder/`` (``era_common.arm_mount``) at a base on the servicer's top face at (0.45, 0.45, 0), turned
-  -135° about z; no cameras, no tools: a fixed grapple end-effector on its flange (a
+  ``holder/`` (``era_common.arm_mount``) at a base on the servicer's +Y face, its axis along +Y, low
+  (below the first arm's workspace); no cameras, no tools: a fixed grapple end-effector on its flange (a
   probe, ``GRAPPLE``) that captures the client's grapple fixture. Its keys are under ``P/arm/holder``
   (``P/arm/holder/tm/joint_states``, ``P/arm/holder/tc/joints``, ``…/tc/stop``, ``…/tc/grapple``).
 
 Why the same description for the holder and not a shorter holding arm: one D-H table, one tested
 kinematics, the seed's PID gains unchanged, and its 5 m reach covers the fixture from the servicer
-with every joint at least 0.22 rad inside its limits (``era_common/assets/README.md``, *The second arm*).
+with every joint at least 0.24 rad inside its limits (``era_common/assets/README.md``, *The second arm*).
 
 Conventions: world frame (the first arm's base), m, rad; ``base_wxyz`` a unit quaternion, scalar first;
 ``world_T_base`` maps an arm's D-H frame 0 coordinates to world coordinates.
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from era_common.cameras import CAMERA_NAMES
-from era_common.kinematics import JOINT_NAMES
+from era_common.kinematics import JOINT_NAMES, inverse_kinematics
 from era_common.tools import TOOL_NAMES
 from era_common.wire.keys import Keys
 
@@ -50,7 +50,8 @@ class GrappleSpec:
     holder reaches with the largest joint margins). The capture weld (``weld``) is switched on only
     inside the envelope (``envelope_m``, ``envelope_deg``: the distance of the two origins and the angle
     between the frames), as the tool interface's (``sim_server.tool_interface``); it joins the probe's body
-    to the client's (``fixture_body``) where the capture finds them (``sim_server.holder``).
+    to the client's (``fixture_body``) where the capture finds them (``sim_server.holder``). ``grasp_seed_rad``:
+    an IK seed on the branch of the grasp (``grasp_joints``).
     """
 
     length_m: float
@@ -61,6 +62,7 @@ class GrappleSpec:
     standoff_m: float
     envelope_m: float
     envelope_deg: float
+    grasp_seed_rad: tuple[float, ...]
     body: str = "grapple"
     tip_site: str = "grapple_tip"
     fixture_body: str = "client"
@@ -69,21 +71,24 @@ class GrappleSpec:
     weld: str = "grapple"
 
 
-#: The holder's grapple. The fixture on the client's +X face (x = -3.506 m) at y = +0.65, z = 0.4, off the
-#: blanket (y within ±0.5, z 0.7..1.3) and 0.15 m above the docking latch (z = 0.25); the probe's tip
-#: meets it 0.1 m out from the hull, so the probe never touches the hull at capture. The envelope is
-#: wider than a tool's (5 mm, 2°): a grapple fixture's guides (a probe and drogue, a snare's cam) are
-#: larger than a tool changer's pins; at 10 mm the weld's pull on the braked arm stays a few hundred N
-#: (``era_common/assets/README.md``). Probe mass 0.5 kg (chosen, as the inspector's: a light probe).
+#: The holder's grapple. The fixture on the client's +X face (x = -3.506 m; the face spans y ±0.9, z 0.1..1.9)
+#: at y = +0.8, z = 0.3: off the blanket (y within ±0.5, z 0.7..1.3), low and to the side, where the holder
+#: reaches it from below the first arm's cutting poses (their upper and lower limbs stay above z 0.65 m);
+#: its frame turned 90° about x (the grasp with the widest joint margins from the holder's base). The
+#: probe's tip meets it 0.1 m out from the hull, so the probe never touches the hull at capture. The
+#: envelope is wider than a tool's (5 mm, 2°): a grapple fixture's guides (a probe and drogue, a snare's
+#: cam) are larger than a tool changer's pins. Probe mass 0.5 kg (chosen, as the inspector's: a light probe).
+_HALF = math.sqrt(0.5)
 GRAPPLE = GrappleSpec(
     length_m=0.15,
     radius_m=0.03,
     mass_kg=0.5,
-    fixture_world_m=(-3.406, 0.65, 0.4),
-    fixture_world_wxyz=(0.0, 1.0, 0.0, 0.0),
+    fixture_world_m=(-3.406, 0.8, 0.3),
+    fixture_world_wxyz=(_HALF, _HALF, 0.0, 0.0),
     standoff_m=0.1,
     envelope_m=0.010,
     envelope_deg=3.0,
+    grasp_seed_rad=(0.0, 0.0, -1.2, -1.3, 1.0, 0.3),
 )
 
 
@@ -161,20 +166,37 @@ ERA = ArmSpec(
     end_effector="tool",
 )
 
-#: The holder: base at (0.45, 0.45, 0) on the servicer's top face (the face spans ±0.7 m), turned -135°
-#: about z so that its joint 1 at 0 faces +X+Y: its stow lies low (z 0.6 to 1.3 m) along that diagonal,
-#: away from what the first arm does: its cuts (towards -X), its tool box (+X, -Y), its home (straight
-#: up), its joint-2 sweep turned by joint 1 (the y-z plane, x within ±0.2 m: the seed's sine test) and its
-#: joint-3 sweep (the x-z plane, above z 2.3 m). The base is 0.64 m from the first arm's axis and 0.45 m
-#: off each of those planes. The grasp of the fixture has every joint 0.22 rad or more inside its limits.
-_YAW_RAD = math.radians(-135.0)
+#: The holder: its base on the servicer's +Y face (y = 0.7 m) at x = -0.2, z = -0.45, 0.27 m above that side's
+#: solar wing (z = -0.72), its D-H z along +Y (turned -90° about x, then -75° about its own z, which puts
+#: joint 1 near 0 at the grasp). Why there and not on the top face beside the first arm: two 5 m arms with
+#: the seed's ±90° limits both reaching the client 3.5 m away take the same corridor from a top face (their
+#: upper limbs clashed in the first arm's cuts, measured); from the side face, low, the holder's links run
+#: under the first arm's (which stay above z 0.65 m towards the client) and out along +Y, 0.4 m clear of
+#: every pose of six cuts across the blanket. Home (its stow): straight out along +Y over its wing, low,
+#: away from everything the first arm does. The grasp has every joint 0.24 rad or more inside its limits.
+_BASE_R = (math.cos(math.radians(-45.0)), math.sin(math.radians(-45.0)), 0.0, 0.0)  # -90° about x
+_ROLL = (math.cos(math.radians(-37.5)), 0.0, 0.0, math.sin(math.radians(-37.5)))  # -75° about z
+
+
+def _quat_mul(a, b) -> tuple[float, float, float, float]:
+    """The Hamilton product ``a b`` of two ``wxyz`` quaternions (``b`` applied first, in ``a``'s frame)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
 HOLDER = ArmSpec(
     name=HOLDER_ARM,
     prefix="holder/",
     joint_names=JOINT_NAMES,
-    base_position_m=(0.45, 0.45, 0.0),
-    base_wxyz=(math.cos(_YAW_RAD / 2), 0.0, 0.0, math.sin(_YAW_RAD / 2)),
-    home_rad=(0.0, 1.4, 0.2, 0.0, 0.0, 0.0),
+    base_position_m=(-0.2, 0.72, -0.45),
+    base_wxyz=_quat_mul(_BASE_R, _ROLL),
+    home_rad=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     cameras=(),
     tools=(),
     end_effector="grapple",
@@ -193,6 +215,15 @@ def arm_spec(name: str) -> ArmSpec:
         if arm.name == name:
             return arm
     raise ValueError(f"no arm '{name}': arms are {', '.join(ARM_NAMES)}")
+
+
+def grasp_joints(arm: ArmSpec | None = None) -> np.ndarray:
+    """The holder's joints (rad) with its probe's tip on the fixture at rest: IK in the world frame on its base,
+    from ``GrappleSpec.grasp_seed_rad``. UnreachableError if the registry's numbers do not reach it."""
+    arm = HOLDER if arm is None else arm
+    g = arm.grapple
+    target = world_T_from(g.fixture_world_m, g.fixture_world_wxyz)
+    return inverse_kinematics(target, q0=g.grasp_seed_rad, tool_length_m=g.length_m, world_T_base=arm.world_T_base())
 
 
 def arm_keys(name: str, prefix: str) -> Keys:

@@ -34,8 +34,6 @@ from sim_server.holder import GrappleRefused, HolderArm
 PREGRASP_STANDOFF_M = 0.15
 #: The straight approach's speed (m/s): slow, as a grapple's final approach is (5 mm/s in 30 s).
 APPROACH_SPEED_MPS = 0.01
-#: IK seeds for the holder near the fixture (rad): its grasp branch (``era_common/assets/README.md``).
-GRASP_SEED_RAD = (0.7, 0.0, -1.3, -0.7, 0.5, 0.0)
 
 
 class ApproachInfeasible(Exception):  # noqa: N818 - the outcome, as ``CutInfeasible``
@@ -62,7 +60,8 @@ def plan_approach(holder: HolderArm) -> ApproachPlan:
     world_T_pre[:3, 3] += PREGRASP_STANDOFF_M * world_T_fixture[:3, 0]
     W, length = holder.ids.world_T_base, holder.grapple.length_m
     try:
-        q_grasp = inverse_kinematics(world_T_fixture, q0=GRASP_SEED_RAD, tool_length_m=length, world_T_base=W)
+        seed = holder.grapple.grasp_seed_rad  # the grasp's branch (era_common.arms)
+        q_grasp = inverse_kinematics(world_T_fixture, q0=seed, tool_length_m=length, world_T_base=W)
         q_pre = inverse_kinematics(world_T_pre, q0=q_grasp, tool_length_m=length, world_T_base=W)
     except UnreachableError as exc:
         raise ApproachInfeasible(f"the holder cannot reach the fixture: {exc}") from None

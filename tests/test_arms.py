@@ -7,10 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from era_common.arms import ARM_NAMES, ARMS, ERA, GRAPPLE, HOLDER, arm_keys, arm_spec, world_T_from
+from era_common.arms import ARM_NAMES, ARMS, ERA, GRAPPLE, HOLDER, arm_keys, arm_spec, grasp_joints
 from era_common.assets import SCENE_XML
 from era_common.cameras import CAMERAS
-from era_common.kinematics import JOINT_NAMES, forward_kinematics, frame_transforms, inverse_kinematics, jacobian
+from era_common.kinematics import JOINT_NAMES, forward_kinematics, frame_transforms, jacobian
 from era_common.model import SceneModel
 from era_common.wire import Keys
 from sim_server.arm import ArmSimulation
@@ -24,10 +24,7 @@ pytestmark = [pytest.mark.unit]
 @pytest.fixture(scope="module")
 def q_grasp() -> np.ndarray:
     """The holder's joints with its probe tip on the fixture (world-frame IK on its base)."""
-    target = world_T_from(GRAPPLE.fixture_world_m, GRAPPLE.fixture_world_wxyz)
-    return inverse_kinematics(
-        target, q0=[0.7, 0, -1.3, -0.7, 0.5, 0], tool_length_m=GRAPPLE.length_m, world_T_base=HOLDER.world_T_base()
-    )
+    return grasp_joints()
 
 
 def _at_fixture(scene: SceneModel, q_grasp) -> ArmSimulation:
@@ -196,7 +193,11 @@ def test_a_capture_outside_the_envelope_is_refused_with_the_distance_and_nothing
 def test_an_arm_to_arm_contact_is_a_safety_stop_of_both_arms(scene):
     sim = ArmSimulation(scene)
     safety = SafetyMonitor(scene, sim)
-    goal = np.array([np.pi / 4, -1.4, 0.0, 0.0, 0.0, 0.0])  # the first arm laid over the holder's shoulder
+    sim.holder.set_goal([0.0, -1.57, 0.0, 0.0, 0.0, 0.0])  # the holder stood up beside the servicer
+    for _ in range(int(13.0 / sim.dt_s)):
+        sim.step()
+        assert safety.check() is None
+    goal = np.array([np.radians(70), -1.3, 0.0, 0.0, 0.0, 0.0])  # the first arm leant into it, and beyond
     sim.set_goal(goal)
     message = None
     for _ in range(int(20.0 / sim.dt_s)):

@@ -7,8 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from era_common.arms import GRAPPLE, HOLDER, world_T_from
-from era_common.kinematics import inverse_kinematics
+from era_common.arms import GRAPPLE, HOLDER, grasp_joints
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.wire import SimInfo, dumps
@@ -28,11 +27,7 @@ def answer(client, seq: int) -> dict:
 
 
 def q_grasp() -> list[float]:
-    target = world_T_from(GRAPPLE.fixture_world_m, GRAPPLE.fixture_world_wxyz)
-    q = inverse_kinematics(
-        target, q0=[0.7, 0, -1.3, -0.7, 0.5, 0], tool_length_m=GRAPPLE.length_m, world_T_base=HOLDER.world_T_base()
-    )
-    return q.tolist()
+    return grasp_joints().tolist()
 
 
 @pytest.fixture(scope="module")
