@@ -98,7 +98,7 @@ def test_commands_for_an_unknown_arm_or_that_an_arm_does_not_take_are_rejected_a
 
 def test_the_holder_moves_on_its_own_keys_and_its_events_name_it(sim):
     _server, _ep, c = sim
-    goal = [0.2, 1.3, 0.2, 0.0, 0.0, 0.0]
+    goal = [0.2, -0.5, 0.2, 0.0, 0.0, 0.0]  # raised off its wing
     event = answer(c, c.move_joints(goal, arm="holder"))
     assert event["code"] == "accepted" and event["message"].startswith("holder tc/joints accepted: moving to")
     assert event["ref"]["key"] == "era/arm/holder/tc/joints"
@@ -125,23 +125,23 @@ def test_authority_is_per_arm_and_a_stop_from_anyone_stops_both(sim):
         assert not unknown["granted"] and unknown["message"] == "no arm 'x': arms are era, holder"
 
         # Each commands their own arm; neither the other's; carol neither.
-        assert answer(alice, alice.move_joints([0.1, 1.4, 0.2, 0, 0, 0], arm="holder"))["code"] == "accepted"
+        assert answer(alice, alice.move_joints([0.1, -0.2, 0, 0, 0, 0], arm="holder"))["code"] == "accepted"
         assert answer(bob, bob.move_joints([0.1, 0, 0, 0, 0, 0]))["code"] == "accepted"
         for client, arm, holder in ((alice, "era", "bob"), (bob, "holder", "alice"), (carol, "era", "bob")):
             event = answer(client, client.move_joints([0.2, 0.5, 0, 0, 0, 0], arm=arm))
             assert event["code"] == "rejected", event
             assert f"is held by '{holder}', not '{client.operator}'" in event["message"]
-        event = answer(carol, carol.move_joints([0.2, 1.3, 0, 0, 0, 0], arm="holder"))
+        event = answer(carol, carol.move_joints([0.2, -0.3, 0, 0, 0, 0], arm="holder"))
         assert event["code"] == "rejected"
         assert "command authority over arm 'holder' is held by 'alice'" in event["message"]
 
         # Both arms under way; carol's stop (P/tc/stop, from anyone) brakes both.
-        assert answer(alice, alice.move_joints([0.4, 1.2, 0.2, 0, 0, 0], arm="holder"))["code"] == "accepted"
+        assert answer(alice, alice.move_joints([0.1, -0.8, 0, 0, 0, 0], arm="holder"))["code"] == "accepted"
         assert answer(bob, bob.move_joints([0.4, 0, 0, 0, 0, 0]))["code"] == "accepted"
         alice.wait_for(lambda c: max(map(abs, c.state(arm="holder")["velocity"])) > 0.05, timeout=10)
         stopped = answer(carol, carol.stop())
         assert stopped["code"] == "accepted" and "every arm" in stopped["message"], stopped
-        carol.wait_for(lambda c: c.state()["target"][0] < 0.39 and c.state(arm="holder")["target"][0] < 0.39, timeout=5)
+        carol.wait_for(lambda c: c.state()["target"][0] < 0.39 and c.state(arm="holder")["target"][1] > -0.79, 5)
         assert alice.release_authority(arm="holder")["granted"] and bob.release_authority()["granted"]
 
 
