@@ -108,7 +108,7 @@ def test_the_holders_bodies_follow_its_telemetry_and_the_first_arms_stay():
             eventually(lambda: console_client.state(arm="holder") is not None, 20, "the holder's joint states")
             figure, scene = app.scene.figures["holder"], app.scene_model
             era_before = {n: np.array(h.position) for n, h in app.scene.arm_handles.items()}
-            goal = [0.5, 1.1, 0.4, 0.3, -0.2, 0.1]
+            goal = [0.5, -0.5, 0.4, 0.3, -0.2, 0.1]  # clear of the servicer and its wings from home (its base on +Y)
             other.move_joints(goal, arm="holder")
 
             def drawn_where_telemetered() -> bool:
