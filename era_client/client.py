@@ -264,7 +264,8 @@ class TeleopClient:
 
     def _on_arm_sample(self, sample: zenoh.Sample) -> None:
         """Another arm's joint states (Zenoh's callback thread): checked as the first arm's, kept under
-        ``arm/<arm>/joint_states`` (``state(arm=...)``)."""
+        ``arm/<arm>/joint_states`` (``state(arm=...)``, ``latest``, ``rate_hz``, ``wait_for``); not passed to the
+        listeners, whose kinds are the first arm's."""
         key = str(sample.key_expr)
         try:
             arm = key[len(self.keys.prefix) + len("/arm/") :].split("/", 1)[0]
@@ -276,11 +277,10 @@ class TeleopClient:
             except telemetry.BadSample as exc:
                 self._count_bad(key, str(exc), time.time())
                 return
-            with self._cond:
+            with self._cond:  # kept, not passed to listeners: theirs are the contract's kinds (P/tm/<kind>)
                 self._latest[kind] = (body, time.time())
                 self._rates.setdefault(kind, _Rate()).add(time.time())
                 self._cond.notify_all()
-            self._notify(kind, body)
         except Exception:
             if self._log_due("take_arm_sample") is not None:
                 log.exception("telemetry sample on %s not handled", telemetry.shown_key(key))

@@ -11,7 +11,7 @@ import zenoh
 from era_client import BadReply, TeleopClient
 from era_common.kinematics import JOINT_NAMES
 from era_common.link_settings import LinkSettings
-from era_common.wire import PROTOCOL_VERSION, AuthorityReply, AuthorityState, SimInfo
+from era_common.wire import PROTOCOL_VERSION, ArmAuthority, AuthorityReply, AuthorityState, SimInfo
 from era_common.zenoh_session import ZenohOptions
 from tests.helpers import client_for, free_port, running_server
 
@@ -38,7 +38,8 @@ def test_sim_info_is_the_typed_sim_info_with_the_servers_values(sim):
     assert [(j.lower_rad, j.upper_rad) for j in info.joints] == [(j["lower"], j["upper"]) for j in wire_joints]
     assert len(info.dh) == 6 and info.cameras == ()
     assert info.link == LINK and isinstance(info.link, LinkSettings)
-    assert info.authority == AuthorityState(holder=None, since=None)
+    nobody = (ArmAuthority(arm="era", holder=None, since=None), ArmAuthority(arm="holder", holder=None, since=None))
+    assert info.authority == AuthorityState(holder=None, since=None, arms=nobody)  # the first arm's, and per arm
     assert info.state_rate_hz == 50.0 and info.speed == 1.0
     assert client.info()["link"] == LINK.to_json()  # the dict form is still there, as scripts read it
 
@@ -51,18 +52,23 @@ def test_link_settings_is_the_typed_link(sim):
 
 def test_authority_replies_are_typed_claim_refusal_and_release(sim):
     _server, endpoint, client = sim
-    assert client.authority_state() == AuthorityState(holder=None, since=None)
+    nobody = ArmAuthority(arm="holder", holder=None, since=None)
+    assert client.authority_state() == AuthorityState(
+        holder=None, since=None, arms=(ArmAuthority(arm="era", holder=None, since=None), nobody)
+    )
     claimed = client.request_authority("claim")
     assert isinstance(claimed, AuthorityReply)
     assert claimed.granted and claimed.holder == client.operator and claimed.since is not None
-    assert client.authority_state() == AuthorityState(holder=client.operator, since=claimed.since)
+    era = ArmAuthority(arm="era", holder=client.operator, since=claimed.since)
+    assert client.authority_state() == AuthorityState(holder=client.operator, since=claimed.since, arms=(era, nobody))
     with TeleopClient(ZenohOptions(mode="peer", connect=[endpoint]), operator="bob") as bob:
         refused = bob.request_authority("claim")
         assert not refused.granted and refused.holder == client.operator
         assert f"held by '{client.operator}'" in refused.message
     released = client.request_authority("release")
     assert released.granted and released.holder is None and released.since is None
-    assert client.authority() == {"holder": None, "since": None}
+    authority = client.authority()
+    assert (authority["holder"], authority["since"]) == (None, None)  # the first arm's, as before two arms
 
 
 @pytest.fixture

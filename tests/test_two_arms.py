@@ -72,7 +72,8 @@ def test_info_lists_both_arms_with_their_full_keys_and_the_holder_telemetry_come
     state, first = c.state(arm="holder"), c.state()
     assert state["name"] == first["name"] == [f"joint{i}" for i in range(1, 7)]
     np.testing.assert_allclose(state["position"], HOLDER.home_rad, atol=1e-3)
-    assert c.rate_hz("arm/holder/joint_states") > 0.5 * c.rate_hz("joint_states") > 0
+    c.wait_for(lambda c: c.rate_hz("arm/holder/joint_states") > 0.5 * c.rate_hz("joint_states") > 0, timeout=10)
+    assert c.bad_samples() == {}
     assert set(state) == set(first)  # the same message
 
 

@@ -147,7 +147,8 @@ def test_real_replies_of_a_real_sim_server_are_read_typed():
         assert info.joints[0].lower_rad < 0 < info.joints[0].upper_rad
         assert isinstance(info.link, LinkSettings) and info.link.up_delay_s == 0.0
         assert read_reply(SimInfo, dumps(raw)) == info  # from the reply's bytes alike
-        assert read_reply(AuthorityState, client.authority()) == AuthorityState(holder=None, since=None)
+        state = read_reply(AuthorityState, client.authority())
+        assert (state.holder, state.since) == (None, None) and [a.holder for a in state.arms] == [None, None]
         assert read_reply(LinkSettings, client.link()) == LinkSettings(0.0, 0.0)
         reply = read_reply(AuthorityReply, client.claim_authority())
         assert reply.granted and reply.holder == client.operator
