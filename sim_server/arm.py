@@ -24,6 +24,10 @@ of the tool box; a reset puts every one in its slot but the cutter, in hand. ``w
 tip of the tool in hand (the flange with none). ``tool_misalign`` (``era-sim --tool-misalign``) moves
 the slots on the sim's own copy of the model, a model error the ground does not know. The blanket's
 flaps (``sim_server.flaps``, ``flaps``) are placed in ``model`` as the cuts free them; a reset clears them.
+
+The second arm (``holder``, ``sim_server.holder``; None in a scene without it): its joints are stepped with the
+first arm's every tick (its torques set before ``mj_step``), a reset puts it home with its grapple released.
+The first arm's dynamics are unchanged by it (its dofs are another tree: bit for bit the same trajectory).
 """
 
 from __future__ import annotations
