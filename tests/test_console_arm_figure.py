@@ -118,10 +118,11 @@ def test_the_holders_bodies_follow_its_telemetry_and_the_first_arms_stay():
 
             eventually(drawn_where_telemetered, 30, "the holder drawn at its telemetered goal")
             # Drawn at its telemetered joints (it still settles by less than the drawing's resolution: 1e-4 rad
-            # at its 5 m reach is 0.5 mm); the exact poses are the test above's.
+            # a joint, up to 0.5 mm a joint at its 5 m reach, and six joints add up); the exact poses are the
+            # test above's.
             expected = mujoco_holder_poses(scene, console_client.state(arm="holder")["position"])
             for name, handle in figure.arm_handles.items():
-                np.testing.assert_allclose(handle.position, expected[name][0], atol=5e-4)
+                np.testing.assert_allclose(handle.position, expected[name][0], atol=2e-3)
             # The probe tip drawn where the holder's telemetry puts it (its ``tool``), world frame.
             tip = handle_T(figure.arm_handles["holder/grapple"]) @ np.array([-GRAPPLE.length_m, 0, 0, 1])
             np.testing.assert_allclose(tip[:3], console_client.state(arm="holder")["tool"]["position"], atol=1e-3)

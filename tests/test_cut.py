@@ -20,11 +20,13 @@ from sim_server.blanket import BlanketCuts
 from sim_server.cut import CutTask
 from tests.lines import random_line
 
-#: Random lines cut one after the other (the first from home, the others from the last stand-off).
-N_CHAINED_LINES = 30
+#: Random lines cut one after the other (the first from home, the others from the last stand-off). Fewer than
+#: the 30 (and 10 from home) of one arm: every tick steps both arms now, and the fixtures must end within the
+#: 300 s timeout on a loaded machine (they took 300+ s beside the clock tests).
+N_CHAINED_LINES = 15
 #: Random lines planned from home; the first ``N_HOME_EXECUTED`` of them are also cut (from home).
 N_HOME_LINES = 30
-N_HOME_EXECUTED = 10
+N_HOME_EXECUTED = 6
 #: Lines (u, v of start and end, m) that the planner used to reject from home with ``collision``:
 #: every joint-space route straight to the stand-off swung the blade within 9-10 mm of the client's bus.
 FORMERLY_REJECTED_UV = [
