@@ -106,7 +106,7 @@ def test_a_third_camera_is_rendered_published_listed_and_shown(three_camera_scen
         assert [c["name"] for c in info["cameras"]] == ["tool", "base", "inspector", "side"]
         side = {"name": "side", "fovy": 50.0, "width": 64, "height": 48, "fps": 10.0, "tool": None}
         assert info["cameras"][3] == side and info["cameras"][2]["tool"] == "inspector"
-        app = ConsoleApp(client, port=free_port(), scene_model=three_camera_scene)
+        app = ConsoleApp(client, port=0, scene_model=three_camera_scene)
         try:
             with urlopen(app.url + "/era/config.json") as response:  # what the page builds its panes from
                 panes = json.load(response)["cameras"]

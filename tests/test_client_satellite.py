@@ -24,7 +24,7 @@ from sim_server.blanket_features import Seam
 from sim_server.cut import CutTask
 from sim_server.downlink import Downlink
 from sim_server.link import LatencyLink
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 
 #: What era_common/assets/README.md ("The client satellite") documents.
 MASS_KG = 350.0
@@ -281,7 +281,7 @@ def test_the_console_draws_the_client_where_its_telemetry_puts_it(scene):
         running_server(LinkSettings(0.05, 0.05), scene=scene, cameras=False) as (server, ep),
         client_for(ep) as client,
     ):
-        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        app = ConsoleApp(client, port=0, scene_model=scene)
         try:
             eventually(lambda: app.ctx.telemetry_live, 30, "telemetry")
             node = app.scene.static_handles["client"]

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from console.cut_gizmo import FEASIBLE_RGB, INFEASIBLE_RGB, PENDING_RGB
+from era_common.arms import ERA
 from era_common.cameras import CAMERAS
 from era_common.zenoh_session import ZenohOptions
 from tests.browser import (
@@ -281,6 +282,9 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
     _url, endpoint, _lines = teleop
     with client_for(endpoint) as other:
         other.wait_for(lambda c: c.state() is not None, timeout=20)
+        # From home: the stop test before leaves the arm where its brake held it, and the line is planned from there.
+        other.move_joints(list(ERA.home_rad))
+        other.wait_for(lambda c: np.abs(np.subtract(c.state()["position"], ERA.home_rad)).max() < 1e-3, timeout=60)
         show_tab(page, "Authority")
         click_until(page, "Take command", lambda: other.authority()["holder"] is not None)
         console_operator = other.authority()["holder"]
@@ -288,9 +292,15 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
         page.wait_for_selector("#era-banner >> text=Command: you", timeout=20_000)
         show_tab(page, "Operate")
         # A line of its own (0.25 m): the one cut to 100 % before would ask to be confirmed first.
-        set_vector2(page, "Start (u, v) m", (-0.1, -0.05))
-        set_vector2(page, "End (u, v) m", (0.15, -0.05))
-        page.wait_for_selector("text=0.250 m line", timeout=60_000)
+        def set_line() -> None:
+            set_vector2(page, "Start (u, v) m", (-0.1, -0.05))
+            set_vector2(page, "End (u, v) m", (0.15, -0.05))
+
+        # The fields hold what was typed even when a loaded page's update never reached the console: the
+        # console's verdict on the line is the sign it took (typed again otherwise).
+        verdict = page.locator("text=/0.250 m line|Infeasible/")
+        until_it_takes(set_line, lambda: verdict.count() > 0, "the console's verdict on the 0.250 m line", each_s=20)
+        assert "0.250 m line" in verdict.first.text_content(), verdict.first.text_content()
         try:
             refused = other.wait_for_event(("accepted", "rejected"), ref_seq=other.move_joints([0.0] * 6))
             assert refused["code"] == "rejected" and f"held by '{console_operator}'" in refused["message"]

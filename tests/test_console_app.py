@@ -11,7 +11,7 @@ import pytest
 
 from console.app import ConsoleApp
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, console_frame, free_port, running_server
+from tests.helpers import client_for, console_frame, running_server
 from tests.helpers import eventually as wait_until  # the one wait (tests/helpers.py), by its old name here
 
 pytestmark = [pytest.mark.realtime]
@@ -23,7 +23,7 @@ def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():
         client_for(ep) as console_client,
         client_for(ep) as other_operator,
     ):
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             wait_until(lambda: console_client.state() is not None, 20, "telemetry")
             assert app.front_door.host == "127.0.0.1" and app.server.get_host() == "127.0.0.1"
@@ -84,7 +84,7 @@ def test_the_preview_plays_the_plan_on_the_ghost_and_sends_nothing():
         running_server(LinkSettings(0.0, 0.0), cameras=False) as (_server, ep),
         client_for(ep) as console_client,
     ):
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             wait_until(lambda: app.gizmo.result.feasible, 60, "a feasible line")
             plan = app.gizmo.result.plan
@@ -125,7 +125,7 @@ def test_one_public_port_relays_viser_and_passes_the_camera_bytes_through_unchan
 
         client.add_listener(keep)
         wait_until(lambda: received, 30, "a tool camera frame")  # from here on the console's frames are in it
-        app = ConsoleApp(client, port=free_port())
+        app = ConsoleApp(client, port=0)
         try:
             with urlopen(app.url + "/") as response:
                 assert response.status == 200 and b"<html" in response.read().lower()

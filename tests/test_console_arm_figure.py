@@ -18,7 +18,7 @@ from console.scene import ConsoleScene, visual_geoms_by_body
 from era_common.arms import GRAPPLE, HOLDER
 from era_common.kinematics import forward_kinematics
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 
 POSE_TOL = 1e-9
 
@@ -103,7 +103,7 @@ def test_the_holders_bodies_follow_its_telemetry_and_the_first_arms_stay():
         client_for(ep) as console_client,
         client_for(ep) as other,
     ):
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             eventually(lambda: console_client.state(arm="holder") is not None, 20, "the holder's joint states")
             figure, scene = app.scene.figures["holder"], app.scene_model

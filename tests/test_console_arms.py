@@ -26,7 +26,7 @@ from era_common.arms import HOLDER
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from tests.browser import chromium_page, click, require_chromium, show_tab, until_it_takes, wait_enabled
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 from tests.test_console import choose
 from tests.test_two_arms import q_grasp
 
@@ -80,7 +80,7 @@ def console():
         client_for(ep) as other,
     ):
         other.operator = "bob"
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             with chromium_page(app.url, 1366, 768) as page:
                 page.wait_for_selector("text=Telemetry live", timeout=60_000)
@@ -160,13 +160,15 @@ def test_authority_per_arm_from_both_sides_on_the_page(fresh):
         ("accepted", "rejected"), ref_seq=other.move_joints([0.3, 1.3, 0.2, 0, 0, 0], arm="holder")
     )
     assert refused["code"] == "rejected" and f"held by '{me}'" in refused["message"], refused
+    # Each client numbers its own commands: the page's may share bob's seq, so look only past his answer.
+    after_bobs = other.event_count
     show_tab(page, "Joints")
     wait_enabled(page, "Apply joint targets")
     click_slider(page, "joint1", 0.55)  # +9° of -90..+90°
     eventually(lambda: app.joints.slider_targets_rad[0] > 0.1, 10, "the slider moved")
     click(page, "Apply joint targets")
     sent = eventually(lambda: fresh.joints_sent("era/arm/holder/tc/joints"), 20, "the page's holder command")
-    accepted = other.wait_for_event(("accepted", "rejected"), ref_seq=sent[-1]["seq"], timeout=20)
+    accepted = other.wait_for_event(("accepted", "rejected"), ref_seq=sent[-1]["seq"], timeout=20, after=after_bobs)
     assert accepted["code"] == "accepted" and accepted["ref"]["operator"] == me, accepted
     show_tab(page, "Authority")
     until_it_takes(lambda: click(page, "Release command"), lambda: other.arm_holder("holder") is None, "released")

@@ -16,7 +16,7 @@ import pytest
 from console.app import ConsoleApp
 from era_common.arms import HOLDER
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 from tests.test_two_arms import q_grasp
 
 pytestmark = [pytest.mark.realtime]
@@ -32,7 +32,7 @@ def console():
         client_for(ep) as other,
     ):
         other.operator = "bob"
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             eventually(lambda: app.ctx.others_live.get("holder"), 30, "the holder's joint states in the console")
             yield app, other, server

@@ -90,7 +90,7 @@ def test_a_replay_says_replay_commands_nothing_and_the_page_pauses_and_seeks_it(
             replay.wait_line("ignored seek on replay/replay/control: position_s must be a number within 0.000..")
 
             console_client = client_for(replay_ep, prefix="replay")
-            app = ConsoleApp(console_client, port=free_port())
+            app = ConsoleApp(console_client, port=0)
             try:
                 eventually(lambda: app.ctx.replay is not None, 20, "the console sees the replay")
                 page.goto(app.url, wait_until="domcontentloaded", timeout=60_000)
@@ -169,7 +169,7 @@ def test_with_no_telemetry_commands_are_off_until_it_comes_and_a_running_cut_dis
     require_chromium()
     console_ep = f"tcp/127.0.0.1:{free_port()}"
     console_client = TeleopClient(ZenohOptions(mode="peer", listen=[console_ep]))
-    app = ConsoleApp(console_client, port=free_port())
+    app = ConsoleApp(console_client, port=0)
     server = None
     try:
         with client_for(console_ep) as listener:

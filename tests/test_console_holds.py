@@ -68,7 +68,7 @@ def test_a_hold_is_answered_by_its_holder_only_with_resume_then_abort_from_the_p
         client_for(ep) as console_client,
         client_for(ep) as other,
     ):
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             eventually(lambda: app.ctx.telemetry_live and other.task() is not None, 30, "telemetry")
             refused = answer(other, other.resume_cut(1))

@@ -97,7 +97,7 @@ def test_stop_shows_its_countdown_marker_and_answer_and_the_page_notices_the_con
         # The sim, this console and Chromium come up at once (a console before its sim waits for it:
         # tests/test_faults.py). The era-console program starts with the second part: idle, it
         # would still take a tenth of a core from the page measured here.
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             in_flight = app.panel(InFlightPanel)
             with chromium_page(app.url, 1366, 768) as page:

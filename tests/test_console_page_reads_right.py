@@ -15,7 +15,7 @@ from era_common.gl import is_software_gl
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from tests.browser import chromium_page, require_chromium, show_tab
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 
 pytestmark = [pytest.mark.browser, pytest.mark.realtime]
 
@@ -55,7 +55,7 @@ def test_plots_read_right_events_speak_degrees_and_the_small_things(tmp_path):
         client_for(endpoint) as console_client,
         client_for(endpoint) as operator,
     ):
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         app.events.recorder.folder.value = str(tmp_path)
         clients = []
         app.server.on_client_connect(clients.append)

@@ -8,7 +8,7 @@ import pytest
 
 from console.app import ConsoleApp
 from tests.browser import chromium_page, click_until, require_chromium, show_tab, wait_enabled
-from tests.helpers import client_for, eventually, free_port
+from tests.helpers import client_for, eventually
 from tests.test_console_holds import server_above_the_line
 from tests.test_cut_holds import LINE_UV
 
@@ -23,7 +23,7 @@ def test_a_procedure_built_with_the_buttons_runs_and_its_holds_are_answered_from
         client_for(ep) as console_client,
         client_for(ep) as other,
     ):
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             eventually(lambda: app.ctx.telemetry_live and other.procedure() is not None, 30, "telemetry")
             for name, uv in zip(("start", "end"), LINE_UV, strict=True):
@@ -40,7 +40,15 @@ def test_a_procedure_built_with_the_buttons_runs_and_its_holds_are_answered_from
                 page.wait_for_selector("text=cut 0.350 m at 0.1 m/s", timeout=20_000)
                 # The whole procedure on the ghost first (nothing sent): the wait, then the cut's phases.
                 click_until(page, "Preview on the ghost", lambda: app.ctx.previewing)
-                page.wait_for_selector("text=step 1: plunge", timeout=30_000)
+                page.wait_for_selector("text=/Preview: step [01]/", timeout=30_000)
+                # What it plays: the wait, then the cut's phases (at 5x the plunge lasts less than a page's frame
+                # under load, so the plan is read rather than the line that shows it).
+                frames, error = app.procedure.ground_plan(list(app.procedure.steps), app.ctx.telemetered_q())
+                phases = [phase for _t, phase, *_rest in frames]
+                assert error is None and phases[1] == "step 0: wait (the arm waits)", (error, phases)
+                assert "step 1: plunge" in phases and phases.index("step 1: plunge") > 1, phases
+                eventually(lambda: not app.ctx.previewing, 120, "the preview played to its end")
+                page.wait_for_selector("text=/Preview: step/", state="detached", timeout=30_000)
                 assert other.procedure()["state"] == "none"
                 click_until(page, "Check and upload", lambda: (other.procedure() or {}).get("state") == "loaded")
                 loaded = other.procedure()

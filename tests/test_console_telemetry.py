@@ -557,7 +557,7 @@ def _console_log(caplog) -> list[logging.LogRecord]:
 def test_odd_values_that_pass_the_checks_do_not_break_the_console(caplog):
     caplog.set_level(logging.INFO, logger="era.console")
     with loopback_pair() as (pub, client):
-        app = ConsoleApp(client, port=free_port())
+        app = ConsoleApp(client, port=0)
         try:
             huge = [1e308, -1e308, 1e308, -1e308, 5e15, -5e15]
             sliders = [(s.min, s.max) for s in app.sliders]
@@ -641,7 +641,7 @@ def test_a_hostile_publisher_beside_a_real_sim_server_never_breaks_the_console(c
         hostile = Publisher(ZenohOptions(mode="peer", connect=[ep]))
         stored: list[tuple[str, dict]] = []
         console_client.add_listener(lambda kind, body: stored.append((kind, copy.deepcopy(body))))
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         stop = threading.Event()
         sent = dict.fromkeys(HOSTILE_KEYS, 0)
 

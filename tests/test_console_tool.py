@@ -21,7 +21,7 @@ from era_common.kinematics import forward_kinematics, inverse_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.rotations import rotation_angle, wxyz_to_matrix
 from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 
 pytestmark = [pytest.mark.realtime]
 
@@ -36,7 +36,7 @@ def console():
         client_for(ep) as console_client,
         client_for(ep) as other,
     ):
-        app = ConsoleApp(console_client, port=free_port())
+        app = ConsoleApp(console_client, port=0)
         try:
             eventually(lambda: console_client.state() is not None and app.ctx.telemetry_live, 30, "telemetry")
             yield app, console_client, other

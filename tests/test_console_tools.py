@@ -26,7 +26,7 @@ from era_common.rotations import rotation_angle
 from era_common.tool_change import DWELL_S, plan_tool_change
 from era_common.tools import TOOL_BOX, tool_spec
 from tests.browser import chromium_page, click_until, require_chromium, show_tab, wait_enabled
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 from tests.test_fold import _steps as _fold_steps
 from tests.tool_cases import Q_WORK
 from tests.tool_wire import answer, fast_server
@@ -119,7 +119,7 @@ def test_a_change_previewed_then_sent_from_the_panel_leaves_the_gripper_and_the_
         client_for(ep) as client,
         client_for(ep) as other,
     ):
-        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        app = ConsoleApp(client, port=0, scene_model=scene)
         try:
             tools = app.tools
             eventually(lambda: app.ctx.telemetry_live and client.latest("tool") is not None, 30, "telemetry")
@@ -189,7 +189,7 @@ def test_the_standard_flap_is_the_whole_procedure_checked_on_the_ground_and_acce
     120° and the change back; the ground's check (cuts, changes and the fold of the flap the cuts will
     free) passes, and the arm's own check of the load agrees."""
     with fast_server(scene) as (_server, client):
-        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        app = ConsoleApp(client, port=0, scene_model=scene)
         try:
             eventually(lambda: app.ctx.telemetry_live and app.ctx.tool_in_hand == "cutter", 30, "telemetry")
             for name, uv in zip(("start", "end"), ((-0.15, 0.075), (0.15, 0.075)), strict=True):
@@ -224,7 +224,7 @@ def test_the_page_changes_the_tool_after_three_cuts_then_lists_the_flap_draws_it
     require_chromium()
     cuts = _fold_steps(scene)[:3]  # the change and the fold from the page
     with fast_server(scene) as (_server, client):
-        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        app = ConsoleApp(client, port=0, scene_model=scene)
         try:
             eventually(lambda: app.ctx.telemetry_live and app.ctx.tool_in_hand == "cutter", 30, "telemetry")
             assert answer(client, client.load_procedure("cuts", cuts), timeout=60)["code"] == "accepted"

@@ -9,14 +9,14 @@ import pytest
 from console.app import ConsoleApp
 from console.panels.wrench import ARROW_M_PER_N
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, eventually, free_port, running_server
+from tests.helpers import client_for, eventually, running_server
 
 pytestmark = [pytest.mark.realtime]
 
 
 def test_a_push_on_the_tool_reads_in_the_console_plots_and_shows_as_the_load_arrow():
     with running_server(LinkSettings(0.1, 0.1), cameras=False) as (server, ep), client_for(ep) as client:
-        app = ConsoleApp(client, port=free_port())
+        app = ConsoleApp(client, port=0)
         try:
             panel = app.wrench
             eventually(lambda: panel.info is not None and client.latest("wrench") is not None, 30, "the sensor")

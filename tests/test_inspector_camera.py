@@ -12,7 +12,7 @@ import pytest
 from console.app import ConsoleApp
 from era_common.cameras import CAMERAS, FIXED_CAMERA_NAMES, not_in_hand_words
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, eventually, free_port, running_server, skip_unless
+from tests.helpers import client_for, eventually, running_server, skip_unless
 from tests.tool_wire import CHANGE_TIMEOUT_S, FAST, answer, change_ends
 
 INSPECTOR = next(c for c in CAMERAS if c.name == "inspector")
@@ -37,7 +37,7 @@ def test_the_inspector_s_frames_and_pane_come_with_the_inspector_in_hand_only(sc
         info = client.info(timeout=10)
         skip_unless(bool(info["cameras"]), "camera rendering unavailable on this machine")
         assert {c["name"]: c["tool"] for c in info["cameras"]} == {"tool": None, "base": None, "inspector": "inspector"}
-        app = ConsoleApp(client, port=free_port(), scene_model=scene)
+        app = ConsoleApp(client, port=0, scene_model=scene)
         try:
             words = "the inspection camera is on the inspector tool: not in hand"
             assert not_in_hand_words(INSPECTOR) == words
