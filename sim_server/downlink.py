@@ -7,6 +7,7 @@ import dataclasses
 import logging
 import threading
 import time
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -89,41 +90,17 @@ class Downlink:
 
     def joint_states(self, sim: ArmSimulation) -> None:
         """Send the arm's joint states, tool pose and the client satellite's pose now."""
-        T = sim.world_T_tool()
-        client_p, client_q = sim.client.pose(sim.data)
-        wxyz = np.empty(4)
-        mujoco.mju_mat2Quat(wxyz, T[:3, :3].ravel())
-        state = JointStates(
-            sim_time_s=float(sim.data.time),
-            joint_names=JOINT_NAMES,
-            position_rad=tuple(sim.q.tolist()),
-            velocity_rad_s=tuple(sim.qdot.tolist()),
-            effort_nm=tuple(sim.effort.tolist()),
-            target_rad=tuple(sim.goal.tolist()),
-            tool=ToolPose(world_p_tool_m=tuple(T[:3, 3].tolist()), world_q_tool_wxyz=tuple(wxyz.tolist())),
-            client=ClientPose(world_p_client_m=tuple(client_p.tolist()), world_q_client_wxyz=tuple(client_q.tolist())),
-        )
-        self.send(self.keys.joint_states, state)
+        arm = _ArmReading(JOINT_NAMES, sim.q, sim.qdot, sim.effort, sim.goal, sim.world_T_tool())
+        self.send(self.keys.joint_states, _joint_states(sim, arm))
 
     def holder_joint_states(self, sim: ArmSimulation) -> None:
         """Send the second arm's joint states (``P/arm/holder/tm/joint_states``): the same message as the first
         arm's, its ``tool`` the grapple probe's tip, its ``client`` the client satellite's pose."""
         holder = sim.holder
-        T = holder.world_T_tip()
-        client_p, client_q = sim.client.pose(sim.data)
-        wxyz = np.empty(4)
-        mujoco.mju_mat2Quat(wxyz, T[:3, :3].ravel())
-        state = JointStates(
-            sim_time_s=float(sim.data.time),
-            joint_names=holder.ids.spec.joint_names,
-            position_rad=tuple(holder.q.tolist()),
-            velocity_rad_s=tuple(holder.qdot.tolist()),
-            effort_nm=tuple(holder.effort.tolist()),
-            target_rad=tuple(holder.goal.tolist()),
-            tool=ToolPose(world_p_tool_m=tuple(T[:3, 3].tolist()), world_q_tool_wxyz=tuple(wxyz.tolist())),
-            client=ClientPose(world_p_client_m=tuple(client_p.tolist()), world_q_client_wxyz=tuple(client_q.tolist())),
+        arm = _ArmReading(
+            holder.ids.spec.joint_names, holder.q, holder.qdot, holder.effort, holder.goal, holder.world_T_tip()
         )
-        self.send(holder.ids.spec.keys(self.keys.prefix).joint_states, state)
+        self.send(holder.ids.spec.keys(self.keys.prefix).joint_states, _joint_states(sim, arm))
 
     def wrench(self, sensor: WristSensor) -> None:
         """Send the wrist sensor's latest measured wrench now (``P/tm/wrench``)."""
@@ -215,3 +192,32 @@ def publish_released(queue: DelayQueue, session: zenoh.Session, stop: threading.
     finally:
         for pub in publishers.values():
             pub.undeclare()
+
+
+class _ArmReading(NamedTuple):
+    """One arm's joints now (rad, rad/s, N·m, the goal in rad) and its end's pose (4x4, world frame)."""
+
+    joint_names: tuple[str, ...]
+    q: np.ndarray
+    qdot: np.ndarray
+    effort: np.ndarray
+    goal: np.ndarray
+    world_T_end: np.ndarray
+
+
+def _joint_states(sim: ArmSimulation, arm: _ArmReading) -> JointStates:
+    """The joint-states message of ``arm``, at the sim's time, with the client satellite's pose."""
+    T = arm.world_T_end
+    client_p, client_q = sim.client.pose(sim.data)
+    wxyz = np.empty(4)
+    mujoco.mju_mat2Quat(wxyz, T[:3, :3].ravel())
+    return JointStates(
+        sim_time_s=float(sim.data.time),
+        joint_names=tuple(arm.joint_names),
+        position_rad=tuple(arm.q.tolist()),
+        velocity_rad_s=tuple(arm.qdot.tolist()),
+        effort_nm=tuple(arm.effort.tolist()),
+        target_rad=tuple(arm.goal.tolist()),
+        tool=ToolPose(world_p_tool_m=tuple(T[:3, 3].tolist()), world_q_tool_wxyz=tuple(wxyz.tolist())),
+        client=ClientPose(world_p_client_m=tuple(client_p.tolist()), world_q_client_wxyz=tuple(client_q.tolist())),
+    )
