@@ -98,9 +98,26 @@ def test_the_holder_commands_everything_others_only_stop(era_sim):
 
         # Bob takes over explicitly: now Alice is refused (her stop still goes through).
         assert bob.claim_authority(force=True)["holder"] == "bob"
-        for send in (lambda: alice.move_joints([0.0] * 6), lambda: alice.start_cut(*line), alice.abort_cut):
+        # Every kind of command that moves the arm, not only joints and cuts: each refused, nothing moving.
+        alice.wait_for(lambda c: abs(c.state()["target"][0] - 0.3) > 1e-6, timeout=5)  # bob's stop, seen
+        target_before = alice.state()["target"]
+        for send in (
+            lambda: alice.move_joints([0.0] * 6),
+            lambda: alice.start_cut(*line),
+            alice.abort_cut,
+            lambda: alice.resume_cut(1),
+            lambda: alice.move_tool([1.0, 2.0, 3.0], [1.0, 0.0, 0.0, 0.0]),
+            lambda: alice.change_tool("gripper"),
+            lambda: alice.fold(90.0, flap=0),
+            lambda: alice.load_procedure("p", [{"kind": "wait"}]),
+            alice.start_procedure,
+            lambda: alice.go(1),
+            lambda: alice.skip(1),
+            alice.abort_procedure,
+        ):
             event = answer(alice, send())
-            assert event["code"] == "rejected" and "held by 'bob', not 'alice'" in event["message"]
+            assert event["code"] == "rejected" and "held by 'bob', not 'alice'" in event["message"], event
+        assert alice.state()["target"] == target_before and (alice.procedure() or {}).get("state", "none") == "none"
         assert answer(alice, alice.stop())["code"] == "accepted"
         assert answer(bob, bob.move_joints([0.0] * 6))["code"] == "accepted"
         assert not alice.release_authority()["granted"]
