@@ -51,7 +51,7 @@ from typing import Literal, TypeVar
 import numpy as np
 import zenoh
 
-from era_common.arms import FIRST_ARM, HOLDER_ARM, arm_keys
+from era_common.arms import ARM_NAMES, FIRST_ARM, HOLDER_ARM, arm_keys
 from era_common.link_settings import LinkSettings
 from era_common.wire import (
     AuthorityReply,
@@ -267,12 +267,12 @@ class TeleopClient:
     def _on_arm_sample(self, sample: zenoh.Sample) -> None:
         """Another arm's telemetry (Zenoh's callback thread): its joint states and its grapple state (``ARM_KINDS``),
         checked as the first arm's kinds, kept under ``arm/<arm>/<kind>`` (``state(arm=...)``,
-        ``grapple_state(arm=...)``); other kinds are ignored (a newer server's)."""
+        ``grapple_state(arm=...)``); other kinds and arms not in the registry (``era_common.arms``) are ignored."""
         key = str(sample.key_expr)
         try:
             arm, _tm, name = key[len(self.keys.prefix) + len("/arm/") :].split("/", 2)
-            if name not in ARM_KINDS:
-                return
+            if name not in ARM_KINDS or arm not in ARM_NAMES or arm == FIRST_ARM:
+                return  # only the registry's other arms: a made-up name must not grow what is kept
             kind = f"arm/{arm}/{name}"
             try:
                 if len(sample.payload) > telemetry.JSON_KINDS[name].max_bytes:
@@ -393,7 +393,8 @@ class TeleopClient:
 
     def add_listener(self, callback: Callable[[str, dict], None]) -> None:
         """Call ``callback(kind, body)`` from Zenoh's thread for every stored sample (kind:
-        ``joint_states``, ``camera/tool`` (body = attachment), ``task``, ``blanket``, ``events``).
+        ``joint_states``, ``camera/tool`` (body = attachment), ``task``, ``blanket``, ``events``, …, and another
+        arm's as ``arm/<arm>/joint_states`` and ``arm/<arm>/grapple``).
 
         Keep it quick, and do not change ``body``: it is the stored sample. An exception it raises is
         logged (once a minute) and does not stop the others or the client."""

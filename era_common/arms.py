@@ -46,7 +46,7 @@ class GrappleSpec:
     axes, so D-H frame n of the arm is the probe tip (``tool_length_m = length_m``). The fixture is a
     site on the client's body (``fixture_site``, on a knob ``fixture_geom`` standing ``standoff_m`` off
     the client's +X face, drawn only) whose frame is the one the probe tip's must match: its x out of the
-    client (+X world), so the probe points into the fixture; y and z turned 180° about x (the pose the
+    client (+X world), so the probe points into the fixture; y and z turned 90° about x (the pose the
     holder reaches with the largest joint margins). The capture weld (``weld``) is switched on only
     inside the envelope (``envelope_m``, ``envelope_deg``: the distance of the two origins and the angle
     between the frames), as the tool interface's (``sim_server.tool_interface``); it joins the probe's body

@@ -380,27 +380,32 @@ class SceneModel:
         return self.forbidden_contact_depth(data)[0]
 
     def forbidden_contact_depth(self, data: mujoco.MjData) -> tuple[list[tuple[str, str]], float]:
-        """``forbidden_contacts`` and the deepest penetration among them (m, >= 0; 0 without contact).
+        """``forbidden_contacts`` and the deepest penetration among them (m, >= 0; 0 without contact)."""
+        found = self.forbidden_contact_depths(data)
+        return [(a, b) for a, b, _d in found], max((d for _a, _b, d in found), default=0.0)
+
+    def forbidden_contact_depths(self, data: mujoco.MjData) -> list[tuple[str, str, float]]:
+        """The forbidden contacts with each one's penetration (m, >= 0).
 
         Forbidden: an arm body (the first arm's, its tools, another arm's) with a spacecraft body, and the
-        first arm's with another arm's; each pair as (the first arm's or the arm's geom, the other geom)."""
+        first arm's with another arm's; each as (the first arm's or the arm's geom, the other geom, depth)."""
         m = self.model
-        found, depth_m = [], 0.0
+        found = []
         arm, others, spacecraft = self.arm_body_ids, self.other_arm_body_ids, self.spacecraft_body_ids
         for c in data.contact[: data.ncon]:
             b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
             if b1 in arm and (b2 in spacecraft or b2 in others):
-                found.append((c.geom1, c.geom2))
+                pair = (c.geom1, c.geom2)
             elif b2 in arm and (b1 in spacecraft or b1 in others):
-                found.append((c.geom2, c.geom1))
+                pair = (c.geom2, c.geom1)
             elif b1 in others and b2 in spacecraft:
-                found.append((c.geom1, c.geom2))
+                pair = (c.geom1, c.geom2)
             elif b2 in others and b1 in spacecraft:
-                found.append((c.geom2, c.geom1))
+                pair = (c.geom2, c.geom1)
             else:
                 continue
-            depth_m = max(depth_m, -float(c.dist))
-        return [(self.geom_label(g1), self.geom_label(g2)) for g1, g2 in found], depth_m
+            found.append((self.geom_label(pair[0]), self.geom_label(pair[1]), max(0.0, -float(c.dist))))
+        return found
 
     def geom_label(self, geom_id: int) -> str:
         name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, geom_id)

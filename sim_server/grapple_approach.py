@@ -32,7 +32,7 @@ from sim_server.holder import GrappleRefused, HolderArm
 #: The pre-grasp: the probe's tip this far out from the fixture along its x (m). Chosen: a probe's length, clear
 #: of the fixture's guides, near enough that the straight approach is short.
 PREGRASP_STANDOFF_M = 0.15
-#: The straight approach's speed (m/s): slow, as a grapple's final approach is (5 mm/s in 30 s).
+#: The straight approach's speed (m/s): slow, as a grapple's final approach is (10 mm/s: the 150 mm in 15 s).
 APPROACH_SPEED_MPS = 0.01
 
 

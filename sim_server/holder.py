@@ -121,7 +121,9 @@ class HolderArm:
 
     @property
     def goal(self) -> np.ndarray:
-        return self.shaper.goal.copy()
+        """Where the arm is going (its telemetry's ``target``), as the first arm's (``ArmSimulation.goal``): the
+        shaper's goal, or the active motion's setpoint."""
+        return self.q_target.copy() if self.motion is not None else self.shaper.goal.copy()
 
     @property
     def moving(self) -> bool:

@@ -165,6 +165,11 @@ class ArmCommands:
         approach = self.approach
         return approach.phase if approach is not None and approach.running else None
 
+    def on_reset(self) -> None:
+        """A reset (``P/sim/reset``) puts the holder home: an approach running ends with it, without an event
+        of its own (the reset's says the holder went home)."""
+        self.approach = None
+
     def tick(self) -> None:
         """On the physics thread, every tick: the onboard approach's next look, and its end as an event."""
         approach = self.approach
@@ -179,11 +184,15 @@ class ArmCommands:
 
     def _grapple(self, action: str) -> str:
         holder = self._holder
+        if self.approach is not None and self.approach.running:
+            # Its own capture ends it: a capture or release beside it would be undone or refused by it.
+            raise Rejected(
+                f"an approach of the fixture is running ({self.approach.phase}): it captures at its end; "
+                "stop the holder to end it first"
+            )
         if action == "approach":
             if holder.holding:
                 raise Rejected("the holder holds the fixture already")
-            if self.approach is not None and self.approach.running:
-                raise Rejected(f"an approach of the fixture is running ({self.approach.phase})")
             try:
                 plan = plan_approach(holder)
             except ApproachInfeasible as exc:

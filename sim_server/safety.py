@@ -18,8 +18,9 @@ WRENCH_REARM_FRACTION = 0.9
 
 
 class SafetyMonitor:
-    """Stops the arm on contact with a satellite, and again if, still touching, it pushes deeper;
-    and, with ``wrench`` settings, when the measured wrench goes over the limit.
+    """Stops the arm on contact with a satellite, and again if, still touching, it pushes deeper or the
+    other arm (clear at the stop) touches something; and, with ``wrench`` settings, when the measured wrench
+    goes over the limit.
 
     Backing off a contact is allowed (that is how the operator gets clear after a stop), and so is
     moving while the wrench is still over its limit after a stop: a stop comes once per excursion,
@@ -35,37 +36,59 @@ class SafetyMonitor:
         self.scene = scene
         self.sim = sim
         self.wrench = wrench
-        self._contact_depth_m: float | None = None  # penetration when the last safety stop latched
+        #: per arm (``first``, ``holder``), its penetration (m) when the last safety stop latched with it touching
+        self._latched_m: dict[str, float] = {}
         self._wrench_over = False  # an excursion over the limit stopped the arm and has not ended
 
     def reset(self) -> None:
         """Forget the latched contact and excursion (after a sim reset)."""
-        self._contact_depth_m = None
+        self._latched_m.clear()
         self._wrench_over = False
 
     def check(self) -> str | None:
-        """Check this tick's contacts; on a new stop, hold the arm and return what was hit (else None)."""
-        contacts, depth_m = self.scene.forbidden_contact_depth(self.sim.data) if self.sim.data.ncon else ([], 0.0)
-        if not contacts:
-            if not self._all_holding():
-                self._contact_depth_m = None  # clear of it under a new command: the next contact stops again
-            return None  # (a held arm bouncing off and back after a stop is the same impact)
-        latched = self._contact_depth_m
-        if latched is not None and (self._all_holding() or depth_m <= latched + SAFETY_DEEPER_M):
-            self._contact_depth_m = min(latched, depth_m)  # backing off lowers the bar
-            return None
-        self._contact_depth_m = depth_m
-        self._hold_all()
-        pairs = ", ".join(f"{a} with {b}" for a, b in sorted(set(contacts)))
-        holder = self.sim.holder
-        of_holder = holder is not None and any(holder.ids.spec.prefix in a + b for a, b in contacts)
-        stopped = "arms stopped" if of_holder else "arm stopped"
-        return f"contact of {pairs} ({1000 * depth_m:.1f} mm deep): {stopped}"
+        """Check this tick's contacts; on a new stop, hold every arm and return what was hit (else None).
 
-    def _all_holding(self) -> bool:
-        """Every arm's setpoint stands still (a held arm bouncing off and back is the same impact)."""
+        Each arm has its own latch: the stop's impact, for an arm that touched then. An arm whose setpoint
+        stands (held) may bounce off and back; one under a new command may back off, but a contact of its
+        deeper than ``SAFETY_DEEPER_M`` past its latch, or any of an arm with no latch (clear at the stop, or
+        since, under a new command), is a new impact."""
+        contacts = self.scene.forbidden_contact_depths(self.sim.data) if self.sim.data.ncon else []
+        depth_by_arm: dict[str, float] = {}
+        for a, b, depth_m in contacts:
+            for arm in self._arms_in(a, b):
+                depth_by_arm[arm] = max(depth_by_arm.get(arm, 0.0), depth_m)
+        for arm in tuple(self._latched_m):
+            if arm not in depth_by_arm and not self._arm_holding(arm):
+                del self._latched_m[arm]  # clear of it under a new command: its next contact stops again
+        new = False
+        for arm, depth_m in depth_by_arm.items():
+            latched = self._latched_m.get(arm)
+            if latched is not None and (self._arm_holding(arm) or depth_m <= latched + SAFETY_DEEPER_M):
+                self._latched_m[arm] = min(latched, depth_m)  # backing off lowers the bar
+            else:
+                new = True
+        if not new:
+            return None
+        self._latched_m.update(depth_by_arm)
+        self._hold_all()
+        pairs = ", ".join(f"{a} with {b}" for a, b in sorted({(a, b) for a, b, _d in contacts}))
+        stopped = "arms stopped" if "holder" in depth_by_arm else "arm stopped"
+        return f"contact of {pairs} ({1000 * max(depth_by_arm.values()):.1f} mm deep): {stopped}"
+
+    def _arms_in(self, a: str, b: str) -> tuple[str, ...]:
+        """The arms in a contact of geoms ``a`` and ``b`` (``a`` the first arm's geom or the other arm's, as
+        ``SceneModel.forbidden_contact_depths`` orders them): ``first`` and/or ``holder``."""
         holder = self.sim.holder
-        return self.sim.holding and (holder is None or not holder.moving)
+        if holder is None:
+            return ("first",)
+        prefix = holder.ids.spec.prefix
+        if a.startswith(prefix):
+            return ("holder",)
+        return ("first", "holder") if b.startswith(prefix) else ("first",)
+
+    def _arm_holding(self, arm: str) -> bool:
+        """The arm's setpoint stands still (a held arm bouncing off and back is the same impact)."""
+        return self.sim.holding if arm == "first" else not self.sim.holder.moving
 
     def _hold_all(self) -> None:
         """A safety stop holds every arm (the second one too: an arm–arm contact is either's)."""

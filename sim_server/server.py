@@ -475,6 +475,8 @@ class SimServer:
         """``P/sim/reset``, on the physics thread: arm home, blanket uncut, no task, the link's queues empty."""
         self._dispatcher.drop_pending("the simulation was reset")
         self._dispatcher.procedure.on_reset()
+        if self._arm_commands is not None:
+            self._arm_commands.on_reset()
         dropped = self.link.clear()
         self._tasks.clear()
         self.sim.reset()

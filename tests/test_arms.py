@@ -210,6 +210,29 @@ def test_an_arm_to_arm_contact_is_a_safety_stop_of_both_arms(scene):
     assert np.max(np.abs(sim.shaper.goal - goal)) > 0.05  # stopped short of the goal
 
 
+def test_the_other_arm_touching_while_the_first_stays_stopped_in_contact_is_a_new_stop(scene):
+    """One latch for both arms must not let the holder, moved after the first arm's stop, push on unseen."""
+    sim = ArmSimulation(scene)
+    safety = SafetyMonitor(scene, sim)
+
+    def first_stop(seconds: float) -> str | None:
+        for _ in range(int(seconds / sim.dt_s)):
+            sim.step()
+            if (message := safety.check()) is not None:
+                return message
+        return None
+
+    sim.set_goal([0.0, 1.5, 0.0, 0.0, 0.0, 0.0])  # the first arm's wrist down onto the client's bus
+    stopped = first_stop(15.0)
+    assert stopped is not None and "client_bus" in stopped and stopped.endswith("arm stopped"), stopped
+    assert first_stop(0.5) is None  # held there, still touching: the same impact
+    assert scene.forbidden_contacts(sim.data)
+    sim.holder.set_goal([0.0, 1.5, 0.0, 0.0, 0.0, 0.0])  # then the holder, into its own side's panel
+    again = first_stop(5.0)
+    assert again is not None and "holder/" in again and again.endswith("arms stopped"), again
+    assert not sim.holder.moving
+
+
 # -- the onboard approach ----------------------------------------------------------------------------
 
 

@@ -4,7 +4,8 @@ sim server with both arms (four times real time, no cameras, no delay), a real c
 
 The holder's line says "free · … mm, …° from the fixture" at home and "holding the client" once captured;
 Release is off with "the holder holds nothing" while free, Capture off with "holding already" while it holds
-and, while free, with the envelope's reason by the onboard misalignment; a release and a reset make it free.
+and, while free, with the envelope's reason by the onboard misalignment; a release and a reset make it free; an
+onboard approach keeps Capture off until it ends.
 """
 
 from __future__ import annotations
@@ -87,3 +88,11 @@ def test_the_line_and_the_gates_follow_the_grapple_state_free_holding_released_a
     other.wait_for(lambda c: c.state(arm="holder")["target"] == list(HOLDER.home_rad), timeout=20)
     eventually(lambda: abs((free_mm(app) or 0.0) - mm) < 5.0, 20, "free at home again after the reset")
     assert grapple.release_block() == reason
+
+    # An onboard approach running: Capture off with it as the reason (the server refuses one beside it).
+    assert answer(other, other.grapple("approach"))["code"] == "accepted"
+    approach = "the holder arm's onboard approach runs"
+    eventually(lambda: (grapple.capture_block() or "").startswith(approach), 10, "Capture off during the approach")
+    eventually(lambda: "onboard approach runs" in grapple.capture_note.content, 10, "the reason beside Capture")
+    other.reset()
+    eventually(lambda: not (grapple.capture_block() or "").startswith(approach), 20, "the approach ended by the reset")

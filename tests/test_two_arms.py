@@ -6,6 +6,8 @@ reset)."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -205,6 +207,10 @@ def test_the_onboard_approach_captures_the_fixture_and_says_so_and_the_grapple_s
     assert abs(off["position_m"] - ground_m) < 2e-3, (off, ground_m)
     started = answer(c, c.grapple("approach"))
     assert started["code"] == "accepted" and "approaching the fixture" in started["message"], started
+    # Beside it, a capture or a release of the operator's would be refused or undone by it: rejected, it runs on.
+    for action in ("capture", "release", "approach"):
+        refused = answer(c, c.grapple(action))
+        assert refused["code"] == "rejected" and "an approach of the fixture is running" in refused["message"], refused
     done = c.wait_for_event(("grappled", "grapple_failed"), timeout=60)
     assert done["code"] == "grappled", done["message"]
     assert server.sim.holder.holding
@@ -220,6 +226,16 @@ def test_the_onboard_approach_captures_the_fixture_and_says_so_and_the_grapple_s
     c.wait_for(lambda c: not c.grapple_state()["holding"], timeout=5)
     released = c.grapple_state()
     assert released["last"] == held["last"]  # the capture's, kept until the next capture or a reset
+    # A reset during an approach ends it with the holder's trip home: no approach left, no failure after it.
+    assert answer(c, c.grapple("approach"))["code"] == "accepted"
+    c.wait_for(lambda c: c.grapple_state()["approach"] == "pregrasp", timeout=5)
+    count = c.event_count
+    c.reset()
+    c.wait_for_event("reset", timeout=10, after=count)
+    c.wait_for(lambda c: c.grapple_state()["approach"] is None, timeout=5)
+    assert server._arm_commands.approach is None
+    time.sleep(0.5)
+    assert [e["code"] for e in c.events(last=c.event_count - count) if e["code"].startswith("grappl")] == []
 
 
 def test_the_grapple_state_is_holding_after_a_capture_and_free_after_a_reset_at_1_hz(sim):

@@ -7,7 +7,8 @@ it, when the server would refuse it or no command may go (``gate``):
 
 * both: the selected arm's ``ConsoleContext.selected_block`` (a replay, no joint states of its own, its
   command authority held by another operator);
-* Capture: the grapple holding already (its ``P/arm/<arm>/tm/grapple`` ``holding``), the arm moving (a capture
+* Capture: the grapple holding already (its ``P/arm/<arm>/tm/grapple`` ``holding``), its onboard approach
+  running (``approach``: it captures at its end, and the server refuses a capture beside it), the arm moving (a capture
   starts from rest), or its probe outside the capture envelope of the fixture: by the onboard misalignment
   (``P/arm/<arm>/tm/grapple`` ``misalignment``, the client where it really is) once it came; before (an older
   sim), as the arm's telemetry puts them on the ground: the probe tip's pose (``P/arm/<arm>/tm/joint_states``
@@ -131,6 +132,8 @@ class GrapplePanel(Panel):
         grapple = ctx.client.grapple_state(arm=arm)
         if grapple is not None and grapple["holding"]:
             return f"holding already: the {arm} arm holds the client (Release it first)"
+        if grapple is not None and grapple.get("approach"):
+            return f"the {arm} arm's onboard approach runs ({grapple['approach']}): it captures at its end"
         state = ctx.client.state(arm=arm)
         if state is None:
             return f"no telemetry from the {arm} arm yet"

@@ -68,6 +68,8 @@ class JointsPanel(Panel):
         gui = ctx.gui
         self._live_lock = threading.Lock()  # around the live-send state, set from viser's callbacks
         self._arm = FIRST_ARM  # the arm the sliders show (ConsoleContext.arm, as last taken)
+        # Held while the sliders switch arms and while a send reads them: never one arm's angles sent to another.
+        self._arm_lock = threading.RLock()
         #: Each arm's slider state (ArmSliders), the shown one's too: ``_synced_q`` and the rest are its.
         self._arms: dict[str, ArmSliders] = {
             name: ArmSliders(ids.joint_lower_rad.copy(), ids.joint_upper_rad.copy())
@@ -182,10 +184,11 @@ class JointsPanel(Panel):
             return
         if self.mode.value == "live":
             self.mode.value = "apply"
-        with self._live_lock:
-            self._live_pending = False
-            self._arm = arm
-        self._show_sliders(self.ghost_of(arm))
+        with self._arm_lock:
+            with self._live_lock:
+                self._live_pending = False
+                self._arm = arm
+            self._show_sliders(self.ghost_of(arm))
         self._warn_limits()
         first = arm == FIRST_ARM
         keys = self.ctx.scene_model.arms[arm].spec.keys(self.ctx.client.keys.prefix)
@@ -334,7 +337,11 @@ class JointsPanel(Panel):
         if reason is not None:
             log.info("tc/joints not sent: %s", reason)
             return None
-        q, arm = self._exact_or(self.slider_targets_rad), self._arm
+        with self._arm_lock:
+            q, arm = self._exact_or(self.slider_targets_rad), self._arm
+        if arm != self.ctx.arm:  # selected, the sliders not switched yet (the next refresh does)
+            log.info("tc/joints not sent: the sliders still show the %s arm, %s is selected", arm, self.ctx.arm)
+            return None
         self._synced_q = q
         seq = self.ctx.client.move_joints(q) if arm == FIRST_ARM else self.ctx.client.move_joints(q, arm=arm)
         log.info("sent %s tc/joints seq %d: %s", arm, seq, np.round(q, 4).tolist())
