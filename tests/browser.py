@@ -94,6 +94,9 @@ def show_tab(page, name: str) -> None:
     """Open the console's tab ``name`` (Operate, Joints, Link, Events, Authority)."""
     tab = page.get_by_role("tab", name=name)
     selected = page.get_by_role("tab", name=name, selected=True)
+    # A page just opened on a loaded machine builds its panels seconds after the DOM: wait for the tab first
+    # (a click's own 30 s timeout would spend the attempts).
+    tab.first.wait_for(state="attached", timeout=90_000)
     until_it_takes(lambda: tab.click(force=True), lambda: selected.count() > 0, f"the {name} tab shown")
 
 

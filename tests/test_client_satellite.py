@@ -26,6 +26,9 @@ from sim_server.downlink import Downlink
 from sim_server.link import LatencyLink
 from tests.helpers import client_for, eventually, running_server
 
+#: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
+pytestmark = [pytest.mark.beside_clock]
+
 #: What era_common/assets/README.md ("The client satellite") documents.
 MASS_KG = 350.0
 STIFFNESS = (1e6, 1e6, 1e6, 5e4, 5e4, 5e4)  # N/m x3, N·m/rad x3

@@ -14,7 +14,8 @@ from era_common.link_settings import LinkSettings
 from tests.helpers import client_for, console_frame, running_server
 from tests.helpers import eventually as wait_until  # the one wait (tests/helpers.py), by its old name here
 
-pytestmark = [pytest.mark.realtime]
+#: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
+pytestmark = [pytest.mark.realtime, pytest.mark.beside_clock]
 
 
 def test_ghost_follows_targets_set_elsewhere_and_the_cut_preview_checks_lines():

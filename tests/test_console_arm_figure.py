@@ -20,6 +20,9 @@ from era_common.kinematics import forward_kinematics
 from era_common.link_settings import LinkSettings
 from tests.helpers import client_for, eventually, running_server
 
+#: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
+pytestmark = [pytest.mark.beside_clock]
+
 POSE_TOL = 1e-9
 
 

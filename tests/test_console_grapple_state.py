@@ -20,7 +20,8 @@ from era_common.link_settings import LinkSettings
 from tests.helpers import client_for, eventually, running_server
 from tests.test_two_arms import q_grasp
 
-pytestmark = [pytest.mark.realtime]
+#: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
+pytestmark = [pytest.mark.realtime, pytest.mark.beside_clock]
 
 FREE = re.compile(r"grapple: free · (\d+) mm, (\d+\.\d)° from the fixture")
 

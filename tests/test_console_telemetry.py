@@ -29,6 +29,9 @@ from era_common.zenoh_session import ZenohOptions
 from tests.helpers import client_for, console_frame, free_port, running_server
 from tests.helpers import eventually as wait_until  # the one wait (tests/helpers.py), by its old name here
 
+#: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
+pytestmark = [pytest.mark.beside_clock]
+
 STAMP = 1.75e9
 JPEG = cv2.imencode(".jpg", np.full((12, 16, 3), 128, np.uint8))[1].tobytes()
 

@@ -18,7 +18,8 @@ from era_common.wire import SimInfo, dumps
 from tests.helpers import client_for, running_server
 from tests.test_messages import load, schema_errors
 
-pytestmark = [pytest.mark.realtime]
+#: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
+pytestmark = [pytest.mark.realtime, pytest.mark.beside_clock]
 
 
 def ready(client):
