@@ -99,7 +99,11 @@ def test_the_holder_commands_everything_others_only_stop(era_sim):
         # Bob takes over explicitly: now Alice is refused (her stop still goes through).
         assert bob.claim_authority(force=True)["holder"] == "bob"
         # Every kind of command that moves the arm, not only joints and cuts: each refused, nothing moving.
-        alice.wait_for(lambda c: abs(c.state()["target"][0] - 0.3) > 1e-6, timeout=5)  # bob's stop, seen
+        # Bob's stop, seen and settled: its brake moves the setpoint until it holds.
+        alice.wait_for(
+            lambda c: abs(c.state()["target"][0] - 0.3) > 1e-6 and max(map(abs, c.state()["velocity"])) < 1e-4,
+            timeout=20,
+        )
         target_before = alice.state()["target"]
         for send in (
             lambda: alice.move_joints([0.0] * 6),
@@ -117,7 +121,9 @@ def test_the_holder_commands_everything_others_only_stop(era_sim):
         ):
             event = answer(alice, send())
             assert event["code"] == "rejected" and "held by 'bob', not 'alice'" in event["message"], event
-        assert alice.state()["target"] == target_before and (alice.procedure() or {}).get("state", "none") == "none"
+        # (each command above would move it by 0.1 rad or more; the brake's hold settles by micro-radians)
+        np.testing.assert_allclose(alice.state()["target"], target_before, atol=1e-3)
+        assert (alice.procedure() or {}).get("state", "none") == "none"
         assert answer(alice, alice.stop())["code"] == "accepted"
         assert answer(bob, bob.move_joints([0.0] * 6))["code"] == "accepted"
         assert not alice.release_authority()["granted"]

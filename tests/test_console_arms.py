@@ -168,7 +168,11 @@ def test_authority_per_arm_from_both_sides_on_the_page(fresh):
     eventually(lambda: app.joints.slider_targets_rad[0] > 0.1, 10, "the slider moved")
     click(page, "Apply joint targets")
     sent = eventually(lambda: fresh.joints_sent("era/arm/holder/tc/joints"), 20, "the page's holder command")
-    accepted = other.wait_for_event(("accepted", "rejected"), ref_seq=sent[-1]["seq"], timeout=20, after=after_bobs)
+    try:  # a sim far behind its 4x (a loaded machine) answers late
+        accepted = other.wait_for_event(("accepted", "rejected"), ref_seq=sent[-1]["seq"], timeout=60, after=after_bobs)
+    except TimeoutError:
+        since = other.events(last=other.event_count - after_bobs)
+        raise AssertionError(f"no answer to {sent}; events since bob's: {since}") from None
     assert accepted["code"] == "accepted" and accepted["ref"]["operator"] == me, accepted
     show_tab(page, "Authority")
     until_it_takes(lambda: click(page, "Release command"), lambda: other.arm_holder("holder") is None, "released")
