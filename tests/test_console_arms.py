@@ -160,14 +160,19 @@ def test_authority_per_arm_from_both_sides_on_the_page(fresh):
         ("accepted", "rejected"), ref_seq=other.move_joints([0.3, 1.3, 0.2, 0, 0, 0], arm="holder")
     )
     assert refused["code"] == "rejected" and f"held by '{me}'" in refused["message"], refused
-    # Each client numbers its own commands: the page's may share bob's seq, so look only past his answer.
+    # Each client numbers its own commands (the page's may share bob's seq): look only past his answer.
     after_bobs = other.event_count
     show_tab(page, "Joints")
     wait_enabled(page, "Apply joint targets")
     click_slider(page, "joint1", 0.55)  # +9° of -90..+90°
     eventually(lambda: app.joints.slider_targets_rad[0] > 0.1, 10, "the slider moved")
     click(page, "Apply joint targets")
-    sent = eventually(lambda: fresh.joints_sent("era/arm/holder/tc/joints"), 20, "the page's holder command")
+    # The wire carries bob's refused command too: the page's is the one with its operator.
+    sent = eventually(
+        lambda: [b for b in fresh.joints_sent("era/arm/holder/tc/joints") if b.get("operator") == me],
+        20,
+        "the page's holder command",
+    )
     try:  # a sim far behind its 4x (a loaded machine) answers late
         accepted = other.wait_for_event(("accepted", "rejected"), ref_seq=sent[-1]["seq"], timeout=60, after=after_bobs)
     except TimeoutError:
