@@ -39,6 +39,12 @@ def skip_unless(available: bool, reason: str) -> None:
 #: A program coming up, a page's first telemetry, on a loaded machine (s).
 START_TIMEOUT_S = 90.0
 
+#: The answer to a telecommand the server plans before it answers (a cut's start, a tool-pose line, a
+#: tool move of the console's): 1-3.5 s of a planning thread's CPU quiet (``tests/test_cut.py``), many times
+#: that in wall time beside a sim at 3x real time and the other worker under one busy loop (a cut's start
+#: took over 10 s there once). A bound for a wait, not a latency target (s).
+PLANNED_ANSWER_TIMEOUT_S = 60.0
+
 T = TypeVar("T")
 
 #: How much of the last value seen a failed ``eventually`` shows (a joint state, a task sample).

@@ -26,7 +26,7 @@ from era_common.arms import HOLDER
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from tests.browser import chromium_page, click, require_chromium, show_tab, until_it_takes, wait_enabled
-from tests.helpers import client_for, eventually, running_server
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, eventually, running_server
 from tests.test_console import choose
 from tests.test_two_arms import q_grasp
 
@@ -218,7 +218,8 @@ def test_capture_is_off_with_its_reason_until_the_probe_is_on_the_fixture_and_re
     # A cut of the first arm: the release is off until it ends (the server would refuse it).
     blanket = Blanket.from_json(other.info()["blanket"])
     started = other.start_cut(blanket.from_plane([-0.2, 0.0, 0.0]), blanket.from_plane([0.2, 0.0, 0.0]))
-    assert other.wait_for_event(("accepted", "rejected"), ref_seq=started, timeout=10)["code"] == "accepted"
+    answer = other.wait_for_event(("accepted", "rejected"), ref_seq=started, timeout=PLANNED_ANSWER_TIMEOUT_S)
+    assert answer["code"] == "accepted"
     eventually(fresh.reason("the era arm runs a task (a cut is running").count, 20, "Release's reason")
     assert page.get_by_role("button", name="Release fixture").is_disabled()
     aborted = other.abort_cut()

@@ -21,7 +21,7 @@ from era_common.kinematics import forward_kinematics, inverse_kinematics
 from era_common.link_settings import LinkSettings
 from era_common.rotations import rotation_angle, wxyz_to_matrix
 from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes
-from tests.helpers import client_for, eventually, running_server
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, eventually, running_server
 
 pytestmark = [pytest.mark.realtime]
 
@@ -199,7 +199,9 @@ def test_a_straight_line_send_moves_the_tip_to_the_ghost_and_waits_for_rest(cons
     goal = ghost_tip(app)
     count = client.event_count
     seq = tool.send_line_move()
-    answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10, after=count)
+    answer = client.wait_for_event(
+        ("accepted", "rejected"), ref_seq=seq, timeout=PLANNED_ANSWER_TIMEOUT_S, after=count
+    )
     assert answer["code"] == "accepted" and answer["ref"]["key"] == "era/tc/tool_pose", answer
     assert "line of" in answer["message"]
     # Moving: a second line would be rejected onboard, so the console does not offer one.

@@ -20,7 +20,7 @@ from era_common.cut import STANDOFF_M
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from sim_server.cameras import CameraRig
-from tests.helpers import client_for, running_server, skip_unless
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, running_server, skip_unless
 
 pytestmark = [pytest.mark.process, pytest.mark.realtime, pytest.mark.beside_clock]
 
@@ -90,7 +90,7 @@ def run_cut(client, start, end, speed=0.1, timeout=120.0, on_update=None) -> dic
     """Start a cut, wait for its acceptance, then for its end; return the final task sample."""
     after = client.event_count
     seq = client.start_cut(start, end, speed)
-    answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10, after=after)
+    answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=PLANNED_ANSWER_TIMEOUT_S, after=after)
     assert answer["code"] == "accepted", answer
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -160,7 +160,7 @@ def test_infeasible_cuts_are_rejected_naming_the_check_and_nothing_moves(link_se
     before = wait_settled(client)
     after = client.event_count
     seq = client.start_cut(b.from_plane(uv_start), b.from_plane(uv_end), 0.1)
-    answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10, after=after)
+    answer = client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=PLANNED_ANSWER_TIMEOUT_S, after=after)
     assert answer["code"] == "rejected" and answer["level"] == "error"
     assert f"cut infeasible, {check}: " in answer["message"], answer["message"]
     t_answer = answer["stamp"]

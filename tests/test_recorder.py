@@ -35,7 +35,15 @@ from era_common.zenoh_session import ZenohOptions
 from recorder.cli import record_main, recording_metadata, replay_main
 from recorder.sinks import McapSink
 from recorder.tap import SessionTap
-from tests.helpers import Program, client_for, free_port, running_server, start_sim_process, wait_for_port
+from tests.helpers import (
+    PLANNED_ANSWER_TIMEOUT_S,
+    Program,
+    client_for,
+    free_port,
+    running_server,
+    start_sim_process,
+    wait_for_port,
+)
 from tests.lines import random_line
 from tests.test_messages import schema_errors
 
@@ -529,7 +537,7 @@ def test_a_tool_pose_is_recorded_on_its_own_channel_with_its_schema(tmp_path):
         with SessionTap(client.session, "era", [sink]):
             T = forward_kinematics([0.2, 0.3, -0.5, 0.4, 0.2, 0.1])
             seq = client.move_tool(T[:3, 3], matrix_to_wxyz(T[:3, :3]), path="line", speed=0.05)
-            client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=10)
+            client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=PLANNED_ANSWER_TIMEOUT_S)
         sink.close()
     summary, _metadata, messages = read_all(path)
     (body,) = [body for _s, _m, body in messages["era/tc/tool_pose"]]
