@@ -107,6 +107,24 @@ def client_for(endpoint: str, prefix: str = "era") -> TeleopClient:
     return TeleopClient(ZenohOptions(mode="peer", connect=[endpoint]), prefix=prefix)
 
 
+def reset_and_wait(client: TeleopClient, timeout_s: float = 30.0) -> dict:
+    """``P/sim/reset``, then wait for its ``reset`` event and for a joint state, a task sample and a blanket
+    sampled onboard at or after it (the arm home, the blanket uncut); the event.
+
+    Not "stamped after the reset was sent": what the sim samples while the reset is still on the uplink is
+    stamped later than that and shows the arm as it was (a settled arm at its old target).
+    """
+    count = client.event_count
+    client.reset()
+    event = client.wait_for_event("reset", timeout=timeout_s, after=count)
+    t_reset = float(event["stamp"])
+    client.wait_for(
+        lambda c: all((sample or {}).get("stamp", 0) >= t_reset for sample in (c.state(), c.task(), c.blanket())),
+        timeout=timeout_s,
+    )
+    return event
+
+
 def wait_for_port(port: int, timeout_s: float = 60.0) -> None:
     """Block until something accepts TCP connections on 127.0.0.1:``port``."""
 

@@ -197,17 +197,22 @@ def test_a_straight_line_send_moves_the_tip_to_the_ghost_and_waits_for_rest(cons
     for name in ("+x", "+x", "-y", "+rz"):  # 20 mm along u, 10 mm along -v, 5 degrees about the normal
         assert tool.jog(name).reached
     goal = ghost_tip(app)
+    # The slowest line (5 mm/s: over 4 s for the 22 mm), so the motion outlasts the checks below on a loaded machine.
+    tool.line_speed_mm_s.value = 5.0
     count = client.event_count
     seq = tool.send_line_move()
+    # On its way, then moving: a second line would be rejected onboard, so the console does not offer one.
+    assert "from rest" in (tool._line_block() or ""), "no block while the line is on its way"
     answer = client.wait_for_event(
         ("accepted", "rejected"), ref_seq=seq, timeout=PLANNED_ANSWER_TIMEOUT_S, after=count
     )
     assert answer["code"] == "accepted" and answer["ref"]["key"] == "era/tc/tool_pose", answer
     assert "line of" in answer["message"]
-    # Moving: a second line would be rejected onboard, so the console does not offer one.
-    eventually(lambda: tool.send_line.disabled, 10, "Send straight line disabled while the arm moves")
-    assert "from rest" in tool._line_block()
-    eventually(lambda: "from rest" in tool.line_note.content and tool.line_note.visible, 10, "the reason shown")
+    eventually(
+        lambda: tool.send_line.disabled and "from rest" in tool.line_note.content and tool.line_note.visible,
+        10,
+        "Send straight line disabled while the arm moves, with the reason shown",
+    )
 
     def arm_on_goal() -> bool:
         tip = client.state()["tool"]

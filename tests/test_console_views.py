@@ -39,7 +39,7 @@ from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.zenoh_session import ZenohOptions
 from sim_server.cut.quality import CutQuality
-from tests.helpers import client_for, free_port, running_server, skip_unless
+from tests.helpers import client_for, free_port, reset_and_wait, running_server, skip_unless
 
 CAMERA = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
 SPEED = 4.0  # the sim runs 4x real time: moves and the cut take a quarter of the wall time
@@ -86,16 +86,6 @@ def move_and_settle(client, q, tol_rad=2e-4, timeout=30.0) -> dict:
         timeout=timeout,
     )
     return client.state()
-
-
-def reset(client, timeout=15.0) -> None:
-    """``P/sim/reset``, then wait for telemetry produced after it."""
-    t_reset = time.time()
-    client.reset()
-    client.wait_for(
-        lambda c: (c.state() or {}).get("stamp", 0) > t_reset and (c.task() or {}).get("stamp", 0) > t_reset,
-        timeout=timeout,
-    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -336,7 +326,7 @@ def test_the_age_plot_shows_the_downlink_delay(rig):
 @pytest.mark.realtime
 def test_cut_plots_follow_a_cut_and_are_cleared_by_the_next(rig):
     client, server, blanket = rig.client, rig.server, rig.blanket
-    reset(client)
+    reset_and_wait(client)
     with client_for(rig.endpoint) as watcher:  # another console: it did not send the cut
         watcher.wait_for(lambda c: c.task() is not None, timeout=10)
         plots = CutPlots(server.gui, client, blanket)

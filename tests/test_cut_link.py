@@ -20,7 +20,7 @@ from era_common.cut import STANDOFF_M
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from sim_server.cameras import CameraRig
-from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, running_server, skip_unless
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, reset_and_wait, running_server, skip_unless
 
 pytestmark = [pytest.mark.process, pytest.mark.realtime, pytest.mark.beside_clock]
 
@@ -72,20 +72,6 @@ def link_session():
         yield server, client, Blanket.from_json(info["blanket"]), info
 
 
-def reset(client, timeout=10.0) -> None:
-    """``P/sim/reset``, then wait for telemetry produced after it (arm home, blanket uncut)."""
-    t_reset = time.time()
-    client.reset()
-    client.wait_for(
-        lambda c: (
-            (c.blanket() or {}).get("stamp", 0) > t_reset
-            and (c.state() or {}).get("stamp", 0) > t_reset
-            and (c.task() or {}).get("stamp", 0) > t_reset
-        ),
-        timeout=timeout,
-    )
-
-
 def run_cut(client, start, end, speed=0.1, timeout=120.0, on_update=None) -> dict:
     """Start a cut, wait for its acceptance, then for its end; return the final task sample."""
     after = client.event_count
@@ -112,7 +98,7 @@ def wait_settled(client, timeout=10.0) -> dict:
 
 def test_abort_mid_cut_retracts_clear_of_the_satellite_and_a_new_cut_completes(link_session):
     _server, client, b, _info = link_session
-    reset(client)
+    reset_and_wait(client)
     after = client.event_count
     start, end = b.from_plane([-0.35, -0.15, 0.0]), b.from_plane([0.35, 0.15, 0.0])
     aborted = []
@@ -133,10 +119,12 @@ def test_abort_mid_cut_retracts_clear_of_the_satellite_and_a_new_cut_completes(l
     task = run_cut(client, b.from_plane([-0.3, 0.2, 0.0]), b.from_plane([0.2, 0.2, 0.0]))
     assert task["state"] == "done" and task["completion"] >= 0.99, task
     assert task["deviation_max_m"] <= 2e-3
+    # The task sample and the event are separate keys: the event may land after the sample that says done.
+    client.wait_for_event("cut_done", timeout=10, after=after)
     codes = [e["code"] for e in events_since(client, after)]
     assert "safety_stop" not in codes and "cut_failed" not in codes
-    assert codes.count("cut_started") == 2 and "cut_done" in codes
-    assert len(client.blanket()["cuts"]) == 2
+    assert codes.count("cut_started") == 2 and codes.count("cut_done") == 1
+    client.wait_for(lambda c: len(c.blanket()["cuts"]) == 2, timeout=10)
 
 
 def events_since(client, count: int) -> list[dict]:
@@ -156,7 +144,7 @@ def events_since(client, count: int) -> list[dict]:
 )
 def test_infeasible_cuts_are_rejected_naming_the_check_and_nothing_moves(link_session, check, uv_start, uv_end):
     _server, client, b, _info = link_session
-    reset(client)
+    reset_and_wait(client)
     before = wait_settled(client)
     after = client.event_count
     seq = client.start_cut(b.from_plane(uv_start), b.from_plane(uv_end), 0.1)
@@ -174,11 +162,11 @@ def test_infeasible_cuts_are_rejected_naming_the_check_and_nothing_moves(link_se
 
 def test_reset_restores_an_uncut_blanket(link_session):
     _server, client, b, _info = link_session
-    reset(client)
+    reset_and_wait(client)
     task = run_cut(client, b.from_plane([-0.1, 0.0, 0.0]), b.from_plane([0.15, 0.05, 0.0]))
     assert task["state"] == "done"
     client.wait_for(lambda c: len(c.blanket()["cuts"]) == 1, timeout=5)
-    reset(client)
+    reset_and_wait(client)
     assert client.blanket()["cuts"] == []
     assert client.task()["state"] == "idle"
     np.testing.assert_allclose(wait_settled(client)["position"], np.zeros(6), atol=1e-3)
@@ -215,7 +203,7 @@ def _render_uncut(server, qpos) -> np.ndarray:
 def test_the_cut_is_drawn_in_the_tool_camera(link_session):
     server, client, b, info = link_session
     skip_unless(bool(info["cameras"]), "camera rendering unavailable on this machine")
-    reset(client)
+    reset_and_wait(client)
     start, end = b.from_plane([-0.25, 0.05, 0.0]), b.from_plane([0.1, -0.05, 0.0])
     assert run_cut(client, start, end)["state"] == "done"
     state = wait_settled(client)
