@@ -287,11 +287,11 @@ def measure_pipe(size: tuple[int, int], requests: int) -> dict:
         for i in range(requests):
             q[scene.qpos_adr[5]] = 0.3 * math.sin(i / 10)
             rig.submit_state(q, time.time(), 0.0)
-            for _ in scene.camera_ids:
+            for _ in scene.mounted_cameras(None):  # no tool in hand here: the fixed cameras only
                 got.acquire(timeout=30)
     finally:
         rig.stop()
-    n_req = rig.frames_rendered / len(scene.camera_ids)
+    n_req = rig.frames_rendered / len(scene.mounted_cameras(None))
     return {
         "start_s": started_s,
         "requests": n_req,
