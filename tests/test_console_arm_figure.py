@@ -123,12 +123,14 @@ def test_the_holders_bodies_follow_its_telemetry_and_the_first_arms_stay():
             # Drawn at its telemetered joints (it still settles by less than the drawing's resolution: 1e-4 rad
             # a joint, up to 0.5 mm a joint at its 5 m reach, and six joints add up); the exact poses are the
             # test above's.
-            expected = mujoco_holder_poses(scene, console_client.state(arm="holder")["position"])
+            # One sample for the bodies and the tip: the tip is 5 m out, where that resolution counts most.
+            state = console_client.state(arm="holder")
+            expected = mujoco_holder_poses(scene, state["position"])
             for name, handle in figure.arm_handles.items():
                 np.testing.assert_allclose(handle.position, expected[name][0], atol=2e-3)
             # The probe tip drawn where the holder's telemetry puts it (its ``tool``), world frame.
             tip = handle_T(figure.arm_handles["holder/grapple"]) @ np.array([-GRAPPLE.length_m, 0, 0, 1])
-            np.testing.assert_allclose(tip[:3], console_client.state(arm="holder")["tool"]["position"], atol=1e-3)
+            np.testing.assert_allclose(tip[:3], state["tool"]["position"], atol=2e-3)
             # Its ghost: on its commanded target (the console's sliders follow it), hidden over the arm.
             eventually(lambda: np.abs(figure.ghost_q - goal).max() < 1e-6, 10, "the holder's ghost on its target")
             eventually(lambda: not figure.ghost_visible, 10, "its ghost hidden over the arm")
