@@ -277,6 +277,7 @@ def measure_pipe(size: tuple[int, int], requests: int) -> dict:
             jpeg_bytes.append(len(frame.jpeg))
             got.release()
 
+    rendered = scene.mounted_cameras(None)  # no tool in hand here: the fixed cameras only
     rig = CameraRig(scene, on_frame, fps=60.0, width=size[0], height=size[1])
     t0 = time.monotonic()
     if not rig.start():
@@ -287,11 +288,11 @@ def measure_pipe(size: tuple[int, int], requests: int) -> dict:
         for i in range(requests):
             q[scene.qpos_adr[5]] = 0.3 * math.sin(i / 10)
             rig.submit_state(q, time.time(), 0.0)
-            for _ in scene.mounted_cameras(None):  # no tool in hand here: the fixed cameras only
+            for _ in rendered:
                 got.acquire(timeout=30)
     finally:
         rig.stop()
-    n_req = rig.frames_rendered / len(scene.mounted_cameras(None))
+    n_req = rig.frames_rendered / len(rendered)
     return {
         "start_s": started_s,
         "requests": n_req,
