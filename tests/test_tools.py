@@ -258,8 +258,10 @@ def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_
             f"planned), {wall_s:.1f} s wall"
         )
 
-        answer(arm, arm.change_tool("cutter"))
-        assert change_ends(arm)["state"] == "done"
+        at_rest(arm)  # a change starts from rest; the last one's arm can still settle (a loaded machine)
+        reply = answer(arm, arm.change_tool("cutter"))
+        assert reply["code"] == "accepted", reply
+        assert change_ends(arm, answered=reply)["state"] == "done"
         wait_tool(arm, lambda t: t["in_hand"] == "cutter" and all(t["slots"][s] for s in ("slot2", "slot3")))
         at_rest(arm)
         reply = answer(arm, arm.start_cut(*_line(scene)), timeout=30)

@@ -20,10 +20,20 @@ def answer(arm, seq: int, timeout: float = 20.0) -> dict:
     return arm.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=timeout)
 
 
-def change_ends(arm, timeout: float = CHANGE_TIMEOUT_S) -> dict:
-    """Wait until a tool change runs, then until it ends; its last task status."""
-    arm.wait_for(lambda c: (c.latest("task") or {}).get("task") == "tool_change", timeout=20)
-    arm.wait_for(lambda c: c.latest("task")["state"] in ("done", "aborted", "failed"), timeout=timeout)
+def change_ends(arm, timeout: float = CHANGE_TIMEOUT_S, answered: dict | None = None) -> dict:
+    """Wait until a tool change runs, then until it ends; its last task status.
+
+    ``answered``: the ``accepted`` event of the change to wait for. Then only task samples stamped at or
+    after it count: a change that ended before it (its ``done``, repeated at 1 Hz) is not this one.
+    """
+    since_s = float(answered["stamp"]) if answered is not None else 0.0
+
+    def this_change(c) -> bool:
+        task = c.latest("task") or {}
+        return task.get("task") == "tool_change" and float(task.get("stamp", 0.0)) >= since_s
+
+    arm.wait_for(this_change, timeout=20)
+    arm.wait_for(lambda c: this_change(c) and c.latest("task")["state"] in ("done", "aborted", "failed"), timeout)
     return arm.latest("task")
 
 
