@@ -175,6 +175,9 @@ class CutGizmo:
                 result = Feasibility(tuple(start), tuple(end), False, reason, speed_mps=speed)
             with self._lock:
                 stale = self._request is not None
+                closed = self._stop
+            if closed:
+                return  # closed while it planned (longer than close waits): viser may be gone, no one waits
             if stale:
                 continue  # a newer line is waiting: don't flash an outdated colour
             self.result = result

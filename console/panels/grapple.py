@@ -60,6 +60,7 @@ class GrapplePanel(Panel):
         super().__init__(ctx)
         gui = ctx.gui
         self._arm: str | None = None  # the arm the folder is shown for (None: hidden)
+        self._capture_block: str | None = None  # Capture's reason as last gated (the status follows its changes)
         #: The fixture's capture frame at rest (4x4, world) and the envelope, by arm: P/sim/info's once it came,
         #: the registry's until then (the same numbers: the sim's registry is the console's).
         self._fixture: dict[str, tuple[np.ndarray, float, float]] = {}
@@ -262,7 +263,11 @@ class GrapplePanel(Panel):
                 set_content(self.status, self._status_html(shown))
         if shown is None:
             return
-        gate((self.capture_button,), self.capture_note, self.capture_block())
+        capture_block = self.capture_block()
+        gate((self.capture_button,), self.capture_note, capture_block)
         gate((self.release_button,), self.release_note, self.release_block())
-        if snapshot.text:
+        # The status at the text panels' rate, and at once when Capture turns on or off: a Capture on
+        # beside "outside the envelope" from the refresh before would contradict it.
+        if snapshot.text or capture_block != self._capture_block:
             set_content(self.status, self._status_html(shown))
+        self._capture_block = capture_block
