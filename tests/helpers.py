@@ -107,6 +107,13 @@ def client_for(endpoint: str, prefix: str = "era") -> TeleopClient:
     return TeleopClient(ZenohOptions(mode="peer", connect=[endpoint]), prefix=prefix)
 
 
+def answer(client: TeleopClient, seq: int, timeout: float = PLANNED_ANSWER_TIMEOUT_S) -> dict:
+    """The event that answers telecommand ``seq`` (``accepted`` or ``rejected``). A cut, a tool change, a
+    fold, a line and a procedure's load are answered when their planning ends, so the wait is the planned
+    one whatever the command: it only matters when no answer comes."""
+    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=timeout)
+
+
 def reset_and_wait(client: TeleopClient, timeout_s: float = 30.0) -> dict:
     """``P/sim/reset``, then wait for its ``reset`` event and for a joint state, a task sample and a blanket
     sampled onboard at or after it (the arm home, the blanket uncut); the event.

@@ -12,13 +12,9 @@ from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.wire import dumps
 from era_common.zenoh_session import ZenohOptions
-from tests.helpers import free_port, running_server, start_sim_process
+from tests.helpers import answer, free_port, running_server, start_sim_process
 
 pytestmark = [pytest.mark.realtime]
-
-
-def answer(client: TeleopClient, seq: int) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20)
 
 
 @pytest.fixture(scope="module")

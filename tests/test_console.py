@@ -28,7 +28,7 @@ from tests.browser import (
     until_it_takes,
     wait_enabled,
 )
-from tests.helpers import client_for, free_port
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.process, pytest.mark.realtime]
 
@@ -305,15 +305,16 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
             refused = other.wait_for_event(("accepted", "rejected"), ref_seq=other.move_joints([0.0] * 6))
             assert refused["code"] == "rejected" and f"held by '{console_operator}'" in refused["message"]
 
-            def press(name: str, key: str, state: tuple[str, ...]) -> dict:
+            def press(name: str, key: str, state: tuple[str, ...], each_s: float = 10.0) -> dict:
                 count = other.event_count
 
                 def answered() -> list[dict]:
                     news = other.events(last=other.event_count - count) if other.event_count > count else []
                     return [e for e in news if (e.get("ref") or {}).get("key") == f"era/tc/{key}"]
 
-                # Clicked again only while no answer came: a dropped click, never a second command.
-                answer = until_it_takes(lambda: click(page, name), answered, f"an answer to {name!r}")[0]
+                # Clicked again only while no answer came: a dropped click, never a second command (a cut's
+                # start is answered after its plan: ``each_s`` waits for that, or a second click is refused first).
+                answer = until_it_takes(lambda: click(page, name), answered, f"an answer to {name!r}", each_s=each_s)[0]
                 assert answer["ref"]["key"] == f"era/tc/{key}", answer
                 assert answer["code"] == "accepted", answer["message"]
                 assert answer["ref"]["operator"] == console_operator
@@ -321,11 +322,11 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
                 return answer
 
             wait_enabled(page, "Start autonomous cut")
-            press("Start autonomous cut", "cut", ("approach", "cutting"))
+            press("Start autonomous cut", "cut", ("approach", "cutting"), PLANNED_ANSWER_TIMEOUT_S)
             press("Abort cut", "cut", ("aborted",))
             other.wait_for(lambda c: np.abs(c.state()["velocity"]).max() < 1e-3, timeout=60)
             wait_enabled(page, "Start autonomous cut")
-            press("Start autonomous cut", "cut", ("approach", "cutting"))
+            press("Start autonomous cut", "cut", ("approach", "cutting"), PLANNED_ANSWER_TIMEOUT_S)
             other.wait_for(lambda c: np.abs(c.state()["velocity"]).max() > 0.01, timeout=20)
             stopped = press("Stop (Esc)", "stop", ("aborted",))
             assert "cancelled by tc/stop" in other.task()["message"], (stopped, other.task())

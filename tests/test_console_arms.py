@@ -224,7 +224,8 @@ def test_capture_is_off_with_its_reason_until_the_probe_is_on_the_fixture_and_re
     assert page.get_by_role("button", name="Release fixture").is_disabled()
     aborted = other.abort_cut()
     reply = other.wait_for_event(("accepted", "rejected"), ref_seq=aborted, timeout=20)
-    assert reply["code"] == "accepted", reply
+    # (on a slow machine the cut can end before the abort lands: then there is nothing to abort)
+    assert reply["code"] == "accepted" or "no cut is running" in reply["message"], reply
     # The cut ends (aborted; done if it finished first on a slow machine): the release is on again.
     other.wait_for(lambda c: (c.task() or {}).get("state") in ("aborted", "done"), timeout=60)
     wait_enabled(page, "Release fixture", timeout_ms=20_000)

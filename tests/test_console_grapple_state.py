@@ -17,7 +17,7 @@ import pytest
 from console.app import ConsoleApp
 from era_common.arms import HOLDER
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, eventually, running_server
+from tests.helpers import answer, client_for, eventually, running_server
 from tests.test_two_arms import q_grasp
 
 #: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
@@ -52,10 +52,6 @@ def free_mm(app) -> float | None:
     return None if found is None else float(found.group(1))
 
 
-def answer(client, seq: int) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20)
-
-
 def test_the_line_and_the_gates_follow_the_grapple_state_free_holding_released_and_reset(console):
     app, other, server = console
     app.arms.select("holder")
@@ -68,7 +64,9 @@ def test_the_line_and_the_gates_follow_the_grapple_state_free_holding_released_a
     assert grapple.release_block() == reason
     eventually(lambda: grapple.release_button.disabled and reason in grapple.release_note.content, 10, "Release off")
     assert "outside the envelope (10 mm, 3°)" in grapple.capture_block()
-    assert "onboard)" in grapple.status.content and "Grapple: <b>free · " in grapple.status.content
+    eventually(  # the status refreshes with the text panels (5 Hz), the gate on every tick
+        lambda: "onboard)" in grapple.status.content and "Grapple: <b>free · " in grapple.status.content, 10, "status"
+    )
 
     # At the fixture: Capture on, by the onboard misalignment; captured, it is off with "holding already".
     assert answer(other, other.move_joints(q_grasp(), arm="holder"))["code"] == "accepted"

@@ -16,7 +16,7 @@ from era_common.zenoh_session import ZenohOptions
 from sim_server.config import ServerConfig
 from sim_server.server import SimServer
 from tests.browser import chromium_page, click_until, require_chromium, show_tab
-from tests.helpers import client_for, eventually, free_port
+from tests.helpers import answer, client_for, eventually, free_port
 from tests.test_cut_holds import HARD_POINT, LINE_UV
 
 pytestmark = [pytest.mark.realtime]
@@ -54,10 +54,6 @@ def held(client, after_hold: int = 0) -> dict | None:
     task = client.task() or {}
     hold = task.get("hold")
     return hold if task.get("phase") == "held" and hold and hold["hold"] > after_hold else None
-
-
-def answer(client, seq: int) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20)
 
 
 @pytest.mark.browser

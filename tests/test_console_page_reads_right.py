@@ -15,7 +15,7 @@ from era_common.gl import is_software_gl
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from tests.browser import chromium_page, require_chromium, show_tab
-from tests.helpers import client_for, eventually, running_server
+from tests.helpers import answer, client_for, eventually, running_server
 
 pytestmark = [pytest.mark.browser, pytest.mark.realtime]
 
@@ -130,7 +130,7 @@ def test_plots_read_right_events_speak_degrees_and_the_small_things(tmp_path):
                 blanket = Blanket.from_json(operator.info()["blanket"])
                 line = [blanket.from_plane(np.array([u, 0.05, 0.0])) for u in (-0.15, 0.15)]
                 seq = operator.start_cut(*line, 0.1)
-                assert operator.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=30)["code"] == "accepted"
+                assert answer(operator, seq)["code"] == "accepted"
                 title = "Cut: lateral deviation"
                 seen = eventually(
                     lambda: (c := chart(page, title)) and min(c["finite"]) >= 5 and c, 180, "a deviation curve"

@@ -26,7 +26,7 @@ from era_common.rotations import rotation_angle
 from era_common.tool_change import DWELL_S, plan_tool_change
 from era_common.tools import TOOL_BOX, tool_spec
 from tests.browser import chromium_page, click_until, require_chromium, show_tab, wait_enabled
-from tests.helpers import client_for, eventually, running_server
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, eventually, running_server
 from tests.test_fold import _steps as _fold_steps
 from tests.tool_cases import Q_WORK
 from tests.tool_wire import answer, fast_server
@@ -145,7 +145,11 @@ def test_a_change_previewed_then_sent_from_the_panel_leaves_the_gripper_and_the_
             assert app.scene.ghost_tool == "cutter" and "stow the cutter (slot1), then take the gripper" in tools._note
             assert client.task() is None or client.task().get("task") != "tool_change"  # nothing was sent
             assert tools.change() is not None
-            eventually(lambda: (client.task() or {}).get("task") == "tool_change", 10, "the change running")
+            eventually(
+                lambda: (client.task() or {}).get("task") == "tool_change",
+                PLANNED_ANSWER_TIMEOUT_S,
+                "the change running (answered, and run, once planned)",
+            )
             eventually(lambda: "a tool change is running" in (tools.change_block() or ""), 5, "Change tool blocked")
             eventually(lambda: "Tool change:" in tools.progress_status.content, 5, "its progress shown")
             assert app.operate.start_block().startswith("a tool change is running")

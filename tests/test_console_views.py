@@ -39,7 +39,14 @@ from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.zenoh_session import ZenohOptions
 from sim_server.cut.quality import CutQuality
-from tests.helpers import client_for, free_port, reset_and_wait, running_server, skip_unless
+from tests.helpers import (
+    PLANNED_ANSWER_TIMEOUT_S,
+    client_for,
+    free_port,
+    reset_and_wait,
+    running_server,
+    skip_unless,
+)
 
 CAMERA = {"camera_width": 64, "camera_height": 48, "camera_fps": 10}
 SPEED = 4.0  # the sim runs 4x real time: moves and the cut take a quarter of the wall time
@@ -335,10 +342,10 @@ def test_cut_plots_follow_a_cut_and_are_cleared_by_the_next(rig):
             start, end = blanket.from_plane([-0.15, 0.05, 0.0]), blanket.from_plane([0.15, -0.05, 0.0])
             after = client.event_count
             seq = client.start_cut(start, end, 0.1)
-            assert (
-                client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20, after=after)["code"]
-                == "accepted"
+            answered = client.wait_for_event(
+                ("accepted", "rejected"), ref_seq=seq, timeout=PLANNED_ANSWER_TIMEOUT_S, after=after
             )
+            assert answered["code"] == "accepted", answered
             line_known_while_cutting = []
             deadline = time.monotonic() + 60
             while True:
@@ -386,7 +393,7 @@ def test_cut_plots_follow_a_cut_and_are_cleared_by_the_next(rig):
             # A new cut clears the plots: they start again from its start.
             after = client.event_count
             seq = client.start_cut(blanket.from_plane([-0.1, -0.1, 0.0]), blanket.from_plane([0.1, -0.1, 0.0]), 0.1)
-            client.wait_for_event("cut_started", timeout=20, after=after)
+            client.wait_for_event("cut_started", timeout=PLANNED_ANSWER_TIMEOUT_S, after=after)
             client.wait_for(lambda c: c.task()["state"] not in ("done", "idle"), timeout=10)
             time.sleep(0.3)
             plots.update(now + 2.0)

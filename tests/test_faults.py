@@ -29,7 +29,7 @@ from console.app import TELEMETRY_LOST_S
 from console.client import TeleopClient
 from era_common.model import Blanket
 from tests.browser import chromium_page, show_tab
-from tests.helpers import START_TIMEOUT_S, Program, client_for, free_port, start_sim_process
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, START_TIMEOUT_S, Program, client_for, free_port, start_sim_process
 from tests.test_router import DOCKER, client_options, config_copy
 
 pytestmark = [pytest.mark.browser, pytest.mark.process, pytest.mark.realtime]
@@ -241,7 +241,9 @@ def start_cut(endpoint: str) -> None:
         assert info["cameras"], "the cameras are off (no EGL?): this would not be the load asked for"
         blanket = Blanket.from_json(info["blanket"])
         start_m, end_m = (blanket.from_plane(np.array([u, v, 0.0])) for u, v in CUT_UV)
-        event = arm.wait_for_event(("accepted", "rejected"), ref_seq=arm.start_cut(start_m, end_m), timeout=30)
+        event = arm.wait_for_event(
+            ("accepted", "rejected"), ref_seq=arm.start_cut(start_m, end_m), timeout=PLANNED_ANSWER_TIMEOUT_S
+        )
         assert event["code"] == "accepted", event
         arm.wait_for(lambda c: (c.task() or {}).get("state") in ("approach", "cutting"), timeout=30)
 

@@ -11,7 +11,7 @@ import pytest
 from era_common.flaps import find_flaps
 from era_common.fold import FoldInfeasible, plan_fold
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
-from tests.tool_wire import answer, fast_server
+from tests.tool_wire import answer, at_rest, fast_server
 
 #: The standard flap (bench_procedure's): a 0.30 m free edge at v = 0.075, 0.15 m sides, the hinge at v = -0.075.
 FLAP_UV = (
@@ -75,6 +75,7 @@ def test_three_cuts_a_change_and_a_fold_to_120_degrees_and_every_bad_fold_moves_
         np.testing.assert_allclose([p[1] for p in flap["hinge"]], [-0.075, -0.075], atol=1e-3)
         print(f"flap folded to {flap['angle_deg']:.2f}° (asked 120°)")
 
+        at_rest(arm)  # a fold starts from rest: refused while the last one's arm settles, whatever else is wrong
         target, task = arm.state()["target"], server.task
         for seq, says in (
             (arm.fold(90, flap=3), "no flap 3 on the blanket (flaps: 0)"),
@@ -85,7 +86,7 @@ def test_three_cuts_a_change_and_a_fold_to_120_degrees_and_every_bad_fold_moves_
             _rejected(arm, seq, says)
         assert arm.state()["target"] == target and server.task is task  # nothing moved, no new task
 
-        assert answer(arm, arm.fold(60, edge=EDGE), timeout=30)["code"] == "accepted"
+        assert answer(arm, arm.fold(60, edge=EDGE))["code"] == "accepted"
         arm.wait_for(lambda c: c.latest("task")["task"] == "fold" and c.latest("task")["state"] == "folding", 10)
         _rejected(arm, arm.fold(30, flap=0), "a fold is already running")
         arm.wait_for(lambda c: c.latest("task")["phase"] == "fold", timeout=60)

@@ -13,16 +13,12 @@ import pytest
 from era_client import TeleopClient
 from era_common.zenoh_session import ZenohOptions
 from sim_server.tool_interface import ToolMisalign
-from tests.helpers import running_server
+from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, answer, running_server
 from tests.test_console_holds import server_above_the_line
 
 pytestmark = [pytest.mark.realtime]
 
 HOME = [0.0] * 6
-
-
-def answer(client: TeleopClient, seq: int) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=30)
 
 
 def rejected(client: TeleopClient, seq: int, reason: str) -> dict:
@@ -184,7 +180,7 @@ def test_a_tool_change_step_takes_the_tool_and_the_procedure_then_cuts_only_with
         steps = [{"kind": "tool_change", "tool": "inspector"}]
         assert answer(alice, alice.load_procedure("look", steps, "anomaly"))["code"] == "accepted"
         assert answer(alice, alice.start_procedure())["code"] == "accepted"
-        alice.wait_for(lambda c: c.task()["task"] == "tool_change", timeout=20)
+        alice.wait_for(lambda c: c.task()["task"] == "tool_change", timeout=PLANNED_ANSWER_TIMEOUT_S)
         rejected(alice, alice.abort_cut(), "the tool change is step 0 of procedure 'look'")
         alice.wait_for(lambda c: c.procedure()["state"] == "done", timeout=60)
         assert alice.latest("tool")["in_hand"] == "inspector" and alice.task()["state"] == "done"

@@ -24,7 +24,7 @@ from era_common.wire import ToolPoseCommand
 from era_common.zenoh_session import ZenohOptions
 from sim_server.arm import ArmSimulation
 from sim_server.tool_pose import ToolLineMotion, ToolPoseMoves
-from tests.helpers import client_for, running_server
+from tests.helpers import answer, client_for, running_server
 
 #: Its wire tests wait on the clock, but bound no time a loaded machine misses: beside the clock group.
 pytestmark = [pytest.mark.beside_clock]
@@ -127,10 +127,6 @@ def test_joint_moves_use_the_senders_joints_when_they_reach_the_pose_and_refuse_
 
 
 # -- through a real sim server -------------------------------------------------------------------
-def answer(client: TeleopClient, seq: int) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20)
-
-
 def settled(client: TeleopClient, timeout_s: float = 30) -> dict:
     """The first state taken from now on at rest on its target (every joint rate below 1e-4 rad/s, within
     1e-4 rad): with the zero-delay link, every command answered before the call shows in it."""

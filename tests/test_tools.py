@@ -264,7 +264,7 @@ def test_a_change_and_back_then_the_cut_is_still_accurate_and_bad_commands_move_
         assert change_ends(arm, answered=reply)["state"] == "done"
         wait_tool(arm, lambda t: t["in_hand"] == "cutter" and all(t["slots"][s] for s in ("slot2", "slot3")))
         at_rest(arm)
-        reply = answer(arm, arm.start_cut(*_line(scene)), timeout=30)
+        reply = answer(arm, arm.start_cut(*_line(scene)))
         assert reply["code"] == "accepted", reply
         arm.wait_for(lambda c: c.latest("task")["task"] == "cut" and c.latest("task")["state"] == "done", timeout=60)
         cut = arm.latest("task")

@@ -15,7 +15,7 @@ from era_common.arms import GRAPPLE, HOLDER, grasp_joints
 from era_common.link_settings import LinkSettings
 from era_common.model import Blanket
 from era_common.wire import SimInfo, dumps
-from tests.helpers import client_for, running_server
+from tests.helpers import answer, client_for, running_server
 from tests.test_messages import load, schema_errors
 
 #: Waits on the clock but bounds no time a loaded machine misses and drives no browser: beside the clock group.
@@ -26,10 +26,6 @@ def ready(client):
     """``client`` once it has both arms' joint states."""
     client.wait_for(lambda c: c.state() is not None and c.state(arm="holder") is not None, timeout=20)
     return client
-
-
-def answer(client, seq: int) -> dict:
-    return client.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=20)
 
 
 def q_grasp() -> list[float]:
@@ -251,9 +247,10 @@ def test_the_grapple_state_is_holding_after_a_capture_and_free_after_a_reset_at_
     assert at_fixture["holding"] is False and at_fixture["misalignment"]["within"], at_fixture
     assert answer(c, c.grapple("capture"))["code"] == "accepted"
     c.wait_for(lambda c: c.grapple_state()["holding"], timeout=5)
-    # Sent again at 1 Hz while nothing changes (1.5 s of wall time at 3x: about 4 samples of sim time).
+    # Sent again at 1 Hz of sim time while nothing changes (two samples: under 1 s of wall time at 3x quiet;
+    # a loaded machine can run the sim slower than real time).
     before = c.grapple_state()["seq"]
-    assert grapple_state_after(c, before + 1, timeout=5)["holding"]
+    assert grapple_state_after(c, before + 1, timeout=20)["holding"]
     count = c.event_count
     c.reset()
     c.wait_for_event("reset", timeout=20, after=count)

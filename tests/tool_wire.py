@@ -5,7 +5,10 @@ from __future__ import annotations
 import contextlib
 
 from era_common.link_settings import LinkSettings
-from tests.helpers import client_for, running_server
+from sim_server.tool_pose import AT_REST_RADPS
+from tests.helpers import answer, client_for, running_server
+
+__all__ = ["answer"]  # the tool tests import it from here with the rest
 
 #: The wire tests run the physics faster than real time (the clock is not their subject), but no faster
 #: than a loaded machine keeps up with: the server applies commands between its catch-up runs of up to
@@ -13,11 +16,6 @@ from tests.helpers import client_for, running_server
 FAST = 8.0
 #: A change takes about 35 s of sim time; a loaded 2-core machine steps ~1500 ticks/s (6x real time).
 CHANGE_TIMEOUT_S = 60.0
-
-
-def answer(arm, seq: int, timeout: float = 20.0) -> dict:
-    """The event that answers telecommand ``seq`` (accepted or rejected)."""
-    return arm.wait_for_event(("accepted", "rejected"), ref_seq=seq, timeout=timeout)
 
 
 def change_ends(arm, timeout: float = CHANGE_TIMEOUT_S, answered: dict | None = None) -> dict:
@@ -42,9 +40,21 @@ def wait_tool(arm, predicate, timeout: float = 10.0) -> dict:
     return arm.latest("tool")
 
 
-def at_rest(arm) -> None:
-    """Wait until every joint is still (below 1e-3 rad/s)."""
-    arm.wait_for(lambda c: max(map(abs, c.state()["velocity"])) < 1e-3, timeout=20)
+def at_rest(arm, hold_s: float = 1.0, timeout: float = 20.0) -> None:
+    """Wait until every joint has stayed still (below the onboard bound, ``AT_REST_RADPS``) in every joint
+    state over ``hold_s`` of sim time. One still sample is not rest: a settling joint passes through zero
+    speed, and a command sent on that sample can land while it turns again (a fresh-clone run beside a
+    busy loop: 0.0012 rad/s, the change refused)."""
+    moving_at_s: list[float] = []  # sim time of the last joint state seen moving (or of the first seen)
+
+    def still(c) -> bool:
+        state = c.state()
+        t_s = float(state["sim_time"])
+        if not moving_at_s or t_s < moving_at_s[-1] or max(map(abs, state["velocity"])) >= AT_REST_RADPS:
+            moving_at_s[:] = [t_s]  # (a reset steps sim time back: start again)
+        return t_s - moving_at_s[-1] >= hold_s
+
+    arm.wait_for(still, timeout=timeout)
 
 
 @contextlib.contextmanager
