@@ -10,10 +10,13 @@ time per camera and seq: ``harness.teleop.FrameRecorder``). Shown: read from wha
 displays. A sampler beside the panes (every 4 ms, in the Worker that draws them:
 ``console/static/frames_worker.js``, ``sample``/``take``) draws each pane's canvas into a 16x12
 canvas and hashes the pixels; a change of pixels is a frame shown, at that page time, and the
-seq the worker last drew there says which frame it is. Reported per camera: shown / delivered
-over timed windows, and the median and p95 of page time − arrival time of each shown frame (page
-and Python read the same system clock). The page's animation-frame rate (the 3D view's frame
-rate) is printed beside them: the panes no longer wait for it.
+seq the worker last drew there says which frame it is. Beside it, the Worker's own count of the
+frames it drew (``drawn`` in its figures, posted every 250 ms to ``window.eraConsole.stats``): a
+frame drawn whose pixels hash the same as the one before at 16x12 is drawn but not seen by the
+sampler, so drawn / delivered bounds what the sampler can miss. Reported per camera: shown /
+delivered and drawn / delivered over timed windows, and the median and p95 of page time − arrival
+time of each shown frame (page and Python read the same system clock). The page's animation-frame
+rate (the 3D view's frame rate) is printed beside them: the panes no longer wait for it.
 
 Run from the repository root::
 
@@ -33,6 +36,14 @@ import harness
 from harness.page import RAF_JS, raf_count, start_sampler, take_samples
 from harness.teleop import CAMERAS, Driver, FrameRecorder
 
+#: Per camera, the frames the pane Worker has drawn (its own counter, as it last posted it).
+DRAWN_JS = "() => Object.fromEntries(Object.entries(window.eraConsole.stats).map(([n, s]) => [n, s.drawn]))"
+
+
+def worker_drawn(page) -> dict[str, int]:
+    """Per camera, how many frames the pane Worker has drawn so far (``frames_worker.js`` ``drawn``)."""
+    return page.evaluate(DRAWN_JS)
+
 
 def measure(page, recorder: FrameRecorder, windows: int, window_s: float) -> list[dict]:
     page.evaluate(RAF_JS)
@@ -42,9 +53,11 @@ def measure(page, recorder: FrameRecorder, windows: int, window_s: float) -> lis
     for _ in range(windows):
         t0 = time.time()
         raf0 = raf_count(page)
+        drawn0 = worker_drawn(page)
         time.sleep(window_s)
         shown = take_samples(page)
         raf1 = raf_count(page)
+        drawn1 = worker_drawn(page)
         t1 = time.time()
         arrivals = {(c, seq): t for c, seq, t, _crc, _n in recorder.snapshot()}
         row = {"raf_hz": (raf1 - raf0) / (t1 - t0)}
@@ -59,6 +72,7 @@ def measure(page, recorder: FrameRecorder, windows: int, window_s: float) -> lis
             row[camera] = {
                 "delivered": len(delivered),
                 "shown": len(shown_here),
+                "drawn": drawn1[camera] - drawn0[camera],  # its figures are up to 250 ms old at each end
                 "latency_s": latency,
             }
         rows.append(row)
@@ -111,11 +125,14 @@ def report(out: harness.Report, result: dict) -> None:
     out.note(f"page animation frames (3D view): median {raf:.1f} /s")
     for camera in CAMERAS:
         ratios = [r[camera]["shown"] / max(r[camera]["delivered"], 1) for r in result["rows"]]
+        drawn = [r[camera]["drawn"] / max(r[camera]["delivered"], 1) for r in result["rows"]]
         delivered = [r[camera]["delivered"] for r in result["rows"]]
         latency = [x for r in result["rows"] for x in r[camera]["latency_s"]]
         out.note(
             f"{camera:>5}: shown/delivered median {statistics.median(ratios):.3f} "
             f"(windows {', '.join(f'{x:.2f}' for x in ratios)}; delivered {statistics.median(delivered)} per window) "
+            f"· drawn by the Worker/delivered median {statistics.median(drawn):.3f} "
+            f"(windows {', '.join(f'{x:.2f}' for x in drawn)}) "
             f"· arrival->shown median {1e3 * harness.percentile(latency, 50):.0f} ms, "
             f"p95 {1e3 * harness.percentile(latency, 95):.0f} ms"
         )
