@@ -155,14 +155,27 @@ def set_vector2(page, label: str, values) -> None:
         )
 
 
+def set_cut_line(page, start_uv, end_uv, length_text: str) -> None:
+    """Type the cut line's ends (blanket u, v, m) into the Operate tab until the console's verdict names
+    ``length_text`` ("0.300 m line"). The fields hold what was typed even when a loaded page's update never
+    reached the console (a fresh-clone run beside a busy loop: no verdict in 60 s): the verdict is the sign
+    the console took the line, typed again otherwise."""
+
+    def set_line() -> None:
+        set_vector2(page, "Start (u, v) m", start_uv)
+        set_vector2(page, "End (u, v) m", end_uv)
+
+    verdict = page.locator(f"text=/{length_text}|Infeasible/")
+    until_it_takes(set_line, lambda: verdict.count() > 0, f"the console's verdict on the {length_text}", each_s=20)
+    assert length_text in verdict.first.text_content(), verdict.first.text_content()
+
+
 def test_setting_the_cut_handles_and_starting_the_cut_completes_it(page, teleop):
     _url, endpoint, _lines = teleop
     with client_for(endpoint) as watcher:
         watcher.wait_for(lambda c: c.state() is not None, timeout=20)
         show_tab(page, "Operate")
-        set_vector2(page, "Start (u, v) m", (-0.15, 0.05))
-        set_vector2(page, "End (u, v) m", (0.15, 0.05))
-        page.wait_for_selector("text=0.300 m line", timeout=60_000)  # this line's verdict, not the last one's
+        set_cut_line(page, (-0.15, 0.05), (0.15, 0.05), "0.300 m line")  # this line's verdict, not the last one's
         button = page.get_by_role("button", name="Start autonomous cut")
         page.wait_for_function(
             "() => [...document.querySelectorAll('button')].some(b => b.textContent.includes('Start autonomous cut')"
@@ -292,15 +305,7 @@ def test_the_operator_who_took_command_stops_starts_and_aborts_with_the_buttons(
         page.wait_for_selector("#era-banner >> text=Command: you", timeout=20_000)
         show_tab(page, "Operate")
         # A line of its own (0.25 m): the one cut to 100 % before would ask to be confirmed first.
-        def set_line() -> None:
-            set_vector2(page, "Start (u, v) m", (-0.1, -0.05))
-            set_vector2(page, "End (u, v) m", (0.15, -0.05))
-
-        # The fields hold what was typed even when a loaded page's update never reached the console: the
-        # console's verdict on the line is the sign it took (typed again otherwise).
-        verdict = page.locator("text=/0.250 m line|Infeasible/")
-        until_it_takes(set_line, lambda: verdict.count() > 0, "the console's verdict on the 0.250 m line", each_s=20)
-        assert "0.250 m line" in verdict.first.text_content(), verdict.first.text_content()
+        set_cut_line(page, (-0.1, -0.05), (0.15, -0.05), "0.250 m line")
         try:
             refused = other.wait_for_event(("accepted", "rejected"), ref_seq=other.move_joints([0.0] * 6))
             assert refused["code"] == "rejected" and f"held by '{console_operator}'" in refused["message"]

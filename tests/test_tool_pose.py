@@ -140,6 +140,15 @@ def settled(client: TeleopClient, timeout_s: float = 30) -> dict:
     return client.state()
 
 
+def line_arrived(client: TeleopClient, goal: np.ndarray, timeout_s: float = 30) -> dict:
+    """After a line is accepted: the tip within 1 mm of ``goal`` (4x4, world), then ``settled``. Not
+    ``settled`` alone: the line's ramp starts from rest, and its first ticks are at rest on their target."""
+    client.wait_for(
+        lambda c: np.linalg.norm(np.subtract(c.state()["tool"]["position"], goal[:3, 3])) < 1e-3, timeout=timeout_s
+    )
+    return settled(client)
+
+
 def tool_pose(state: dict) -> np.ndarray:
     return pose_matrix(state["tool"]["position"], state["tool"]["wxyz"])
 
@@ -190,12 +199,7 @@ def test_a_line_follows_the_straight_line_in_the_answered_time(sim):
         event = answer(client, client.move_tool(goal[:3, 3], wxyz(goal), path="line", speed=0.04, angular_speed_dps=2))
         assert event["code"] == "accepted", event
         planned_s = float(re.search(r"in ([\d.]+) s planned", event["message"]).group(1))
-        # At rest at the start too (the ramp's first ticks): wait for the tip near the goal first.
-        client.wait_for(
-            lambda c: np.linalg.norm(np.subtract(c.state()["tool"]["position"], goal[:3, 3])) < 1e-3,
-            timeout=planned_s + 10,
-        )
-        settled(client)
+        line_arrived(client, goal, timeout_s=planned_s + 10)
     finally:
         client.remove_listener(listener)
     tips = np.array([s["tool"]["position"] for s in states])
@@ -270,7 +274,7 @@ def test_only_the_authority_holder_moves_the_tool(sim):
             goal = offset_pose(target, [0.0, 0.0, 0.01], [0, 0, 1], 0.0)
             event = answer(alice, alice.move_tool(goal[:3, 3], wxyz(goal), path="line", speed=0.05))
             assert event["code"] == "accepted" and "(sent by 'alice')" in event["message"], event
-            tip = tool_pose(settled(client))
+            tip = tool_pose(line_arrived(client, goal))
             assert np.linalg.norm(tip[:3, 3] - goal[:3, 3]) < 1e-3
         finally:
             alice.release_authority()
