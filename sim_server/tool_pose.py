@@ -26,6 +26,7 @@ import numpy as np
 from era_common.collision import ClearanceChecker
 from era_common.kinematics import rotation_error
 from era_common.model import SceneModel
+from era_common.rest import AT_REST_RADPS
 from era_common.rotations import pose_matrix, slerp_matrix
 from era_common.tool_move import JointMove, LineMove, ToolMoveInfeasible, plan_line_move, solve_joint_move
 from era_common.tools import tool_length_m
@@ -33,9 +34,6 @@ from era_common.wire import Rejected, ToolPoseCommand
 from sim_server.arm import ArmSimulation
 from sim_server.control import LineMotion, TipMotion
 
-#: A ``line`` starts from rest: no motion running and every joint slower than this (rad/s). A settled
-#: arm's PID leaves ~1e-5 rad/s; chosen here, well above that and well below any commanded motion.
-AT_REST_RADPS = 1e-3
 #: The step (s) at which a copy of the setpoint shaper is run to find a joint path's corners; the
 #: clearance is then checked along the straight joint-space pieces between them at the checker's own
 #: 1.5 mrad step. 10 ms (5 physics ticks): a 20 s move costs ~40 ms on the physics thread, and the

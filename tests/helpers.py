@@ -20,6 +20,7 @@ import pytest
 from console.client import TeleopClient
 from era_common.link_settings import LinkSettings
 from era_common.model import SceneModel
+from era_common.rest import AT_REST_RADPS, REST_HOLD_S
 from era_common.zenoh_session import ZenohOptions
 from sim_server.server import ServerConfig, SimServer
 
@@ -130,6 +131,23 @@ def reset_and_wait(client: TeleopClient, timeout_s: float = 30.0) -> dict:
         timeout=timeout_s,
     )
     return event
+
+
+def at_rest(arm, hold_s: float = REST_HOLD_S, timeout: float = 20.0) -> None:
+    """Wait until every joint has stayed still (below the onboard bound, ``era_common.rest.AT_REST_RADPS``)
+    in every joint state over ``hold_s`` of sim time. One still sample is not rest: a settling joint passes
+    through zero speed, and a command sent on that sample can land while it turns again (a fresh-clone run
+    beside a busy loop: 0.0012 rad/s, the change refused)."""
+    moving_at_s: list[float] = []  # sim time of the last joint state seen moving (or of the first seen)
+
+    def still(c) -> bool:
+        state = c.state()
+        t_s = float(state["sim_time"])
+        if not moving_at_s or t_s < moving_at_s[-1] or max(map(abs, state["velocity"])) >= AT_REST_RADPS:
+            moving_at_s[:] = [t_s]  # (a reset steps sim time back: start again)
+        return t_s - moving_at_s[-1] >= hold_s
+
+    arm.wait_for(still, timeout=timeout)
 
 
 def wait_for_port(port: int, timeout_s: float = 60.0) -> None:

@@ -22,7 +22,6 @@ from era_common.link_settings import LinkSettings
 from era_common.rotations import rotation_angle, wxyz_to_matrix
 from tests.browser import chromium_page, require_chromium, show_tab, until_it_takes
 from tests.helpers import PLANNED_ANSWER_TIMEOUT_S, client_for, eventually, running_server
-from tests.tool_wire import at_rest
 
 pytestmark = [pytest.mark.realtime]
 
@@ -200,8 +199,9 @@ def test_a_straight_line_send_moves_the_tip_to_the_ghost_and_waits_for_rest(cons
     goal = ghost_tip(app)
     # The slowest line (5 mm/s: over 4 s for the 22 mm), so the motion outlasts the checks below on a loaded machine.
     tool.line_speed_mm_s.value = 5.0
-    # The button judges rest on one sample; onboard the line is refused if a settling joint turns again.
-    at_rest(client)
+    # The button holds rest over a second of sim time, as the onboard check needs (a settling joint passes
+    # through zero speed): offered now, the line is accepted.
+    eventually(lambda: tool._line_block() is None, 30, "Send straight line offered: the arm still for a second")
     count = client.event_count
     seq = tool.send_line_move()
     # On its way, then moving: a second line would be rejected onboard, so the console does not offer one.

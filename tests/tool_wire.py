@@ -5,10 +5,9 @@ from __future__ import annotations
 import contextlib
 
 from era_common.link_settings import LinkSettings
-from sim_server.tool_pose import AT_REST_RADPS
-from tests.helpers import answer, client_for, running_server
+from tests.helpers import answer, at_rest, client_for, running_server
 
-__all__ = ["answer"]  # the tool tests import it from here with the rest
+__all__ = ["answer", "at_rest"]  # the tool tests import them from here with the rest
 
 #: The wire tests run the physics faster than real time (the clock is not their subject), but no faster
 #: than a loaded machine keeps up with: the server applies commands between its catch-up runs of up to
@@ -38,23 +37,6 @@ def change_ends(arm, timeout: float = CHANGE_TIMEOUT_S, answered: dict | None = 
 def wait_tool(arm, predicate, timeout: float = 10.0) -> dict:
     arm.wait_for(lambda c: c.latest("tool") is not None and predicate(c.latest("tool")), timeout=timeout)
     return arm.latest("tool")
-
-
-def at_rest(arm, hold_s: float = 1.0, timeout: float = 20.0) -> None:
-    """Wait until every joint has stayed still (below the onboard bound, ``AT_REST_RADPS``) in every joint
-    state over ``hold_s`` of sim time. One still sample is not rest: a settling joint passes through zero
-    speed, and a command sent on that sample can land while it turns again (a fresh-clone run beside a
-    busy loop: 0.0012 rad/s, the change refused)."""
-    moving_at_s: list[float] = []  # sim time of the last joint state seen moving (or of the first seen)
-
-    def still(c) -> bool:
-        state = c.state()
-        t_s = float(state["sim_time"])
-        if not moving_at_s or t_s < moving_at_s[-1] or max(map(abs, state["velocity"])) >= AT_REST_RADPS:
-            moving_at_s[:] = [t_s]  # (a reset steps sim time back: start again)
-        return t_s - moving_at_s[-1] >= hold_s
-
-    arm.wait_for(still, timeout=timeout)
 
 
 @contextlib.contextmanager

@@ -26,12 +26,12 @@ from console import text
 from console.panels.always import POSE_RESOLUTION_RAD, TELEMETRY_LOST_S
 from console.panels.base import ConsoleContext, Panel, Snapshot, set_content
 from era_common.arms import FIRST_ARM, arm_spec
+from era_common.rest import AT_REST_RADPS
 from era_common.wire import SimInfo
 
 log = logging.getLogger("era.console")
 
 ORDER = 2.2  # after Stop (2) and its note (2.1), before a command in flight's line (2.5) and the tabs (3)
-MOVING_RADPS = 1e-3  # joint rates above this: the arm moves (as the Tool tab's)
 BASE_TOLERANCE_M = 1e-6  # P/sim/info's base this far from the console's model's: said once in the log
 
 
@@ -94,7 +94,7 @@ class ArmsPanel(Panel):
             if self._sim_arms is not None and arm not in self._sim_arms:
                 lines.append(text.arm_absent_html(arm))
                 continue
-            moving = None if state is None else bool(np.abs(np.asarray(state["velocity"])).max() > MOVING_RADPS)
+            moving = None if state is None else bool(np.abs(np.asarray(state["velocity"])).max() > AT_REST_RADPS)
             lines.append(
                 text.arm_line_html(
                     arm,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import html
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -24,14 +25,18 @@ from console.prediction import PredictedView
 from console.scene import ConsoleScene
 from console.units import DEGREES, AngleUnit
 from console.workspace import WorkspaceCloud
-from era_client import TeleopClient
-from era_common.arms import FIRST_ARM, arm_spec
+from era_client import SentCommand, TeleopClient
+from era_common.arms import ARM_NAMES, FIRST_ARM, arm_keys, arm_spec
 from era_common.model import SceneModel
+from era_common.rest import RestWatch
 from era_common.tools import tool_length_m
 from era_common.wire import AuthorityState, SimInfo
 
 REFRESH_HZ = 20.0  # scene updates (coalesced to the latest pose)
 TEXT_EVERY = 4  # text panels every 4th refresh (5 Hz): readable, and no layout churn
+#: A command unanswered this long (s) after its answer was due (its round trip) holds no gate any more: it may
+#: be lost (the link's ``loss``). Long beside a plan's time onboard (a cut's, a tool change's: seconds).
+LOST_AFTER_S = 15.0
 
 
 @dataclass(frozen=True)
@@ -99,10 +104,23 @@ class ConsoleContext:
     others_live: dict[str, bool] = field(default_factory=dict)
     #: The other arms' ghosts (their sliders' pose, rad), by name; the first arm's is ``ghost_q`` (Joints).
     other_ghost_q: dict[str, np.ndarray] = field(default_factory=dict)
+    #: Each arm's rest as every one of its joint states shows it, by name (``rest_block``); fed on the client's
+    #: thread by ``_observe_rest``, the one writer.
+    rest: dict[str, RestWatch] = field(default_factory=lambda: {name: RestWatch() for name in ARM_NAMES})
 
     def __post_init__(self) -> None:
         if self.ghost_q is None:
             self.ghost_q = self.scene_model.home_qpos.copy()
+        self.client.add_listener(self._observe_rest)
+
+    def _observe_rest(self, kind: str, body: dict) -> None:
+        """Every joint state of every arm into its ``RestWatch`` (the client's thread: quick)."""
+        if kind == "joint_states":
+            self.rest[FIRST_ARM].observe(body)
+        elif kind.startswith("arm/") and kind.endswith("/joint_states"):
+            watch = self.rest.get(kind.split("/")[1])
+            if watch is not None:
+                watch.observe(body)
 
     @property
     def gui(self) -> viser.GuiApi:
@@ -165,6 +183,21 @@ class ConsoleContext:
         what = "a grapple probe" if arm_spec(self.arm).end_effector == "grapple" else "no tool interface"
         return f"the {self.arm} arm carries {what}, no cutter nor tools: select {FIRST_ARM} in Arm, at the top"
 
+    def rest_block(self, arm: str, what: str) -> str | None:
+        """Why ``arm`` may not be at rest when ``what`` (a command that starts from rest: "a straight line",
+        "a capture"), sent now, lands: this console's last command to ``arm`` still unanswered, or answered after
+        the arm's last joint state was sampled (its motion not in the telemetry yet); or the joint states not still
+        over the last ``era_common.rest.REST_HOLD_S`` of sim time (one still sample is not rest)."""
+        state = self.client.state(arm=arm)
+        tc_prefix = arm_keys(arm, self.client.keys.prefix).prefix + "/tc/"
+        sent = [c for c in self.client.sent_commands() if c.key.startswith(tc_prefix)]
+        if sent and _may_move_arm(sent[-1], state, time.time()):
+            return f"a command is on its way: {what} starts from rest, once it is done"
+        watch = self.rest[arm]
+        if state is not None and not watch.at_rest():
+            return f"the {arm} arm is moving: {what} starts from rest (wait, or Stop)"
+        return None
+
     def stop_block(self) -> str | None:
         """Why Stop may not be sent: only in a replay (nothing moves there, and the replay rejects it).
         With no telemetry Stop stays: a stop sent blind is harmless, one withheld from an arm that is
@@ -183,6 +216,16 @@ class ConsoleContext:
             ids = self.scene_model.arms[arm]
             lower, upper = ids.joint_lower_rad, ids.joint_upper_rad
         return np.clip(np.array(state["position"]), lower, upper)
+
+
+def _may_move_arm(last: SentCommand, state: dict | None, now_s: float) -> bool:
+    """Whether the arm may be about to move on ``last``, the last command sent to it: unanswered (but for
+    ``LOST_AFTER_S`` past its round trip: lost on the link, and the in-flight line says it is overdue), or
+    answered after the arm's last joint state ``state`` was sampled (its motion not in the telemetry yet)."""
+    if last.in_flight:
+        answer_due_s = last.stamp if last.confirmable_s is None else last.confirmable_s
+        return now_s < answer_due_s + LOST_AFTER_S
+    return state is None or float(last.answer.get("stamp", 0)) > state["stamp"]
 
 
 class Panel:

@@ -23,6 +23,7 @@ import viser
 from console import text
 from console.flaps import ShownFlap, fold_keyframes
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content, show_task_progress
+from era_common.arms import FIRST_ARM
 from era_common.fold import FoldInfeasible, FoldPlan, plan_fold
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.tools import GRASP, needs
@@ -133,7 +134,8 @@ class FoldPanel(Panel):
     def fold_block(self) -> str | None:
         """Why Fold may not be sent now (None: it may): the console's ``command_block`` (a replay, no
         telemetry), another arm selected (the fold is the first arm's), another operator holding command,
-        the tool in hand unable to grasp (``era_common.tools.needs``), no flap, a task or a procedure running."""
+        the tool in hand unable to grasp (``era_common.tools.needs``), no flap, a task or a procedure running, the
+        arm not at rest (``ConsoleContext.rest_block``: a fold starts from rest)."""
         ctx = self.ctx
         reason = ctx.command_block() or ctx.first_arm_block()
         if reason is not None:
@@ -152,7 +154,7 @@ class FoldPanel(Panel):
         procedure = ctx.client.procedure() or {}
         if procedure.get("state") in ("running", "held"):
             return f"procedure '{procedure.get('name')}' is {procedure.get('state')}: abort it first"
-        return None
+        return ctx.rest_block(FIRST_ARM, "a fold")
 
     def fold(self) -> int | None:
         """Send ``P/tc/fold`` of the chosen flap to the angle asked; its ``seq``, None (nothing sent) while

@@ -48,8 +48,6 @@ from era_common.wire import SimInfo
 
 log = logging.getLogger("era.console")
 
-MOVING_RADPS = 1e-3  # joint rates above this: the arm moves (as the Tool tab's)
-GOING_RAD = 2e-3  # a joint this far from its target: the arm is on its way there (as the Tool tab's)
 EVENTS_LOOKED_AT = 50  # the last answer to a grapple command is looked for among this many events
 
 
@@ -138,9 +136,9 @@ class GrapplePanel(Panel):
         state = ctx.client.state(arm=arm)
         if state is None:
             return f"no telemetry from the {arm} arm yet"
-        going_rad = np.abs(np.subtract(state["target"], state["position"])).max()
-        if np.abs(np.asarray(state["velocity"], dtype=float)).max() > MOVING_RADPS or going_rad > GOING_RAD:
-            return f"the {arm} arm is moving: a capture starts from rest (wait, or Stop)"
+        moving = ctx.rest_block(arm, "a capture")
+        if moving is not None:
+            return moving
         off = self.misalignment(arm, state)
         _, envelope_m, envelope_deg = self._fixture[arm]
         if off is not None and (off[0] > envelope_m or off[1] > envelope_deg):

@@ -43,6 +43,7 @@ from console.jog import (
     square_error_rad,
 )
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, set_content
+from era_common.arms import FIRST_ARM
 from era_common.cut.params import MAX_SPEED_MPS, MIN_SPEED_MPS
 from era_common.kinematics import JOINT_NAMES, forward_kinematics
 from era_common.rotations import matrix_to_wxyz, rotation_angle, wxyz_to_matrix
@@ -55,8 +56,6 @@ TURN_ORDER = ("-rx", "+rx", "-ry", "+ry", "-rz", "+rz")
 STEP_LABELS = tuple(f"{m * 1e3:g} mm · {np.degrees(r):g}°" for m, r in JOG_STEPS)
 HANDLE_SCALE = 0.25  # the handle's arrows (m)
 HANDLE_FOLLOW_M, HANDLE_FOLLOW_RAD = 1e-5, 1e-5  # the handle is re-posed when the ghost moves this much
-MOVING_RADPS = 1e-3  # joint rates above this: the arm moves (a straight line starts from rest)
-GOING_RAD = 2e-3  # a joint this far from its target: the arm is on its way there
 DEFAULT_LINE_SPEED_MPS = 0.02
 DEFAULT_DEPTH_MM = 3.0  # the blanket's mid-plane (6 mm thick): where the autonomous cut runs
 
@@ -283,18 +282,7 @@ class ToolPanel(Panel):
 
     def _motion_block(self) -> str | None:
         """Why the arm may not be at rest when a line sent now reaches it (a line starts from rest)."""
-        client = self.ctx.client
-        state = client.state()
-        sent = client.sent_commands()
-        # The last command unanswered, or answered after the last joint state was sampled onboard (its
-        # motion not in the telemetry yet): the arm may be about to move.
-        if sent and (sent[-1].in_flight or state is None or float(sent[-1].answer.get("stamp", 0)) > state["stamp"]):
-            return "a command is on its way: a straight line starts from rest, once it is done"
-        if state is not None:
-            going_rad = np.abs(np.subtract(state["target"], state["position"])).max()
-            if np.abs(np.asarray(state["velocity"], dtype=float)).max() > MOVING_RADPS or going_rad > GOING_RAD:
-                return "the arm is moving: a straight line starts from rest"
-        return None
+        return self.ctx.rest_block(FIRST_ARM, "a straight line")
 
     # -- the keys' route -----------------------------------------------------------------------
     def routes(self) -> dict[str, Handler]:

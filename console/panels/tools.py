@@ -20,6 +20,7 @@ import viser
 
 from console import text
 from console.panels.base import ConsoleContext, Panel, Snapshot, gate, running_task, set_content, show_task_progress
+from era_common.arms import FIRST_ARM
 from era_common.kinematics import DEFAULT_ACCEL_LIMIT_RADPS2, DEFAULT_VELOCITY_LIMIT_RADPS
 from era_common.tool_change import ToolChangeInfeasible, ToolChangePlan, plan_tool_change
 from era_common.tools import TOOLS, tool_spec
@@ -129,7 +130,8 @@ class ToolsPanel(Panel):
     def change_block(self) -> str | None:
         """Why Change tool may not be sent now (None: it may): the console's ``command_block`` (a replay,
         no telemetry), another arm selected (the tools are the first arm's), another operator holding
-        command, no ``P/tm/tool`` yet, a task or a procedure running, the chosen tool in hand already."""
+        command, no ``P/tm/tool`` yet, a task or a procedure running, the chosen tool in hand already, the arm not
+        at rest (``ConsoleContext.rest_block``: a change starts from rest)."""
         ctx = self.ctx
         reason = ctx.command_block() or ctx.first_arm_block()
         if reason is not None:
@@ -147,7 +149,7 @@ class ToolsPanel(Panel):
             return f"procedure '{procedure.get('name')}' is {procedure.get('state')}: abort it first"
         if self.chosen == ctx.tool_in_hand:
             return f"the {self.chosen} is in hand already"
-        return None
+        return ctx.rest_block(FIRST_ARM, "a tool change")
 
     def change(self) -> int | None:
         """Send ``P/tc/tool`` change to the chosen tool; its ``seq``, None (nothing sent) while ``change_block``."""
