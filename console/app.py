@@ -156,6 +156,7 @@ class ConsoleApp:
             frustums=CameraFrustums(self.server, client, self.scene_model, visible=False),
             workspace=WorkspaceCloud(self.server, self.scene_model),
         )
+        client.add_listener(self.ctx.observe_rest)
         self.panels = self._build_panels()
         for panel in self.panels:
             for path, handler in panel.routes().items():
@@ -225,6 +226,8 @@ class ConsoleApp:
         """Stop the refresh thread, the panels and viser: well under a second, browsers open."""
         steps = ShutdownSteps("console", log)
         self.ctx.closing.set()
+        with contextlib.suppress(ValueError):  # (closed before)
+            self.ctx.client.remove_listener(self.ctx.observe_rest)  # the client can outlive this console
         with steps("refresh thread"):
             self._thread.join(timeout=2.0)
         with steps("panels"):

@@ -63,7 +63,8 @@ def test_the_line_and_the_gates_follow_the_grapple_state_free_holding_released_a
     reason = "the holder holds nothing: there is nothing to release"
     assert grapple.release_block() == reason
     eventually(lambda: grapple.release_button.disabled and reason in grapple.release_note.content, 10, "Release off")
-    assert "outside the envelope (10 mm, 3°)" in grapple.capture_block()
+    # (still at home, once its joint states have shown it so for a second: a capture starts from rest)
+    eventually(lambda: "outside the envelope (10 mm, 3°)" in (grapple.capture_block() or ""), 20, "Capture off outside")
     eventually(  # the status refreshes with the text panels (5 Hz), the gate on every tick
         lambda: "onboard)" in grapple.status.content and "Grapple: <b>free · " in grapple.status.content, 10, "status"
     )

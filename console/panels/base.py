@@ -105,16 +105,15 @@ class ConsoleContext:
     #: The other arms' ghosts (their sliders' pose, rad), by name; the first arm's is ``ghost_q`` (Joints).
     other_ghost_q: dict[str, np.ndarray] = field(default_factory=dict)
     #: Each arm's rest as every one of its joint states shows it, by name (``rest_block``); fed on the client's
-    #: thread by ``_observe_rest``, the one writer.
+    #: thread by ``observe_rest``, the one writer (a client listener, ConsoleApp).
     rest: dict[str, RestWatch] = field(default_factory=lambda: {name: RestWatch() for name in ARM_NAMES})
 
     def __post_init__(self) -> None:
         if self.ghost_q is None:
             self.ghost_q = self.scene_model.home_qpos.copy()
-        self.client.add_listener(self._observe_rest)
 
-    def _observe_rest(self, kind: str, body: dict) -> None:
-        """Every joint state of every arm into its ``RestWatch`` (the client's thread: quick)."""
+    def observe_rest(self, kind: str, body: dict) -> None:
+        """Every joint state of every arm into its ``RestWatch``: a ``TeleopClient`` listener (its thread: quick)."""
         if kind == "joint_states":
             self.rest[FIRST_ARM].observe(body)
         elif kind.startswith("arm/") and kind.endswith("/joint_states"):
